@@ -1,0 +1,78 @@
+"""From a field force to a unicycle command, and the limits a base puts on it.
+
+The paper lets the field set "linear speed and angular velocity": the robot turns toward
+the force and drives forward at a speed that grows with the force's magnitude and shrinks
+with the heading error. A base then limits speeds and accelerations, the way a real
+robot's velocity smoother or motor controller does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from apf_multi.core.geometry import FloatArray
+
+FORCE_DEADBAND = 1e-9
+"""Below this force magnitude the heading is undefined and the robot does not turn."""
+
+
+@dataclass(frozen=True)
+class ControlGains:
+    """``v = min(v_max, k_v |F|) max(cos e, 0)``, ``w = clip(k_w e)`` with heading error ``e``."""
+
+    k_v: float = 0.5
+    k_w: float = 2.0
+    goal_tolerance: float = 0.5
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Per-robot speed and acceleration limits, arrays of shape (N,)."""
+
+    v_max: FloatArray
+    w_max: FloatArray
+    a_max: FloatArray
+    alpha_max: FloatArray
+
+
+def wrap_angle(angle: FloatArray) -> FloatArray:
+    """Wrap to [-pi, pi)."""
+    return (angle + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def force_to_command(
+    force: np.ndarray, theta: FloatArray, gains: ControlGains, limits: Limits
+) -> tuple[FloatArray, FloatArray]:
+    """Unicycle command (v, w) for every robot from its force; never reverses (v >= 0).
+
+    ``force`` is complex (``Fx + i Fy``, as :func:`~apf_multi.core.fields.field_force`
+    returns it) or an ``(N, 2)`` array.
+    """
+    if not np.iscomplexobj(force):
+        force = force[:, 0] + 1j * force[:, 1]
+    magnitude = np.abs(force)
+    error = wrap_angle(np.angle(force) - theta)
+    v = np.minimum(limits.v_max, gains.k_v * magnitude) * np.maximum(np.cos(error), 0.0)
+    w = np.minimum(np.maximum(gains.k_w * error, -limits.w_max), limits.w_max)
+    moving = magnitude > FORCE_DEADBAND
+    return v * moving, w * moving
+
+
+def limit_command(
+    v_cmd: FloatArray,
+    w_cmd: FloatArray,
+    v_prev: FloatArray,
+    w_prev: FloatArray,
+    limits: Limits,
+    dt: float,
+) -> tuple[FloatArray, FloatArray]:
+    """Velocities a base reaches in one step: speed limits, then acceleration limits."""
+    v_target = np.minimum(np.maximum(v_cmd, -limits.v_max), limits.v_max)
+    w_target = np.minimum(np.maximum(w_cmd, -limits.w_max), limits.w_max)
+    dv = limits.a_max * dt
+    dw = limits.alpha_max * dt
+    v = np.minimum(np.maximum(v_target, v_prev - dv), v_prev + dv)
+    w = np.minimum(np.maximum(w_target, w_prev - dw), w_prev + dw)
+    return v, w

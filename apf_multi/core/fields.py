@@ -1,0 +1,228 @@
+"""Artificial potential fields of the paper (eq. 1-7), with exact gradients.
+
+Attractive: ``U = 1/2 k rho^2`` with ``rho = |X - X_g|``, so ``F = -k (X - X_g)``.
+
+Repulsive, for clearance ``rho <= rho0``: ``U = 1/2 eta (1/rho - 1/rho0)^2``. Its gradient is
+``dU/dX = -eta (1/rho - 1/rho0) (1/rho^2) grad(rho)``, hence
+``F = -grad U = eta (1/rho - 1/rho0) / rho^2 * grad(rho)``, pointing away from the obstacle
+(the paper's eq. 7 drops the gradient of rho and writes rho for rho0). ``rho`` is the
+clearance from the robot's disc to the obstacle's surface; other robots are obstacles with
+their own gain and influence distance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from apf_multi.core.geometry import (
+    DENSE_ROBOT_LIMIT,
+    FloatArray,
+    Obstacles,
+    as_complex,
+    obstacle_pairs,
+    robot_pairs,
+    surface_distance,
+)
+
+RHO_FLOOR = 1e-3
+"""Clearances are floored here so that a contact gives a large finite push, not inf or NaN."""
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Field gains: attraction ``k``; obstacle and robot repulsion ``eta`` within ``rho0``."""
+
+    k_att: float = 1.0
+    eta_obstacle: float = 100.0
+    rho0_obstacle: float = 5.0
+    eta_robot: float = 100.0
+    rho0_robot: float = 5.0
+
+
+def attractive_force(positions: FloatArray, goals: FloatArray, k_att: float) -> FloatArray:
+    """``-k (X - X_g)`` for every robot."""
+    return -k_att * (positions - goals)
+
+
+def attractive_potential(positions: FloatArray, goals: FloatArray, k_att: float) -> FloatArray:
+    diff = positions - goals
+    return 0.5 * k_att * (diff[..., 0] ** 2 + diff[..., 1] ** 2)
+
+
+def repulsive_magnitude(rho: FloatArray, eta: float, rho0: float) -> FloatArray:
+    """``eta (1/rho - 1/rho0) / rho^2`` inside the influence distance, else 0."""
+    inv = 1.0 / np.maximum(rho, RHO_FLOOR)
+    # (1/rho - 1/rho0) is negative exactly when rho > rho0, so clamping it at 0 is the cut-off
+    return (eta * np.maximum(inv - 1.0 / rho0, 0.0)) * (inv * inv)
+
+
+def repulsive_potential(rho: FloatArray, eta: float, rho0: float) -> FloatArray:
+    r = np.maximum(rho, RHO_FLOOR)
+    return np.where(rho <= rho0, 0.5 * eta * (1.0 / r - 1.0 / rho0) ** 2, 0.0)
+
+
+DENSE_ELEMENTS = 4096
+"""Robot x obstacle-element counts up to this use one dense broadcast (fewer numpy calls);
+larger problems first prune to the pairs within the influence distance."""
+
+
+@dataclass(frozen=True)
+class FieldResult:
+    """Forces on the requested robots, split by source, as ``(R, 2)`` arrays."""
+
+    total: FloatArray
+    attractive: FloatArray
+    repulsive: FloatArray
+
+
+def _xy(z: np.ndarray) -> FloatArray:
+    return np.column_stack([z.real, z.imag])
+
+
+def forces(
+    positions: FloatArray,
+    goals: FloatArray,
+    radii: FloatArray,
+    obstacles: Obstacles,
+    gains: Gains,
+    rows: np.ndarray | None = None,
+) -> FieldResult:
+    """Forces on robots ``rows`` (default: all) from their goals, every obstacle and every
+    other robot, in one vectorized pass per source. See :func:`field_force`."""
+    z = as_complex(positions)
+    own = z if rows is None else z[rows]
+    own_radii = radii if rows is None else radii[rows]
+    f_att = -gains.k_att * (own - as_complex(goals))
+    f_rep = _repulsion(z, own, radii, own_radii, obstacles, gains, rows)
+    return FieldResult(_xy(f_att + f_rep), _xy(f_att), _xy(f_rep))
+
+
+def field_force(
+    positions: FloatArray,
+    goals: FloatArray,
+    radii: FloatArray,
+    obstacles: Obstacles,
+    gains: Gains,
+    rows: np.ndarray | None = None,
+) -> np.ndarray:
+    """Total force on robots ``rows`` (default: all) as complex numbers ``Fx + i Fy``.
+
+    This is the planner's hot path. ``goals`` has one row per requested robot. Every robot
+    in ``positions`` repels, so a planner passes all robots it knows in a fixed order and
+    asks for its own row: the sums then run in the same order as in the headless runner.
+    """
+    z = as_complex(positions)
+    own = z if rows is None else z[rows]
+    own_radii = radii if rows is None else radii[rows]
+    return -gains.k_att * (own - as_complex(goals)) + _repulsion(
+        z, own, radii, own_radii, obstacles, gains, rows)
+
+
+def _repulsion(z, own, radii, own_radii, obstacles, gains, rows) -> np.ndarray:
+    push = _obstacle_push(own, own_radii, obstacles, gains.eta_obstacle, gains.rho0_obstacle)
+    if len(z) > 1:
+        push = push + _robot_push(z, radii, gains.eta_robot, gains.rho0_robot, rows)
+    return push
+
+
+def _obstacle_push(
+    z: np.ndarray, radii: FloatArray, obstacles: Obstacles, eta: float, rho0: float
+) -> np.ndarray:
+    """Sum of obstacle repulsions on each robot (complex, one per robot)."""
+    n = len(z)
+    if obstacles.count == 0 or n == 0:
+        return np.zeros(n, dtype=complex)
+    if n * obstacles.elements > DENSE_ELEMENTS:
+        op = obstacle_pairs(_xy(z), radii, obstacles, rho0)
+        mag = repulsive_magnitude(op.clearance, eta, rho0)
+        return (np.bincount(op.robot, weights=mag * op.normal[:, 0], minlength=n)
+                + 1j * np.bincount(op.robot, weights=mag * op.normal[:, 1], minlength=n))
+    surface, normal = surface_distance(z[:, None, None], *obstacles.capsules.broadcast)
+    return (repulsive_magnitude(surface - radii[:, None], eta, rho0) * normal).sum(axis=1)
+
+
+def _robot_push(
+    z: np.ndarray, radii: FloatArray, eta: float, rho0: float, rows: np.ndarray | None = None
+) -> np.ndarray:
+    """Sum of the repulsions of all other robots on robots ``rows`` (complex)."""
+    n = len(z)
+    if n <= DENSE_ROBOT_LIMIT:
+        index = np.arange(n) if rows is None else np.asarray(rows)
+        delta = z[index][:, None] - z[None, :]
+        dist = np.abs(delta)
+        mag = repulsive_magnitude(dist - radii[index][:, None] - radii[None, :], eta, rho0)
+        mag[np.arange(len(index)), index] = 0.0
+        return (mag / np.maximum(dist, 1e-12) * delta).sum(axis=1)
+    rp = robot_pairs(_xy(z), radii, rho0)
+    mag = repulsive_magnitude(rp.gap, eta, rho0)  # on i, away from j
+    fx, fy = mag * rp.normal[:, 0], mag * rp.normal[:, 1]
+    out = (np.bincount(rp.i, weights=fx, minlength=n) - np.bincount(rp.j, weights=fx, minlength=n)
+           + 1j * (np.bincount(rp.i, weights=fy, minlength=n)
+                   - np.bincount(rp.j, weights=fy, minlength=n)))
+    return out if rows is None else out[rows]
+
+
+def potential(
+    positions: FloatArray,
+    goals: FloatArray,
+    radii: FloatArray,
+    obstacles: Obstacles,
+    gains: Gains,
+) -> FloatArray:
+    """Total potential of every robot (attraction + obstacles + half of each robot pair).
+
+    Each robot's own potential, whose negative gradient w.r.t. its own position is the force
+    of :func:`forces`: a pair term counts fully for both robots of the pair.
+    """
+    n = len(positions)
+    u = attractive_potential(positions, goals, gains.k_att)
+    if obstacles.count:
+        op = obstacle_pairs(positions, radii, obstacles, gains.rho0_obstacle)
+        u = u + np.bincount(
+            op.robot,
+            weights=repulsive_potential(op.clearance, gains.eta_obstacle, gains.rho0_obstacle),
+            minlength=n,
+        )
+    if n > 1:
+        rp = robot_pairs(positions, radii, gains.rho0_robot)
+        w = repulsive_potential(rp.gap, gains.eta_robot, gains.rho0_robot)
+        u = u + np.bincount(rp.i, weights=w, minlength=n)
+        u = u + np.bincount(rp.j, weights=w, minlength=n)
+    return u
+
+
+def potential_grid(
+    xs: FloatArray,
+    ys: FloatArray,
+    goal: FloatArray,
+    radius: float,
+    obstacles: Obstacles,
+    gains: Gains,
+    others: FloatArray | None = None,
+    other_radii: FloatArray | None = None,
+) -> FloatArray:
+    """Potential a robot of ``radius`` heading for ``goal`` would feel at each grid point.
+
+    Returns an array of shape ``(len(ys), len(xs))`` for contour plots. ``others`` are robot
+    positions treated as fixed obstacles.
+    """
+    gx, gy = np.meshgrid(xs, ys)
+    points = np.column_stack([gx.ravel(), gy.ravel()])
+    radii = np.full(len(points), float(radius))
+    u = attractive_potential(points, np.asarray(goal, dtype=float)[None, :], gains.k_att)
+    if obstacles.count:
+        op = obstacle_pairs(points, radii, obstacles, gains.rho0_obstacle)
+        u = u + np.bincount(
+            op.robot,
+            weights=repulsive_potential(op.clearance, gains.eta_obstacle, gains.rho0_obstacle),
+            minlength=len(points),
+        )
+    if others is not None and len(others):
+        others = np.asarray(others, dtype=float).reshape(-1, 2)
+        o_r = np.zeros(len(others)) if other_radii is None else np.asarray(other_radii, float)
+        delta = points[:, None, :] - others[None, :, :]
+        gap = np.linalg.norm(delta, axis=2) - radius - o_r[None, :]
+        u = u + repulsive_potential(gap, gains.eta_robot, gains.rho0_robot).sum(axis=1)
+    return u.reshape(gy.shape)

@@ -1,0 +1,313 @@
+"""Obstacle geometry and neighbour search, vectorized over robots and obstacles.
+
+Obstacles are circles and convex polygons. For every (robot, obstacle) pair we need the
+clearance ``rho`` from the robot's disc to the obstacle's surface and the unit gradient of
+that clearance (the direction that increases it), because the repulsive field is a function
+of ``rho`` only. Robot-robot pairs use a uniform grid so that large fleets do not pay for
+all N^2 pairs beyond the influence distance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+FloatArray = np.ndarray
+IntArray = np.ndarray
+
+_EPS = 1e-12
+
+
+@dataclass(frozen=True)
+class Obstacles:
+    """Static obstacles: ``M`` circles and ``P`` convex polygons (counter-clockwise vertices).
+
+    Polygons are stored padded to the largest vertex count by repeating their last vertex,
+    which adds zero-length edges that never win a minimum distance.
+    """
+
+    circle_centers: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    circle_radii: FloatArray = field(default_factory=lambda: np.zeros(0))
+    polygon_vertices: FloatArray = field(default_factory=lambda: np.zeros((0, 3, 2)))
+    polygon_sizes: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+    @staticmethod
+    def build(
+        circles: list[tuple[tuple[float, float], float]] | None = None,
+        polygons: list[np.ndarray] | None = None,
+    ) -> Obstacles:
+        """Make obstacles from ``[((x, y), r), ...]`` and a list of ``(K, 2)`` vertex arrays."""
+        circles = circles or []
+        polygons = [ccw(np.asarray(p, dtype=float)) for p in (polygons or [])]
+        centers = np.array([c for c, _ in circles], dtype=float).reshape(-1, 2)
+        radii = np.array([r for _, r in circles], dtype=float)
+        k_max = max((len(p) for p in polygons), default=3)
+        padded = np.zeros((len(polygons), k_max, 2))
+        for idx, poly in enumerate(polygons):
+            padded[idx, : len(poly)] = poly
+            padded[idx, len(poly) :] = poly[-1]
+        sizes = np.array([len(p) for p in polygons], dtype=np.int64)
+        return Obstacles(centers, radii, padded, sizes)
+
+    @property
+    def n_circles(self) -> int:
+        return len(self.circle_radii)
+
+    @property
+    def n_polygons(self) -> int:
+        return len(self.polygon_vertices)
+
+    @property
+    def count(self) -> int:
+        return self.n_circles + self.n_polygons
+
+    def polygons(self) -> list[np.ndarray]:
+        """The polygons without padding, for drawing and messages."""
+        return [self.polygon_vertices[i, : self.polygon_sizes[i]] for i in range(self.n_polygons)]
+
+    def _cached(self, key: str, make):
+        value = self.__dict__.get(key)
+        if value is None:
+            value = make()
+            object.__setattr__(self, key, value)
+        return value
+
+    @property
+    def capsules(self) -> Capsules:
+        """All obstacles as padded capsules (computed once): see :class:`Capsules`."""
+        return self._cached("_capsules", lambda: Capsules.of(self))
+
+    @property
+    def elements(self) -> int:
+        """Work units of a dense pass per robot (obstacles x segments per obstacle)."""
+        caps = self.capsules
+        return int(caps.radius.size * caps.start.shape[1])
+
+
+@dataclass(frozen=True)
+class Capsules:
+    """Every obstacle as ``K`` segments plus a radius, so one vectorized pass serves both
+    kinds: a circle is ``K`` copies of its centre point with its radius, a convex polygon is
+    its edges (padded with zero-length ones) with radius 0. Obstacle ``o`` is circle ``o`` for
+    ``o < n_circles``, then polygon ``o - n_circles``. Points are complex numbers ``x + iy``:
+    one complex product gives an edge's dot and cross product at once, which halves the
+    number of numpy calls of a pass."""
+
+    start: np.ndarray  # (O, K) complex
+    vector: np.ndarray  # (O, K) complex edge vectors
+    vector_conj: np.ndarray  # (O, K) complex conjugates of the edge vectors
+    inv_length2: FloatArray  # (O, K); 0 for points and padding
+    inside_pad: FloatArray  # (O, K): 0 on polygon edges, +inf on padding, -inf for circles
+    radius: FloatArray  # (O,)
+    centroid: FloatArray  # (O, 2) centre of a bounding circle
+    bound: FloatArray  # (O,) radius of that bounding circle
+    broadcast: tuple = ()  # the arrays of :func:`surface_distance` with a leading axis
+
+    @staticmethod
+    def of(obstacles: Obstacles) -> Capsules:
+        m, p = obstacles.n_circles, obstacles.n_polygons
+        k = obstacles.polygon_vertices.shape[1] if p else 1
+        poly = obstacles.polygon_vertices.reshape(p, k, 2)
+        start = np.concatenate([np.repeat(obstacles.circle_centers[:, None, :], k, axis=1),
+                                poly.reshape(p, k, 2)])
+        vector = np.concatenate([np.zeros((m, k, 2)), np.roll(poly, -1, axis=1) - poly])
+        length2 = vector[..., 0] ** 2 + vector[..., 1] ** 2
+        real = length2 > _EPS
+        inv = np.where(real, 1.0 / np.where(real, length2, 1.0), 0.0)
+        is_poly = np.arange(m + p) >= m
+        counts = np.maximum(obstacles.polygon_sizes, 1)[:, None]
+        weight = (np.arange(k)[None, :] < obstacles.polygon_sizes[:, None]) / counts
+        poly_centroid = np.einsum("pk,pkd->pd", weight, poly) if p else np.zeros((0, 2))
+        poly_bound = (np.linalg.norm(poly - poly_centroid[:, None, :], axis=2).max(axis=1)
+                      if p else np.zeros(0))
+        start_c = start[..., 0] + 1j * start[..., 1]
+        vector_c = vector[..., 0] + 1j * vector[..., 1]
+        # a point is inside a convex polygon when it lies left of every real edge: the
+        # minimum over edges of (cross + pad) >= 0; the pads make padding edges never count
+        # and circles never "inside" (their negative distance comes from the radius)
+        pad = np.where(real, 0.0, np.inf)
+        pad[~is_poly] = -np.inf
+        radius = np.concatenate([obstacles.circle_radii, np.zeros(p)])
+        arrays = (start_c, vector_c, np.conj(vector_c), inv, pad, radius)
+        return Capsules(
+            *arrays,
+            np.concatenate([obstacles.circle_centers, poly_centroid]),
+            np.concatenate([obstacles.circle_radii, poly_bound]),
+            tuple(a[None] for a in arrays),
+        )
+
+    def take(self, index: np.ndarray) -> tuple:
+        """The arrays of :func:`surface_distance` for obstacles ``index``."""
+        return (self.start[index], self.vector[index], self.vector_conj[index],
+                self.inv_length2[index], self.inside_pad[index], self.radius[index])
+
+
+def as_complex(points: FloatArray) -> np.ndarray:
+    """``(N, 2)`` real points as ``(N,)`` complex numbers ``x + iy`` (a view when possible)."""
+    return np.ascontiguousarray(points, dtype=float).view(np.complex128)[..., 0]
+
+
+def ccw(vertices: np.ndarray) -> np.ndarray:
+    """Return the polygon's vertices in counter-clockwise order."""
+    x, y = vertices[:, 0], vertices[:, 1]
+    area2 = np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
+    return vertices if area2 >= 0 else vertices[::-1].copy()
+
+
+def box_polygon(
+    center: tuple[float, float], size: tuple[float, float], yaw: float = 0.0
+) -> np.ndarray:
+    """Vertices of a ``size = (length, width)`` rectangle at ``center`` rotated by ``yaw``."""
+    hx, hy = size[0] / 2.0, size[1] / 2.0
+    local = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+    c, s = np.cos(yaw), np.sin(yaw)
+    return local @ np.array([[c, s], [-s, c]]) + np.asarray(center, dtype=float)
+
+
+@dataclass(frozen=True)
+class ObstaclePairs:
+    """Clearances for the (robot, obstacle) pairs that lie within the cut-off distance."""
+
+    robot: IntArray  # (C,) robot index
+    obstacle: IntArray  # (C,) obstacle index: circles first, then polygons
+    clearance: FloatArray  # (C,) disc-to-surface distance, negative when overlapping
+    normal: FloatArray  # (C, 2) unit gradient of the clearance w.r.t. the robot position
+
+
+def obstacle_pairs(
+    positions: FloatArray, radii: FloatArray, obstacles: Obstacles, cutoff: float
+) -> ObstaclePairs:
+    """All (robot, obstacle) pairs with clearance at most ``cutoff``, in one vectorized pass.
+
+    Bounding circles prune the pairs first, so only nearby obstacles are measured exactly.
+    """
+    if obstacles.count == 0 or len(positions) == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return ObstaclePairs(empty, empty, np.zeros(0), np.zeros((0, 2)))
+    caps = obstacles.capsules
+    delta = positions[:, None, :] - caps.centroid[None, :, :]
+    near = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2) - caps.bound[None, :] - radii[:, None]
+    robot, obstacle = np.nonzero(near <= cutoff)
+    surface, normal = surface_distance(as_complex(positions[robot])[:, None],
+                                       *caps.take(obstacle))
+    clearance = surface - radii[robot]
+    keep = clearance <= cutoff
+    normal = normal[keep]
+    return ObstaclePairs(robot[keep], obstacle[keep], clearance[keep],
+                         np.column_stack([normal.real, normal.imag]))
+
+
+def surface_distance(
+    p: np.ndarray,
+    start: np.ndarray,
+    vector: np.ndarray,
+    vector_conj: np.ndarray,
+    inv_length2: FloatArray,
+    inside_pad: FloatArray,
+    radius: FloatArray,
+) -> tuple[FloatArray, np.ndarray]:
+    """Signed distance from complex points to obstacle surfaces, broadcasting.
+
+    ``p`` is ``(..., 1)``, the capsule arrays ``(..., K)`` or ``(...)`` (see
+    :class:`Capsules`). Returns the distance (negative inside a polygon) and its unit
+    gradient as a complex number, both of shape ``(...)``.
+    """
+    rel = p - start
+    prod = rel * vector_conj  # real part: rel . edge, imaginary part: edge x rel
+    t = np.minimum(np.maximum(prod.real * inv_length2, 0.0), 1.0)
+    diff = rel - t * vector
+    dist = np.abs(diff)
+    k = dist.shape[-1]
+    if k == 1:
+        best, d = diff[..., 0], dist[..., 0]
+    else:
+        flat = np.argmin(dist.reshape(-1, k), axis=1)
+        flat += np.arange(flat.size) * k
+        best = diff.reshape(-1)[flat].reshape(dist.shape[:-1])
+        d = dist.reshape(-1)[flat].reshape(dist.shape[:-1])
+    sign = np.where((prod.imag + inside_pad).min(axis=-1) >= 0.0, -1.0, 1.0)
+    return sign * d - radius, best * (sign / np.maximum(d, _EPS))
+
+
+def obstacle_clearance_matrix(
+    positions: FloatArray, radii: FloatArray, obstacles: Obstacles
+) -> FloatArray:
+    """Dense (N, O) clearance of every robot disc to every obstacle surface (for metrics)."""
+    n = len(positions)
+    out = np.full((n, obstacles.count), np.inf)
+    pairs = obstacle_pairs(positions, radii, obstacles, np.inf)
+    out[pairs.robot, pairs.obstacle] = pairs.clearance
+    return out
+
+
+@dataclass(frozen=True)
+class RobotPairs:
+    """Robot-robot pairs ``i < j`` within the cut-off, with their disc-to-disc gap."""
+
+    i: IntArray
+    j: IntArray
+    gap: FloatArray  # |p_i - p_j| - r_i - r_j
+    normal: FloatArray  # (C, 2) unit vector from j to i
+
+
+DENSE_ROBOT_LIMIT = 64
+"""Up to this many robots all pairs are checked directly; above it a grid prunes them."""
+
+
+def robot_pairs(positions: FloatArray, radii: FloatArray, cutoff: float) -> RobotPairs:
+    """All robot pairs whose gap is at most ``cutoff``."""
+    n = len(positions)
+    if n < 2:
+        empty = np.zeros(0, dtype=np.int64)
+        return RobotPairs(empty, empty, np.zeros(0), np.zeros((0, 2)))
+    reach = cutoff + 2.0 * float(radii.max())
+    if n <= DENSE_ROBOT_LIMIT or not np.isfinite(reach):
+        i, j = np.triu_indices(n, k=1)
+    else:
+        i, j = grid_candidate_pairs(positions, reach)
+    delta = positions[i] - positions[j]
+    dist = np.sqrt(delta[:, 0] ** 2 + delta[:, 1] ** 2)
+    gap = dist - radii[i] - radii[j]
+    keep = gap <= cutoff
+    i, j, delta, dist, gap = i[keep], j[keep], delta[keep], dist[keep], gap[keep]
+    return RobotPairs(i, j, gap, delta / np.maximum(dist, _EPS)[:, None])
+
+
+_HALF_NEIGHBOURHOOD = ((0, 0), (1, -1), (1, 0), (1, 1), (0, 1))
+
+
+def grid_candidate_pairs(positions: FloatArray, cell: float) -> tuple[IntArray, IntArray]:
+    """Pairs ``i != j`` of points in the same or adjacent grid cells of side ``cell``.
+
+    Points are sorted by cell key; each point looks up the index range of five neighbour
+    cells (half of the 3x3 block, so each pair appears once) with ``searchsorted``.
+    """
+    n = len(positions)
+    ij = np.floor(positions / cell).astype(np.int64)
+    ij -= ij.min(axis=0) - 1
+    stride = int(ij[:, 1].max()) + 3
+    key = ij[:, 0] * stride + ij[:, 1]
+    order = np.argsort(key, kind="stable")
+    sorted_key = key[order]
+    firsts, seconds = [], []
+    for dx, dy in _HALF_NEIGHBOURHOOD:
+        target = key + dx * stride + dy
+        start = np.searchsorted(sorted_key, target, side="left")
+        stop = np.searchsorted(sorted_key, target, side="right")
+        counts = stop - start
+        total = int(counts.sum())
+        if total == 0:
+            continue
+        owner = np.repeat(np.arange(n), counts)
+        offsets = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+        other = order[np.repeat(start, counts) + offsets]
+        if dx == 0 and dy == 0:
+            keep = owner < other
+            owner, other = owner[keep], other[keep]
+        firsts.append(owner)
+        seconds.append(other)
+    if not firsts:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty
+    return np.concatenate(firsts), np.concatenate(seconds)

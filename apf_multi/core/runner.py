@@ -1,0 +1,178 @@
+"""The headless runner: planner, supervisor and base composed exactly as the ROS graph does.
+
+One step, for every robot at once:
+
+1. the planner turns the field force at the current poses into a command (:func:`plan`);
+2. the supervisor applies the non-minimum speed rule to the master's linear speed;
+3. the base limits the command (speeds, accelerations) and integrates the unicycle.
+
+The ROS nodes call the same three functions in the same order, so a lockstep ROS run and
+this runner produce the same trajectories.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from apf_multi.core.control import ControlGains, Limits, force_to_command, limit_command
+from apf_multi.core.fields import Gains, field_force
+from apf_multi.core.frames import observed_yaw
+from apf_multi.core.geometry import FloatArray, Obstacles
+from apf_multi.core.kinematics import integrate_unicycle
+from apf_multi.core.scenario import Scenario
+from apf_multi.core.supervisor import MasterSupervisor
+
+
+def plan(
+    pose: FloatArray,
+    goals: FloatArray,
+    radii: FloatArray,
+    obstacles: Obstacles,
+    gains: Gains,
+    control: ControlGains,
+    limits: Limits,
+    active: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """APF command ``(v, w)`` for every robot; inactive robots (at their goal) get zero."""
+    force = field_force(pose[:, :2], goals, radii, obstacles, gains)
+    v, w = force_to_command(force, pose[:, 2], control, limits)
+    return v * active, w * active
+
+
+def observe(pose: FloatArray) -> FloatArray:
+    """Poses as planners receive them: headings round-tripped through a quaternion."""
+    seen = pose.copy()
+    seen[:, 2] = observed_yaw(pose[:, 2])
+    return seen
+
+
+def goal_distances(pose: FloatArray, goals: FloatArray) -> FloatArray:
+    d = pose[:, :2] - goals
+    return np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
+
+
+@dataclass
+class Base:
+    """The simulated robots: poses, the velocities they actually have, and their limits."""
+
+    pose: FloatArray
+    limits: Limits
+    v: FloatArray = field(init=False)
+    w: FloatArray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.pose = np.array(self.pose, dtype=float)
+        self.v = np.zeros(len(self.pose))
+        self.w = np.zeros(len(self.pose))
+
+    def step(self, v_cmd: FloatArray, w_cmd: FloatArray, dt: float) -> None:
+        self.v, self.w = limit_command(v_cmd, w_cmd, self.v, self.w, self.limits, dt)
+        self.pose = integrate_unicycle(self.pose, self.v, self.w, dt)
+
+
+@dataclass
+class Trace:
+    """Every sample of a run: time, pose (x, y, theta) and actual (v, w) of each robot."""
+
+    names: list[str]
+    t: FloatArray  # (T,)
+    pose: FloatArray  # (T, N, 3)
+    v: FloatArray  # (T, N)
+    w: FloatArray  # (T, N)
+    boosted: FloatArray  # (T,) bool: the master's command was boosted at this sample
+    v_cmd: FloatArray | None = None  # (T, N) command sent to the base (NaN at the last sample)
+    w_cmd: FloatArray | None = None
+    v_nav: FloatArray | None = None  # (T, N) planner's linear speed before the supervisor
+
+    def save(self, path: str | Path) -> None:
+        """``.npz`` keeps arrays; any other suffix writes CSV (t, robot, x, y, theta, v, w)."""
+        path = Path(path)
+        if path.suffix == ".npz":
+            extra = {k: getattr(self, k) for k in ("v_cmd", "w_cmd", "v_nav")
+                     if getattr(self, k) is not None}
+            np.savez_compressed(path, names=np.array(self.names), t=self.t, pose=self.pose,
+                                v=self.v, w=self.w, boosted=self.boosted, **extra)
+            return
+        n = len(self.names)
+        rows = np.column_stack([
+            np.repeat(self.t, n), np.tile(np.arange(n), len(self.t)),
+            self.pose[:, :, 0].ravel(), self.pose[:, :, 1].ravel(), self.pose[:, :, 2].ravel(),
+            self.v.ravel(), self.w.ravel(),
+        ])
+        with path.open("w", encoding="utf-8") as fh:
+            fh.write("t,robot,x,y,theta,v,w\n")
+            for row in rows:
+                fh.write(f"{row[0]:.6f},{self.names[int(row[1])]},{row[2]:.9g},{row[3]:.9g},"
+                         f"{row[4]:.9g},{row[5]:.9g},{row[6]:.9g}\n")
+
+    @staticmethod
+    def load(path: str | Path) -> Trace:
+        with np.load(path) as data:
+            extra = {k: data[k] for k in ("v_cmd", "w_cmd", "v_nav") if k in data}
+            return Trace([str(s) for s in data["names"]], data["t"], data["pose"], data["v"],
+                         data["w"], data["boosted"], **extra)
+
+
+@dataclass
+class RunResult:
+    scenario: Scenario
+    supervisor: bool
+    trace: Trace
+    wall_time: float
+    boosts: int
+
+
+def run(scenario: Scenario, supervisor: bool | None = None, max_steps: int | None = None,
+        stop_when_arrived: bool = True) -> RunResult:
+    """Run a scenario to its end (all robots at their goals, or its duration)."""
+    use_supervisor = scenario.supervisor.enabled if supervisor is None else supervisor
+    n = len(scenario.robots)
+    dt = scenario.step
+    steps = int(round(scenario.duration / dt)) if max_steps is None else max_steps
+    goals = scenario.goals
+    radii = scenario.radii
+    limits = scenario.limits
+    master = scenario.master_index
+    sup = MasterSupervisor(scenario.supervisor.v_min, scenario.supervisor.d_min)
+    base = Base(scenario.starts, limits)
+    tol = scenario.control.goal_tolerance
+
+    t_buf = np.empty(steps + 1)
+    pose_buf = np.empty((steps + 1, n, 3))
+    v_buf = np.empty((steps + 1, n))
+    w_buf = np.empty((steps + 1, n))
+    boost_buf = np.zeros(steps + 1, dtype=bool)
+    v_cmd_buf = np.full((steps + 1, n), np.nan)
+    w_cmd_buf = np.full((steps + 1, n), np.nan)
+    v_nav_buf = np.full((steps + 1, n), np.nan)
+    active = np.ones(n, dtype=bool)
+
+    began = time.perf_counter()
+    k = 0
+    while True:
+        t_buf[k] = k * dt
+        pose_buf[k] = base.pose
+        v_buf[k] = base.v
+        w_buf[k] = base.w
+        distance = goal_distances(base.pose, goals)
+        active &= distance > tol
+        if k == steps or (stop_when_arrived and not active.any()):
+            break
+        v_cmd, w_cmd = plan(observe(base.pose), goals, radii, scenario.obstacles,
+                            scenario.gains, scenario.control, limits, active)
+        v_nav_buf[k] = v_cmd
+        if use_supervisor and master is not None and active[master]:
+            v_cmd[master], boost_buf[k] = sup.apply(float(v_cmd[master]), float(distance[master]))
+        v_cmd_buf[k] = v_cmd
+        w_cmd_buf[k] = w_cmd
+        base.step(v_cmd, w_cmd, dt)
+        k += 1
+    wall = time.perf_counter() - began
+    end = k + 1
+    trace = Trace(scenario.names, t_buf[:end], pose_buf[:end], v_buf[:end], w_buf[:end],
+                  boost_buf[:end], v_cmd_buf[:end], w_cmd_buf[:end], v_nav_buf[:end])
+    return RunResult(scenario, use_supervisor, trace, wall, sup.boosts)

@@ -1,0 +1,378 @@
+"""Scenario files: the robots, obstacles, gains and run settings of one experiment.
+
+A scenario is YAML read with ``yaml.safe_load`` (no object-constructing tags) and checked
+field by field; every problem is a :class:`ScenarioError` naming the file, the field and
+the reason. Defaults are documented on the dataclasses below.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from apf_multi.core.control import ControlGains, Limits
+from apf_multi.core.fields import Gains
+from apf_multi.core.geometry import (
+    Obstacles,
+    box_polygon,
+    obstacle_clearance_matrix,
+    robot_pairs,
+)
+from apf_multi.core.supervisor import StuckParams
+from apf_multi.errors import UsageError
+
+
+class ScenarioError(UsageError, ValueError):
+    """A scenario that cannot be used: ``source: field: reason``."""
+
+    def __init__(self, source: str, field_name: str, reason: str) -> None:
+        self.source, self.field, self.reason = source, field_name, reason
+        super().__init__(f"{source}: {field_name}: {reason}")
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """One robot. Limits default to the scenario's ``defaults`` section."""
+
+    name: str
+    start: tuple[float, float, float]  # x, y, theta
+    goal: tuple[float, float]
+    radius: float = 1.0
+    v_max: float = 2.0
+    w_max: float = 2.0
+    a_max: float = 1.0
+    alpha_max: float = 4.0
+    master: bool = False
+
+
+@dataclass(frozen=True)
+class SupervisorSpec:
+    """Non-minimum speed on the master: boost by ``v_min`` while ``d >= d_min``."""
+
+    enabled: bool = False
+    v_min: float = 0.3
+    d_min: float = 2.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    robots: tuple[RobotSpec, ...]
+    obstacles: Obstacles
+    obstacle_specs: tuple[dict, ...] = ()
+    gains: Gains = Gains()
+    control: ControlGains = ControlGains()
+    supervisor: SupervisorSpec = SupervisorSpec()
+    stuck: StuckParams = StuckParams()
+    step: float = 0.05
+    duration: float = 300.0
+    source: str = "<scenario>"
+    text: str = ""
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def names(self) -> list[str]:
+        return [r.name for r in self.robots]
+
+    @property
+    def starts(self) -> np.ndarray:
+        return np.array([r.start for r in self.robots], dtype=float).reshape(-1, 3)
+
+    @property
+    def goals(self) -> np.ndarray:
+        return np.array([r.goal for r in self.robots], dtype=float).reshape(-1, 2)
+
+    @property
+    def radii(self) -> np.ndarray:
+        return np.array([r.radius for r in self.robots], dtype=float)
+
+    @property
+    def limits(self) -> Limits:
+        return Limits(
+            np.array([r.v_max for r in self.robots], dtype=float),
+            np.array([r.w_max for r in self.robots], dtype=float),
+            np.array([r.a_max for r in self.robots], dtype=float),
+            np.array([r.alpha_max for r in self.robots], dtype=float),
+        )
+
+    @property
+    def master_index(self) -> int | None:
+        return next((i for i, r in enumerate(self.robots) if r.master), None)
+
+    def with_supervisor(self, enabled: bool) -> Scenario:
+        return replace(self, supervisor=replace(self.supervisor, enabled=enabled))
+
+
+# ---------------------------------------------------------------------------------------
+# parsing
+
+_TOP_KEYS = {
+    "name", "step", "duration", "gains", "control", "defaults", "robots", "obstacles",
+    "supervisor", "stuck", "seed", "family",
+}
+_ROBOT_KEYS = {"name", "start", "goal", "radius", "v_max", "w_max", "a_max", "alpha_max", "master"}
+_LIMIT_KEYS = {"radius", "v_max", "w_max", "a_max", "alpha_max"}
+_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+MAX_ROBOTS = 10000
+MAX_OBSTACLES = 100000
+MAX_COORD = 1e6
+
+
+class _Checker:
+    """Reads typed values out of the YAML tree, raising ScenarioError on the first problem."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, where: str, reason: str) -> ScenarioError:
+        return ScenarioError(self.source, where, reason)
+
+    def mapping(self, value: Any, where: str, allowed: set[str]) -> dict:
+        if not isinstance(value, dict):
+            raise self.fail(where, f"must be a mapping, got {type(value).__name__}")
+        for key in value:
+            if key not in allowed:
+                raise self.fail(f"{where}.{key}" if where else str(key),
+                                f"unknown key (allowed: {', '.join(sorted(allowed))})")
+        return value
+
+    def number(self, value: Any, where: str, *, positive: bool = False,
+               non_negative: bool = False, limit: float = MAX_COORD) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(where, f"must be a number, got {value!r}")
+        x = float(value)
+        if not math.isfinite(x):
+            raise self.fail(where, f"must be finite, got {value!r}")
+        if abs(x) > limit:
+            raise self.fail(where, f"must be at most {limit:g} in magnitude, got {value!r}")
+        if positive and x <= 0:
+            raise self.fail(where, f"must be positive, got {value!r}")
+        if non_negative and x < 0:
+            raise self.fail(where, f"must not be negative, got {value!r}")
+        return x
+
+    def boolean(self, value: Any, where: str) -> bool:
+        if not isinstance(value, bool):
+            raise self.fail(where, f"must be true or false, got {value!r}")
+        return value
+
+    def vector(self, value: Any, where: str, sizes: tuple[int, ...]) -> tuple[float, ...]:
+        if not isinstance(value, (list, tuple)) or len(value) not in sizes:
+            raise self.fail(where, f"must be a list of {' or '.join(map(str, sizes))} numbers, "
+                                   f"got {value!r}")
+        return tuple(self.number(v, f"{where}[{i}]") for i, v in enumerate(value))
+
+    def section(self, data: dict, key: str, cls: type, numbers: dict[str, dict]) -> Any:
+        raw = self.mapping(data.get(key, {}) or {}, key, set(numbers))
+        values = {k: self.number(v, f"{key}.{k}", **numbers[k]) for k, v in raw.items()}
+        return cls(**values)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file."""
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(source, "file", "does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(source, "file", f"cannot be read ({exc})") from None
+    return parse_scenario_text(text, source, default_name=path.stem)
+
+
+def parse_scenario_text(text: str, source: str = "<scenario>", default_name: str = "scenario"
+                        ) -> Scenario:
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark is not None else "yaml"
+        raise ScenarioError(source, where, f"not valid YAML ({getattr(exc, 'problem', exc)})"
+                            ) from None
+    return parse_scenario(data, source, text=text, default_name=default_name)
+
+
+def parse_scenario(data: Any, source: str = "<scenario>", text: str = "",
+                   default_name: str = "scenario") -> Scenario:
+    """Validate a scenario already loaded as plain data."""
+    c = _Checker(source)
+    if data is None:
+        raise c.fail("file", "is empty")
+    data = c.mapping(data, "", _TOP_KEYS)
+    name = data.get("name", default_name)
+    if not isinstance(name, str) or not name:
+        raise c.fail("name", f"must be a non-empty string, got {name!r}")
+
+    step = c.number(data.get("step", 0.05), "step", positive=True, limit=10.0)
+    duration = c.number(data.get("duration", 300.0), "duration", positive=True, limit=1e7)
+    if duration < step:
+        raise c.fail("duration", f"must be at least one step ({step}), got {duration}")
+    pos = {"positive": True}
+    gains = c.section(data, "gains", Gains, {
+        "k_att": pos, "eta_obstacle": pos, "rho0_obstacle": pos, "eta_robot": pos,
+        "rho0_robot": pos})
+    control = c.section(data, "control", ControlGains, {
+        "k_v": pos, "k_w": pos, "goal_tolerance": pos})
+    stuck = c.section(data, "stuck", StuckParams, {"speed_fraction": pos, "window": pos})
+    if stuck.speed_fraction >= 1:
+        raise c.fail("stuck.speed_fraction", f"must be below 1, got {stuck.speed_fraction}")
+
+    sup_raw = c.mapping(data.get("supervisor", {}) or {}, "supervisor",
+                        {"enabled", "v_min", "d_min"})
+    supervisor = SupervisorSpec(
+        enabled=c.boolean(sup_raw.get("enabled", False), "supervisor.enabled"),
+        v_min=c.number(sup_raw.get("v_min", SupervisorSpec.v_min), "supervisor.v_min",
+                       positive=True),
+        d_min=c.number(sup_raw.get("d_min", SupervisorSpec.d_min), "supervisor.d_min",
+                       positive=True),
+    )
+
+    defaults_raw = c.mapping(data.get("defaults", {}) or {}, "defaults", _LIMIT_KEYS)
+    defaults = {k: c.number(v, f"defaults.{k}", positive=True) for k, v in defaults_raw.items()}
+
+    robots_raw = data.get("robots")
+    if not isinstance(robots_raw, list) or not robots_raw:
+        raise c.fail("robots", "must be a non-empty list")
+    if len(robots_raw) > MAX_ROBOTS:
+        raise c.fail("robots", f"at most {MAX_ROBOTS} robots, got {len(robots_raw)}")
+    robots = tuple(_robot(c, raw, i, defaults) for i, raw in enumerate(robots_raw))
+
+    obstacles_raw = data.get("obstacles", []) or []
+    if not isinstance(obstacles_raw, list):
+        raise c.fail("obstacles", "must be a list")
+    if len(obstacles_raw) > MAX_OBSTACLES:
+        raise c.fail("obstacles", f"at most {MAX_OBSTACLES} obstacles, got {len(obstacles_raw)}")
+    specs, circles, polygons = [], [], []
+    for i, raw in enumerate(obstacles_raw):
+        spec = _obstacle(c, raw, f"obstacles[{i}]")
+        specs.append(spec)
+        if "circle" in spec:
+            circles.append((tuple(spec["circle"]["center"]), spec["circle"]["radius"]))
+    # polygons after circles, in file order: obstacle index = circles first, then polygons
+    for spec in specs:
+        if "polygon" in spec:
+            polygons.append(np.array(spec["polygon"], dtype=float))
+    obstacles = Obstacles.build(circles, polygons)
+    scenario = Scenario(
+        name=name, robots=robots, obstacles=obstacles, obstacle_specs=tuple(specs), gains=gains,
+        control=control, supervisor=supervisor, stuck=stuck, step=step, duration=duration,
+        source=source, text=text,
+        extras={k: data[k] for k in ("seed", "family") if k in data},
+    )
+    _check_consistency(c, scenario)
+    return scenario
+
+
+def _robot(c: _Checker, raw: Any, i: int, defaults: dict[str, float]) -> RobotSpec:
+    where = f"robots[{i}]"
+    raw = c.mapping(raw, where, _ROBOT_KEYS)
+    for key in ("name", "start", "goal"):
+        if key not in raw:
+            raise c.fail(f"{where}.{key}", "is required")
+    name = raw["name"]
+    if not isinstance(name, str) or not _NAME.match(name):
+        raise c.fail(f"{where}.name", f"must be a ROS name ([A-Za-z][A-Za-z0-9_]*), got {name!r}")
+    start = c.vector(raw["start"], f"{where}.start", (2, 3))
+    if len(start) == 2:
+        start = (*start, 0.0)
+    goal = c.vector(raw["goal"], f"{where}.goal", (2,))
+    limits = {k: c.number(raw[k], f"{where}.{k}", positive=True) if k in raw
+              else defaults.get(k, getattr(RobotSpec, k)) for k in _LIMIT_KEYS}
+    master = c.boolean(raw.get("master", False), f"{where}.master")
+    return RobotSpec(name=name, start=start, goal=goal, master=master, **limits)
+
+
+def _obstacle(c: _Checker, raw: Any, where: str) -> dict:
+    raw = c.mapping(raw, where, {"circle", "polygon", "box", "wall"})
+    if len(raw) != 1:
+        raise c.fail(where, "must have exactly one of circle, polygon, box, wall")
+    kind, body = next(iter(raw.items()))
+    if kind == "circle":
+        body = c.mapping(body, f"{where}.circle", {"center", "radius"})
+        if "center" not in body or "radius" not in body:
+            raise c.fail(f"{where}.circle", "needs center and radius")
+        return {"circle": {"center": list(c.vector(body["center"], f"{where}.circle.center", (2,))),
+                           "radius": c.number(body["radius"], f"{where}.circle.radius",
+                                              positive=True)}}
+    if kind == "box":
+        body = c.mapping(body, f"{where}.box", {"center", "size", "yaw"})
+        if "center" not in body or "size" not in body:
+            raise c.fail(f"{where}.box", "needs center and size")
+        center = c.vector(body["center"], f"{where}.box.center", (2,))
+        size = c.vector(body["size"], f"{where}.box.size", (2,))
+        if min(size) <= 0:
+            raise c.fail(f"{where}.box.size", f"must be positive, got {list(size)}")
+        yaw = c.number(body.get("yaw", 0.0), f"{where}.box.yaw")
+        return {"polygon": box_polygon(center, size, yaw).tolist(), "box": {
+            "center": list(center), "size": list(size), "yaw": yaw}}
+    if kind == "wall":
+        body = c.mapping(body, f"{where}.wall", {"from", "to", "thickness"})
+        if "from" not in body or "to" not in body:
+            raise c.fail(f"{where}.wall", "needs from and to")
+        a = np.array(c.vector(body["from"], f"{where}.wall.from", (2,)))
+        b = np.array(c.vector(body["to"], f"{where}.wall.to", (2,)))
+        thickness = c.number(body.get("thickness", 1.0), f"{where}.wall.thickness", positive=True)
+        length = float(np.hypot(*(b - a)))
+        if length <= 0:
+            raise c.fail(f"{where}.wall", "from and to must differ")
+        yaw = float(np.arctan2(b[1] - a[1], b[0] - a[0]))
+        center = tuple((a + b) / 2.0)
+        return {"polygon": box_polygon(center, (length, thickness), yaw).tolist(),
+                "wall": {"from": a.tolist(), "to": b.tolist(), "thickness": thickness}}
+    if not isinstance(body, list) or len(body) < 3:
+        raise c.fail(f"{where}.polygon", "must be a list of at least 3 [x, y] vertices")
+    verts = np.array([c.vector(v, f"{where}.polygon[{k}]", (2,)) for k, v in enumerate(body)])
+    if not _is_convex(verts):
+        raise c.fail(f"{where}.polygon", "must be convex with non-zero area")
+    return {"polygon": verts.tolist()}
+
+
+def _is_convex(verts: np.ndarray) -> bool:
+    edges = np.roll(verts, -1, axis=0) - verts
+    cross = edges[:, 0] * np.roll(edges[:, 1], -1) - edges[:, 1] * np.roll(edges[:, 0], -1)
+    nonzero = cross[np.abs(cross) > 1e-12]
+    return len(nonzero) >= 3 and (np.all(nonzero > 0) or np.all(nonzero < 0))
+
+
+def _check_consistency(c: _Checker, s: Scenario) -> None:
+    names = s.names
+    for i, name in enumerate(names):
+        if names.index(name) != i:
+            raise c.fail(f"robots[{i}].name", f"duplicate name {name!r}")
+    masters = [i for i, r in enumerate(s.robots) if r.master]
+    if len(masters) > 1:
+        raise c.fail(f"robots[{masters[1]}].master",
+                     f"only one master allowed, {names[masters[0]]!r} already is")
+    if s.supervisor.enabled and not masters:
+        raise c.fail("supervisor.enabled", "the supervisor needs one robot with master: true")
+    if masters:
+        m = s.robots[masters[0]]
+        if s.supervisor.v_min >= m.v_max:
+            raise c.fail("supervisor.v_min", f"must be below the master's v_max ({m.v_max})")
+    if s.supervisor.d_min < s.control.goal_tolerance:
+        raise c.fail("supervisor.d_min",
+                     f"must be at least control.goal_tolerance ({s.control.goal_tolerance}) so "
+                     "the boost ends before the master stops at its goal")
+    if s.obstacles.count:
+        starts = s.starts[:, :2]
+        clear = obstacle_clearance_matrix(starts, s.radii, s.obstacles)
+        bad = np.argwhere(clear < 0)
+        if len(bad):
+            i, o = bad[0]
+            raise c.fail(f"robots[{i}].start", f"robot {names[i]!r} starts inside obstacle {o}")
+        goal_clear = obstacle_clearance_matrix(s.goals, s.radii, s.obstacles)
+        bad = np.argwhere(goal_clear < 0)
+        if len(bad):
+            i, o = bad[0]
+            raise c.fail(f"robots[{i}].goal", f"goal of {names[i]!r} lies inside obstacle {o}")
+    pairs = robot_pairs(s.starts[:, :2], s.radii, 0.0)
+    if len(pairs.i):
+        i, j = int(pairs.i[0]), int(pairs.j[0])
+        raise c.fail(f"robots[{j}].start", f"robot {names[j]!r} overlaps {names[i]!r} at start")

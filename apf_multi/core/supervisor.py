@@ -1,0 +1,125 @@
+"""The paper's non-minimum speed algorithm and the stuck / local-minimum detector.
+
+Non-minimum speed (paper, section VI), for the master robot with speed ``v_m`` at distance
+``d`` from its goal:
+
+1. compute ``d`` and ``v_m``;
+2. if ``d >= d_min`` and ``v_m < v_min`` then ``v_m = v_m + v_min``, else ``v_m = v_m``;
+3. if ``d < d_min`` then end.
+
+``v_m`` here is the master's commanded linear speed as its field sets it (the quantity the
+paper's loop modifies before the robot tracks it), so the boosted command is at least
+``v_min`` whenever the master is ``d_min`` or farther from its goal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from apf_multi.core.geometry import FloatArray
+
+
+def non_minimum_speed(v_m: float, d: float, v_min: float, d_min: float) -> tuple[float, bool]:
+    """One application of the rule: returns ``(speed, done)``; ``done`` means step 3 ended it."""
+    if d < d_min:
+        return v_m, True
+    if v_m < v_min:
+        return v_m + v_min, False
+    return v_m, False
+
+
+@dataclass
+class MasterSupervisor:
+    """The rule with its end state latched: once the master is within ``d_min``, it ends."""
+
+    v_min: float
+    d_min: float
+    done: bool = False
+    boosts: int = 0
+
+    def apply(self, v_m: float, d: float) -> tuple[float, bool]:
+        """Return the master's speed and whether this call boosted it."""
+        if self.done:
+            return v_m, False
+        speed, self.done = non_minimum_speed(v_m, d, self.v_min, self.d_min)
+        boosted = speed != v_m
+        self.boosts += int(boosted)
+        return speed, boosted
+
+
+@dataclass(frozen=True)
+class StuckParams:
+    """A robot is stuck while ``|v| < speed_fraction * v_max`` for ``window`` seconds while
+    farther than ``d_min`` from its goal. Defaults: 5 % of v_max for 5 s."""
+
+    speed_fraction: float = 0.05
+    window: float = 5.0
+
+
+@dataclass
+class StuckDetector:
+    """Online stuck detector over N robots (used by the supervisor node's status)."""
+
+    params: StuckParams
+    v_max: FloatArray
+    d_min: float
+    slow_since: FloatArray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.slow_since = np.full(len(self.v_max), np.nan)
+
+    def reset(self) -> None:
+        self.slow_since[:] = np.nan
+
+    def update(self, t: float, speed: FloatArray, distance: FloatArray) -> FloatArray:
+        """Feed one sample; return the boolean stuck mask."""
+        slow = _slow(speed, distance, self.v_max, self.params, self.d_min)
+        self.slow_since = np.where(slow, np.where(np.isnan(self.slow_since), t, self.slow_since),
+                                   np.nan)
+        return slow & (t - self.slow_since >= self.params.window - 1e-9)
+
+
+def _slow(speed, distance, v_max, params: StuckParams, d_min: float):
+    return (np.abs(speed) < params.speed_fraction * v_max) & (distance > d_min)
+
+
+def stuck_intervals(
+    t: FloatArray,
+    speed: FloatArray,
+    distance: FloatArray,
+    v_max: float,
+    d_min: float,
+    params: StuckParams,
+) -> list[tuple[float, float]]:
+    """Intervals ``[t0, t1]`` of one robot's samples during which it was slow and far for at
+    least ``window`` seconds (the whole slow run is reported, from its first sample)."""
+    slow = _slow(speed, distance, v_max, params, d_min)
+    if not slow.any():
+        return []
+    edges = np.diff(np.concatenate([[0], slow.astype(np.int8), [0]]))
+    starts = np.flatnonzero(edges == 1)
+    stops = np.flatnonzero(edges == -1) - 1
+    out = []
+    for a, b in zip(starts, stops, strict=True):
+        if t[b] - t[a] >= params.window - 1e-9:
+            out.append((float(t[a]), float(t[b])))
+    return out
+
+
+def all_stuck_at_once(intervals: list[list[tuple[float, float]]]) -> bool:
+    """A local minimum: some instant at which every robot is inside one of its intervals."""
+    if not intervals or any(not iv for iv in intervals):
+        return False
+    common = intervals[0]
+    for other in intervals[1:]:
+        common = [
+            (max(a0, b0), min(a1, b1))
+            for a0, a1 in common
+            for b0, b1 in other
+            if max(a0, b0) <= min(a1, b1)
+        ]
+        if not common:
+            return False
+    return True

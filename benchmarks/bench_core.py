@@ -1,0 +1,170 @@
+"""Core speed, as ratios measured in one run (a script, not a test).
+
+1. vectorized forces vs. a per-pair loop written the textbook way, 50 robots x 50 obstacles;
+2. headless case 2: simulated seconds per wall-clock second;
+3. large fleets in random clutter at a 0.02 s step: 200 robots x 100 obstacles and
+   1000 robots x 200 obstacles, in multiples of real time.
+
+Run: ``python benchmarks/bench_core.py`` (``--quick`` for fewer repetitions).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from apf_multi.core.fields import Gains, forces
+from apf_multi.core.geometry import Obstacles, box_polygon
+from apf_multi.core.runner import run
+from apf_multi.core.scenario import load_scenario, parse_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def textbook_forces(pos, goals, radii, circles, polygons, gains: Gains) -> np.ndarray:
+    """The straightforward way: a Python loop over every robot and every obstacle/robot."""
+    out = np.zeros_like(pos)
+    for i in range(len(pos)):
+        fx = -gains.k_att * (pos[i, 0] - goals[i, 0])
+        fy = -gains.k_att * (pos[i, 1] - goals[i, 1])
+        for (cx, cy), r in circles:
+            dx, dy = pos[i, 0] - cx, pos[i, 1] - cy
+            d = math.hypot(dx, dy)
+            rho = d - r - radii[i]
+            if rho <= gains.rho0_obstacle:
+                rho = max(rho, 1e-3)
+                m = gains.eta_obstacle * (1 / rho - 1 / gains.rho0_obstacle) / rho**2
+                fx += m * dx / d
+                fy += m * dy / d
+        for poly in polygons:
+            best, bx, by = math.inf, 0.0, 0.0
+            inside = True
+            for k in range(len(poly)):
+                ax, ay = poly[k]
+                ex, ey = poly[(k + 1) % len(poly)] - poly[k]
+                rx, ry = pos[i, 0] - ax, pos[i, 1] - ay
+                t = min(max((rx * ex + ry * ey) / (ex * ex + ey * ey), 0.0), 1.0)
+                dx, dy = rx - t * ex, ry - t * ey
+                d = math.hypot(dx, dy)
+                if d < best:
+                    best, bx, by = d, dx, dy
+                inside &= ex * ry - ey * rx >= 0
+            sign = -1.0 if inside else 1.0
+            rho = sign * best - radii[i]
+            if rho <= gains.rho0_obstacle:
+                r = max(rho, 1e-3)
+                m = gains.eta_obstacle * (1 / r - 1 / gains.rho0_obstacle) / r**2
+                fx += m * sign * bx / best
+                fy += m * sign * by / best
+        for j in range(len(pos)):
+            if j == i:
+                continue
+            dx, dy = pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]
+            d = math.hypot(dx, dy)
+            rho = d - radii[i] - radii[j]
+            if rho <= gains.rho0_robot:
+                r = max(rho, 1e-3)
+                m = gains.eta_robot * (1 / r - 1 / gains.rho0_robot) / r**2
+                fx += m * dx / d
+                fy += m * dy / d
+        out[i] = fx, fy
+    return out
+
+
+def clutter(n_robots: int, n_obstacles: int, seed: int, step: float, duration: float) -> dict:
+    """A random-clutter scenario: robots on a grid swap to shuffled goals among obstacles."""
+    rng = np.random.default_rng(seed)
+    side = math.sqrt((n_robots + n_obstacles) * 60.0)
+    cells = int(math.ceil(math.sqrt(n_robots + n_obstacles)))
+    pitch = side / cells
+    slots = [(pitch * (i + 0.5), pitch * (j + 0.5)) for i in range(cells) for j in range(cells)]
+    order = rng.permutation(len(slots))
+    robot_slots = [slots[k] for k in order[:n_robots]]
+    obstacle_slots = [slots[k] for k in order[n_robots : n_robots + n_obstacles]]
+    goal_order = rng.permutation(n_robots)
+    robots = [{"name": f"r{i}", "start": [*robot_slots[i], float(rng.uniform(-3, 3))],
+               "goal": list(robot_slots[goal_order[i]])} for i in range(n_robots)]
+    obstacles = []
+    for k, (x, y) in enumerate(obstacle_slots):
+        if k % 2:
+            obstacles.append({"circle": {"center": [x, y], "radius": 0.3 * pitch}})
+        else:
+            obstacles.append({"box": {"center": [x, y], "size": [0.5 * pitch, 0.3 * pitch],
+                                      "yaw": float(rng.uniform(0, 3))}})
+    return {"name": f"clutter_{n_robots}x{n_obstacles}", "step": step, "duration": duration,
+            "gains": {"rho0_obstacle": 1.0, "rho0_robot": 1.5, "eta_obstacle": 20.0,
+                      "eta_robot": 20.0},
+            "defaults": {"radius": 0.5, "v_max": 1.0},
+            "robots": robots, "obstacles": obstacles}
+
+
+def best_of(repeats: int, func) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        func()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args()
+    reps = 2 if args.quick else 5
+    rows = []
+
+    # 1. forces, 50 robots x 50 obstacles (25 circles, 25 boxes)
+    rng = np.random.default_rng(1)
+    pos = rng.uniform(0, 100, (50, 2))
+    goals = rng.uniform(0, 100, (50, 2))
+    radii = np.full(50, 0.5)
+    xs, ys, rs = rng.uniform(0, 100, 25), rng.uniform(0, 100, 25), rng.uniform(0.5, 2, 25)
+    circles = [((float(x), float(y)), float(r)) for x, y, r in zip(xs, ys, rs, strict=True)]
+    polygons = [box_polygon(tuple(rng.uniform(0, 100, 2)), tuple(rng.uniform(1, 4, 2)),
+                            float(rng.uniform(0, 3))) for _ in range(25)]
+    obstacles = Obstacles.build(circles, polygons)
+    gains = Gains(rho0_obstacle=10.0, rho0_robot=10.0)
+    vec = forces(pos, goals, radii, obstacles, gains).total
+    ref = textbook_forces(pos, goals, radii, circles, obstacles.polygons(), gains)
+    assert np.allclose(vec, ref, rtol=1e-9, atol=1e-9), "vectorized and textbook forces differ"
+    t_loop = best_of(reps, lambda: textbook_forces(pos, goals, radii, circles,
+                                                   obstacles.polygons(), gains))
+    t_vec = best_of(reps * 20, lambda: forces(pos, goals, radii, obstacles, gains))
+    rows.append(("forces 50 robots x 50 obstacles: textbook loop / vectorized",
+                 f"{t_loop * 1e3:.1f} ms / {t_vec * 1e3:.3f} ms", t_loop / t_vec, 30.0))
+
+    # 2. headless case 2 (supervisor on and off)
+    for sup in (False, True):
+        scenario = load_scenario(REPO / "config" / "case2.yaml")
+        best = min((run(scenario, supervisor=sup) for _ in range(reps)),
+                   key=lambda r: r.wall_time)
+        sim = float(best.trace.t[-1])
+        rows.append((f"headless case 2, supervisor {'on' if sup else 'off'}: sim / wall",
+                     f"{sim:.1f} s / {best.wall_time:.3f} s", sim / best.wall_time, 500.0))
+
+    # 3. large fleets in clutter at 0.02 s
+    for n_r, n_o, target, steps in ((200, 100, 20.0, 500), (1000, 200, 2.0, 100)):
+        scenario = parse_scenario(clutter(n_r, n_o, seed=7, step=0.02, duration=steps * 0.02))
+        result = run(scenario, stop_when_arrived=False)
+        sim = float(result.trace.t[-1])
+        rows.append((f"{n_r} robots x {n_o} obstacles, 0.02 s step: sim / wall",
+                     f"{sim:.1f} s / {result.wall_time:.3f} s", sim / result.wall_time, target))
+
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"Python {platform.python_version()}, numpy {np.__version__}")
+    print(f"| {'measure':62s} | {'times':24s} | ratio | target |")
+    print(f"|{'-' * 64}|{'-' * 26}|------:|-------:|")
+    for name, times, ratio, target in rows:
+        mark = "" if ratio >= target else " (below target)"
+        print(f"| {name:62s} | {times:24s} | {ratio:5.0f}x | {target:5.0f}x |{mark}")
+
+
+if __name__ == "__main__":
+    main()

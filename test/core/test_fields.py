@@ -1,0 +1,181 @@
+"""Fields: forces are the exact negative gradient of the potentials; dense == pruned paths."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from apf_multi.core import fields
+from apf_multi.core.fields import Gains, field_force, forces, potential, potential_grid
+from apf_multi.core.geometry import (
+    Obstacles,
+    box_polygon,
+    grid_candidate_pairs,
+    obstacle_clearance_matrix,
+    robot_pairs,
+)
+
+
+def random_world(rng: np.random.Generator, n_robots: int, n_circles: int, n_polys: int):
+    circles = [((float(x), float(y)), float(r)) for x, y, r in
+               zip(rng.uniform(0, 30, n_circles), rng.uniform(0, 30, n_circles),
+                   rng.uniform(0.3, 2.0, n_circles), strict=True)]
+    polys = []
+    for _ in range(n_polys):
+        if rng.random() < 0.5:
+            polys.append(box_polygon(tuple(rng.uniform(0, 30, 2)), tuple(rng.uniform(0.5, 4, 2)),
+                                     float(rng.uniform(0, np.pi))))
+        else:  # a random convex polygon: sorted angles on an ellipse
+            k = int(rng.integers(3, 7))
+            ang = np.sort(rng.uniform(0, 2 * np.pi, k))
+            c = rng.uniform(0, 30, 2)
+            polys.append(c + np.column_stack([rng.uniform(1, 3) * np.cos(ang),
+                                              rng.uniform(1, 3) * np.sin(ang)]))
+    obstacles = Obstacles.build(circles, polys)
+    pos = rng.uniform(-2, 32, (n_robots, 2))
+    goals = rng.uniform(0, 30, (n_robots, 2))
+    radii = rng.uniform(0.2, 0.8, n_robots)
+    return obstacles, pos, goals, radii
+
+
+def numeric_gradient(pos, goals, radii, obstacles, gains, i, h=1e-6):
+    grad = np.zeros(2)
+    for axis in range(2):
+        plus, minus = pos.copy(), pos.copy()
+        plus[i, axis] += h
+        minus[i, axis] -= h
+        up = potential(plus, goals, radii, obstacles, gains)[i]
+        um = potential(minus, goals, radii, obstacles, gains)[i]
+        grad[axis] = (up - um) / (2 * h)
+    return grad
+
+
+def far_from_kinks(pos, radii, obstacles, gains, i, margin=0.05) -> bool:
+    """Finite differences are meaningless across rho = rho0, rho = 0 and polygon corners'
+    medial lines; keep points well inside smooth regions."""
+    clear = obstacle_clearance_matrix(pos[i : i + 1], radii[i : i + 1], obstacles)[0]
+    if np.any(np.abs(clear - gains.rho0_obstacle) < margin) or np.any(clear < 0.05):
+        return False
+    gaps = np.linalg.norm(pos - pos[i], axis=1) - radii - radii[i]
+    gaps = np.delete(gaps, i)
+    return not (np.any(np.abs(gaps - gains.rho0_robot) < margin) or np.any(gaps < 0.05))
+
+
+def check_gradients(seed: int, n_robots: int, n_circles: int, n_polys: int) -> tuple[int, int]:
+    """Compare forces with -grad U at every robot in a smooth region; return how many were
+    checked and how many of those felt a repulsion."""
+    rng = np.random.default_rng(seed)
+    obstacles, pos, goals, radii = random_world(rng, n_robots, n_circles, n_polys)
+    gains = Gains(k_att=float(rng.uniform(0.1, 2)), eta_obstacle=float(rng.uniform(1, 50)),
+                  rho0_obstacle=float(rng.uniform(1, 6)), eta_robot=float(rng.uniform(1, 50)),
+                  rho0_robot=float(rng.uniform(1, 6)))
+    result = forces(pos, goals, radii, obstacles, gains)
+    total = result.total
+    checked = repelled = 0
+    for i in range(n_robots):
+        if not far_from_kinks(pos, radii, obstacles, gains, i):
+            continue
+        expected = -numeric_gradient(pos, goals, radii, obstacles, gains, i)
+        scale = max(1.0, np.abs(expected).max())
+        assert np.allclose(total[i], expected, atol=1e-4 * scale, rtol=1e-4), (i, total[i],
+                                                                                expected)
+        checked += 1
+        repelled += bool(np.any(result.repulsive[i] != 0))
+    return checked, repelled
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n_robots=st.integers(1, 6),
+       n_circles=st.integers(0, 5), n_polys=st.integers(0, 5))
+def test_force_is_negative_gradient_of_potential(seed, n_robots, n_circles, n_polys):
+    check_gradients(seed, n_robots, n_circles, n_polys)
+
+
+def test_gradient_check_covers_repulsion():
+    """The property test is not vacuous: most robots are checked, many inside influence."""
+    counts = np.array([check_gradients(seed, 6, 5, 5) for seed in range(20)])
+    checked, repelled = counts.sum(axis=0)
+    assert checked >= 60 and repelled >= 30
+
+
+def test_gradient_check_detects_a_wrong_sign():
+    """The property test above can fail: flip the repulsion and it does."""
+    rng = np.random.default_rng(3)
+    obstacles = Obstacles.build([((0.0, 0.0), 1.0)])
+    pos, goals, radii = np.array([[2.0, 0.5]]), np.array([[10.0, 0.0]]), np.array([0.5])
+    gains = Gains(rho0_obstacle=3.0)
+    good = forces(pos, goals, radii, obstacles, gains)
+    wrong = good.attractive - good.repulsive
+    expected = -numeric_gradient(pos, goals, radii, obstacles, gains, 0)
+    assert np.allclose(good.total[0], expected, rtol=1e-5)
+    assert not np.allclose(wrong[0], expected, rtol=1e-2)
+    del rng
+
+
+def test_repulsion_vanishes_beyond_influence_and_points_away():
+    obstacles = Obstacles.build([((0.0, 0.0), 1.0)])
+    gains = Gains(k_att=0.0, rho0_obstacle=2.0)
+    radii = np.array([0.5])
+    near = forces(np.array([[2.0, 0.0]]), np.zeros((1, 2)), radii, obstacles, gains).total
+    far = forces(np.array([[3.6, 0.0]]), np.zeros((1, 2)), radii, obstacles, gains).total
+    assert near[0, 0] > 0 and abs(near[0, 1]) < 1e-12
+    assert np.all(far == 0)
+
+
+def test_polygon_clearance_inside_is_negative():
+    obstacles = Obstacles.build(polygons=[box_polygon((0, 0), (4, 2))])
+    clear = obstacle_clearance_matrix(np.array([[0.0, 0.0], [0.0, 3.0]]), np.array([0.5, 0.5]),
+                                      obstacles)
+    assert clear[0, 0] == pytest.approx(-1.5)
+    assert clear[1, 0] == pytest.approx(1.5)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_dense_and_pruned_paths_agree(seed, monkeypatch):
+    rng = np.random.default_rng(seed)
+    obstacles, pos, goals, radii = random_world(rng, 80, 10, 10)
+    gains = Gains(rho0_obstacle=4.0, rho0_robot=4.0)
+    monkeypatch.setattr(fields, "DENSE_ELEMENTS", 10**9)
+    dense = field_force(pos, goals, radii, obstacles, gains)
+    monkeypatch.setattr(fields, "DENSE_ELEMENTS", 0)
+    monkeypatch.setattr(fields, "DENSE_ROBOT_LIMIT", 0)
+    pruned = field_force(pos, goals, radii, obstacles, gains)
+    assert np.allclose(dense, pruned, rtol=1e-9, atol=1e-9)
+
+
+def test_one_row_equals_the_full_pass_bit_for_bit():
+    """A planner asking for its own row gets exactly the headless runner's number."""
+    rng = np.random.default_rng(11)
+    obstacles, pos, goals, radii = random_world(rng, 5, 3, 3)
+    gains = Gains(rho0_obstacle=6.0, rho0_robot=8.0)
+    full = field_force(pos, goals, radii, obstacles, gains)
+    for i in range(len(pos)):
+        row = field_force(pos, goals[i : i + 1], radii, obstacles, gains, rows=np.array([i]))
+        assert row[0] == full[i]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_grid_neighbour_pairs_match_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(0, 50, (300, 2))
+    radii = np.full(300, 0.5)
+    cutoff = 2.0
+    pairs = robot_pairs(pos, radii, cutoff)
+    got = set(zip(pairs.i.tolist(), pairs.j.tolist(), strict=True))
+    i, j = np.triu_indices(300, k=1)
+    gap = np.linalg.norm(pos[i] - pos[j], axis=1) - 1.0
+    want = {(int(a), int(b)) for a, b in zip(i[gap <= cutoff], j[gap <= cutoff], strict=True)}
+    assert {tuple(sorted(p)) for p in got} == want
+    gi, gj = grid_candidate_pairs(pos, cutoff + 1.0)
+    assert len(set(zip(gi.tolist(), gj.tolist(), strict=True))) == len(gi)  # no duplicates
+
+
+def test_potential_grid_shape_and_minimum_at_goal():
+    obstacles = Obstacles.build([((5.0, 5.0), 1.0)])
+    xs, ys = np.linspace(0, 10, 41), np.linspace(0, 8, 33)
+    u = potential_grid(xs, ys, np.array([2.0, 2.0]), 0.5, obstacles, Gains(rho0_obstacle=1.0))
+    assert u.shape == (33, 41)
+    iy, ix = np.unravel_index(np.argmin(u), u.shape)
+    assert (xs[ix], ys[iy]) == (2.0, 2.0)

@@ -1,0 +1,49 @@
+"""The headless runner: deterministic, its trace files round-trip, its step order."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from apf_multi.core.metrics import summarize
+from apf_multi.core.runner import Trace, run
+from apf_multi.core.scenario import load_scenario
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def test_runs_are_reproducible_bit_for_bit():
+    s = load_scenario(REPO / "config/case2.yaml")
+    a, b = run(s), run(s)
+    assert np.array_equal(a.trace.pose, b.trace.pose) and np.array_equal(a.trace.v, b.trace.v)
+
+
+def test_trace_files_round_trip(tmp_path):
+    s = load_scenario(REPO / "config/case1.yaml")
+    result = run(s, max_steps=200)
+    result.trace.save(tmp_path / "t.npz")
+    back = Trace.load(tmp_path / "t.npz")
+    assert back.names == result.trace.names and np.array_equal(back.pose, result.trace.pose)
+    result.trace.save(tmp_path / "t.csv")
+    lines = (tmp_path / "t.csv").read_text().splitlines()
+    assert lines[0] == "t,robot,x,y,theta,v,w"
+    assert len(lines) == 1 + len(result.trace.t) * 2
+
+
+def test_stops_when_everyone_arrived_and_reports_time_to_goal():
+    s = load_scenario(REPO / "config/case1.yaml")
+    result = run(s)
+    summary = summarize(result.trace, s, result.supervisor, result.wall_time)
+    last = max(r["time_to_goal"] for r in summary["robots"].values())
+    assert summary["sim_time"] == last
+    assert np.isnan(result.trace.v_cmd[-1]).all() and not np.isnan(result.trace.v_cmd[0]).any()
+
+
+def test_collisions_are_counted_once_per_contact():
+    s = load_scenario(REPO / "config/case1.yaml")
+    result = run(s, max_steps=10)
+    trace = result.trace
+    trace.pose[3:6, 1, :2] = trace.pose[3:6, 0, :2] + [0.5, 0.0]  # robots overlap 3 samples
+    summary = summarize(trace, s, False, 0.0)
+    assert summary["collisions"] == 1 and summary["min_separation"] < 0
