@@ -77,6 +77,18 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return replay_main([args.bag, *(["--rate", str(args.rate)] if args.rate else [])])
 
 
+def cmd_scenario(args: argparse.Namespace) -> int:
+    from apf_multi.core.families import scenario_command
+
+    return scenario_command(args)
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from apf_multi.sweep import sweep_command
+
+    return sweep_command(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="apf-multi", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -106,6 +118,22 @@ def build_parser() -> argparse.ArgumentParser:
     r = bag_sub.add_parser("repair", help="make a bag cut short by SIGKILL readable again")
     r.add_argument("bag", help="bag folder")
     r.set_defaults(func=cmd_bag_repair)
+
+    p = sub.add_parser("scenario", help="generate a scenario of a family (YAML on stdout)")
+    p.add_argument("family", help="corridor, antipodal, door, utrap or clutter")
+    p.add_argument("--n", type=int, default=None, help="number of robots")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--strategy", default=None, help="escape strategy written into the file")
+    p.set_defaults(func=cmd_scenario)
+
+    p = sub.add_parser("sweep", help="run a family over many seeds and strategies")
+    p.add_argument("family")
+    p.add_argument("--strategies", default="none,paper", help="comma-separated, or 'all'")
+    p.add_argument("--seeds", type=int, default=100)
+    p.add_argument("--n", type=int, default=None, help="number of robots")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument("--out", required=True, help="results folder (resumes if it exists)")
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("replay", help="publish a bag back onto the ROS graph with /clock")
     p.add_argument("bag", help="bag folder")

@@ -39,6 +39,7 @@ class Gains:
     rho0_obstacle: float = 5.0
     eta_robot: float = 100.0
     rho0_robot: float = 5.0
+    vortex: float = 0.0  # tangential share of every repulsion (the ``vortex`` strategy)
 
 
 def attractive_force(positions: FloatArray, goals: FloatArray, k_att: float) -> FloatArray:
@@ -124,6 +125,8 @@ def _repulsion(z, own, radii, own_radii, obstacles, gains, rows) -> np.ndarray:
     push = _obstacle_push(own, own_radii, obstacles, gains.eta_obstacle, gains.rho0_obstacle)
     if len(z) > 1:
         push = push + _robot_push(z, radii, gains.eta_robot, gains.rho0_robot, rows)
+    if gains.vortex:
+        push = push * (1.0 + 1j * gains.vortex)  # rotate: a tangential (vortex) component
     return push
 
 

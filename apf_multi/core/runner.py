@@ -13,18 +13,19 @@ this runner produce the same trajectories.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from apf_multi.core.control import ControlGains, Limits, force_to_command, limit_command
+from apf_multi.core.escape import make_escape
 from apf_multi.core.fields import Gains, field_force
 from apf_multi.core.frames import observed_yaw
 from apf_multi.core.geometry import FloatArray, Obstacles
 from apf_multi.core.kinematics import integrate_unicycle
 from apf_multi.core.scenario import Scenario
-from apf_multi.core.supervisor import MasterSupervisor
+from apf_multi.core.supervisor import StuckDetector
 
 
 def plan(
@@ -36,9 +37,15 @@ def plan(
     control: ControlGains,
     limits: Limits,
     active: FloatArray,
+    extra_force: np.ndarray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
-    """APF command ``(v, w)`` for every robot; inactive robots (at their goal) get zero."""
+    """APF command ``(v, w)`` for every robot; inactive robots (at their goal) get zero.
+
+    ``extra_force`` (complex, one per robot) is added to the field force first.
+    """
     force = field_force(pose[:, :2], goals, radii, obstacles, gains)
+    if extra_force is not None:
+        force = force + extra_force
     v, w = force_to_command(force, pose[:, 2], control, limits)
     return v * active, w * active
 
@@ -124,11 +131,17 @@ class RunResult:
     trace: Trace
     wall_time: float
     boosts: int
+    strategy: str = "paper"
+    virtual_obstacles: list = field(default_factory=list)
 
 
 def run(scenario: Scenario, supervisor: bool | None = None, max_steps: int | None = None,
-        stop_when_arrived: bool = True) -> RunResult:
-    """Run a scenario to its end (all robots at their goals, or its duration)."""
+        stop_when_arrived: bool = True, stop_on_deadlock: float | None = None) -> RunResult:
+    """Run a scenario to its end: all robots at their goals, or its duration.
+
+    ``supervisor`` overrides the scenario's ``supervisor.enabled``. ``stop_on_deadlock``
+    (seconds) also ends the run once every robot under way has been stuck that long.
+    """
     use_supervisor = scenario.supervisor.enabled if supervisor is None else supervisor
     n = len(scenario.robots)
     dt = scenario.step
@@ -136,8 +149,12 @@ def run(scenario: Scenario, supervisor: bool | None = None, max_steps: int | Non
     goals = scenario.goals
     radii = scenario.radii
     limits = scenario.limits
-    master = scenario.master_index
-    sup = MasterSupervisor(scenario.supervisor.v_min, scenario.supervisor.d_min)
+    escape = make_escape(scenario, use_supervisor)
+    gains = scenario.gains
+    if escape.strategy == "vortex":
+        gains = replace(gains, vortex=scenario.supervisor.vortex)
+    deadlock = (StuckDetector(scenario.stuck, limits.v_max, scenario.supervisor.d_min)
+                if stop_on_deadlock else None)
     base = Base(scenario.starts, limits)
     tol = scenario.control.goal_tolerance
 
@@ -162,11 +179,17 @@ def run(scenario: Scenario, supervisor: bool | None = None, max_steps: int | Non
         active &= distance > tol
         if k == steps or (stop_when_arrived and not active.any()):
             break
-        v_cmd, w_cmd = plan(observe(base.pose), goals, radii, scenario.obstacles,
-                            scenario.gains, scenario.control, limits, active)
+        t = k * dt
+        if deadlock is not None and _deadlocked(deadlock, t, base.v, distance, active,
+                                                stop_on_deadlock):
+            break
+        if escape.detector is not None:
+            escape.before_plan(t, base.pose, base.v, distance)
+        seen = observe(base.pose)
+        v_cmd, w_cmd = plan(seen, goals, radii, escape.obstacles, gains, scenario.control,
+                            limits, active, escape.extra_force(t, distance, gains.k_att))
         v_nav_buf[k] = v_cmd
-        if use_supervisor and master is not None and active[master]:
-            v_cmd[master], boost_buf[k] = sup.apply(float(v_cmd[master]), float(distance[master]))
+        boost_buf[k] = escape.command(v_cmd, w_cmd, seen, distance, active)
         v_cmd_buf[k] = v_cmd
         w_cmd_buf[k] = w_cmd
         base.step(v_cmd, w_cmd, dt)
@@ -175,4 +198,13 @@ def run(scenario: Scenario, supervisor: bool | None = None, max_steps: int | Non
     end = k + 1
     trace = Trace(scenario.names, t_buf[:end], pose_buf[:end], v_buf[:end], w_buf[:end],
                   boost_buf[:end], v_cmd_buf[:end], w_cmd_buf[:end], v_nav_buf[:end])
-    return RunResult(scenario, use_supervisor, trace, wall, sup.boosts)
+    return RunResult(scenario, use_supervisor, trace, wall, escape.boosts,
+                     escape.strategy, escape.virtual)
+
+
+def _deadlocked(detector: StuckDetector, t: float, speed: FloatArray, distance: FloatArray,
+                active: np.ndarray, hold: float) -> bool:
+    """Every robot still under way has been stuck for ``hold`` seconds (sweeps stop here)."""
+    stuck = detector.update(t, speed, distance)
+    since = detector.slow_since[active]
+    return bool(active.any() and stuck[active].all() and np.all(t - since >= hold))

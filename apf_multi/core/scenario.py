@@ -17,6 +17,7 @@ import numpy as np
 import yaml
 
 from apf_multi.core.control import ControlGains, Limits
+from apf_multi.core.escape import STRATEGIES
 from apf_multi.core.fields import Gains
 from apf_multi.core.geometry import (
     Obstacles,
@@ -53,11 +54,23 @@ class RobotSpec:
 
 @dataclass(frozen=True)
 class SupervisorSpec:
-    """Non-minimum speed on the master: boost by ``v_min`` while ``d >= d_min``."""
+    """How robots get out of local minima (see :mod:`apf_multi.core.escape`).
+
+    ``paper``: non-minimum speed on the master, boost by ``v_min`` while ``d >= d_min``.
+    The other fields parameterise the other strategies.
+    """
 
     enabled: bool = False
+    strategy: str = "paper"
     v_min: float = 0.3
     d_min: float = 2.0
+    safety_distance: float = 0.5  # paper_safe: clearance a boost must keep, m
+    horizon: float = 1.0  # paper_safe: look-ahead of that check, s
+    perturbation_gain: float = 1.0  # random: kick size relative to the attraction
+    perturbation_time: float = 2.0  # random: kick duration, s
+    virtual_radius: float = 0.5  # virtual_obstacle: radius of each dropped obstacle, m
+    vortex: float = 1.0  # vortex: tangential over radial share of repulsion
+    seed: int = 0  # random: seed of the kicks
 
 
 @dataclass(frozen=True)
@@ -224,15 +237,7 @@ def parse_scenario(data: Any, source: str = "<scenario>", text: str = "",
     if stuck.speed_fraction >= 1:
         raise c.fail("stuck.speed_fraction", f"must be below 1, got {stuck.speed_fraction}")
 
-    sup_raw = c.mapping(data.get("supervisor", {}) or {}, "supervisor",
-                        {"enabled", "v_min", "d_min"})
-    supervisor = SupervisorSpec(
-        enabled=c.boolean(sup_raw.get("enabled", False), "supervisor.enabled"),
-        v_min=c.number(sup_raw.get("v_min", SupervisorSpec.v_min), "supervisor.v_min",
-                       positive=True),
-        d_min=c.number(sup_raw.get("d_min", SupervisorSpec.d_min), "supervisor.d_min",
-                       positive=True),
-    )
+    supervisor = _supervisor(c, data.get("supervisor", {}) or {})
 
     defaults_raw = c.mapping(data.get("defaults", {}) or {}, "defaults", _LIMIT_KEYS)
     defaults = {k: c.number(v, f"defaults.{k}", positive=True) for k, v in defaults_raw.items()}
@@ -268,6 +273,27 @@ def parse_scenario(data: Any, source: str = "<scenario>", text: str = "",
     )
     _check_consistency(c, scenario)
     return scenario
+
+
+def _supervisor(c: _Checker, raw: Any) -> SupervisorSpec:
+    numbers = ("v_min", "d_min", "safety_distance", "horizon", "perturbation_gain",
+               "perturbation_time", "virtual_radius", "vortex")
+    raw = c.mapping(raw, "supervisor", {"enabled", "strategy", "seed", *numbers})
+    values: dict[str, Any] = {
+        k: c.number(raw[k], f"supervisor.{k}", positive=True) for k in numbers if k in raw}
+    if "enabled" in raw:
+        values["enabled"] = c.boolean(raw["enabled"], "supervisor.enabled")
+    if "strategy" in raw:
+        if raw["strategy"] not in STRATEGIES:
+            raise c.fail("supervisor.strategy",
+                         f"unknown strategy {raw['strategy']!r} (one of {', '.join(STRATEGIES)})")
+        values["strategy"] = raw["strategy"]
+    if "seed" in raw:
+        seed = raw["seed"]
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+            raise c.fail("supervisor.seed", f"must be a non-negative integer, got {seed!r}")
+        values["seed"] = seed
+    return SupervisorSpec(**values)
 
 
 def _robot(c: _Checker, raw: Any, i: int, defaults: dict[str, float]) -> RobotSpec:
@@ -350,12 +376,14 @@ def _check_consistency(c: _Checker, s: Scenario) -> None:
     if len(masters) > 1:
         raise c.fail(f"robots[{masters[1]}].master",
                      f"only one master allowed, {names[masters[0]]!r} already is")
-    if s.supervisor.enabled and not masters:
+    on_master = s.supervisor.strategy in ("paper", "paper_safe")
+    if s.supervisor.enabled and on_master and not masters:
         raise c.fail("supervisor.enabled", "the supervisor needs one robot with master: true")
-    if masters:
-        m = s.robots[masters[0]]
-        if s.supervisor.v_min >= m.v_max:
-            raise c.fail("supervisor.v_min", f"must be below the master's v_max ({m.v_max})")
+    boosted = [s.robots[i] for i in masters] if on_master else list(s.robots)
+    slowest = min(boosted, key=lambda r: r.v_max)
+    if s.supervisor.v_min >= slowest.v_max:
+        raise c.fail("supervisor.v_min", f"must be below the boosted robot's v_max "
+                                         f"({slowest.v_max}, {slowest.name})")
     if s.supervisor.d_min < s.control.goal_tolerance:
         raise c.fail("supervisor.d_min",
                      f"must be at least control.goal_tolerance ({s.control.goal_tolerance}) so "
