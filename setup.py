@@ -27,6 +27,7 @@ ROS_WHEELS = [
     'ros-jazzy-nav-msgs',
     'ros-jazzy-sensor-msgs',
     'ros-jazzy-visualization-msgs',
+    'ros-jazzy-diagnostic-msgs',
     'ros-jazzy-rosgraph-msgs',
     'ros-jazzy-std-msgs',
     'ros-jazzy-builtin-interfaces',
@@ -77,6 +78,9 @@ setup(
         'rosbags',
         'matplotlib',
         'tqdm',
+        # MCAP chunk compressions, read directly by apf_multi.bag.reader (mcap brings them)
+        'zstandard',
+        'lz4',
     ],
     extras_require={
         'ros': ROS_WHEELS,

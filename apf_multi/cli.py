@@ -16,8 +16,9 @@ from apf_multi.errors import UsageError
 EXIT_BAD_INPUT = 2
 
 
-def _print_summary(summary: dict, out=sys.stdout) -> None:
-    """Human-readable form of a run summary."""
+def _print_summary(summary: dict, out=None) -> None:
+    """Human-readable form of a run summary (to ``out``, default the current stdout)."""
+    out = sys.stdout if out is None else out
     print(f"scenario {summary['scenario']}  supervisor {'on' if summary['supervisor'] else 'off'}"
           f"  sim {summary['sim_time']:.2f} s  wall {summary['wall_time']:.3f} s", file=out)
     sep = summary["min_separation"]
@@ -110,7 +111,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plots", metavar="DIR", help="write PNG figures here")
     p.add_argument("--compare", metavar="BAG2", help="a second bag drawn beside the first")
-    p.add_argument("--scenario", metavar="FILE", help="scenario file if the bag lacks one")
+    p.add_argument("--scenario", metavar="FILE",
+                   help="scenario file to use instead of the one the bag carries")
     p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser("bag", help="bag maintenance")

@@ -93,8 +93,14 @@ _apf_env_main() {
 # Build this package with colcon into <repo>/{build,install,log} and source the result.
 apf_colcon_build() {
     local root="${APF_MULTI_ROOT:?source scripts/env.sh first}"
-    (cd "$root" && colcon build --base-paths "$root" --packages-select apf_multi "$@") &&
-        source "$root/install/setup.bash"
+    (cd "$root" && colcon build --base-paths "$root" --packages-select apf_multi "$@") ||
+        return 1
+    # colcon's setup.bash reads unset variables: allow that under `set -u` callers
+    local nounset=0 rc=0
+    case $- in *u*) nounset=1; set +u ;; esac
+    source "$root/install/setup.bash" || rc=$?
+    [ "$nounset" -eq 1 ] && set -u
+    return "$rc"
 }
 
 _apf_env_main

@@ -380,8 +380,8 @@ def _check_consistency(c: _Checker, s: Scenario) -> None:
     if s.supervisor.enabled and on_master and not masters:
         raise c.fail("supervisor.enabled", "the supervisor needs one robot with master: true")
     boosted = [s.robots[i] for i in masters] if on_master else list(s.robots)
-    slowest = min(boosted, key=lambda r: r.v_max)
-    if s.supervisor.v_min >= slowest.v_max:
+    slowest = min(boosted, key=lambda r: r.v_max, default=None)
+    if slowest is not None and s.supervisor.v_min >= slowest.v_max:
         raise c.fail("supervisor.v_min", f"must be below the boosted robot's v_max "
                                          f"({slowest.v_max}, {slowest.name})")
     if s.supervisor.d_min < s.control.goal_tolerance:

@@ -100,3 +100,8 @@ def test_walls_boxes_and_defaults():
     assert s.names == ["robot1", "robot2"] and s.master_index == 0
     assert s.obstacles.n_polygons == 2 and s.obstacle_specs[0]["wall"]["thickness"] == 1.0
     assert s.robots[1].v_max == 2.0 and s.supervisor.enabled
+
+
+def test_a_scenario_without_master_loads_when_the_supervisor_is_off():
+    s = parse_scenario({"robots": [{"name": "a", "start": [0, 0, 0], "goal": [4, 0]}]})
+    assert s.master_index is None and not s.supervisor.enabled

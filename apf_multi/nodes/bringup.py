@@ -1,0 +1,248 @@
+"""``sim``: a whole simulated run of a scenario in one process.
+
+``ros2 run apf_multi sim [--ros-args -p NAME:=VALUE ...]`` hosts the simulator, a planner per
+robot (``/NAME/planner``), the master's supervisor and the bag recorder in one process on
+one executor, runs until every robot is at its goal (or the duration), and prints the run
+summary (:func:`apf_multi.core.metrics.summarize`, the schema of ``apf-multi run --json``)
+as JSON on stdout. Switch hosted nodes off (``planners:=false`` ...) and the same command is
+a bare simulator for someone else's planners.
+
+Parameters of the ``sim`` node (forwarded to the hosted nodes):
+
+================== ========= ===============================================================
+scenario           ''        scenario YAML ('' = share/apf_multi/config/case2.yaml)
+simulator          true      host the simulator
+planners           true      host one planner per robot
+supervisor         true      host the master's supervisor (when the scenario has a master);
+                             then the master's planner publishes /MASTER/cmd_vel_nav
+record             true      host the recorder (apf_multi.nodes.recorder.RecorderNode)
+real_time_factor   1.0       0 = lockstep (deterministic, equals the headless runner)
+cmd_vel_stamped    false     TwistStamped instead of Twist on every cmd_vel
+robot_poses        true      planners read /robot_poses instead of N-1 odometry topics
+control_rate       20.0      planner commands per second (not in lockstep)
+exit_when_done     true      end when every robot is at its goal or at the duration
+lockstep_timeout   2.0       wall s the lockstep simulator waits for a command
+cmd_timeout        0.5       sim s without a command before a robot stops
+executor           events    events (rclpy.experimental.EventsExecutor) or single
+bag_dir            ''        recorder: bag folder or parent ('' = its default, bags/)
+summary_file       ''        also write the summary JSON here
+trace_file         ''        save the simulator's Trace (.npz, or .csv)
+================== ========= ===============================================================
+
+Anything else (gains, timeouts, ...) goes to the hosted nodes by name, e.g.
+``--params-file`` with ``/robot1/planner:`` or ``/**:`` sections.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from apf_multi.nodes import EXECUTORS
+from apf_multi.nodes.params import Param, declare, load_scenario_param
+
+DRAIN_TIME = 0.5
+"""Wall seconds the executor keeps spinning after the run so the recorder gets the last
+messages already on their way."""
+
+BRINGUP_PARAMS = [
+    Param("scenario", "", "scenario YAML ('' = the package's config/case2.yaml)",
+          read_only=True),
+    Param("simulator", True, "host the simulator", read_only=True),
+    Param("planners", True, "host one planner per robot", read_only=True),
+    Param("supervisor", True, "host the master's supervisor", read_only=True),
+    Param("record", True, "host the bag recorder", read_only=True),
+    Param("real_time_factor", 1.0, "0 = lockstep", lo=0.0, hi=1000.0, read_only=True),
+    Param("cmd_vel_stamped", False, "TwistStamped on cmd_vel", read_only=True),
+    Param("robot_poses", True, "planners use /robot_poses", read_only=True),
+    Param("control_rate", 20.0, "planner rate (Hz)", lo=0.0, hi=1000.0, positive=True,
+          read_only=True),
+    Param("exit_when_done", True, "end when every robot is done", read_only=True),
+    Param("lockstep_timeout", 2.0, "lockstep wait (wall s)", lo=0.0, hi=3600.0,
+          positive=True, read_only=True),
+    Param("cmd_timeout", 0.5, "watchdog (sim s), 0 = off", lo=0.0, hi=3600.0, read_only=True),
+    Param("executor", "events", "executor kind", choices=EXECUTORS, read_only=True),
+    Param("bag_dir", "", "recorder: where bags go ('' = its default, bags/)", read_only=True),
+    Param("summary_file", "", "write the summary JSON here too", read_only=True),
+    Param("trace_file", "", "save the simulator trace here", read_only=True),
+]
+
+
+def neighbour_radius(scenario) -> float:
+    """A distance beyond which no robot can push another: influence + both radii."""
+    return float(scenario.gains.rho0_robot + 2.0 * scenario.radii.max() + 1.0)
+
+
+def build(bring) -> dict[str, Any]:
+    """Create the hosted nodes from the ``sim`` node's parameters."""
+    from rclpy.parameter import Parameter
+
+    from apf_multi.nodes.planner import PlannerNode
+    from apf_multi.nodes.simulator import SimulatorNode
+    from apf_multi.nodes.supervisor import SupervisorNode
+
+    p = bring.p
+    scenario = load_scenario_param(p["scenario"], default=True)
+    path = scenario.source
+    lockstep = p["real_time_factor"] == 0.0
+    master = scenario.master_index
+    with_supervisor = bool(p["supervisor"]) and master is not None
+    if p["supervisor"] and master is None:
+        bring.get_logger().info(f"scenario {scenario.name!r} has no master: no supervisor")
+    strategy = getattr(scenario.supervisor, "strategy", "paper")
+    if with_supervisor and scenario.supervisor.enabled and strategy != "paper":
+        bring.get_logger().warning(
+            f"scenario {scenario.name!r} asks for supervisor.strategy {strategy!r}; the ROS "
+            "supervisor node implements 'paper' (the non-minimum speed rule on the master)")
+    common = [Parameter("scenario", value=path),
+              Parameter("cmd_vel_stamped", value=bool(p["cmd_vel_stamped"]))]
+    sim_time = [Parameter("use_sim_time", value=True)]
+    nodes: dict[str, Any] = {"scenario": scenario, "supervised": with_supervisor,
+                             "planners": []}
+    if p["simulator"]:
+        nodes["simulator"] = SimulatorNode(scenario=scenario, parameter_overrides=common + [
+            Parameter("real_time_factor", value=float(p["real_time_factor"])),
+            Parameter("exit_when_done", value=bool(p["exit_when_done"])),
+            Parameter("publish_robot_poses", value=bool(p["robot_poses"])),
+            Parameter("lockstep_timeout", value=float(p["lockstep_timeout"])),
+            Parameter("cmd_timeout", value=float(p["cmd_timeout"]))])
+    if p["planners"]:
+        for i, name in enumerate(scenario.names):
+            topic = "cmd_vel_nav" if with_supervisor and i == master else "cmd_vel"
+            nodes["planners"].append(PlannerNode(namespace=f"/{name}", scenario=scenario,
+                                                 parameter_overrides=(
+                common + sim_time + [
+                    Parameter("robot", value=name),
+                    Parameter("lockstep", value=lockstep),
+                    Parameter("cmd_vel_topic", value=topic),
+                    Parameter("control_rate", value=float(p["control_rate"])),
+                    Parameter("neighbour_radius", value=neighbour_radius(scenario)),
+                    Parameter("robot_poses_topic",
+                              value="/robot_poses" if p["robot_poses"] else "")])))
+    if with_supervisor:
+        nodes["supervisor"] = SupervisorNode(scenario=scenario,
+                                             parameter_overrides=common + sim_time)
+    if p["record"]:
+        extra = [Parameter("bag_dir", value=p["bag_dir"])] if p["bag_dir"] else []
+        nodes["recorder"] = _recorder(bring, common + sim_time + extra + [
+            Parameter("supervisor", value=with_supervisor)])
+    return nodes
+
+
+def _recorder(bring, overrides) -> Any:
+    """The recorder of the bag issue, if it is installed (imported only when wanted)."""
+    try:
+        from apf_multi.nodes.recorder import RecorderNode
+    except ImportError as exc:
+        bring.get_logger().warning(
+            f"record:=true but apf_multi.nodes.recorder.RecorderNode is not available "
+            f"({exc}); running without a bag (record:=false silences this)")
+        return None
+    return RecorderNode(parameter_overrides=overrides)
+
+
+class _Bringup:
+    """Holds the ``sim`` node's own parameters (a plain node: nothing else on it)."""
+
+    def __init__(self) -> None:
+        from rclpy.node import Node
+
+        self.node = Node("sim")
+        self.p = declare(self.node, BRINGUP_PARAMS)
+
+    def get_logger(self):
+        return self.node.get_logger()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The ``sim`` executable. Exit status: 0 done, 2 bad parameters or scenario."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from apf_multi.errors import UsageError
+    from apf_multi.nodes import make_executor, spin_until
+
+    rclpy.init(args=list(sys.argv if argv is None else argv))
+    bring = None
+    nodes: dict[str, Any] = {}
+    ros_nodes: list[Any] = []
+    try:
+        try:
+            bring = _Bringup()
+            nodes = build(bring)
+        except UsageError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        ros_nodes = [bring.node] + [n for key in ("simulator", "supervisor", "recorder")
+                                    if nodes.get(key) is not None for n in [nodes[key]]]
+        ros_nodes += nodes["planners"]
+        executor = make_executor(bring.p["executor"])
+        for node in ros_nodes:
+            executor.add_node(node)
+        sim = nodes.get("simulator")
+        began = time.monotonic()
+        with contextlib.suppress(KeyboardInterrupt, ExternalShutdownException):
+            spin_until(executor, lambda: sim is not None and sim.finished)
+            if nodes.get("recorder") is not None:
+                # the last samples are still queued for the recorder: let it take them
+                spin_until(executor, lambda: False, timeout=DRAIN_TIME, poll=0.05)
+        if sim is not None:
+            _report(bring, nodes, sim, time.monotonic() - began)
+        return 0
+    finally:
+        recorder = nodes.get("recorder")
+        if recorder is not None and hasattr(recorder, "close"):
+            try:
+                recorder.close()
+            except Exception as exc:  # report, but still tear the graph down
+                print(f"recorder: close failed: {exc}", file=sys.stderr)
+        for node in ros_nodes:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+def _report(bring, nodes: dict[str, Any], sim, wall: float) -> None:
+    """Print the summary JSON (stdout) and a one-line human report (stderr)."""
+    if not sim.started or not sim._t_rec:
+        print("sim: no sample was simulated", file=sys.stderr)
+        return
+    sup = nodes.get("supervisor")
+    # a hosted supervisor's state, else what a separate one reported on /supervisor/status
+    if sup is not None:
+        boosts, supervised = sup.rule.boosts, bool(sup.p["enabled"])
+    else:
+        boosts, supervised = sim.supervisor_boosts, sim.supervisor_enabled
+    summary = sim.summary(supervised, boosts=boosts)
+    summary["ros"] = {
+        "lockstep": sim.lockstep, "real_time_factor": sim.measured_rtf(),
+        "steps": sim.k, "lockstep_timeouts": sim.lockstep_timeouts,
+        "command_rate": float(sim.cmd_count.min() / sim.sim_time) if sim.sim_time else 0.0,
+        "finish_reason": sim.finish_reason or "interrupted",
+        "rejected": dict(sim.rejected),
+    }
+    recorder = nodes.get("recorder")
+    for attr in ("bag_path", "bag_dir", "path"):
+        if recorder is not None and getattr(recorder, attr, None):
+            summary["bag"] = str(getattr(recorder, attr))
+            break
+    text = json.dumps(summary, indent=2)
+    print(text, flush=True)
+    p = bring.p
+    if p["summary_file"]:
+        Path(p["summary_file"]).write_text(text + "\n", encoding="utf-8")
+    if p["trace_file"]:
+        sim.trace().save(p["trace_file"])
+    arrived = [n for n, r in summary["robots"].items() if r["reached"]]
+    print(f"sim: {summary['scenario']}: {len(arrived)}/{len(summary['robots'])} robots "
+          f"arrived in {summary['sim_time']:.2f} s sim time, {wall:.2f} s wall "
+          f"(real-time factor {sim.measured_rtf():.2f})", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

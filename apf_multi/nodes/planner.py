@@ -1,0 +1,407 @@
+"""APF planner node: one per robot, a drop-in velocity source over cmd_vel.
+
+Run it namespaced, e.g. ``planner --ros-args -r __ns:=/robot1 -p scenario:=case2.yaml``.
+
+Inputs: its own ``odom`` (nav_msgs/Odometry), its neighbours' poses (``/robot_poses``
+PoseArray when ``robot_poses_topic`` is set, else every other robot's ``/{name}/odom``),
+the obstacles (``/obstacles`` MarkerArray) and a goal at run time (``goal_pose``
+PoseStamped in ``odom_frame``, e.g. RViz's 2D Goal Pose). Output: ``cmd_vel`` (Twist, or
+TwistStamped stamped with the odometry it answers).
+
+The command is :func:`apf_multi.core.runner.plan` over the robots this planner knows, in the
+fixed ``robots`` order with its own row active, so it equals the headless runner's row. A
+robot within ``goal_tolerance`` of its goal stops (latched until a new goal).
+
+Timing: at ``control_rate`` Hz from the latest inputs; with ``lockstep``, exactly one
+command per own odometry message instead, computed once the neighbour poses of that same
+time are in (so a lockstep simulator run is deterministic). Odometry older than
+``odom_timeout`` (receipt time on the node clock) -> zero command, said once.
+
+Bad input (NaN, infinity, huge values, a goal or obstacles in another frame, an empty
+obstacle list) is dropped with a throttled warning. An empty MarkerArray keeps the last
+valid obstacles: "no markers" is what a crashed or misconfigured publisher sends, and
+driving as if the walls had vanished is the dangerous reading; a world with no obstacles
+is one DELETEALL marker (what the simulator publishes for it).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from collections.abc import Sequence
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from apf_multi.core.control import ControlGains, Limits
+from apf_multi.core.fields import Gains
+from apf_multi.core.geometry import Obstacles
+from apf_multi.core.runner import plan
+from apf_multi.nodes import conversions as conv
+from apf_multi.nodes.params import Param, declare, load_scenario_param, names_check, ros_name
+
+WARN_PERIOD = 5.0
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+GAIN_NAMES = ("k_att", "eta_obstacle", "rho0_obstacle", "eta_robot", "rho0_robot")
+CONTROL_NAMES = ("k_v", "k_w", "goal_tolerance")
+
+
+def _format_check(value: str) -> str | None:
+    return None if "{name}" in value else f"must contain {{name}}, got {value!r}"
+
+
+def planner_params(node: Node, scenario, robot: str) -> list[Param]:
+    """The planner's parameters, with defaults from ``scenario`` (or the core's)."""
+    spec = None
+    if scenario is not None and robot in scenario.names:
+        spec = scenario.robots[scenario.names.index(robot)]
+    gains = scenario.gains if scenario is not None else Gains()
+    control = scenario.control if scenario is not None else ControlGains()
+    pos = {"lo": 0.0, "hi": 1e9, "positive": True}
+    params = [
+        Param("robots", list(scenario.names) if scenario is not None else [],
+              "every robot's name in a fixed order (the scenario's); '' = only this one",
+              read_only=True, check=names_check, type_="string_array"),
+        Param("radii", [float(r) for r in scenario.radii] if scenario is not None else [],
+              "radius of each robot in `robots` order (default: all `radius`)",
+              read_only=True, type_="double_array",
+              check=lambda v: None if all(math.isfinite(r) and r > 0 for r in v)
+              else "radii must be positive numbers"),
+        Param("goal_x", float(spec.goal[0]) if spec else math.nan, "goal x in odom_frame (m)",
+              lo=-conv.MAX_COORDINATE, hi=conv.MAX_COORDINATE, optional=True),
+        Param("goal_y", float(spec.goal[1]) if spec else math.nan, "goal y in odom_frame (m)",
+              lo=-conv.MAX_COORDINATE, hi=conv.MAX_COORDINATE, optional=True),
+        *[Param(g, float(getattr(gains, g)), f"field gain {g}", **pos) for g in GAIN_NAMES],
+        *[Param(g, float(getattr(control, g)), f"control gain {g}", **pos)
+          for g in CONTROL_NAMES],
+        Param("v_max", float(spec.v_max) if spec else 2.0, "max linear speed (m/s)", **pos),
+        Param("w_max", float(spec.w_max) if spec else 2.0, "max angular speed (rad/s)", **pos),
+        Param("radius", float(spec.radius) if spec else 1.0, "this robot's radius (m)",
+              read_only=True, **pos),
+        Param("neighbour_radius", 0.0, "only robots this close (m) enter the field; 0 = all",
+              lo=0.0, hi=1e9),
+        Param("robot_poses_topic", "", "PoseArray of every robot in `robots` order ('' = "
+              "subscribe each neighbour's odometry)", read_only=True),
+        Param("neighbour_odom_topic", "/{name}/odom", "neighbour odometry topic pattern",
+              read_only=True, check=_format_check),
+        Param("odom_topic", "odom", "own odometry topic", read_only=True),
+        Param("cmd_vel_topic", "cmd_vel", "command topic (the master's planner: "
+              "cmd_vel_nav, filtered by the supervisor)", read_only=True),
+        Param("goal_topic", "goal_pose", "run-time goal topic (PoseStamped)", read_only=True),
+        Param("obstacles_topic", "/obstacles", "obstacle MarkerArray topic", read_only=True),
+        Param("cmd_vel_stamped", False, "publish TwistStamped (else Twist)", read_only=True),
+        Param("odom_frame", "odom", "frame of odometry, goals and obstacles", read_only=True),
+        Param("odom_reliability", "reliable", "QoS reliability of odometry subscriptions",
+              read_only=True, choices=("reliable", "best_effort")),
+        Param("control_rate", 20.0, "commands per second (without lockstep)",
+              read_only=True, lo=0.0, hi=1000.0, positive=True),
+        Param("odom_timeout", 0.5, "odometry older than this (s, node clock) -> zero "
+              "command; 0 = never", lo=0.0, hi=3600.0),
+        Param("lockstep", False, "one command per own odometry (for a lockstep simulator)",
+              read_only=True),
+        Param("wait_for_obstacles", True, "publish zero until the obstacles are known (from "
+              "the scenario or the obstacles topic)", read_only=True),
+    ]
+    return params
+
+
+class PlannerNode(Node):
+    """One robot's APF planner. ``scenario`` (already loaded, e.g. by the bring-up, which
+    then parses the file once for all planners) stands in for reading the parameter's file."""
+
+    def __init__(self, *, node_name: str = "planner", namespace: str | None = None,
+                 parameter_overrides=None, context=None, scenario=None) -> None:
+        super().__init__(node_name, namespace=namespace, context=context,
+                         parameter_overrides=parameter_overrides or [])
+        head = declare(self, [
+            Param("scenario", "", "scenario YAML for defaults (goal, gains, limits, robots, "
+                  "obstacles until /obstacles arrives); '' = none", read_only=True),
+            Param("robot", _namespace_basename(self.get_namespace()),
+                  "this robot's name (default: the namespace's last part)", read_only=True,
+                  check=ros_name),
+        ])
+        self.robot = head["robot"]
+        if scenario is None:
+            scenario = load_scenario_param(head["scenario"])
+        self.scenario = scenario
+        p = declare(self, planner_params(self, scenario, self.robot), self._on_param)
+        self.p = p
+        names = list(p["robots"]) or [self.robot]
+        if self.robot not in names:
+            from apf_multi.nodes.params import ParameterError
+            raise ParameterError(f"{self.get_fully_qualified_name()}: robot {self.robot!r} "
+                                 f"is not in robots {names}")
+        self.names = names
+        self.n = n = len(names)
+        self.me = names.index(self.robot)
+        radii = list(p["radii"]) or [p["radius"]] * n
+        if len(radii) != n:
+            from apf_multi.nodes.params import ParameterError
+            raise ParameterError(f"{self.get_fully_qualified_name()}: radii has {len(radii)} "
+                                 f"values for {n} robots")
+        self.radii = np.array(radii, dtype=float)
+        self.radii[self.me] = p["radius"]
+        self.frame = p["odom_frame"]
+        self.lockstep = bool(p["lockstep"])
+        self.stamped = bool(p["cmd_vel_stamped"])
+        self._rebuild_gains()
+
+        self.goal: np.ndarray | None = None
+        if math.isfinite(p["goal_x"]) and math.isfinite(p["goal_y"]):
+            self.goal = np.array([p["goal_x"], p["goal_y"]])
+        self.active = True
+        self.obstacles: Obstacles | None = scenario.obstacles if scenario is not None else None
+        self.wait_for_obstacles = bool(p["wait_for_obstacles"])
+
+        # Poses of every robot in `names` order; scenario starts until messages come.
+        self.pose = np.zeros((n, 3))
+        self.seen = np.zeros(n, dtype=bool)
+        self.stamps = np.full(n, -1, dtype=np.int64)
+        if scenario is not None:
+            for i, name in enumerate(names):
+                if name in scenario.names:
+                    self.pose[i] = scenario.starts[scenario.names.index(name)]
+                    self.seen[i] = True
+        self.seen[self.me] = False  # own pose only from odometry
+        self.snapshot_stamp = -1
+        self.own_stamp = -1
+        self.prev_own_stamp = -1
+        self.own_received: float | None = None  # node-clock seconds
+        self.pending: int | None = None  # lockstep: stamp of the odometry to answer
+        self.stale_said = False
+        self.rejected: Counter[str] = Counter()
+        self._last_warn: dict[str, float] = {}
+        self.commands_sent = 0
+
+        reliability = (ReliabilityPolicy.BEST_EFFORT if p["odom_reliability"] == "best_effort"
+                       else ReliabilityPolicy.RELIABLE)
+        odom_qos = QoSProfile(depth=10, reliability=reliability)
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        from geometry_msgs.msg import PoseArray, PoseStamped
+        from nav_msgs.msg import Odometry
+        from visualization_msgs.msg import MarkerArray
+
+        self.cmd_pub = self.create_publisher(conv.twist_type(self.stamped), p["cmd_vel_topic"],
+                                             reliable)
+        self.cmd_encoder = conv.CommandEncoder(self.stamped, f"{self.robot}/base_link")
+        # raw: decoding the few fields used from CDR is ~10x cheaper than rclpy's messages
+        self.create_subscription(Odometry, p["odom_topic"], self._on_own_odom, odom_qos,
+                                 raw=True)
+        if p["robot_poses_topic"]:
+            self.create_subscription(PoseArray, p["robot_poses_topic"], self._on_poses,
+                                     reliable, raw=True)
+        else:
+            for i, name in enumerate(names):
+                if i != self.me:
+                    self.create_subscription(
+                        Odometry, p["neighbour_odom_topic"].format(name=name),
+                        lambda data, i=i: self._on_neighbour(i, data), odom_qos, raw=True)
+        self.create_subscription(PoseStamped, p["goal_topic"], self._on_goal, reliable)
+        self.create_subscription(MarkerArray, p["obstacles_topic"], self._on_obstacles, LATCHED)
+        self.timer = (None if self.lockstep
+                      else self.create_timer(1.0 / p["control_rate"], self._on_timer))
+        where = (f"goal ({self.goal[0]:g}, {self.goal[1]:g})" if self.goal is not None
+                 else "no goal yet")
+        rate = "lockstep" if self.lockstep else "{:g} Hz".format(p["control_rate"])
+        self.get_logger().info(
+            f"{self.robot}: {where}, {n} robots known, {rate} on "
+            f"{self.cmd_pub.topic_name} ({conv.twist_type(self.stamped).__name__})")
+
+    # -- parameters -----------------------------------------------------------------------
+
+    def _rebuild_gains(self) -> None:
+        p = self.p
+        self.gains = Gains(**{g: p[g] for g in GAIN_NAMES})
+        self.control = ControlGains(**{g: p[g] for g in CONTROL_NAMES})
+        n = self.n
+        inf = np.full(n, np.inf)
+        self.limits = Limits(np.full(n, p["v_max"]), np.full(n, p["w_max"]), inf, inf)
+        self.neighbour_radius = p["neighbour_radius"]
+
+    def _on_param(self, name: str, value) -> None:
+        self.p[name] = value
+        if name in GAIN_NAMES + CONTROL_NAMES + ("v_max", "w_max", "neighbour_radius"):
+            self._rebuild_gains()
+        elif name in ("goal_x", "goal_y"):
+            x, y = self.p["goal_x"], self.p["goal_y"]
+            if math.isfinite(x) and math.isfinite(y):
+                self._set_goal(x, y)
+
+    # -- inputs ---------------------------------------------------------------------------
+
+    def _reject(self, topic: str, reason: str) -> None:
+        self.rejected[topic] += 1
+        now = time.monotonic()
+        if now - self._last_warn.get(topic, -math.inf) >= WARN_PERIOD:
+            self._last_warn[topic] = now
+            self.get_logger().warning(f"rejected a message on {topic}: {reason} "
+                                      f"({self.rejected[topic]} so far)")
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_own_odom(self, data: bytes) -> None:
+        try:
+            o = conv.odometry_from_cdr(data, self.frame)
+        except conv.BadMessage as exc:
+            self._reject("odom", str(exc))
+            return
+        self.pose[self.me] = (o.x, o.y, o.yaw)
+        self.prev_own_stamp = self.own_stamp
+        self.own_stamp = o.stamp_ns
+        self.own_received = self._now()
+        if self.stale_said:
+            self.stale_said = False
+            self.get_logger().info("odometry is back")
+        if self.lockstep:
+            self.pending = o.stamp_ns  # a newer sample supersedes an unanswered one
+            self._try_answer()
+
+    def _on_neighbour(self, i: int, data: bytes) -> None:
+        try:
+            o = conv.odometry_from_cdr(data, self.frame)
+        except conv.BadMessage as exc:
+            self._reject(f"{self.names[i]} odom", str(exc))
+            return
+        self.pose[i] = (o.x, o.y, o.yaw)
+        self.seen[i] = True
+        self.stamps[i] = o.stamp_ns
+        if self.pending is not None:
+            self._try_answer()
+
+    def _on_poses(self, data: bytes) -> None:
+        try:
+            stamp, frame, pose = conv.pose_array_from_cdr(data)
+            conv.check_frame(frame, self.frame, "robot poses")
+            if len(pose) != self.n:
+                raise conv.BadMessage(f"robot poses: {len(pose)} poses for {self.n} robots")
+        except conv.BadMessage as exc:
+            self._reject("robot_poses", str(exc))
+            return
+        own = self.pose[self.me].copy()
+        self.pose[:] = pose
+        self.pose[self.me] = own
+        self.seen[:] = True
+        self.seen[self.me] = False
+        self.snapshot_stamp = stamp
+        if self.pending is not None:
+            self._try_answer()
+
+    def _on_goal(self, msg) -> None:
+        try:
+            x, y = conv.goal_values(msg, self.frame)
+        except conv.BadMessage as exc:
+            self._reject("goal_pose", str(exc))
+            return
+        self._set_goal(x, y)
+
+    def _set_goal(self, x: float, y: float) -> None:
+        self.goal = np.array([x, y], dtype=float)
+        self.active = True
+        self.get_logger().info(f"new goal ({x:g}, {y:g})")
+
+    def _on_obstacles(self, msg) -> None:
+        try:
+            obstacles = conv.markers_to_obstacles(msg, self.frame)
+        except conv.BadMessage as exc:
+            self._reject("obstacles", f"{exc}; keeping the previous obstacles")
+            return
+        self.obstacles = obstacles
+        if self.pending is not None:
+            self._try_answer()
+
+    # -- commands -------------------------------------------------------------------------
+
+    def _neighbours_ready(self, stamp: int) -> bool:
+        """Lockstep: are the other robots' poses of ``stamp`` in? Only streams that kept up
+        with the previous sample are waited for (a dead neighbour does not block)."""
+        prev = self.prev_own_stamp
+        if self.p["robot_poses_topic"]:
+            return self.snapshot_stamp >= stamp or self.snapshot_stamp < prev or prev < 0
+        others = np.flatnonzero(self.seen)
+        alive = others[self.stamps[others] >= prev] if prev >= 0 else others[:0]
+        return bool(np.all(self.stamps[alive] >= stamp))
+
+    def _try_answer(self) -> None:
+        stamp = self.pending
+        if stamp is None or not self._neighbours_ready(stamp):
+            return
+        if self.wait_for_obstacles and self.obstacles is None:
+            return
+        self.pending = None
+        v, w = self.command()
+        self._publish(v, w, stamp)
+
+    def _on_timer(self) -> None:
+        if self.own_received is None:
+            self._publish(0.0, 0.0, None)
+            return
+        timeout = self.p["odom_timeout"]
+        age = self._now() - self.own_received
+        if timeout > 0 and age > timeout:
+            if not self.stale_said:
+                self.stale_said = True
+                self.get_logger().warning(
+                    f"odometry is stale ({age:.2f} s > odom_timeout {timeout:g} s): "
+                    "publishing zero")
+            self._publish(0.0, 0.0, self.own_stamp)
+            return
+        v, w = self.command()
+        self._publish(v, w, self.own_stamp)
+
+    def _publish(self, v: float, w: float, stamp: int | None) -> None:
+        self.cmd_pub.publish(self.cmd_encoder.encode(
+            v, w, stamp if stamp is not None and stamp >= 0 else 0))
+        self.commands_sent += 1
+
+    def command(self) -> tuple[float, float]:
+        """The APF command at the current inputs (zero without goal, odometry, obstacles,
+        or once at the goal)."""
+        if self.goal is None or self.own_stamp < 0:
+            return 0.0, 0.0
+        if self.obstacles is None and self.wait_for_obstacles:
+            return 0.0, 0.0
+        own = self.pose[self.me]
+        dx, dy = own[0] - self.goal[0], own[1] - self.goal[1]
+        if self.active and math.sqrt(dx * dx + dy * dy) <= self.control.goal_tolerance:
+            self.active = False
+            self.get_logger().info(f"reached goal ({self.goal[0]:g}, {self.goal[1]:g})")
+        if not self.active:
+            return 0.0, 0.0
+        use = self.seen.copy()
+        use[self.me] = True
+        if self.neighbour_radius > 0:
+            d = self.pose[:, :2] - own[:2]
+            use &= d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= self.neighbour_radius ** 2
+        idx = np.flatnonzero(use)
+        me = int(np.searchsorted(idx, self.me))
+        pose = self.pose[idx]
+        goals = pose[:, :2].copy()
+        goals[me] = self.goal
+        active = np.zeros(len(idx), dtype=bool)
+        active[me] = True
+        lim = self.limits
+        limits = Limits(lim.v_max[idx], lim.w_max[idx], lim.a_max[idx], lim.alpha_max[idx])
+        v, w = plan(pose, goals, self.radii[idx], self.obstacles or Obstacles(), self.gains,
+                    self.control, limits, active)
+        return float(v[me]), float(w[me])
+
+
+def _namespace_basename(namespace: str) -> str:
+    base = namespace.rstrip("/").rsplit("/", 1)[-1]
+    return base or "robot"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``planner`` executable: one PlannerNode (use ``--ros-args -r __ns:=/NAME``)."""
+    from apf_multi.nodes import run_main
+
+    return run_main(lambda: [PlannerNode()], argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,414 @@
+"""Kinematic simulator node: N unicycle robots of a scenario over ROS 2.
+
+Per robot NAME (scenario order) it subscribes ``NAME/cmd_vel`` (Twist, or TwistStamped with
+``cmd_vel_stamped``) and ``NAME/goal_pose`` (to know when a robot is done), and publishes
+``NAME/odom`` every step; it publishes ``/clock``, the obstacles once on ``/obstacles``
+(transient local: latched) and, with ``publish_robot_poses``, every robot's pose in one
+``/robot_poses`` PoseArray per step, so a planner needs one subscription for all its
+neighbours instead of N-1.
+
+Physics is :class:`apf_multi.core.runner.Base` (speed and acceleration limits, unicycle),
+and the samples go into the same :class:`~apf_multi.core.runner.Trace` the headless runner
+fills, so :func:`apf_multi.core.metrics.summarize` gives comparable numbers.
+
+Stepping:
+
+* ``real_time_factor > 0``: one step every ``step / real_time_factor`` wall seconds, with the
+  latest command of each robot; a robot whose last command is older than ``cmd_timeout``
+  (sim time) is commanded to stop, like a real base's watchdog.
+* ``real_time_factor = 0``, lockstep: after publishing sample k the simulator waits until
+  every robot has answered it (TwistStamped: a command stamped with sample k's time; Twist:
+  any command received after sample k went out), then steps at once. After
+  ``lockstep_timeout`` wall seconds it steps anyway and says which robots did not answer.
+  The order of one step is the headless runner's, so a lockstep run reproduces it.
+
+Before the first sample it waits (at most ``startup_timeout`` wall seconds) until every
+``odom`` has a subscriber and every ``cmd_vel`` a publisher, so no planner misses sample 0.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from apf_multi.core.frames import yaw_to_quaternion
+from apf_multi.core.metrics import summarize
+from apf_multi.core.runner import Base, Trace, goal_distances
+from apf_multi.core.scenario import Scenario
+from apf_multi.nodes import conversions as conv
+from apf_multi.nodes.params import Param, declare, load_scenario_param
+
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+WARN_PERIOD = 5.0  # s between repeats of one kind of warning
+
+PARAMS = [
+    Param("scenario", "", "scenario YAML file ('' = the package's config/case2.yaml)",
+          read_only=True),
+    Param("real_time_factor", 1.0, "sim seconds per wall second; 0 = lockstep", lo=0.0,
+          hi=1000.0, read_only=True),
+    Param("lockstep_timeout", 2.0, "lockstep: wall seconds to wait for every robot's "
+          "command before stepping anyway", lo=0.0, hi=3600.0, positive=True),
+    Param("startup_timeout", 30.0, "wall seconds to wait for every robot's planner before "
+          "the first sample (0 = do not wait)", lo=0.0, hi=3600.0, read_only=True),
+    Param("startup_settle", 0.25, "wall seconds between 'every planner matched' and the "
+          "first sample (lets both ends of each connection finish matching)", lo=0.0,
+          hi=60.0, read_only=True),
+    Param("cmd_timeout", 0.5, "a robot with no command for this long (sim s) stops; 0 = "
+          "never", lo=0.0, hi=3600.0),
+    Param("cmd_vel_stamped", False, "cmd_vel is geometry_msgs/TwistStamped (else Twist)",
+          read_only=True),
+    Param("odom_frame", "odom", "world-fixed frame of odometry, goals and obstacles",
+          read_only=True),
+    Param("publish_robot_poses", True, "publish /robot_poses (PoseArray, scenario order)",
+          read_only=True),
+    Param("exit_when_done", True, "finish when every robot is at its goal or at duration"),
+    Param("duration", 0.0, "sim seconds to run; 0 = the scenario's duration", lo=0.0,
+          hi=1e7, read_only=True),
+]
+
+
+class SimulatorNode(Node):
+    """The simulator. ``scenario`` (an already loaded Scenario) overrides the parameter."""
+
+    def __init__(self, *, node_name: str = "simulator", namespace: str | None = None,
+                 parameter_overrides=None, context=None, scenario: Scenario | None = None,
+                 ) -> None:
+        super().__init__(node_name, namespace=namespace, context=context,
+                         parameter_overrides=parameter_overrides or [])
+        p = declare(self, PARAMS, self._on_param)
+        self.scenario = scenario or load_scenario_param(p["scenario"], default=True)
+        s = self.scenario
+        self.rtf = float(p["real_time_factor"])
+        self.lockstep = self.rtf == 0.0
+        self.lockstep_timeout = float(p["lockstep_timeout"])
+        self.cmd_timeout = float(p["cmd_timeout"])
+        self.exit_when_done = bool(p["exit_when_done"])
+        self.stamped = bool(p["cmd_vel_stamped"])
+        self.frame = p["odom_frame"]
+        self.names = s.names
+        self.n = n = len(self.names)
+        self.dt = s.step
+        self.dt_ns = int(round(s.step * 1e9))
+        duration = p["duration"] or s.duration
+        self.steps = int(round(duration / self.dt))
+        self.goals = s.goals.copy()
+        self.tol = s.control.goal_tolerance
+        self.base = Base(s.starts, s.limits)
+        self.active = np.ones(n, dtype=bool)
+        self.cmd_v = np.zeros(n)
+        self.cmd_w = np.zeros(n)
+        self.cmd_time = np.zeros(n)  # sim time each robot's last command arrived
+        self.stale = np.zeros(n, dtype=bool)  # watchdog has stopped this robot
+        self.answered = np.zeros(n, dtype=bool)
+        self.cmd_count = np.zeros(n, dtype=np.int64)  # valid commands received per robot
+        self.k = 0
+        self.started = False
+        self.finished = False
+        self.finish_reason = ""
+        self.rejected: Counter[str] = Counter()
+        self.lockstep_timeouts = 0
+        self._last_warn: dict[str, float] = {}
+        self._t_rec: list[float] = []
+        self._pose_rec: list[np.ndarray] = []
+        self._v_rec: list[np.ndarray] = []
+        self._w_rec: list[np.ndarray] = []
+        self._vc_rec: list[np.ndarray] = []
+        self._wc_rec: list[np.ndarray] = []
+        self._wall_start = 0.0
+        self._wall_end: float | None = None
+        self._sample_wall = 0.0
+        self._ready_since: float | None = None
+        self._created = time.monotonic()
+        self.startup_timeout = float(p["startup_timeout"])
+        self.startup_settle = float(p["startup_settle"])
+
+        cmd_type = conv.twist_type(self.stamped)
+        self.clock_pub = self.create_publisher(_clock_type(), "/clock", RELIABLE)
+        self.odom_pubs = [self.create_publisher(_odom_type(), f"{name}/odom", RELIABLE)
+                          for name in self.names]
+        self.odom_encoders = [conv.OdometryEncoder(name, self.frame) for name in self.names]
+        self.cmd_subs = [
+            self.create_subscription(cmd_type, f"{name}/cmd_vel",
+                                     lambda data, i=i: self._on_cmd(i, data), RELIABLE,
+                                     raw=True)
+            for i, name in enumerate(self.names)]
+        self.goal_subs = [
+            self.create_subscription(_goal_type(), f"{name}/goal_pose",
+                                     lambda msg, i=i: self._on_goal(i, msg), RELIABLE)
+            for i, name in enumerate(self.names)]
+        self.poses_pub = (self.create_publisher(_pose_array_type(), "/robot_poses", RELIABLE)
+                          if p["publish_robot_poses"] else None)
+        self.obstacles_pub = self.create_publisher(_marker_array_type(), "/obstacles", LATCHED)
+        self.obstacles_pub.publish(conv.obstacles_to_markers(
+            s.obstacles, s.obstacle_specs, self.frame))
+        self._clock_msg = _clock_type()()
+        self.supervisor_boosts: int | None = None  # from /supervisor/status, if one runs
+        self.supervisor_enabled = False  # ... and whether it applies the rule
+        self.create_subscription(conv.status_type(), "/supervisor/status", self._on_status,
+                                 RELIABLE)
+
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._steady = steady
+        self._start_timer = self.create_timer(0.02, self._try_start, clock=steady)
+        self._step_timer = None
+        self._watch_timer = None
+        self.get_logger().info(
+            f"scenario {s.name!r} ({s.source}): {n} robots, step {self.dt} s, "
+            f"{'lockstep' if self.lockstep else f'real-time factor {self.rtf:g}'}, "
+            f"cmd_vel {cmd_type.__name__}")
+
+    # -- parameters -----------------------------------------------------------------------
+
+    def _on_param(self, name: str, value) -> None:
+        if name == "lockstep_timeout":
+            self.lockstep_timeout = float(value)
+        elif name == "cmd_timeout":
+            self.cmd_timeout = float(value)
+        elif name == "exit_when_done":
+            self.exit_when_done = bool(value)
+            if value and self.started:
+                self._check_end()
+
+    # -- start-up -------------------------------------------------------------------------
+
+    def graph_ready(self) -> bool:
+        """Every robot's odometry has a matched subscriber and cmd_vel a matched publisher."""
+        return (all(pub.get_subscription_count() > 0 for pub in self.odom_pubs)
+                and all(sub.get_publisher_count() > 0 for sub in self.cmd_subs))
+
+    def _try_start(self) -> None:
+        now = time.monotonic()
+        waited = now - self._created
+        if self.startup_timeout > 0 and waited < self.startup_timeout:
+            if not self.graph_ready():
+                self._ready_since = None
+                return
+            if self._ready_since is None:
+                self._ready_since = now
+            if now - self._ready_since < self.startup_settle:
+                return
+        elif self.startup_timeout > 0 and not self.graph_ready():
+            missing = [name for name, pub, sub in zip(self.names, self.odom_pubs,
+                                                      self.cmd_subs, strict=True)
+                       if pub.get_subscription_count() == 0 or sub.get_publisher_count() == 0]
+            self.get_logger().warning(
+                f"starting without planners for {', '.join(missing)} after "
+                f"{self.startup_timeout:g} s (startup_timeout)")
+        self._start_timer.cancel()
+        self.destroy_timer(self._start_timer)
+        self.started = True
+        self._wall_start = time.monotonic()
+        if self.lockstep:
+            period = max(0.005, min(0.05, self.lockstep_timeout / 4))
+            self._watch_timer = self.create_timer(period, self._lockstep_watch,
+                                                  clock=self._steady)
+        else:
+            self._step_timer = self.create_timer(self.dt / self.rtf, self._advance,
+                                                 clock=self._steady)
+        self._publish_sample()
+
+    # -- inputs ---------------------------------------------------------------------------
+
+    def _warn(self, key: str, text: str) -> None:
+        """A warning at most every WARN_PERIOD seconds per ``key``."""
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -math.inf) >= WARN_PERIOD:
+            self._last_warn[key] = now
+            self.get_logger().warning(text)
+
+    def _reject(self, topic: str, reason: str) -> None:
+        self.rejected[topic] += 1
+        self._warn(topic, f"rejected a message on {topic}: {reason} "
+                          f"({self.rejected[topic]} so far)")
+
+    def _on_cmd(self, i: int, data: bytes) -> None:
+        try:
+            v, w, stamp = conv.command_from_cdr(data, self.stamped)
+        except conv.BadMessage as exc:
+            self._reject(f"{self.names[i]}/cmd_vel", str(exc))
+            return
+        self.cmd_v[i] = v
+        self.cmd_w[i] = w
+        self.cmd_count[i] += 1
+        self.cmd_time[i] = self.k * self.dt
+        if self.stale[i]:
+            self.stale[i] = False
+            self.get_logger().info(f"{self.names[i]}: commands again")
+        if not (self.lockstep and self.started) or self.finished or self.answered[i]:
+            return
+        if stamp is not None and stamp != self.k * self.dt_ns:
+            return  # answers another sample
+        self.answered[i] = True
+        if self.answered.all():
+            self._advance()
+
+    def _on_goal(self, i: int, msg) -> None:
+        try:
+            x, y = conv.goal_values(msg, self.frame)
+        except conv.BadMessage as exc:
+            self._reject(f"{self.names[i]}/goal_pose", str(exc))
+            return
+        self.goals[i] = (x, y)
+        self.active[i] = True
+        self.get_logger().info(f"{self.names[i]}: new goal ({x:g}, {y:g})")
+
+    def _on_status(self, msg) -> None:
+        try:
+            values = conv.status_values(msg)
+            self.supervisor_boosts = int(values["boosts"])
+            self.supervisor_enabled = values.get("enabled", "true") == "true"
+        except (conv.BadMessage, KeyError, ValueError) as exc:
+            self._reject("/supervisor/status", f"no boosts count ({exc})")
+
+    # -- stepping -------------------------------------------------------------------------
+
+    def _lockstep_watch(self) -> None:
+        if self.finished or time.monotonic() - self._sample_wall < self.lockstep_timeout:
+            return
+        missing = [self.names[i] for i in np.flatnonzero(~self.answered)]
+        self.lockstep_timeouts += 1
+        self._warn("lockstep", f"lockstep: no answer to t = {self.k * self.dt:.3f} s within "
+                               f"{self.lockstep_timeout:g} s from {', '.join(missing)}; "
+                               f"stepping without them ({self.lockstep_timeouts} so far)")
+        self._advance()
+
+    def _advance(self) -> None:
+        """Apply the commands (after the watchdog), step the bases, publish the next sample."""
+        if self.finished or not self.started:
+            return
+        t = self.k * self.dt
+        v, w = self.cmd_v.copy(), self.cmd_w.copy()
+        if self.cmd_timeout > 0:
+            late = (t - self.cmd_time > self.cmd_timeout + 1e-9) & ~self.stale
+            for i in np.flatnonzero(late):
+                self.get_logger().warning(
+                    f"{self.names[i]}: no cmd_vel for {self.cmd_timeout:g} s: stopping")
+            self.stale |= late
+            v[self.stale] = 0.0
+            w[self.stale] = 0.0
+        if self.k <= self.steps:
+            self._vc_rec.append(v)
+            self._wc_rec.append(w)
+        self.base.step(v, w, self.dt)
+        self.k += 1
+        self._publish_sample()
+
+    def _publish_sample(self) -> None:
+        """Sample k: /clock, /robot_poses, every odometry; record it; check for the end."""
+        k = self.k
+        t_ns = k * self.dt_ns
+        self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
+        self.clock_pub.publish(self._clock_msg)
+        pose, v, w = self.base.pose, self.base.v, self.base.w
+        if self.poses_pub is not None:
+            self.poses_pub.publish(conv.pose_array_cdr(pose, t_ns, self.frame))
+        _, _, qz, qw = yaw_to_quaternion(pose[:, 2])
+        rows = zip(self.odom_pubs, self.odom_encoders, pose[:, 0].tolist(),
+                   pose[:, 1].tolist(), qz.tolist(), qw.tolist(), v.tolist(), w.tolist(),
+                   strict=True)
+        for pub, enc, x, y, z_, w_, vv, ww in rows:
+            pub.publish(enc.encode(t_ns, x, y, z_, w_, vv, ww))
+        self._sample_wall = time.monotonic()
+        self.answered[:] = False
+        if k <= self.steps:
+            self._t_rec.append(k * self.dt)
+            self._pose_rec.append(pose.copy())
+            self._v_rec.append(v.copy())
+            self._w_rec.append(w.copy())
+        self.active &= goal_distances(pose, self.goals) > self.tol
+        self._check_end()
+
+    def _check_end(self) -> None:
+        if self.finished or not self.exit_when_done:
+            return
+        if not self.active.any():
+            self._finish("every robot is at its goal")
+        elif self.k >= self.steps:
+            self._finish(f"duration {self.steps * self.dt:g} s reached")
+
+    def _finish(self, reason: str) -> None:
+        self.finished = True
+        self.finish_reason = reason
+        self._wall_end = time.monotonic()
+        for timer in (self._step_timer, self._watch_timer):
+            if timer is not None:
+                timer.cancel()
+        self.get_logger().info(f"finished at t = {self.k * self.dt:.2f} s: {reason}")
+
+    # -- results --------------------------------------------------------------------------
+
+    @property
+    def sim_time(self) -> float:
+        return self.k * self.dt
+
+    @property
+    def wall_time(self) -> float:
+        if not self.started:
+            return 0.0
+        end = self._wall_end if self._wall_end is not None else time.monotonic()
+        return end - self._wall_start
+
+    def measured_rtf(self) -> float:
+        """Sim seconds per wall second since the first sample."""
+        wall = self.wall_time
+        return self.sim_time / wall if wall > 0 else 0.0
+
+    def trace(self) -> Trace:
+        """The samples so far, as the headless runner's Trace (boosted: all False; the
+        supervisor's count comes separately)."""
+        t = np.array(self._t_rec)
+        n_t = len(t)
+        n = self.n
+        pose = np.array(self._pose_rec).reshape(n_t, n, 3)
+        v_cmd = np.full((n_t, n), np.nan)
+        w_cmd = np.full((n_t, n), np.nan)
+        m = min(len(self._vc_rec), n_t)
+        if m:
+            v_cmd[:m] = np.array(self._vc_rec[:m])
+            w_cmd[:m] = np.array(self._wc_rec[:m])
+        return Trace(list(self.names), t, pose, np.array(self._v_rec).reshape(n_t, n),
+                     np.array(self._w_rec).reshape(n_t, n), np.zeros(n_t, dtype=bool),
+                     v_cmd, w_cmd, None)
+
+    def summary(self, supervisor: bool, boosts: int | None = None) -> dict:
+        """:func:`apf_multi.core.metrics.summarize` of the run (goals: the current ones)."""
+        return summarize(self.trace(), self.scenario, supervisor, self.wall_time,
+                         goals=self.goals, boosts=boosts)
+
+
+def _clock_type():
+    from rosgraph_msgs.msg import Clock as ClockMsg
+
+    return ClockMsg
+
+
+def _odom_type():
+    from nav_msgs.msg import Odometry
+
+    return Odometry
+
+
+def _goal_type():
+    from geometry_msgs.msg import PoseStamped
+
+    return PoseStamped
+
+
+def _pose_array_type():
+    from geometry_msgs.msg import PoseArray
+
+    return PoseArray
+
+
+def _marker_array_type():
+    from visualization_msgs.msg import MarkerArray
+
+    return MarkerArray

@@ -1,0 +1,264 @@
+"""The installed executables over real DDS, found the way ``ros2 run`` finds them.
+
+``colcon_prefix`` (test/conftest.py) builds the package with colcon; the tests run
+``<prefix>/lib/apf_multi/{sim,planner,supervisor}`` as child processes (own process group,
+killed at the end) and look at the graph from this process, a separate DDS participant.
+The scenario is config/case2.yaml (the paper's case 2, where the supervisor gets both robots
+through); if it is missing, a small two-robot scenario written here.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+from nodes_util import REPO, Ros, reliable
+
+pytestmark = pytest.mark.ros
+
+CASE2 = REPO / "config" / "case2.yaml"
+FALLBACK = """\
+name: pair
+step: 0.05
+duration: 60.0
+robots:
+  - {name: robot1, start: [0.0, 0.0, 0.0], goal: [12.0, 1.0], master: true}
+  - {name: robot2, start: [12.0, -1.0, 3.14159], goal: [0.0, -1.0]}
+obstacles:
+  - circle: {center: [6.0, 6.0], radius: 1.0}
+  - box: {center: [6.0, -7.0], size: [2.0, 1.0]}
+supervisor: {enabled: true, v_min: 0.3, d_min: 1.0}
+"""
+
+
+@pytest.fixture
+def scenario_path(tmp_path: Path) -> Path:
+    if CASE2.is_file():
+        return CASE2
+    path = tmp_path / "pair.yaml"
+    path.write_text(FALLBACK, encoding="utf-8")
+    return path
+
+
+def _env(prefix) -> dict[str, str]:
+    env = dict(prefix.env)
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION"):
+        env[key] = os.environ[key]
+    env.pop("ROS_STATIC_PEERS", None)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def _headless(path: Path) -> dict:
+    from apf_multi.core.metrics import summarize
+    from apf_multi.core.runner import run
+    from apf_multi.core.scenario import load_scenario
+
+    scenario = load_scenario(path)
+    result = run(scenario)
+    return summarize(result.trace, scenario, result.supervisor, result.wall_time,
+                     boosts=result.boosts)
+
+
+def _ros_args(**params) -> list[str]:
+    out = ["--ros-args"]
+    for name, value in params.items():
+        text = str(value).lower() if isinstance(value, bool) else str(value)
+        out += ["-p", f"{name}:={text}"]
+    return out
+
+
+@pytest.mark.timeout(240)
+@pytest.mark.parametrize("mode", ["twist_recorded", "stamped"])
+def test_sim_runs_the_scenario_like_the_headless_runner(colcon_prefix, procs, tmp_path,
+                                                        scenario_path, mode) -> None:
+    """`sim` (lockstep, exit_when_done) brings both robots in, with the headless summary."""
+    stamped = mode == "stamped"
+    recorded = mode == "twist_recorded"
+    summary_file = tmp_path / "summary.json"
+    bag = tmp_path / "bag"
+    sim = procs([str(colcon_prefix.exe("sim")), *_ros_args(
+        scenario=scenario_path, real_time_factor=0.0, cmd_vel_stamped=stamped,
+        record=recorded, bag_dir=bag, summary_file=summary_file)],
+        _env(colcon_prefix), "sim")
+    assert sim.wait(180) == 0, sim.report()
+    printed = json.loads(sim.stdout)
+    assert printed == json.loads(summary_file.read_text())
+    want = _headless(scenario_path)
+    assert printed["ros"]["lockstep"] and printed["ros"]["lockstep_timeouts"] == 0, sim.report()
+    for key, value in want.items():
+        if key != "wall_time":
+            assert printed[key] == value, f"{key}: ROS {printed[key]} vs headless {value}"
+    if scenario_path == CASE2:
+        assert all(r["reached"] for r in printed["robots"].values()), printed["robots"]
+    if recorded:
+        assert (bag / "metadata.yaml").is_file(), sim.report()
+        assert printed["bag"] == str(bag)
+
+
+EXPECTED_TYPES = {
+    "/clock": "rosgraph_msgs/msg/Clock",
+    "/obstacles": "visualization_msgs/msg/MarkerArray",
+    "/robot_poses": "geometry_msgs/msg/PoseArray",
+    "/supervisor/status": "diagnostic_msgs/msg/DiagnosticArray",
+}
+
+
+@pytest.mark.timeout(120)
+def test_topics_and_types_seen_from_another_process(colcon_prefix, procs, scenario_path
+                                                    ) -> None:
+    """The running graph has every topic with its type, latched obstacles, REP 105 frames."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from visualization_msgs.msg import MarkerArray
+
+    from apf_multi.core.scenario import load_scenario
+    from apf_multi.nodes import conversions as conv
+
+    scenario = load_scenario(scenario_path)
+    names = scenario.names
+    master = names[scenario.master_index]
+    expected = dict(EXPECTED_TYPES)
+    for name in names:
+        expected[f"/{name}/odom"] = "nav_msgs/msg/Odometry"
+        expected[f"/{name}/cmd_vel"] = "geometry_msgs/msg/Twist"
+        expected[f"/{name}/goal_pose"] = "geometry_msgs/msg/PoseStamped"
+    expected[f"/{master}/cmd_vel_nav"] = "geometry_msgs/msg/Twist"
+
+    sim = procs([str(colcon_prefix.exe("sim")), *_ros_args(
+        scenario=scenario_path, real_time_factor=1.0, record=False)],
+        _env(colcon_prefix), "sim")
+    ros = Ros()
+    try:
+        probe = ros.node("graph_probe")
+        got: dict[str, list] = {"odom": [], "obstacles": [], "status": []}
+        probe.create_subscription(Odometry, f"/{names[0]}/odom", got["odom"].append,
+                                  reliable())
+        probe.create_subscription(DiagnosticArray, "/supervisor/status", got["status"].append,
+                                  reliable())
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+        def types() -> dict[str, list[str]]:
+            return dict(probe.get_topic_names_and_types())
+
+        def complete() -> bool:
+            seen = types()
+            return all(seen.get(t) == [ty] for t, ty in expected.items())
+
+        def wrong() -> dict[str, list[str] | None]:
+            seen = types()
+            return {t: seen.get(t) for t, ty in expected.items() if seen.get(t) != [ty]}
+
+        assert ros.wait(complete, timeout=45), f"missing/wrong: {wrong()}\n{sim.report()}"
+        # joins late on purpose: the obstacles must still come (transient local)
+        probe.create_subscription(MarkerArray, "/obstacles", got["obstacles"].append, latched)
+        assert ros.wait(lambda: got["obstacles"] and len(got["odom"]) >= 3 and got["status"],
+                        timeout=20), ({k: len(v) for k, v in got.items()}, sim.report())
+        specs = conv.markers_to_specs(got["obstacles"][0], "odom")
+        want = conv.obstacles_to_markers(scenario.obstacles, scenario.obstacle_specs, "odom")
+        assert specs == conv.markers_to_specs(want, "odom")
+        assert len(specs) == scenario.obstacles.count
+        [info] = probe.get_publishers_info_by_topic("/obstacles")
+        assert info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        odom = got["odom"][-1]
+        assert odom.header.frame_id == "odom"
+        assert odom.child_frame_id == f"{names[0]}/base_link"
+        assert conv.stamp_to_ns(odom.header.stamp) > 0
+        keys = {kv.key for kv in got["status"][-1].status[0].values}
+        assert keys >= {"master", "boosting", "boosts", "done", "stuck", "reached"}
+    finally:
+        ros.close()
+    assert sim.interrupt(timeout=20) == 0, sim.report()
+    printed = json.loads(sim.stdout)
+    assert printed["ros"]["finish_reason"] == "interrupted"
+    assert printed["sim_time"] > 0
+
+
+@pytest.mark.timeout(240)
+def test_separate_processes_in_lockstep_match_the_headless_runner(
+        colcon_prefix, procs, tmp_path, scenario_path) -> None:
+    """Simulator, each planner and the supervisor as processes of their own: same outcome,
+    per-robot time to goal equal to the headless runner's within one step."""
+    from apf_multi.core.scenario import load_scenario
+
+    scenario = load_scenario(scenario_path)
+    env = _env(colcon_prefix)
+    summary_file = tmp_path / "summary.json"
+    master = scenario.master_index
+    common = {"scenario": scenario_path, "use_sim_time": True}
+    others = []
+    for i, name in enumerate(scenario.names):
+        # the first planner follows its neighbours' odometry, the others /robot_poses
+        poses = {"robot_poses_topic": "/robot_poses"} if i else {}
+        others.append(procs([str(colcon_prefix.exe("planner")), *_ros_args(
+            **common, **poses, lockstep=True,
+            cmd_vel_topic="cmd_vel_nav" if i == master else "cmd_vel"), "-r", f"__ns:=/{name}"],
+            env, f"planner_{name}"))
+    others.append(procs([str(colcon_prefix.exe("supervisor")), *_ros_args(**common)], env,
+                        "supervisor"))
+    sim = procs([str(colcon_prefix.exe("sim")), *_ros_args(
+        scenario=scenario_path, real_time_factor=0.0, planners=False, supervisor=False,
+        record=False, summary_file=summary_file, startup_timeout=60.0)], env, "sim")
+    for _ in range(180):
+        if sim.wait(1.0) is not None:
+            break
+        dead = [p for p in others if p.popen.poll() is not None]
+        assert not dead, "\n".join(p.report() for p in dead)
+    assert sim.popen.poll() == 0, sim.report() + "\n".join(p.report() for p in others)
+    printed = json.loads(summary_file.read_text())
+    want = _headless(scenario_path)
+    for name, robot in want["robots"].items():
+        got = printed["robots"][name]
+        assert got["reached"] == robot["reached"], (name, got, sim.report())
+        if robot["reached"]:
+            assert abs(got["time_to_goal"] - robot["time_to_goal"]) <= scenario.step + 1e-9, (
+                name, got["time_to_goal"], robot["time_to_goal"], sim.report())
+    assert printed["boosts"] == want["boosts"], "count from /supervisor/status"
+    assert printed["supervisor"] is True
+
+
+@pytest.mark.timeout(120)
+def test_planner_executable_in_a_namespace(colcon_prefix, procs, tmp_path) -> None:
+    """`planner --ros-args -r __ns:=/alpha`: robot name from the namespace (its goal comes
+    from the scenario), topics under /alpha."""
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from nodes_util import odometry
+
+    path = tmp_path / "ns.yaml"
+    path.write_text("""\
+name: ns
+robots:
+  - {name: beta, start: [0.0, 30.0, 0.0], goal: [0.0, 40.0], master: true}
+  - {name: alpha, start: [0.0, 0.0, 0.0], goal: [0.0, 20.0]}
+""", encoding="utf-8")
+    planner = procs([str(colcon_prefix.exe("planner")), *_ros_args(
+        scenario=path, control_rate=50.0, odom_timeout=5.0), "-r", "__ns:=/alpha"],
+        _env(colcon_prefix), "planner")
+    ros = Ros()
+    try:
+        probe = ros.node("ns_probe")
+        odom_pub = probe.create_publisher(Odometry, "/alpha/odom", reliable())
+        cmds: list[tuple[float, float]] = []
+        probe.create_subscription(Twist, "/alpha/cmd_vel",
+                                  lambda m: cmds.append((m.linear.x, m.angular.z)), reliable())
+        assert ros.wait(lambda: odom_pub.get_subscription_count() > 0, timeout=30), \
+            planner.report()
+        timer = probe.create_timer(0.05, lambda: odom_pub.publish(odometry(0.0, 0.0, 0.0)))
+        # heading 0, goal straight up (+y, the scenario's alpha goal): turn left, v ~ 0
+        assert ros.wait(lambda: len(cmds) > 5 and cmds[-1][1] > 1.0, timeout=20), (
+            cmds[-5:], planner.report())
+        probe.destroy_timer(timer)
+        assert "/alpha/planner" in [ns.rstrip("/") + "/" + n for n, ns in
+                                    probe.get_node_names_and_namespaces()]
+        topics = dict(probe.get_topic_names_and_types())
+        assert "/cmd_vel" not in topics and "/odom" not in topics
+        assert topics["/alpha/cmd_vel"] == ["geometry_msgs/msg/Twist"]
+        assert "/beta/odom" in topics, "neighbour odometry from the scenario's robots"
+    finally:
+        ros.close()
+    assert planner.interrupt(timeout=20) == 0, planner.report()

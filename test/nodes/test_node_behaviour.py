@@ -1,0 +1,304 @@
+"""Behaviours of the simulator, planner and supervisor nodes, in this process over DDS.
+
+Each test builds the nodes it needs in its own rclpy context, drives them from a test node
+and waits on conditions with timeouts. Robot names differ per test so that nothing from one
+test reaches another.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+from nodes_util import odometry, reliable, write_scenario
+
+pytestmark = pytest.mark.ros
+
+
+def _param(name, value):
+    from rclpy.parameter import Parameter
+
+    return Parameter(name, value=value)
+
+
+def test_watchdog_stops_a_robot_without_commands(ros, tmp_path) -> None:
+    """cmd_timeout: once the commands stop, the robot comes to rest (and not before)."""
+    from geometry_msgs.msg import Twist, Vector3
+    from nav_msgs.msg import Odometry
+
+    from apf_multi.nodes.simulator import SimulatorNode
+
+    path = write_scenario(tmp_path, "wd", goal=(50.0, 0.0))
+    sim = ros.add(SimulatorNode(context=ros.context, parameter_overrides=[
+        _param("scenario", str(path)), _param("real_time_factor", 4.0),
+        _param("cmd_timeout", 0.5), _param("exit_when_done", False),
+        _param("startup_timeout", 0.0)]))
+    test = ros.node("wd_test")
+    pub = test.create_publisher(Twist, "/wd/cmd_vel", reliable())
+    samples: list[tuple[float, float, float]] = []
+
+    def on_odom(msg) -> None:
+        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        samples.append((t, msg.pose.pose.position.x, msg.twist.twist.linear.x))
+        if t < 2.0:  # command for the first 2 s of sim time, then go silent
+            pub.publish(Twist(linear=Vector3(x=1.0)))
+
+    test.create_subscription(Odometry, "/wd/odom", on_odom, reliable())
+    assert ros.wait(lambda: bool(samples) and samples[-1][0] >= 4.5, timeout=20), samples[-3:]
+    t, x, v = (np.array(c) for c in zip(*samples, strict=True))
+    assert v[(t > 1.0) & (t < 2.0)].min() == pytest.approx(1.0), "never drove"
+    # last command at t < 2.0; stale after 0.5 s; a_max = 2 m/s^2 brings 1 m/s to 0 in 0.5 s
+    rest = t >= 3.2
+    assert np.all(v[rest] == 0.0), f"still moving after the watchdog: {v[rest][:5]}"
+    assert np.ptp(x[rest]) == 0.0
+    assert np.all(v[(t >= 2.0) & (t <= 2.45)] == pytest.approx(1.0)), "stopped too early"
+    assert not sim.finished
+
+
+def test_stale_odometry_gives_zero_and_one_warning(ros) -> None:
+    """odom_timeout: commands go to zero when odometry stops, and it is said once."""
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from rcl_interfaces.msg import Log
+
+    from apf_multi.nodes.planner import PlannerNode
+
+    planner = ros.add(PlannerNode(namespace="/st", context=ros.context, parameter_overrides=[
+        _param("goal_x", 10.0), _param("goal_y", 0.0), _param("wait_for_obstacles", False),
+        _param("control_rate", 50.0), _param("odom_timeout", 0.3)]))
+    test = ros.node("st_test")
+    odom_pub = test.create_publisher(Odometry, "/st/odom", reliable())
+    cmds: list[tuple[float, float, float]] = []
+    test.create_subscription(Twist, "/st/cmd_vel",
+                             lambda m: cmds.append((time.monotonic(), m.linear.x, m.angular.z)),
+                             reliable(100))
+    logs: list[str] = []
+    test.create_subscription(Log, "/rosout", lambda m: logs.append(m.msg)
+                             if m.name == planner.get_logger().name else None, reliable(100))
+    assert ros.wait(lambda: odom_pub.get_subscription_count() > 0, timeout=10)
+    feeding = {"on": True}
+    test.create_timer(0.02, lambda: odom_pub.publish(odometry(0.0, 0.0))
+                      if feeding["on"] else None)
+    assert ros.wait(lambda: any(v > 0 for _, v, _ in cmds), timeout=10), "never drove"
+    ros.spin_for(0.3)
+    stopped = time.monotonic()
+    feeding["on"] = False
+    ros.spin_for(1.2)
+    late = [(v, w) for t, v, w in cmds if t > stopped + 0.3 + 0.1]
+    assert len(late) >= 20, "stopped publishing instead of publishing zero"
+    assert all(v == 0.0 and w == 0.0 for v, w in late), late[:5]
+    assert any(v > 0 for t, v, _ in cmds if t < stopped)
+    stale = [m for m in logs if "stale" in m]
+    assert len(stale) == 1, f"said {len(stale)} times: {stale}"
+
+
+def test_supervisor_stops_boosting_on_stale_master_odometry(ros) -> None:
+    """The supervisor boosts while master odometry is fresh and passes through when stale."""
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+
+    from apf_multi.nodes.supervisor import SupervisorNode
+
+    sup = ros.add(SupervisorNode(context=ros.context, parameter_overrides=[
+        _param("master", "sv"), _param("robots", ["sv"]), _param("goal_x", 20.0),
+        _param("goal_y", 0.0), _param("v_min", 0.5), _param("d_min", 1.0),
+        _param("odom_timeout", 0.3)]))
+    test = ros.node("sv_test")
+    odom_pub = test.create_publisher(Odometry, "/sv/odom", reliable())
+    nav_pub = test.create_publisher(Twist, "/sv/cmd_vel_nav", reliable())
+    out: list[float] = []
+    test.create_subscription(Twist, "/sv/cmd_vel", lambda m: out.append(m.linear.x),
+                             reliable())
+    assert ros.wait(lambda: odom_pub.get_subscription_count() > 0
+                    and nav_pub.get_subscription_count() > 0
+                    and sup.out_pub is not None
+                    and sup.out_pub.get_subscription_count() > 0, timeout=10)
+
+    def send(v: float) -> float:
+        count = len(out)
+        msg = Twist()
+        msg.linear.x = v
+        nav_pub.publish(msg)
+        assert ros.wait(lambda: len(out) > count, timeout=5)
+        return out[-1]
+
+    odom_pub.publish(odometry(0.0, 0.0))
+    assert ros.wait(lambda: sup.master_received is not None, timeout=5)
+    assert send(0.1) == pytest.approx(0.6), "fresh odometry: boost by v_min"
+    ros.spin_for(0.5)  # master odometry is now older than odom_timeout
+    assert send(0.1) == 0.1, "stale odometry: pass the planner's command through"
+    assert sup.status()["boosting"] == "false"
+    odom_pub.publish(odometry(0.0, 0.0))
+    assert ros.wait(lambda: not sup.master_stale(), timeout=5)
+    assert send(0.1) == pytest.approx(0.6), "boosting again once odometry is back"
+    assert sup.status()["boosts"] == "2"
+
+
+def test_bad_input_never_reaches_the_robot(ros) -> None:
+    """NaN / infinite / huge values, wrong frames and empty obstacle lists are dropped."""
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    from apf_multi.core.geometry import Obstacles
+    from apf_multi.nodes import conversions as conv
+    from apf_multi.nodes.planner import PlannerNode
+
+    planner = ros.add(PlannerNode(namespace="/nan", context=ros.context, parameter_overrides=[
+        _param("goal_x", 10.0), _param("goal_y", 0.0), _param("control_rate", 50.0),
+        _param("odom_timeout", 5.0)]))
+    test = ros.node("nan_test")
+    odom_pub = test.create_publisher(Odometry, "/nan/odom", reliable())
+    goal_pub = test.create_publisher(conv.make_goal(0, 0, "odom").__class__, "/nan/goal_pose",
+                                     reliable())
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    obstacles_pub = test.create_publisher(MarkerArray, "/obstacles", QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    cmds: list[tuple[float, float]] = []
+    test.create_subscription(Twist, "/nan/cmd_vel",
+                             lambda m: cmds.append((m.linear.x, m.angular.z)), reliable(100))
+    assert ros.wait(lambda: odom_pub.get_subscription_count() > 0
+                    and obstacles_pub.get_subscription_count() > 0
+                    and goal_pub.get_subscription_count() > 0, timeout=10)
+
+    wall = Obstacles.build([((5.0, 3.0), 1.0)])
+    obstacles_pub.publish(conv.obstacles_to_markers(wall, None, "odom"))
+    assert ros.wait(lambda: planner.obstacles is not None, timeout=5)
+    odom_pub.publish(odometry(1.0, 0.0))
+    assert ros.wait(lambda: any(v > 0 for v, _ in cmds), timeout=5)
+
+    def rejected(topic: str, count: int) -> None:
+        assert ros.wait(lambda: planner.rejected[topic] >= count, timeout=5), planner.rejected
+
+    for i, (x, y) in enumerate([(math.nan, 0.0), (math.inf, 0.0), (1e12, 0.0)], start=1):
+        odom_pub.publish(odometry(x, y))
+        rejected("odom", i)
+    bad_twist = odometry(2.0, 0.0)
+    bad_twist.twist.twist.angular.z = math.nan
+    odom_pub.publish(bad_twist)
+    rejected("odom", 4)
+    odom_pub.publish(odometry(2.0, 0.0, frame="map"))
+    rejected("odom", 5)
+    assert np.array_equal(planner.pose[planner.me], [1.0, 0.0, 0.0]), planner.pose
+
+    goal_pub.publish(conv.make_goal(math.nan, 3.0, "odom"))
+    goal_pub.publish(conv.make_goal(3.0, 3.0, "map"))
+    rejected("goal_pose", 2)
+    assert planner.goal.tolist() == [10.0, 0.0]
+
+    nan_markers = conv.obstacles_to_markers(Obstacles.build([((5.0, 3.0), 1.0)]), None, "odom")
+    nan_markers.markers[0].pose.position.x = math.nan
+    obstacles_pub.publish(nan_markers)  # (one at a time: the topic keeps only the last)
+    rejected("obstacles", 1)
+    obstacles_pub.publish(MarkerArray())  # empty: rejected, the last valid list stays
+    rejected("obstacles", 2)
+    assert planner.obstacles is not None and planner.obstacles.n_circles == 1
+    assert planner.obstacles.circle_centers.tolist() == [[5.0, 3.0]]
+
+    ros.spin_for(0.2)
+    assert cmds and all(math.isfinite(v) and math.isfinite(w) for v, w in cmds)
+    # a world without obstacles is one DELETEALL marker: accepted
+    clear = MarkerArray(markers=[Marker(action=Marker.DELETEALL)])
+    clear.markers[0].header.frame_id = "odom"
+    obstacles_pub.publish(clear)
+    assert ros.wait(lambda: planner.obstacles is not None and planner.obstacles.count == 0,
+                    timeout=5)
+
+
+def test_simulator_drops_bad_commands(ros, tmp_path) -> None:
+    """A NaN command is rejected: the robot keeps its last valid command, odometry finite."""
+    from geometry_msgs.msg import Twist, Vector3
+    from nav_msgs.msg import Odometry
+
+    from apf_multi.nodes.simulator import SimulatorNode
+
+    path = write_scenario(tmp_path, "sn", goal=(50.0, 0.0))
+    sim = ros.add(SimulatorNode(context=ros.context, parameter_overrides=[
+        _param("scenario", str(path)), _param("real_time_factor", 0.0),
+        _param("startup_timeout", 5.0), _param("exit_when_done", False)]))
+    test = ros.node("sn_test")
+    pub = test.create_publisher(Twist, "/sn/cmd_vel", reliable())
+    odoms: list[tuple[float, float, float]] = []
+
+    def on_odom(msg) -> None:
+        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        odoms.append((t, msg.pose.pose.position.x, msg.twist.twist.linear.x))
+        cmd = Twist()
+        cmd.linear.x = 0.5 if t < 1.0 else (math.nan if len(odoms) % 2 else math.inf)
+        pub.publish(cmd)
+        if t >= 1.0:  # the bad one first, then a valid answer so lockstep goes on
+            pub.publish(Twist(linear=Vector3(x=0.5)))
+
+    test.create_subscription(Odometry, "/sn/odom", on_odom, reliable())
+    assert ros.wait(lambda: bool(odoms) and odoms[-1][0] >= 2.0, timeout=20)
+    assert sim.rejected["sn/cmd_vel"] >= 10
+    t, x, v = (np.array(c) for c in zip(*odoms, strict=True))
+    assert np.all(np.isfinite(x)) and np.all(np.isfinite(v))
+    assert np.all(v[t >= 0.5] == pytest.approx(0.5))
+
+
+def test_goal_changed_at_run_time(ros, tmp_path) -> None:
+    """A goal_pose during the run redirects the robot; the run ends at the new goal."""
+    from geometry_msgs.msg import PoseStamped
+
+    from apf_multi.nodes import conversions as conv
+    from apf_multi.nodes.planner import PlannerNode
+    from apf_multi.nodes.simulator import SimulatorNode
+
+    path = write_scenario(tmp_path, "gc", goal=(8.0, 0.0))
+    sim = ros.add(SimulatorNode(context=ros.context, parameter_overrides=[
+        _param("scenario", str(path)), _param("real_time_factor", 0.0),
+        _param("startup_timeout", 10.0)]))
+    planner = ros.add(PlannerNode(namespace="/gc", context=ros.context, parameter_overrides=[
+        _param("scenario", str(path)), _param("lockstep", True), _param("use_sim_time", True)]))
+    test = ros.node("gc_test")
+    goal_pub = test.create_publisher(PoseStamped, "/gc/goal_pose", reliable())
+    assert ros.wait(lambda: goal_pub.get_subscription_count() >= 2, timeout=10)
+    assert ros.wait(lambda: sim.k >= 20, timeout=20)
+    goal_pub.publish(conv.make_goal(0.0, -6.0, "odom"))
+    assert ros.wait(lambda: sim.finished, timeout=30), (sim.k, sim.base.pose)
+    final = sim.base.pose[0, :2]
+    assert np.hypot(*(final - [0.0, -6.0])) <= 0.5 + 1e-9, final
+    assert planner.goal.tolist() == [0.0, -6.0]
+    summary = sim.summary(False)
+    assert summary["robots"]["gc"]["reached"]
+
+
+def test_twist_stamped_lockstep(ros, tmp_path) -> None:
+    """cmd_vel_stamped: TwistStamped on cmd_vel, each stamped with the odometry it answers."""
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+
+    from apf_multi.nodes.conversions import stamp_to_ns
+    from apf_multi.nodes.planner import PlannerNode
+    from apf_multi.nodes.simulator import SimulatorNode
+
+    path = write_scenario(tmp_path, "ts", goal=(4.0, 2.0))
+    stamped = [_param("scenario", str(path)), _param("cmd_vel_stamped", True)]
+    sim = ros.add(SimulatorNode(context=ros.context, parameter_overrides=stamped + [
+        _param("real_time_factor", 0.0), _param("startup_timeout", 10.0),
+        _param("lockstep_timeout", 5.0)]))
+    ros.add(PlannerNode(namespace="/ts", context=ros.context, parameter_overrides=stamped + [
+        _param("lockstep", True), _param("use_sim_time", True)]))
+    test = ros.node("ts_test")
+    odom_stamps: list[int] = []
+    cmd_stamps: list[int] = []
+    test.create_subscription(Odometry, "/ts/odom",
+                             lambda m: odom_stamps.append(stamp_to_ns(m.header.stamp)),
+                             reliable(1000))
+    test.create_subscription(TwistStamped, "/ts/cmd_vel",
+                             lambda m: cmd_stamps.append(stamp_to_ns(m.header.stamp)),
+                             reliable(1000))
+    assert ros.wait(lambda: sim.finished, timeout=30), sim.k
+    ros.spin_for(0.2)
+    types = dict(test.get_topic_names_and_types())
+    assert types["/ts/cmd_vel"] == ["geometry_msgs/msg/TwistStamped"]
+    assert sim.summary(False)["robots"]["ts"]["reached"]
+    assert sim.lockstep_timeouts == 0
+    # samples 0..k, the last one answered too (the planner cannot know it is the last)
+    assert len(odom_stamps) == sim.k + 1
+    assert cmd_stamps == odom_stamps, "one command per sample, stamped with it"
+    assert sim.summary(False)["sim_time"] == pytest.approx(sim.k * 0.05)

@@ -1,0 +1,108 @@
+"""Parameters: descriptors, ranges, read-only, refusals with a reason (``ros2 param set``
+semantics, through the parameter service), int -> double coercion and --params-file."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import pytest
+from nodes_util import Ros
+
+pytestmark = pytest.mark.ros
+
+
+def _param(name, value):
+    from rclpy.parameter import Parameter
+
+    return Parameter(name, value=value)
+
+
+def _set(ros: Ros, client, **values):
+    """Set through the node's SetParameters service, as `ros2 param set` does."""
+    from rclpy.parameter import Parameter
+
+    future = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
+    assert ros.wait(future.done, timeout=10)
+    return future.result().results
+
+
+def test_param_set_semantics(ros) -> None:
+    from rcl_interfaces.msg import ParameterType
+    from rclpy.parameter_client import AsyncParameterClient
+
+    from apf_multi.nodes.planner import PlannerNode
+
+    planner = ros.add(PlannerNode(namespace="/ps", context=ros.context, parameter_overrides=[
+        _param("goal_x", 1.0), _param("goal_y", 2.0), _param("wait_for_obstacles", False)]))
+    client = AsyncParameterClient(ros.node("ps_client"), "/ps/planner")
+    assert ros.wait(lambda: client.services_are_ready(), timeout=10)
+
+    # out of a descriptor's range: rclpy's own reason; what a range cannot say (zero for a
+    # gain that must be positive, inf for an optional goal): this package's callback
+    refused = {
+        "k_att": (-1.0, "k_att out of range"),
+        "odom_timeout": (math.nan, "odom_timeout out of range"),
+        "eta_robot": (0.0, "eta_robot: must be > 0"),
+        "goal_x": (math.inf, "goal_x: must be finite"),
+        "radius": (2.0, "read-only"),
+        "lockstep": (True, "read-only"),
+    }
+    for name, (value, reason) in refused.items():
+        [result] = _set(ros, client, **{name: value})
+        assert not result.successful, name
+        assert reason in result.reason, (name, result.reason)
+    assert planner.gains.k_att == 1.0 and planner.radii[planner.me] == 1.0
+
+    [ok] = _set(ros, client, k_att=3)  # an integer for a double: accepted as 3.0
+    assert ok.successful, ok.reason
+    assert planner.gains.k_att == 3.0 and isinstance(planner.gains.k_att, float)
+    [ok] = _set(ros, client, goal_x=-4.5)
+    assert ok.successful and planner.goal.tolist() == [-4.5, 2.0]
+
+    desc = planner.describe_parameter("k_att")
+    assert desc.description and desc.floating_point_range[0].from_value == 0.0
+    assert desc.type == ParameterType.PARAMETER_DOUBLE and not desc.read_only
+    assert planner.describe_parameter("radius").read_only
+    assert planner.describe_parameter("control_rate").additional_constraints
+
+
+def test_refused_start_up_value_is_a_usage_error(ros) -> None:
+    from apf_multi.errors import UsageError
+    from apf_multi.nodes.planner import PlannerNode
+    from apf_multi.nodes.simulator import SimulatorNode
+
+    with pytest.raises(UsageError, match="lockstep_timeout: must be > 0"):
+        SimulatorNode(context=ros.context, parameter_overrides=[
+            _param("lockstep_timeout", 0.0)])
+    with pytest.raises(UsageError, match="odom_reliability: must be one of"):
+        PlannerNode(namespace="/su", context=ros.context, parameter_overrides=[
+            _param("odom_reliability", "maybe")])
+    with pytest.raises(UsageError, match="robot"):
+        PlannerNode(namespace="/su", context=ros.context, parameter_overrides=[
+            _param("robot", "not a name")])
+
+
+def test_params_file(tmp_path) -> None:
+    from apf_multi.nodes.planner import PlannerNode
+
+    good = tmp_path / "good.yaml"
+    good.write_text("/pf/planner:\n  ros__parameters:\n    goal_x: 3\n    goal_y: -1.5\n"
+                    "    k_att: 2.5\n    control_rate: 10\n", encoding="utf-8")
+    ros = Ros(["--ros-args", "--params-file", str(good)])
+    try:
+        planner = ros.add(PlannerNode(namespace="/pf", context=ros.context))
+        assert planner.goal.tolist() == [3.0, -1.5]
+        assert planner.gains.k_att == 2.5 and planner.p["control_rate"] == 10.0
+    finally:
+        ros.close()
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("/**:\n  ros__parameters:\n    k_att: -2.0\n", encoding="utf-8")
+    result = subprocess.run(
+        [sys.executable, "-m", "apf_multi.nodes.planner", "--ros-args", "--params-file",
+         str(bad), "-r", "__ns:=/pf"], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2, result.stderr
+    assert "error:" in result.stderr and "k_att" in result.stderr
+    assert "Traceback" not in result.stderr
