@@ -57,6 +57,12 @@ def pytest_configure(config: pytest.Config) -> None:
     os.environ.pop('ROS_STATIC_PEERS', None)
     os.environ['ROS_DOMAIN_ID'] = str(_reserve_domain_id())
     os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    # a venv of the ROS wheels is an ament prefix that nothing puts on the path (env.sh does;
+    # a bare `pytest` run should work the same)
+    index = Path(sys.prefix) / 'share' / 'ament_index' / 'resource_index' / 'packages'
+    prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    if index.is_dir() and sys.prefix not in prefixes:
+        os.environ['AMENT_PREFIX_PATH'] = os.pathsep.join([sys.prefix, *prefixes])
     config.addinivalue_line('markers', 'ros: needs rclpy (skipped when it cannot be imported)')
 
 

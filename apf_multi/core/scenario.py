@@ -132,6 +132,7 @@ _TOP_KEYS = {
 _ROBOT_KEYS = {"name", "start", "goal", "radius", "v_max", "w_max", "a_max", "alpha_max", "master"}
 _LIMIT_KEYS = {"radius", "v_max", "w_max", "a_max", "alpha_max"}
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+MAX_STEPS = 10**8
 MAX_ROBOTS = 10000
 MAX_OBSTACLES = 100000
 MAX_COORD = 1e6
@@ -200,10 +201,32 @@ def load_scenario(path: str | Path) -> Scenario:
     return parse_scenario_text(text, source, default_name=path.stem)
 
 
+class _StrictLoader(yaml.SafeLoader):
+    """``yaml.safe_load`` (no object-constructing tags) that also refuses duplicate keys and
+    reads ``1e5`` / ``1.0e308`` as numbers (YAML 1.1 wants a sign in the exponent)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r}", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
 def parse_scenario_text(text: str, source: str = "<scenario>", default_name: str = "scenario"
                         ) -> Scenario:
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else "yaml"
@@ -227,6 +250,9 @@ def parse_scenario(data: Any, source: str = "<scenario>", text: str = "",
     duration = c.number(data.get("duration", 300.0), "duration", positive=True, limit=1e7)
     if duration < step:
         raise c.fail("duration", f"must be at least one step ({step}), got {duration}")
+    if duration / step > MAX_STEPS:
+        raise c.fail("step", f"duration / step must be at most {MAX_STEPS:.0e} steps, got "
+                             f"{duration / step:.3g}")
     pos = {"positive": True}
     gains = c.section(data, "gains", Gains, {
         "k_att": pos, "eta_obstacle": pos, "rho0_obstacle": pos, "eta_robot": pos,

@@ -27,6 +27,8 @@ executor           events    events (rclpy.experimental.EventsExecutor) or singl
 bag_dir            ''        recorder: bag folder or parent ('' = its default, bags/)
 summary_file       ''        also write the summary JSON here
 trace_file         ''        save the simulator's Trace (.npz, or .csv)
+scan               false     simulator publishes /NAME/scan (LaserScan, one per step) and
+                             the planners take their obstacles from it, not /obstacles
 ================== ========= ===============================================================
 
 Anything else (gains, timeouts, ...) goes to the hosted nodes by name, e.g.
@@ -70,6 +72,8 @@ BRINGUP_PARAMS = [
     Param("bag_dir", "", "recorder: where bags go ('' = its default, bags/)", read_only=True),
     Param("summary_file", "", "write the summary JSON here too", read_only=True),
     Param("trace_file", "", "save the simulator trace here", read_only=True),
+    Param("scan", False, "simulate a LaserScan per robot and let the planners take their "
+          "obstacles from it (not from /obstacles)", read_only=True),
 ]
 
 
@@ -102,6 +106,12 @@ def build(bring) -> dict[str, Any]:
     common = [Parameter("scenario", value=path),
               Parameter("cmd_vel_stamped", value=bool(p["cmd_vel_stamped"]))]
     sim_time = [Parameter("use_sim_time", value=True)]
+    # scan:=true: one scan per step (so a lockstep planner answers every sample with the
+    # scan of that sample), reliable (in-process, nothing may be lost in lockstep)
+    scan_sim = ([Parameter("publish_scan", value=True),
+                 Parameter("scan_rate", value=1.0 / scenario.step)] if p["scan"] else [])
+    scan_planner = ([Parameter("obstacle_source", value="scan"),
+                     Parameter("scan_reliability", value="reliable")] if p["scan"] else [])
     nodes: dict[str, Any] = {"scenario": scenario, "supervised": with_supervisor,
                              "planners": []}
     if p["simulator"]:
@@ -110,7 +120,7 @@ def build(bring) -> dict[str, Any]:
             Parameter("exit_when_done", value=bool(p["exit_when_done"])),
             Parameter("publish_robot_poses", value=bool(p["robot_poses"])),
             Parameter("lockstep_timeout", value=float(p["lockstep_timeout"])),
-            Parameter("cmd_timeout", value=float(p["cmd_timeout"]))])
+            Parameter("cmd_timeout", value=float(p["cmd_timeout"]))] + scan_sim)
     if p["planners"]:
         for i, name in enumerate(scenario.names):
             topic = "cmd_vel_nav" if with_supervisor and i == master else "cmd_vel"
@@ -123,7 +133,8 @@ def build(bring) -> dict[str, Any]:
                     Parameter("control_rate", value=float(p["control_rate"])),
                     Parameter("neighbour_radius", value=neighbour_radius(scenario)),
                     Parameter("robot_poses_topic",
-                              value="/robot_poses" if p["robot_poses"] else "")])))
+                              value="/robot_poses" if p["robot_poses"] else "")]
+                + scan_planner)))
     if with_supervisor:
         nodes["supervisor"] = SupervisorNode(scenario=scenario,
                                              parameter_overrides=common + sim_time)
@@ -231,6 +242,8 @@ def _report(bring, nodes: dict[str, Any], sim, wall: float) -> None:
         if recorder is not None and getattr(recorder, attr, None):
             summary["bag"] = str(getattr(recorder, attr))
             break
+    if recorder is not None and getattr(recorder, "failure", None):
+        summary["bag_error"] = recorder.failure
     text = json.dumps(summary, indent=2)
     print(text, flush=True)
     p = bring.p

@@ -36,6 +36,8 @@ MAX_COORDINATE = 1e6
 """Positions (m) beyond this magnitude are treated as corrupt input."""
 MAX_SPEED = 1e3
 """Linear / angular speeds (m/s, rad/s) beyond this magnitude are treated as corrupt input."""
+MAX_OBSTACLES = 4096
+"""Most markers an obstacle MarkerArray may hold (more: refused, the last ones are kept)."""
 
 CIRCLES_NS = "circles"
 POLYGONS_NS = "polygons"
@@ -274,6 +276,9 @@ def markers_to_specs(msg, frame: str | None = None) -> list[dict]:
 
     if not msg.markers:
         raise BadMessage("obstacles: empty marker list (send one DELETEALL marker for none)")
+    if len(msg.markers) > MAX_OBSTACLES:
+        raise BadMessage(f"obstacles: {len(msg.markers)} markers, more than {MAX_OBSTACLES} "
+                         "(every planner step would slow to a crawl)")
     found: dict[int, dict] = {}
     for m in msg.markers:
         if m.action == Marker.DELETEALL:
@@ -324,6 +329,96 @@ def _is_convex(pts: np.ndarray) -> bool:
     cross = edges[:, 0] * np.roll(edges[:, 1], -1) - edges[:, 1] * np.roll(edges[:, 0], -1)
     nonzero = cross[np.abs(cross) > 1e-12]
     return len(nonzero) >= 3 and bool(np.all(nonzero > 0) or np.all(nonzero < 0))
+
+
+# ---------------------------------------------------------------------------------------
+# laser scans (sensor_msgs/LaserScan)
+
+MAX_SCAN_BEAMS = 100_000
+"""A scan with more beams than this is treated as corrupt."""
+
+
+@dataclass(frozen=True)
+class ScanValues:
+    """A checked LaserScan: beam angles relative to the sensor heading and raw ranges
+    (+-inf / NaN kept: "no return" per REP 117, dropped by the selection)."""
+
+    stamp_ns: int
+    frame_id: str
+    angles: np.ndarray  # (B,) rad
+    ranges: np.ndarray  # (B,) m, float64
+    range_min: float
+    range_max: float
+
+
+def make_scan(frame: str, angle_min: float, angle_increment: float, n_beams: int,
+              range_min: float, range_max: float, scan_time: float = 0.0):
+    """A LaserScan with the fixed fields set (the simulator reuses it per robot)."""
+    from sensor_msgs.msg import LaserScan
+
+    msg = LaserScan()
+    msg.header.frame_id = frame
+    msg.angle_min = float(angle_min)
+    msg.angle_increment = float(angle_increment)
+    msg.angle_max = float(angle_min + angle_increment * (n_beams - 1))
+    msg.range_min = float(range_min)
+    msg.range_max = float(range_max)
+    msg.scan_time = float(scan_time)
+    return msg
+
+
+def fill_scan(msg, stamp_ns: int, ranges: np.ndarray) -> None:
+    """Write one scan's stamp and ranges (float32) into a reused LaserScan."""
+    import array
+
+    set_stamp(msg.header.stamp, stamp_ns)
+    msg.ranges = array.array("f", np.asarray(ranges, dtype=np.float32).tobytes())
+
+
+def scan_values(msg, frame: str | None = None) -> ScanValues:
+    """Checked fields of a LaserScan (raises :class:`BadMessage`): finite angles with a
+    non-zero increment, ``0 <= range_min < range_max`` finite, as many ranges as the angles
+    say (+-1 for rounding), intensities empty or as many."""
+    check_finite((msg.angle_min, msg.angle_max, msg.angle_increment), "scan angles", 1e3)
+    check_finite((msg.range_min, msg.range_max), "scan range limits", MAX_COORDINATE)
+    check_finite((msg.time_increment, msg.scan_time), "scan times", 1e6)
+    if frame is not None:
+        check_frame(msg.header.frame_id, frame, "scan")
+    inc = float(msg.angle_increment)
+    if abs(inc) < 1e-9:
+        raise BadMessage(f"scan: angle_increment {inc} is zero")
+    if not 0.0 <= msg.range_min < msg.range_max:
+        raise BadMessage(f"scan: need 0 <= range_min < range_max, got {msg.range_min}, "
+                         f"{msg.range_max}")
+    n = len(msg.ranges)
+    if not 0 < n <= MAX_SCAN_BEAMS:
+        raise BadMessage(f"scan: {n} ranges (1..{MAX_SCAN_BEAMS} expected)")
+    expected = (msg.angle_max - msg.angle_min) / inc + 1.0
+    if abs(expected - n) > 1.0 + 1e-6:
+        raise BadMessage(f"scan: {n} ranges but angle_min/max/increment give {expected:.2f}")
+    if len(msg.intensities) not in (0, n):
+        raise BadMessage(f"scan: {len(msg.intensities)} intensities for {n} ranges")
+    ranges = np.asarray(msg.ranges, dtype=float)
+    return ScanValues(stamp_to_ns(msg.header.stamp), msg.header.frame_id,
+                      float(msg.angle_min) + inc * np.arange(n), ranges,
+                      float(msg.range_min), float(msg.range_max))
+
+
+def scan_to_obstacles(scan: ScanValues, pose, point_radius: float, *,
+                      use_range: float = math.inf, neighbours=None, neighbour_radii=None,
+                      **select) -> Obstacles:
+    """The scan's kept returns as circles of ``point_radius`` in the odom frame, the sensor
+    at ``pose`` (x, y, yaw: the robot's odometry; no mounting offset). Returns beyond
+    ``use_range`` (where they cannot push) and on the discs of known ``neighbours`` (N, 2)
+    of ``neighbour_radii`` are dropped; ``select`` goes to
+    :func:`apf_multi.core.scan.scan_obstacle_points` (mode, merge_distance, max_points...)."""
+    from apf_multi.core.scan import scan_obstacle_points
+
+    pts = scan_obstacle_points(pose, scan.angles, scan.ranges, range_min=scan.range_min,
+                               range_max=min(scan.range_max, use_range),
+                               exclude_centers=neighbours, exclude_radii=neighbour_radii,
+                               **select)
+    return Obstacles(circle_centers=pts, circle_radii=np.full(len(pts), float(point_radius)))
 
 
 # ---------------------------------------------------------------------------------------

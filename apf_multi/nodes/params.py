@@ -138,7 +138,11 @@ def declare(node, specs: Iterable[Param],
     Raises :class:`ParameterError` for a start-up value that is refused.
     """
     from rcl_interfaces.msg import SetParametersResult
-    from rclpy.exceptions import InvalidParameterValueException, ParameterUninitializedException
+    from rclpy.exceptions import (
+        InvalidParameterTypeException,
+        InvalidParameterValueException,
+        ParameterUninitializedException,
+    )
     from rclpy.parameter import Parameter
 
     specs = list(specs)
@@ -191,6 +195,9 @@ def declare(node, specs: Iterable[Param],
                 node.declare_parameter(p.name, p.default, _descriptor(p))
         except InvalidParameterValueException as exc:
             raise ParameterError(f"{node.get_fully_qualified_name()}: parameter {exc}") from None
+        except InvalidParameterTypeException as exc:  # e.g. -p v_max:=fast
+            raise ParameterError(f"{node.get_fully_qualified_name()}: parameter {p.name}: "
+                                 f"wrong type ({exc})") from None
         except TypeError as exc:
             raise ParameterError(f"{node.get_fully_qualified_name()}: parameter {p.name}: "
                                  f"{exc}") from None

@@ -15,13 +15,32 @@ robot within ``goal_tolerance`` of its goal stops (latched until a new goal).
 Timing: at ``control_rate`` Hz from the latest inputs; with ``lockstep``, exactly one
 command per own odometry message instead, computed once the neighbour poses of that same
 time are in (so a lockstep simulator run is deterministic). Odometry older than
-``odom_timeout`` (receipt time on the node clock) -> zero command, said once.
+``odom_timeout`` (receipt time on the node clock; a negative age, the clock gone back, counts
+as stale) -> zero command, said once; also after ``odom_wall_timeout`` wall seconds without
+odometry (with use_sim_time a dead simulator stops /clock and so the node clock). Odometry
+stamped before the last one used is dropped (late, out of order); a step back of a second or
+more is a time reset (a restarted simulation): the stamps are forgotten and it is used.
 
 Bad input (NaN, infinity, huge values, a goal or obstacles in another frame, an empty
 obstacle list) is dropped with a throttled warning. An empty MarkerArray keeps the last
 valid obstacles: "no markers" is what a crashed or misconfigured publisher sends, and
 driving as if the walls had vanished is the dangerous reading; a world with no obstacles
 is one DELETEALL marker (what the simulator publishes for it).
+
+Lidar input (``obstacle_source: scan``): obstacles come only from a sensor_msgs/LaserScan on
+``scan_topic`` (neither ``/obstacles`` nor the scenario's list is used). At each command the
+latest scan's valid returns (finite, within [range_min, range_max]; inf/NaN = no return per
+REP 117) are placed in the odom frame at the current odometry pose, returns that cannot
+push (farther than rho0_obstacle + radius + scan_point_radius) or that lie on a known
+robot's disc (radius + ``scan_neighbour_margin``; known = in ``robots`` and seen in
+odometry / ``/robot_poses``, which repel with the robot gains) are dropped, and the rest
+are reduced (``scan_selection`` ``minima``: about one return per surface, its nearest point,
+as the core's field takes one repulsion per obstacle; ``sectors``: nearest per sector; at
+most ``scan_max_points``) to circles of ``scan_point_radius`` for the core field (see
+:mod:`apf_multi.core.scan`). Robots not known from odometry are then ordinary obstacles
+(obstacle gains). A malformed scan (non-finite angles or limits, zero increment, a range
+count that does not match the angles, ...) is dropped with a throttled warning. In lockstep
+the planner also waits for the scan of the sample it answers when one is due.
 """
 
 from __future__ import annotations
@@ -43,6 +62,7 @@ from apf_multi.nodes import conversions as conv
 from apf_multi.nodes.params import Param, declare, load_scenario_param, names_check, ros_name
 
 WARN_PERIOD = 5.0
+REWIND_NS = 1_000_000_000  # an odometry stamp this much older than the last: time restarted
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -101,12 +121,42 @@ def planner_params(node: Node, scenario, robot: str) -> list[Param]:
               read_only=True, lo=0.0, hi=1000.0, positive=True),
         Param("odom_timeout", 0.5, "odometry older than this (s, node clock) -> zero "
               "command; 0 = never", lo=0.0, hi=3600.0),
+        Param("odom_wall_timeout", 2.0, "no odometry for this many wall seconds -> zero "
+              "command, even when the node clock (sim time) has stopped with a dead "
+              "simulator; not in lockstep; 0 = never", lo=0.0, hi=3600.0),
         Param("lockstep", False, "one command per own odometry (for a lockstep simulator)",
               read_only=True),
         Param("wait_for_obstacles", True, "publish zero until the obstacles are known (from "
               "the scenario or the obstacles topic)", read_only=True),
+        *SCAN_PARAMS,
     ]
     return params
+
+
+SCAN_PARAMS = [
+    Param("obstacle_source", "markers", "where obstacles come from: markers (the "
+          "obstacles topic, else the scenario's) or scan (a LaserScan only; robots "
+          "known from odometry are still robots)", read_only=True,
+          choices=("markers", "scan")),
+    Param("scan_topic", "scan", "LaserScan topic (obstacle_source scan)", read_only=True),
+    Param("scan_frame", "", "required frame_id of the scans ('' = any); the sensor is "
+          "taken to be at the odometry pose, facing forward (no TF lookup)", read_only=True),
+    Param("scan_reliability", "best_effort", "QoS reliability of the scan subscription "
+          "(best_effort matches any driver)", read_only=True,
+          choices=("reliable", "best_effort")),
+    Param("scan_point_radius", 0.05, "radius (m) of the circle each kept return becomes",
+          lo=0.0, hi=100.0, positive=True),
+    Param("scan_selection", "minima", "minima: keep a return when no nearer one lies "
+          "within scan_merge_distance (about one per surface); sectors: nearest return "
+          "per angular sector", choices=("minima", "sectors")),
+    Param("scan_merge_distance", 1.0, "minima: returns this close (m) count as one surface",
+          lo=0.0, hi=1e3, positive=True),
+    Param("scan_sectors", 90, "sectors: number of angular sectors", lo=1, hi=100000),
+    Param("scan_max_points", 64, "at most this many returns (the nearest) enter the field",
+          lo=1, hi=100000),
+    Param("scan_neighbour_margin", 0.25, "returns within a known robot's radius plus "
+          "this (m) are that robot, not obstacles (no double counting)", lo=0.0, hi=100.0),
+]
 
 
 class PlannerNode(Node):
@@ -156,6 +206,12 @@ class PlannerNode(Node):
         self.active = True
         self.obstacles: Obstacles | None = scenario.obstacles if scenario is not None else None
         self.wait_for_obstacles = bool(p["wait_for_obstacles"])
+        self.scan_source = p["obstacle_source"] == "scan"
+        self.scan: conv.ScanValues | None = None  # the latest valid scan
+        self.scan_stamp = -1
+        self.scan_period = -1  # ns between the last two scans (-1: not known yet)
+        if self.scan_source:
+            self.obstacles = None  # known once the first scan is in
 
         # Poses of every robot in `names` order; scenario starts until messages come.
         self.pose = np.zeros((n, 3))
@@ -171,6 +227,7 @@ class PlannerNode(Node):
         self.own_stamp = -1
         self.prev_own_stamp = -1
         self.own_received: float | None = None  # node-clock seconds
+        self.own_wall: float | None = None  # time.monotonic() of the last own odometry
         self.pending: int | None = None  # lockstep: stamp of the odometry to answer
         self.stale_said = False
         self.rejected: Counter[str] = Counter()
@@ -201,9 +258,24 @@ class PlannerNode(Node):
                         Odometry, p["neighbour_odom_topic"].format(name=name),
                         lambda data, i=i: self._on_neighbour(i, data), odom_qos, raw=True)
         self.create_subscription(PoseStamped, p["goal_topic"], self._on_goal, reliable)
-        self.create_subscription(MarkerArray, p["obstacles_topic"], self._on_obstacles, LATCHED)
+        if self.scan_source:
+            from sensor_msgs.msg import LaserScan
+
+            scan_qos = QoSProfile(depth=5, reliability=(
+                ReliabilityPolicy.BEST_EFFORT if p["scan_reliability"] == "best_effort"
+                else ReliabilityPolicy.RELIABLE))
+            self.create_subscription(LaserScan, p["scan_topic"], self._on_scan, scan_qos)
+        else:
+            self.create_subscription(MarkerArray, p["obstacles_topic"], self._on_obstacles,
+                                     LATCHED)
         self.timer = (None if self.lockstep
                       else self.create_timer(1.0 / p["control_rate"], self._on_timer))
+        # a steady-clock watchdog: with use_sim_time a dead simulator also stops /clock, so
+        # the control timer (node clock) stops firing and odom_timeout never elapses
+        from rclpy.clock import Clock, ClockType
+        self._wall_timer = (None if self.lockstep else self.create_timer(
+            1.0 / p["control_rate"], self._on_wall_watch,
+            clock=Clock(clock_type=ClockType.STEADY_TIME)))
         where = (f"goal ({self.goal[0]:g}, {self.goal[1]:g})" if self.goal is not None
                  else "no goal yet")
         rate = "lockstep" if self.lockstep else "{:g} Hz".format(p["control_rate"])
@@ -250,10 +322,23 @@ class PlannerNode(Node):
         except conv.BadMessage as exc:
             self._reject("odom", str(exc))
             return
+        if o.stamp_ns < self.own_stamp:
+            if self.own_stamp - o.stamp_ns < REWIND_NS:
+                self._reject("odom", f"out of order (stamp {o.stamp_ns} ns after "
+                                     f"{self.own_stamp} ns)")
+                return
+            self._reject("odom time", f"time jumped back by "
+                                      f"{(self.own_stamp - o.stamp_ns) * 1e-9:.3f} s (a "
+                                      "restarted simulation?): resetting the stamps")
+            self.stamps[:] = -1
+            self.snapshot_stamp = self.own_stamp = -1
+            self.scan_stamp = -1
+            self.pending = None
         self.pose[self.me] = (o.x, o.y, o.yaw)
         self.prev_own_stamp = self.own_stamp
         self.own_stamp = o.stamp_ns
         self.own_received = self._now()
+        self.own_wall = time.monotonic()
         if self.stale_said:
             self.stale_said = False
             self.get_logger().info("odometry is back")
@@ -266,6 +351,9 @@ class PlannerNode(Node):
             o = conv.odometry_from_cdr(data, self.frame)
         except conv.BadMessage as exc:
             self._reject(f"{self.names[i]} odom", str(exc))
+            return
+        if 0 <= self.stamps[i] - o.stamp_ns < REWIND_NS and o.stamp_ns != self.stamps[i]:
+            self._reject(f"{self.names[i]} odom", "out of order")
             return
         self.pose[i] = (o.x, o.y, o.yaw)
         self.seen[i] = True
@@ -314,6 +402,50 @@ class PlannerNode(Node):
         if self.pending is not None:
             self._try_answer()
 
+    def _on_scan(self, msg) -> None:
+        try:
+            scan = conv.scan_values(msg, self.p["scan_frame"] or None)
+        except conv.BadMessage as exc:
+            self._reject("scan", f"{exc}; keeping the previous scan")
+            return
+        if self.scan_stamp >= 0 and scan.stamp_ns > self.scan_stamp:
+            self.scan_period = scan.stamp_ns - self.scan_stamp
+        self.scan = scan
+        self.scan_stamp = scan.stamp_ns
+        if self.obstacles is None:
+            self.obstacles = Obstacles()  # "known": command() builds them from the scan
+        if self.pending is not None:
+            self._try_answer()
+
+    def _scan_ready(self, stamp: int) -> bool:
+        """Lockstep: is the scan of ``stamp`` in, when one is due? The next scan is expected
+        one scan period after the last (the odometry period until two scans came); a scan
+        stream that missed its due time does not block."""
+        if self.scan_stamp >= stamp:
+            return True
+        prev = self.prev_own_stamp
+        period = self.scan_period if self.scan_period > 0 else (
+            stamp - prev if prev >= 0 else 0)
+        due = self.scan_stamp + period
+        # no scan yet: wait_for_obstacles (checked before) decides whether to wait for one
+        return stamp < due or due <= prev if self.scan_stamp >= 0 else True
+
+    def scan_obstacles(self) -> Obstacles:
+        """The latest scan's kept returns as small circles around the current odometry pose,
+        without the returns on known robots' discs (those repel as robots)."""
+        if self.scan is None:
+            return Obstacles()
+        p = self.p
+        others = np.flatnonzero(self.seen)
+        radius = self.radii[self.me]
+        return conv.scan_to_obstacles(
+            self.scan, self.pose[self.me], p["scan_point_radius"],
+            use_range=self.gains.rho0_obstacle + radius + p["scan_point_radius"],
+            neighbours=self.pose[others, :2],
+            neighbour_radii=self.radii[others] + p["scan_neighbour_margin"],
+            mode=p["scan_selection"], merge_distance=p["scan_merge_distance"],
+            sectors=int(p["scan_sectors"]), max_points=int(p["scan_max_points"]))
+
     # -- commands -------------------------------------------------------------------------
 
     def _neighbours_ready(self, stamp: int) -> bool:
@@ -332,6 +464,8 @@ class PlannerNode(Node):
             return
         if self.wait_for_obstacles and self.obstacles is None:
             return
+        if self.scan_source and not self._scan_ready(stamp):
+            return
         self.pending = None
         v, w = self.command()
         self._publish(v, w, stamp)
@@ -342,7 +476,7 @@ class PlannerNode(Node):
             return
         timeout = self.p["odom_timeout"]
         age = self._now() - self.own_received
-        if timeout > 0 and age > timeout:
+        if timeout > 0 and not 0.0 <= age <= timeout:  # negative: the clock went back
             if not self.stale_said:
                 self.stale_said = True
                 self.get_logger().warning(
@@ -352,6 +486,20 @@ class PlannerNode(Node):
             return
         v, w = self.command()
         self._publish(v, w, self.own_stamp)
+
+    def _on_wall_watch(self) -> None:
+        timeout = self.p["odom_wall_timeout"]
+        if self.own_wall is None or timeout <= 0:
+            return
+        age = time.monotonic() - self.own_wall
+        if age <= timeout:
+            return
+        if not self.stale_said:
+            self.stale_said = True
+            self.get_logger().warning(
+                f"no odometry for {age:.2f} wall s (odom_wall_timeout {timeout:g} s; the "
+                "simulator or /clock may be gone): publishing zero")
+        self._publish(0.0, 0.0, self.own_stamp)
 
     def _publish(self, v: float, w: float, stamp: int | None) -> None:
         self.cmd_pub.publish(self.cmd_encoder.encode(
@@ -386,7 +534,8 @@ class PlannerNode(Node):
         active[me] = True
         lim = self.limits
         limits = Limits(lim.v_max[idx], lim.w_max[idx], lim.a_max[idx], lim.alpha_max[idx])
-        v, w = plan(pose, goals, self.radii[idx], self.obstacles or Obstacles(), self.gains,
+        obstacles = self.scan_obstacles() if self.scan_source else self.obstacles
+        v, w = plan(pose, goals, self.radii[idx], obstacles or Obstacles(), self.gains,
                     self.control, limits, active)
         return float(v[me]), float(w[me])
 

@@ -165,6 +165,7 @@ class RecorderNode(Node):
         super().__init__(node_name, **node_kwargs)
         self._bag: BagWriter | None = None
         self._closed = False
+        self.failure: str | None = None  # why recording stopped early (disk full, ...)
         self._topics: dict[str, _Recorded] = {}
         scenario_file = str(self.declare_parameter("scenario", scenario_path or "").value)
         out_dir = str(self.declare_parameter("bag_dir", bag_dir or "bags/").value)
@@ -247,7 +248,14 @@ class RecorderNode(Node):
                 self.destroy_subscription(state.sub)
                 state.sub = None
         if self._bag is not None:
-            self._bag.close()
+            try:
+                self._bag.close()
+            except (OSError, BagError) as exc:  # the disk is still full / the folder gone
+                self.failure = self.failure or f"{type(exc).__name__}: {exc}"
+                print(f"recorder: could not finish {self.bag_path}: {exc} (recording had "
+                      f"stopped: {self.failure}); run apf-multi bag repair on it",
+                      file=sys.stderr, flush=True)
+                return self.bag_path
             text = f"bag closed: {self._bag.message_count} messages in {self.bag_path}"
             if self.context.ok():
                 self.get_logger().info(text)
@@ -298,7 +306,10 @@ class RecorderNode(Node):
 
     def _discover(self) -> None:
         """Match types and QoS to the graph's publishers (see the module doc)."""
-        if self._closed:
+        if self._closed or self.failure is not None:
+            return
+        if not self.bag_path.is_dir():  # writes would go on into a deleted file, unseen
+            self._fail(BagError(f"the bag folder {self.bag_path} was removed"))
             return
         graph = dict(self.get_topic_names_and_types())
         for topic, state in self._topics.items():
@@ -332,16 +343,29 @@ class RecorderNode(Node):
                 self._subscribe(state, msgtype)
 
     def _record(self, state: _Recorded, data: bytes) -> None:
-        if self._closed or self._bag is None:
+        if self._closed or self._bag is None or self.failure is not None:
             return
         now = self.get_clock().now().nanoseconds
-        if state.channel is None:
-            state.channel = self._register(state)
         try:
+            if state.channel is None:
+                state.channel = self._register(state)
             self._bag.write(state.channel, now, data)
-        except BagError:
-            if not self._closed:
-                raise
+        except (OSError, BagError) as exc:
+            if not self._closed:  # a recorder failure must never stop the run it records
+                self._fail(exc)
+
+    def _fail(self, exc: BaseException) -> None:
+        """Stop recording (disk full, bag folder removed, ...), say so once, keep the node
+        (and the run hosting it) alive; chunks flushed before stay readable."""
+        self.failure = f"{type(exc).__name__}: {exc}"
+        for state in self._topics.values():
+            if state.sub is not None:
+                self.destroy_subscription(state.sub)
+                state.sub = None
+        self.get_logger().error(
+            f"recording stopped: {self.failure}; the run goes on without a bag; what was "
+            f"written to {self.bag_path} before is readable (apf-multi bag repair "
+            f"{self.bag_path})")
 
     def _register(self, state: _Recorded) -> int:
         topic = state.spec.topic

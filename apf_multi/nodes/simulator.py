@@ -22,6 +22,13 @@ Stepping:
   ``lockstep_timeout`` wall seconds it steps anyway and says which robots did not answer.
   The order of one step is the headless runner's, so a lockstep run reproduces it.
 
+With ``publish_scan`` it also publishes a simulated sensor_msgs/LaserScan per robot on
+``NAME/scan`` every ``1 / scan_rate`` sim seconds (whole steps), before that sample's
+odometry: ``scan_beams`` beams over 360 deg from -pi relative to the heading, frame
+``NAME/base_link``, each range the distance from the robot centre to the nearest obstacle
+surface or other robot disc (:func:`apf_multi.core.scan.simulate_scans`), +inf (REP 117)
+beyond ``scan_range_max``, as Stage's ranger does.
+
 Before the first sample it waits (at most ``startup_timeout`` wall seconds) until every
 ``odom`` has a subscriber and every ``cmd_vel`` a publisher, so no planner misses sample 0.
 """
@@ -40,6 +47,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from apf_multi.core.frames import yaw_to_quaternion
 from apf_multi.core.metrics import summarize
 from apf_multi.core.runner import Base, Trace, goal_distances
+from apf_multi.core.scan import beam_angles, simulate_scans
 from apf_multi.core.scenario import Scenario
 from apf_multi.nodes import conversions as conv
 from apf_multi.nodes.params import Param, declare, load_scenario_param
@@ -72,6 +80,14 @@ PARAMS = [
     Param("exit_when_done", True, "finish when every robot is at its goal or at duration"),
     Param("duration", 0.0, "sim seconds to run; 0 = the scenario's duration", lo=0.0,
           hi=1e7, read_only=True),
+    Param("publish_scan", False, "publish a simulated sensor_msgs/LaserScan per robot on "
+          "NAME/scan (frame NAME/base_link)", read_only=True),
+    Param("scan_rate", 10.0, "scans per sim second (rounded to a whole number of steps, "
+          "at most one per step)", lo=0.0, hi=1000.0, positive=True, read_only=True),
+    Param("scan_beams", 360, "beams per scan, evenly over 360 deg from -pi", lo=1,
+          hi=100000, read_only=True),
+    Param("scan_range_max", 30.0, "range (m) beyond which a beam reads +inf (no return)",
+          lo=0.0, hi=1e6, positive=True, read_only=True),
 ]
 
 
@@ -129,6 +145,7 @@ class SimulatorNode(Node):
         self._created = time.monotonic()
         self.startup_timeout = float(p["startup_timeout"])
         self.startup_settle = float(p["startup_settle"])
+        self._setup_scans(p)
 
         cmd_type = conv.twist_type(self.stamped)
         self.clock_pub = self.create_publisher(_clock_type(), "/clock", RELIABLE)
@@ -164,6 +181,34 @@ class SimulatorNode(Node):
             f"scenario {s.name!r} ({s.source}): {n} robots, step {self.dt} s, "
             f"{'lockstep' if self.lockstep else f'real-time factor {self.rtf:g}'}, "
             f"cmd_vel {cmd_type.__name__}")
+
+    # -- simulated lidar ------------------------------------------------------------------
+
+    def _setup_scans(self, p: dict) -> None:
+        """Publishers and reused messages of the simulated scans (publish_scan)."""
+        self.scan_pubs: list = []
+        self.scan_every = max(1, int(round(1.0 / (float(p["scan_rate"]) * self.dt))))
+        if not p["publish_scan"]:
+            return
+        from sensor_msgs.msg import LaserScan
+
+        self.scan_angles, inc = beam_angles(int(p["scan_beams"]))
+        self.scan_range_max = float(p["scan_range_max"])
+        self.scan_pubs = [self.create_publisher(LaserScan, f"{name}/scan", RELIABLE)
+                          for name in self.names]
+        self.scan_msgs = [conv.make_scan(f"{name}/base_link", float(self.scan_angles[0]), inc,
+                                         len(self.scan_angles), 0.0, self.scan_range_max,
+                                         self.scan_every * self.dt) for name in self.names]
+        self.scans_published = 0
+
+    def _publish_scans(self, pose: np.ndarray, t_ns: int) -> None:
+        """Every robot's scan at ``pose`` (one vectorised ray cast), before its odometry."""
+        ranges = simulate_scans(pose, self.scenario.radii, self.scenario.obstacles,
+                                self.scan_angles, self.scan_range_max)
+        for pub, msg, row in zip(self.scan_pubs, self.scan_msgs, ranges, strict=True):
+            conv.fill_scan(msg, t_ns, row)
+            pub.publish(msg)
+        self.scans_published += 1
 
     # -- parameters -----------------------------------------------------------------------
 
@@ -308,6 +353,8 @@ class SimulatorNode(Node):
         self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
         self.clock_pub.publish(self._clock_msg)
         pose, v, w = self.base.pose, self.base.v, self.base.w
+        if self.scan_pubs and k % self.scan_every == 0:
+            self._publish_scans(pose, t_ns)
         if self.poses_pub is not None:
             self.poses_pub.publish(conv.pose_array_cdr(pose, t_ns, self.frame))
         _, _, qz, qw = yaw_to_quaternion(pose[:, 2])

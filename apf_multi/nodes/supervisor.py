@@ -7,7 +7,12 @@ from ``/MASTER/odom`` (the odometry with the command's stamp when TwistStamped a
 held, else the latest). The rule is applied only while the master is driving (not yet
 within ``goal_tolerance``: the headless runner's order) and ``enabled``; with stale master
 odometry (older than ``odom_timeout``, receipt time) it stops boosting and passes the
-planner's command through, saying so once.
+planner's command through, saying so once. Odometry older than the last master sample
+(by < 1 s) is dropped; a bigger step back (a restarted simulation) resets the stuck detector.
+
+If this node dies, nothing reaches ``/MASTER/cmd_vel`` any more and the base's watchdog (the
+simulator's ``cmd_timeout``) stops the master: it stops, it does not fall back to the plain
+planner command (test/faults/test_node_death.py).
 
 It also follows every robot's odometry and goal to report, on ``/supervisor/status``
 (diagnostic_msgs/DiagnosticArray, or std_msgs/String with JSON where that package is
@@ -42,6 +47,7 @@ from apf_multi.nodes.params import (
 
 WARN_PERIOD = 5.0
 STAMP_HISTORY = 16  # master odometry samples kept to match stamped commands
+PROGRESS_STEP = 0.5  # m closer to the goal that counts as progress (status no_progress)
 
 
 class SupervisorNode(Node):
@@ -82,6 +88,9 @@ class SupervisorNode(Node):
             Param("stuck_speed_fraction", float(stuck.speed_fraction), "stuck: |v| below this "
                   "fraction of v_max ...", lo=0.0, hi=1.0, positive=True),
             Param("stuck_window", float(stuck.window), "... for this long (s)", **pos),
+            Param("progress_window", 30.0, "status key no_progress: robots that came no "
+                  "PROGRESS_STEP closer to their goal for this long (sim s; e.g. jostled in a "
+                  "crowd, never slow enough to count as stuck); 0 = off", lo=0.0, hi=1e6),
             Param("cmd_vel_stamped", False, "commands are TwistStamped (else Twist)",
                   read_only=True),
             Param("odom_frame", "odom", "frame of odometry and goals", read_only=True),
@@ -121,6 +130,9 @@ class SupervisorNode(Node):
         self.position = np.full((n, 2), np.nan)
         self.reached = np.zeros(n, dtype=bool)
         self.stuck = np.zeros(n, dtype=bool)
+        self.best = np.full(n, np.inf)  # closest each robot came to its goal ...
+        self.progress_at = np.full(n, np.nan)  # ... and when (odometry stamp, s)
+        self.no_progress = np.zeros(n, dtype=bool)
         self.master_active = True
         self.master_received: float | None = None
         self.master_distance = math.nan
@@ -212,8 +224,23 @@ class SupervisorNode(Node):
         tol = self.p["goal_tolerance"]
         if d <= tol:
             self.reached[i] = True
+        t = o.stamp_ns * 1e-9
+        if d < self.best[i] - PROGRESS_STEP or not t >= self.progress_at[i]:  # (or time reset)
+            self.best[i], self.progress_at[i] = d, t
+        window = self.p["progress_window"]
+        self.no_progress[i] = bool(window > 0 and not self.reached[i]
+                                   and t - self.progress_at[i] > window)
         if i != self.mi:
             return
+        last = next(reversed(self.distance_at), None)
+        if last is not None and o.stamp_ns < last:
+            if last - o.stamp_ns < 1_000_000_000:
+                self._reject(f"/{self.names[i]}/odom", "out of order")
+                return
+            self._reject(f"/{self.names[i]}/odom time", "time jumped back (a restarted "
+                         "simulation?): resetting the stuck detector")
+            self.distance_at.clear()
+            self.detector.reset()
         self.master_distance = d
         if d <= tol:
             self.master_active = False
@@ -241,6 +268,7 @@ class SupervisorNode(Node):
     def _set_goal(self, i: int, x: float, y: float) -> None:
         self.goals[i] = (x, y)
         self.reached[i] = False
+        self.best[i], self.progress_at[i], self.no_progress[i] = np.inf, np.nan, False
         if i == self.mi:  # a new goal is a new run of the algorithm
             self.master_active = True
             self.rule.done = False
@@ -251,7 +279,8 @@ class SupervisorNode(Node):
         timeout = self.p["odom_timeout"]
         if self.master_received is None:
             return True
-        return timeout > 0 and self._now() - self.master_received > timeout
+        # a negative age is a clock that went back (a restarted simulation): stale too
+        return timeout > 0 and not 0.0 <= self._now() - self.master_received <= timeout
 
     def _on_cmd(self, data: bytes) -> None:
         try:
@@ -290,6 +319,7 @@ class SupervisorNode(Node):
             "done": str(self.rule.done).lower(),
             "stuck": ",".join(names[self.stuck]),
             "reached": ",".join(names[self.reached]),
+            "no_progress": ",".join(names[self.no_progress]),
         }
 
     def publish_status(self) -> None:

@@ -9,7 +9,12 @@ from pathlib import Path
 import pytest
 import yaml
 
-from apf_multi.core.scenario import ScenarioError, load_scenario, parse_scenario
+from apf_multi.core.scenario import (
+    ScenarioError,
+    load_scenario,
+    parse_scenario,
+    parse_scenario_text,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 CASE2 = REPO / "config" / "case2.yaml"
@@ -105,3 +110,20 @@ def test_walls_boxes_and_defaults():
 def test_a_scenario_without_master_loads_when_the_supervisor_is_off():
     s = parse_scenario({"robots": [{"name": "a", "start": [0, 0, 0], "goal": [4, 0]}]})
     assert s.master_index is None and not s.supervisor.enabled
+
+
+@pytest.mark.parametrize(("text", "field", "reason"), [
+    ("step: 0.1\nstep: 0.2\n", "line 4", "duplicate key"),
+    ("step: 1.0e-300\n", "step", "at most"),
+    ("duration: 1.0e308\n", "duration", "at most"),
+])
+def test_hostile_numbers_and_duplicate_keys(text, field, reason):
+    base = "robots:\n  - {name: a, start: [0, 0, 0], goal: [4, 0]}\n"
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario_text(base + text, "h.yaml")
+    assert err.value.field == field and reason in err.value.reason
+
+
+def test_unsigned_exponents_are_numbers():
+    s = parse_scenario_text("duration: 1e2\nrobots:\n  - {name: a, start: [0, 0], goal: [4, 0]}\n")
+    assert s.duration == 100.0

@@ -253,8 +253,11 @@ robots:
         assert ros.wait(lambda: len(cmds) > 5 and cmds[-1][1] > 1.0, timeout=20), (
             cmds[-5:], planner.report())
         probe.destroy_timer(timer)
-        assert "/alpha/planner" in [ns.rstrip("/") + "/" + n for n, ns in
-                                    probe.get_node_names_and_namespaces()]
+        def node_names() -> list[str]:
+            return [ns.rstrip("/") + "/" + n for n, ns in probe.get_node_names_and_namespaces()]
+
+        # node names travel on their own discovery topic, which can lag the data topics
+        assert ros.wait(lambda: "/alpha/planner" in node_names(), timeout=15), node_names()
         topics = dict(probe.get_topic_names_and_types())
         assert "/cmd_vel" not in topics and "/odom" not in topics
         assert topics["/alpha/cmd_vel"] == ["geometry_msgs/msg/Twist"]

@@ -1,0 +1,86 @@
+"""Helpers of the fault-injection suite: scenarios, node command lines, log counting."""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from pathlib import Path
+
+TWO_ROBOTS = """\
+name: {name}
+step: 0.05
+duration: {duration}
+defaults: {{radius: 0.4, v_max: 1.0, w_max: 2.0, a_max: 2.0, alpha_max: 4.0}}
+supervisor: {{enabled: {sup}, v_min: {v_min}, d_min: 1.0}}
+robots:
+  - name: {a}
+    start: [0.0, 0.0, {a_theta}]
+    goal: [{gx}, 0.0]
+    master: {master}
+  - name: {b}
+    start: [0.0, 6.0, 0.0]
+    goal: [{gx}, 6.0]
+"""
+
+
+def two_robots(directory: Path, name: str, a: str, b: str, goal_x: float = 12.0,
+               duration: float = 120.0, master: bool = False, v_min: float = 0.3,
+               a_theta: float = 0.0) -> Path:
+    """Two robots side by side, far apart, driving in +x; ``a`` may be the master."""
+    path = directory / f"{name}.yaml"
+    path.write_text(TWO_ROBOTS.format(name=name, a=a, b=b, gx=goal_x, duration=duration,
+                                      master=str(master).lower(), sup=str(master).lower(),
+                                      v_min=v_min, a_theta=a_theta), encoding="utf-8")
+    return path
+
+
+def ros_args(ns: str | None = None, **params) -> list[str]:
+    out = ["--ros-args"]
+    if ns:
+        out += ["-r", f"__ns:={ns}"]
+    for key, value in params.items():
+        text = str(value).lower() if isinstance(value, bool) else str(value)
+        out += ["-p", f"{key}:={text}"]
+    return out
+
+
+def module_cmd(module: str, *args: str) -> list[str]:
+    return [sys.executable, "-m", f"apf_multi.nodes.{module}", *args]
+
+
+def child_env(**extra: str) -> dict[str, str]:
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    env["RCUTILS_LOGGING_BUFFERED_STREAM"] = "0"
+    env.update(extra)
+    return env
+
+
+def finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+class LogWatch:
+    """Collects /rosout lines of the given logger names (with their wall receipt time)."""
+
+    def __init__(self, node, names: set[str] | None = None) -> None:
+        import time
+
+        from rcl_interfaces.msg import Log
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        self.lines: list[tuple[float, str, str]] = []
+        self._time = time.monotonic
+        node.create_subscription(
+            Log, "/rosout", self._on, QoSProfile(depth=1000,
+                                                  reliability=ReliabilityPolicy.RELIABLE))
+        self.names = names
+
+    def _on(self, m) -> None:
+        if self.names is None or m.name in self.names:
+            self.lines.append((self._time(), m.name, m.msg))
+
+    def matching(self, text: str) -> list[tuple[float, str, str]]:
+        return [line for line in self.lines if text in line[2]]

@@ -1,0 +1,144 @@
+"""A node dies: planner, supervisor, simulator (SIGKILL to its process group).
+
+The simulator runs in this process (its trace is read directly) unless it is the node killed;
+planners and the supervisor are child processes started the way a launch file starts them.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+from faults_util import LogWatch, child_env, module_cmd, ros_args, two_robots
+from nodes_util import reliable
+
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
+
+CMD_TIMEOUT = 0.5
+STOP_MARGIN = CMD_TIMEOUT + 0.5 + 0.15  # watchdog + v_max / a_max to rest + 3 steps
+
+
+def _p(name, value):
+    from rclpy.parameter import Parameter
+
+    return Parameter(name, value=value)
+
+
+def _sim(ros, path, rtf: float = 2.0):
+    from apf_multi.nodes.simulator import SimulatorNode
+
+    return ros.add(SimulatorNode(context=ros.context, parameter_overrides=[
+        _p("scenario", str(path)), _p("real_time_factor", rtf), _p("cmd_timeout", CMD_TIMEOUT),
+        _p("startup_timeout", 60.0), _p("startup_settle", 0.3)]))
+
+
+def _planner(procs, path, ns: str, name: str, **extra):
+    return procs(module_cmd("planner", *ros_args(ns, scenario=path, use_sim_time=True,
+                                                  **extra)), child_env(), name)
+
+
+def _speeds(sim, robot: int, t_from: float) -> np.ndarray:
+    tr = sim.trace()
+    return tr.v[tr.t >= t_from, robot]
+
+
+def test_killed_planner_stops_its_robot_and_a_restarted_one_takes_over(
+        ros, procs, tmp_path, faults) -> None:
+    """Kill one planner mid-run: its robot stops within cmd_timeout (+ braking), the other
+    drives on; a new planner process picks the robot up where it stands and brings it in."""
+    path = two_robots(tmp_path, "death_p", "dpa", "dpb", goal_x=14.0)
+    sim = _sim(ros, path)
+    pa = _planner(procs, path, "/dpa", "planner_a")
+    _planner(procs, path, "/dpb", "planner_b")
+    assert ros.wait(lambda: sim.sim_time >= 3.0, timeout=40), (sim.started, pa.report())
+    pa.kill()
+    t_kill = sim.sim_time
+    faults.fault()
+    assert ros.wait(lambda: sim.sim_time >= t_kill + STOP_MARGIN + 1.0, timeout=20)
+    stopped = _speeds(sim, 0, t_kill + STOP_MARGIN)
+    assert stopped.size and np.all(stopped == 0.0), f"robot dpa still moving: {stopped[:5]}"
+    assert _speeds(sim, 1, t_kill + STOP_MARGIN).min() > 0.5, "the other robot stopped too"
+    assert sim.stale[0] and not sim.stale[1]
+    x_stop = sim.base.pose[0, 0]
+    pa2 = _planner(procs, path, "/dpa", "planner_a2")
+    assert ros.wait(lambda: sim.finished, timeout=60), (sim.sim_time, pa2.report())
+    summary = sim.summary(False)
+    assert summary["robots"]["dpa"]["reached"] and summary["robots"]["dpb"]["reached"], summary
+    assert summary["collisions"] == 0
+    assert 1.0 < x_stop < 13.0, x_stop  # it was stopped part way, not at the start or goal
+    faults.note = f"killed at t={t_kill:.2f}s, stopped by t+{STOP_MARGIN:.2f}s, restarted"
+
+
+def test_killed_supervisor_leaves_the_master_stopped_not_boosting(
+        ros, procs, tmp_path, faults) -> None:
+    """Kill the supervisor while it boosts the master: nothing relays /MASTER/cmd_vel_nav to
+    /MASTER/cmd_vel any more, so the simulator's watchdog stops the master (documented
+    behaviour: stop, not fall back); a restarted supervisor resumes the chain."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    path = two_robots(tmp_path, "death_s", "dsm", "dsb", goal_x=30.0, master=True, v_min=0.5)
+    sim = _sim(ros, path)
+    # the master's planner drives at most 0.3 m/s, so the rule (v_min 0.5) keeps boosting
+    _planner(procs, path, "/dsm", "planner_m", cmd_vel_topic="cmd_vel_nav", v_max=0.3)
+    _planner(procs, path, "/dsb", "planner_b")
+    sup = procs(module_cmd("supervisor", *ros_args(scenario=path, use_sim_time=True)),
+                child_env(), "supervisor")
+    status: list[dict[str, str]] = []
+    test = ros.node("death_s_test")
+    test.create_subscription(DiagnosticArray, "/supervisor/status", lambda m: status.append(
+        {kv.key: kv.value for kv in m.status[0].values}) if m.status else None, reliable())
+    assert ros.wait(lambda: sim.sim_time >= 3.0 and status and status[-1]["boosting"] == "true",
+                    timeout=40), (status[-1:], sup.report())
+    assert sim.base.v[0] > 0.6, "master not boosted above its planner's 0.3 m/s"
+    sup.kill()
+    t_kill = sim.sim_time
+    faults.fault()
+    assert ros.wait(lambda: sim.sim_time >= t_kill + STOP_MARGIN + 1.0, timeout=20)
+    stopped = _speeds(sim, 0, t_kill + STOP_MARGIN)
+    assert np.all(stopped == 0.0), f"master still moving after its supervisor died: {stopped}"
+    assert _speeds(sim, 1, t_kill + STOP_MARGIN).min() > 0.5
+    procs(module_cmd("supervisor", *ros_args(scenario=path, use_sim_time=True)),
+          child_env(), "supervisor2")
+    t_restart = sim.sim_time
+    assert ros.wait(lambda: sim.sim_time > t_restart and sim.base.v[0] > 0.6, timeout=30), \
+        "master did not resume through a restarted supervisor"
+    faults.note = "master stops (watchdog); resumes when the supervisor is back"
+
+
+def test_killed_simulator_planner_publishes_zero_and_says_why(ros, procs, tmp_path,
+                                                                faults) -> None:
+    """Kill the simulator (and with it /clock): a sim-time planner must not go silent or
+    keep its last command; it publishes zero and logs that odometry stopped."""
+    from geometry_msgs.msg import Twist
+
+    from apf_multi.nodes.planner import PlannerNode
+
+    path = two_robots(tmp_path, "death_sim", "dka", "dkb", goal_x=40.0)
+    sim = procs(module_cmd("bringup", *ros_args(
+        scenario=path, planners=False, supervisor=False, record=False,
+        real_time_factor=1.0)), child_env(), "sim")
+    planners = [ros.add(PlannerNode(namespace=f"/{n}", context=ros.context,
+                                    parameter_overrides=[
+                                        _p("scenario", str(path)), _p("use_sim_time", True),
+                                        _p("odom_timeout", 0.5)]))
+                for n in ("dka", "dkb")]
+    test = ros.node("death_sim_test")
+    cmds: list[tuple[float, float]] = []
+    test.create_subscription(Twist, "/dka/cmd_vel", lambda m: cmds.append(
+        (time.monotonic(), m.linear.x)), reliable(100))
+    logs = LogWatch(test, {planners[0].get_logger().name})
+    assert ros.wait(lambda: any(v > 0.5 for _, v in cmds[-5:]), timeout=40), sim.report()
+    sim.kill()
+    t_kill = time.monotonic()
+    faults.fault()
+    assert ros.wait(lambda: any(t > t_kill + 0.2 and v == 0.0 for t, v in cmds), timeout=10), \
+        f"no zero command after the simulator died (last: {cmds[-3:]})"
+    ros.spin_for(1.5)
+    after = [v for t, v in cmds if t > t_kill + 2.6]
+    assert after and all(v == 0.0 for v in after), after[:5]
+    said = [m for _, _, m in logs.lines if "publishing zero" in m]
+    assert len(said) == 1, logs.lines
+    assert math.isfinite(cmds[-1][1])
+    faults.note = "zero + one warning: " + said[0][:60]
