@@ -96,6 +96,30 @@ def test_sim_runs_the_scenario_like_the_headless_runner(colcon_prefix, procs, tm
     if recorded:
         assert (bag / "metadata.yaml").is_file(), sim.report()
         assert printed["bag"] == str(bag)
+        _check_recorded_bag(bag, scenario_path, printed, want)
+
+
+def _check_recorded_bag(bag, scenario_path, printed: dict, want: dict) -> None:
+    """The bag of the ROS run: both readers decode every message, the counts are what the
+    graph published, and its analysis equals the headless summary on every key."""
+    from test_recorder import bag_counts
+
+    from apf_multi.bag.analysis import analyze_bag
+    from apf_multi.core.scenario import load_scenario
+
+    scenario = load_scenario(scenario_path)
+    counts = bag_counts(bag)  # rosbags AnyReader == mcap + mcap_ros2 decoder == metadata
+    samples = round(printed["sim_time"] / scenario.step) + 1
+    master = scenario.names[scenario.master_index]
+    for name in scenario.names:
+        assert counts[f"/{name}/odom"] == samples, (name, counts)
+        assert counts[f"/{name}/cmd_vel"] in (samples - 1, samples), (name, counts)
+    assert counts[f"/{master}/cmd_vel_nav"] == counts[f"/{master}/cmd_vel"]
+    assert counts["/obstacles"] == 1 and counts["/clock"] >= samples
+    _, analysed = analyze_bag(bag)
+    for key, value in want.items():
+        if key != "wall_time":
+            assert analysed[key] == value, f"{key}: bag {analysed[key]} vs headless {value}"
 
 
 EXPECTED_TYPES = {
