@@ -12,9 +12,37 @@ below import it when called.
 from __future__ import annotations
 
 import contextlib
+import math
 import sys
+import time
+from collections import Counter
 from collections.abc import Callable, Sequence
 from typing import Any
+
+WARN_PERIOD = 5.0
+"""Seconds between two warnings about the same kind of rejected input."""
+
+
+class Rejections:
+    """Mixin for the nodes: count rejected input per topic and warn about it at most once
+    per :data:`WARN_PERIOD` per topic, so a flood of bad messages cannot flood the log."""
+
+    def _init_rejections(self) -> None:
+        self.rejected: Counter[str] = Counter()
+        self._last_warn: dict[str, float] = {}
+
+    def _warn(self, key: str, text: str) -> None:
+        """A warning at most every WARN_PERIOD seconds per ``key``."""
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -math.inf) >= WARN_PERIOD:
+            self._last_warn[key] = now
+            self.get_logger().warning(text)
+
+    def _reject(self, topic: str, reason: str) -> None:
+        self.rejected[topic] += 1
+        self._warn(topic, f"rejected a message on {topic}: {reason} "
+                          f"({self.rejected[topic]} so far)")
+
 
 EXECUTORS = ("events", "single")
 """``events``: rclpy.experimental.EventsExecutor (C++ event queue, several times fewer

@@ -47,7 +47,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections import Counter
 from collections.abc import Sequence
 
 import numpy as np
@@ -58,10 +57,10 @@ from apf_multi.core.control import ControlGains, Limits
 from apf_multi.core.fields import Gains
 from apf_multi.core.geometry import Obstacles
 from apf_multi.core.runner import plan
+from apf_multi.nodes import Rejections
 from apf_multi.nodes import conversions as conv
 from apf_multi.nodes.params import Param, declare, load_scenario_param, names_check, ros_name
 
-WARN_PERIOD = 5.0
 REWIND_NS = 1_000_000_000  # an odometry stamp this much older than the last: time restarted
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -159,7 +158,7 @@ SCAN_PARAMS = [
 ]
 
 
-class PlannerNode(Node):
+class PlannerNode(Rejections, Node):
     """One robot's APF planner. ``scenario`` (already loaded, e.g. by the bring-up, which
     then parses the file once for all planners) stands in for reading the parameter's file."""
 
@@ -230,8 +229,7 @@ class PlannerNode(Node):
         self.own_wall: float | None = None  # time.monotonic() of the last own odometry
         self.pending: int | None = None  # lockstep: stamp of the odometry to answer
         self.stale_said = False
-        self.rejected: Counter[str] = Counter()
-        self._last_warn: dict[str, float] = {}
+        self._init_rejections()
         self.commands_sent = 0
 
         reliability = (ReliabilityPolicy.BEST_EFFORT if p["odom_reliability"] == "best_effort"
@@ -304,14 +302,6 @@ class PlannerNode(Node):
                 self._set_goal(x, y)
 
     # -- inputs ---------------------------------------------------------------------------
-
-    def _reject(self, topic: str, reason: str) -> None:
-        self.rejected[topic] += 1
-        now = time.monotonic()
-        if now - self._last_warn.get(topic, -math.inf) >= WARN_PERIOD:
-            self._last_warn[topic] = now
-            self.get_logger().warning(f"rejected a message on {topic}: {reason} "
-                                      f"({self.rejected[topic]} so far)")
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

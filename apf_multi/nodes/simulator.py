@@ -35,9 +35,7 @@ Before the first sample it waits (at most ``startup_timeout`` wall seconds) unti
 
 from __future__ import annotations
 
-import math
 import time
-from collections import Counter
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -49,13 +47,13 @@ from apf_multi.core.metrics import summarize
 from apf_multi.core.runner import Base, Trace, goal_distances
 from apf_multi.core.scan import beam_angles, simulate_scans
 from apf_multi.core.scenario import Scenario
+from apf_multi.nodes import Rejections
 from apf_multi.nodes import conversions as conv
 from apf_multi.nodes.params import Param, declare, load_scenario_param
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-WARN_PERIOD = 5.0  # s between repeats of one kind of warning
 
 PARAMS = [
     Param("scenario", "", "scenario YAML file ('' = the package's config/case2.yaml)",
@@ -91,7 +89,7 @@ PARAMS = [
 ]
 
 
-class SimulatorNode(Node):
+class SimulatorNode(Rejections, Node):
     """The simulator. ``scenario`` (an already loaded Scenario) overrides the parameter."""
 
     def __init__(self, *, node_name: str = "simulator", namespace: str | None = None,
@@ -129,9 +127,8 @@ class SimulatorNode(Node):
         self.started = False
         self.finished = False
         self.finish_reason = ""
-        self.rejected: Counter[str] = Counter()
+        self._init_rejections()
         self.lockstep_timeouts = 0
-        self._last_warn: dict[str, float] = {}
         self._t_rec: list[float] = []
         self._pose_rec: list[np.ndarray] = []
         self._v_rec: list[np.ndarray] = []
@@ -261,18 +258,6 @@ class SimulatorNode(Node):
         self._publish_sample()
 
     # -- inputs ---------------------------------------------------------------------------
-
-    def _warn(self, key: str, text: str) -> None:
-        """A warning at most every WARN_PERIOD seconds per ``key``."""
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -math.inf) >= WARN_PERIOD:
-            self._last_warn[key] = now
-            self.get_logger().warning(text)
-
-    def _reject(self, topic: str, reason: str) -> None:
-        self.rejected[topic] += 1
-        self._warn(topic, f"rejected a message on {topic}: {reason} "
-                          f"({self.rejected[topic]} so far)")
 
     def _on_cmd(self, i: int, data: bytes) -> None:
         try:

@@ -24,8 +24,7 @@ from __future__ import annotations
 
 import json
 import math
-import time
-from collections import Counter, OrderedDict
+from collections import OrderedDict
 from collections.abc import Sequence
 
 import numpy as np
@@ -35,6 +34,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from apf_multi.core.scenario import SupervisorSpec
 from apf_multi.core.supervisor import MasterSupervisor, StuckDetector, StuckParams
+from apf_multi.nodes import Rejections
 from apf_multi.nodes import conversions as conv
 from apf_multi.nodes.params import (
     Param,
@@ -45,12 +45,11 @@ from apf_multi.nodes.params import (
     ros_name,
 )
 
-WARN_PERIOD = 5.0
 STAMP_HISTORY = 16  # master odometry samples kept to match stamped commands
 PROGRESS_STEP = 0.5  # m closer to the goal that counts as progress (status no_progress)
 
 
-class SupervisorNode(Node):
+class SupervisorNode(Rejections, Node):
     """The master's supervisor (``scenario``: an already loaded one, as for the planner)."""
 
     def __init__(self, *, node_name: str = "supervisor", namespace: str | None = None,
@@ -139,8 +138,7 @@ class SupervisorNode(Node):
         self.distance_at: OrderedDict[int, float] = OrderedDict()
         self.boosting = False
         self.stale_said = False
-        self.rejected: Counter[str] = Counter()
-        self._last_warn: dict[str, float] = {}
+        self._init_rejections()
 
         from geometry_msgs.msg import PoseStamped
         from nav_msgs.msg import Odometry
@@ -200,14 +198,6 @@ class SupervisorNode(Node):
             self.detector.params = StuckParams(self.detector.params.speed_fraction, float(value))
 
     # -- inputs ---------------------------------------------------------------------------
-
-    def _reject(self, topic: str, reason: str) -> None:
-        self.rejected[topic] += 1
-        now = time.monotonic()
-        if now - self._last_warn.get(topic, -math.inf) >= WARN_PERIOD:
-            self._last_warn[topic] = now
-            self.get_logger().warning(f"rejected a message on {topic}: {reason} "
-                                      f"({self.rejected[topic]} so far)")
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

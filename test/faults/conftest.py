@@ -10,9 +10,8 @@
 
 from __future__ import annotations
 
-import os
 import sys
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +19,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "nodes"))
 
-from nodes_util import Proc, Ros  # noqa: E402
+from nodes_util import procs, ros  # noqa: E402, F401  (pytest fixtures)
 
 
 @dataclass
@@ -102,29 +101,3 @@ def pytest_terminal_summary(terminalreporter, exitstatus: int, config: pytest.Co
                   f"messages lost: {sum(r[3] for r in rows)}")
 
 
-@pytest.fixture
-def ros() -> Iterator[Ros]:
-    """An rclpy context + executor for this test only."""
-    r = Ros()
-    try:
-        yield r
-    finally:
-        r.close()
-
-
-@pytest.fixture
-def procs(tmp_path: Path) -> Iterator[Callable[..., Proc]]:
-    """``start(cmd, env, name)``: start a child; every child is killed (by group) at the end."""
-    started: list[Proc] = []
-
-    def start(cmd: Sequence[str], env: dict[str, str] | None = None, name: str = "proc",
-              cwd: Path | None = None) -> Proc:
-        p = Proc(cmd, dict(os.environ if env is None else env), tmp_path, name, cwd)
-        started.append(p)
-        return p
-
-    try:
-        yield start
-    finally:
-        for p in started:
-            p.kill()

@@ -10,8 +10,10 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
+
+import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -155,3 +157,31 @@ class Proc:
 
 def python_module(module: str) -> list[str]:
     return [sys.executable, "-m", module]
+
+
+@pytest.fixture
+def ros() -> Iterator[Ros]:
+    """An rclpy context + executor for this test only."""
+    r = Ros()
+    try:
+        yield r
+    finally:
+        r.close()
+
+
+@pytest.fixture
+def procs(tmp_path: Path) -> Iterator[Callable[..., Proc]]:
+    """``start(cmd, env, name)``: start a child; every child is killed (by group) at the end."""
+    started: list[Proc] = []
+
+    def start(cmd: Sequence[str], env: dict[str, str] | None = None, name: str = "proc",
+              cwd: Path | None = None) -> Proc:
+        p = Proc(cmd, dict(os.environ if env is None else env), tmp_path, name, cwd)
+        started.append(p)
+        return p
+
+    try:
+        yield start
+    finally:
+        for p in started:
+            p.kill()
