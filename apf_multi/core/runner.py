@@ -183,8 +183,7 @@ def run(scenario: Scenario, supervisor: bool | None = None, max_steps: int | Non
         if deadlock is not None and _deadlocked(deadlock, t, base.v, distance, active,
                                                 stop_on_deadlock):
             break
-        if escape.detector is not None:
-            escape.before_plan(t, base.pose, base.v, distance)
+        escape.before_plan(t, base.pose, base.v, distance)
         seen = observe(base.pose)
         v_cmd, w_cmd = plan(seen, goals, radii, escape.obstacles, gains, scenario.control,
                             limits, active, escape.extra_force(t, distance, gains.k_att))

@@ -70,6 +70,12 @@ class SupervisorSpec:
     perturbation_time: float = 2.0  # random: kick duration, s
     virtual_radius: float = 0.5  # virtual_obstacle: radius of each dropped obstacle, m
     vortex: float = 1.0  # vortex: tangential over radial share of repulsion
+    robot_vortex: float = 1.0  # vortex_follow: tangential share between moving robots
+    follow_vortex: float = 3.0  # vortex_follow: tangential share of walls when following
+    follow_window: float = 3.0  # vortex_follow: s without progress before following
+    follow_progress: float = 0.25  # vortex_follow: m of goal distance that is progress
+    follow_leave: float = 0.5  # vortex_follow: m closer than where following began
+    follow_time: float = 30.0  # vortex_follow: s, longest following
     seed: int = 0  # random: seed of the kicks
 
 
@@ -303,7 +309,9 @@ def parse_scenario(data: Any, source: str = "<scenario>", text: str = "",
 
 def _supervisor(c: _Checker, raw: Any) -> SupervisorSpec:
     numbers = ("v_min", "d_min", "safety_distance", "horizon", "perturbation_gain",
-               "perturbation_time", "virtual_radius", "vortex")
+               "perturbation_time", "virtual_radius", "vortex", "robot_vortex",
+               "follow_vortex", "follow_window", "follow_progress", "follow_leave",
+               "follow_time")
     raw = c.mapping(raw, "supervisor", {"enabled", "strategy", "seed", *numbers})
     values: dict[str, Any] = {
         k: c.number(raw[k], f"supervisor.{k}", positive=True) for k in numbers if k in raw}
@@ -402,10 +410,12 @@ def _check_consistency(c: _Checker, s: Scenario) -> None:
     if len(masters) > 1:
         raise c.fail(f"robots[{masters[1]}].master",
                      f"only one master allowed, {names[masters[0]]!r} already is")
-    on_master = s.supervisor.strategy in ("paper", "paper_safe")
-    if s.supervisor.enabled and on_master and not masters:
+    on_master = s.supervisor.strategy in ("paper", "paper_safe", "vortex_follow")
+    needs_master = s.supervisor.strategy in ("paper", "paper_safe")
+    if s.supervisor.enabled and needs_master and not masters:
         raise c.fail("supervisor.enabled", "the supervisor needs one robot with master: true")
-    boosted = [s.robots[i] for i in masters] if on_master else list(s.robots)
+    boosted = ([s.robots[i] for i in masters] if on_master and masters
+               else list(s.robots))
     slowest = min(boosted, key=lambda r: r.v_max, default=None)
     if slowest is not None and s.supervisor.v_min >= slowest.v_max:
         raise c.fail("supervisor.v_min", f"must be below the boosted robot's v_max "
