@@ -92,11 +92,7 @@ def forces(
 ) -> FieldResult:
     """Forces on robots ``rows`` (default: all) from their goals, every obstacle and every
     other robot, in one vectorized pass per source. See :func:`field_force`."""
-    z = as_complex(positions)
-    own = z if rows is None else z[rows]
-    own_radii = radii if rows is None else radii[rows]
-    f_att = -gains.k_att * (own - as_complex(goals))
-    f_rep = _repulsion(z, own, radii, own_radii, obstacles, gains, rows)
+    f_att, f_rep = _field_parts(positions, goals, radii, obstacles, gains, rows)
     return FieldResult(_xy(f_att + f_rep), _xy(f_att), _xy(f_rep))
 
 
@@ -114,11 +110,17 @@ def field_force(
     in ``positions`` repels, so a planner passes all robots it knows in a fixed order and
     asks for its own row: the sums then run in the same order as in the headless runner.
     """
+    f_att, f_rep = _field_parts(positions, goals, radii, obstacles, gains, rows)
+    return f_att + f_rep
+
+
+def _field_parts(positions, goals, radii, obstacles, gains, rows):
+    """Attraction and repulsion (complex) on robots ``rows``."""
     z = as_complex(positions)
     own = z if rows is None else z[rows]
     own_radii = radii if rows is None else radii[rows]
-    return -gains.k_att * (own - as_complex(goals)) + _repulsion(
-        z, own, radii, own_radii, obstacles, gains, rows)
+    f_att = -gains.k_att * (own - as_complex(goals))
+    return f_att, _repulsion(z, own, radii, own_radii, obstacles, gains, rows)
 
 
 def _repulsion(z, own, radii, own_radii, obstacles, gains, rows) -> np.ndarray:
