@@ -1,4 +1,4 @@
-"""``apf-multi``: run scenarios headless, analyse and repair bags, replay them.
+"""apf-multi: run scenarios headless, analyse and repair bags, replay them.
 
 Every sub-command reports a bad input as one line on stderr and exits with status 2,
 never with a traceback.

@@ -152,7 +152,7 @@ def _trajectories(runs: list[RunView]) -> Figure:
         ax.set_aspect("equal", adjustable="box")
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
-        ax.set_title(f"{r.label}: trajectories (potential of {tr.names[k]})", fontsize=9)
+        ax.set_title(f"{r.label}\ntrajectories over the potential of {tr.names[k]}", fontsize=9)
         ax.legend(loc="best", fontsize=7)
     return fig
 
@@ -265,9 +265,10 @@ def _save(fig: Figure, path: Path, kind: str, runs: list[RunView], dpi: int) -> 
 
 
 def _run_of(ax: Any, runs: list[RunView]) -> str:
-    """Axes titles start with their run's label."""
+    """Axes titles start with their run's label (then ': ' or a new line)."""
     title = ax.get_title()
-    return next((r.label for r in runs if title.startswith(f"{r.label}: ")), runs[0].label)
+    return next((r.label for r in runs
+                 if title.startswith((f"{r.label}: ", f"{r.label}\n"))), runs[0].label)
 
 
 def _describe(ax: Any, run: str, kind: str) -> AxesInfo:
