@@ -100,10 +100,6 @@ class Escape:
     def following(self) -> np.ndarray:
         return np.isfinite(self.leave_at)
 
-    @property
-    def needs_stuck(self) -> bool:
-        return self.strategy in ("random", "virtual_obstacle")
-
     def before_plan(self, t: float, pose: FloatArray, speed: FloatArray,
                     distance: FloatArray) -> None:
         """Update stuck state; drop virtual obstacles for newly stuck robots."""

@@ -176,26 +176,34 @@ def potential(
     obstacles: Obstacles,
     gains: Gains,
 ) -> FloatArray:
-    """Total potential of every robot (attraction + obstacles + half of each robot pair).
+    """Each robot's own potential: attraction, obstacles and every robot pair it is in.
 
-    Each robot's own potential, whose negative gradient w.r.t. its own position is the force
-    of :func:`forces`: a pair term counts fully for both robots of the pair.
+    Its negative gradient w.r.t. the robot's own position is the force of :func:`forces`:
+    a pair term counts fully for both robots of the pair.
     """
     n = len(positions)
     u = attractive_potential(positions, goals, gains.k_att)
-    if obstacles.count:
-        op = obstacle_pairs(positions, radii, obstacles, gains.rho0_obstacle)
-        u = u + np.bincount(
-            op.robot,
-            weights=repulsive_potential(op.clearance, gains.eta_obstacle, gains.rho0_obstacle),
-            minlength=n,
-        )
+    u = u + _obstacle_potential(positions, radii, obstacles, gains)
     if n > 1:
         rp = robot_pairs(positions, radii, gains.rho0_robot)
         w = repulsive_potential(rp.gap, gains.eta_robot, gains.rho0_robot)
         u = u + np.bincount(rp.i, weights=w, minlength=n)
         u = u + np.bincount(rp.j, weights=w, minlength=n)
     return u
+
+
+def _obstacle_potential(
+    positions: FloatArray, radii: FloatArray, obstacles: Obstacles, gains: Gains
+) -> FloatArray:
+    """Sum of the obstacle repulsive potentials at each position."""
+    if not obstacles.count:
+        return np.zeros(len(positions))
+    op = obstacle_pairs(positions, radii, obstacles, gains.rho0_obstacle)
+    return np.bincount(
+        op.robot,
+        weights=repulsive_potential(op.clearance, gains.eta_obstacle, gains.rho0_obstacle),
+        minlength=len(positions),
+    )
 
 
 def potential_grid(
@@ -217,13 +225,7 @@ def potential_grid(
     points = np.column_stack([gx.ravel(), gy.ravel()])
     radii = np.full(len(points), float(radius))
     u = attractive_potential(points, np.asarray(goal, dtype=float)[None, :], gains.k_att)
-    if obstacles.count:
-        op = obstacle_pairs(points, radii, obstacles, gains.rho0_obstacle)
-        u = u + np.bincount(
-            op.robot,
-            weights=repulsive_potential(op.clearance, gains.eta_obstacle, gains.rho0_obstacle),
-            minlength=len(points),
-        )
+    u = u + _obstacle_potential(points, radii, obstacles, gains)
     if others is not None and len(others):
         others = np.asarray(others, dtype=float).reshape(-1, 2)
         o_r = np.zeros(len(others)) if other_radii is None else np.asarray(other_radii, float)

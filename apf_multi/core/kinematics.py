@@ -1,11 +1,11 @@
-"""Unicycle integration and contact detection for every robot at once."""
+"""Unicycle integration for every robot at once (contacts are counted in metrics.py)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from apf_multi.core.control import wrap_angle
-from apf_multi.core.geometry import FloatArray, Obstacles, obstacle_pairs, robot_pairs
+from apf_multi.core.geometry import FloatArray
 
 
 def integrate_unicycle(pose: FloatArray, v: FloatArray, w: FloatArray, dt: float) -> FloatArray:
@@ -17,13 +17,3 @@ def integrate_unicycle(pose: FloatArray, v: FloatArray, w: FloatArray, dt: float
     out[:, 2] = wrap_angle(pose[:, 2] + w * dt)
     return out
 
-
-def contacts(
-    positions: FloatArray, radii: FloatArray, obstacles: Obstacles
-) -> tuple[set[tuple[int, int]], set[tuple[int, int]]]:
-    """Pairs in contact now: robot-robot ``(i, j)`` and robot-obstacle ``(i, o)``."""
-    rp = robot_pairs(positions, radii, 0.0)
-    op = obstacle_pairs(positions, radii, obstacles, 0.0)
-    robots = {(int(a), int(b)) for a, b in zip(rp.i, rp.j, strict=True)}
-    walls = {(int(a), int(b)) for a, b in zip(op.robot, op.obstacle, strict=True)}
-    return robots, walls
