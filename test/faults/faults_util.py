@@ -49,6 +49,29 @@ def module_cmd(module: str, *args: str) -> list[str]:
     return [sys.executable, "-m", f"apf_multi.nodes.{module}", *args]
 
 
+# Fast DDS's shared-memory transport (which rmw_fastrtps always adds for
+# ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) names a participant's port by its participant id,
+# and a new process takes the lowest free id: a node restarted after a SIGKILL inherits the dead
+# node's port, and writers that still hold the old port's segment keep writing into it, so the
+# restarted node matches everything and receives nothing (eProsima/Fast-DDS#5053, #5469;
+# measured here: 2 of 10 supervisor restarts got no message in 30 s, 0 of 10 with its own id).
+FRESH_PARTICIPANT = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="restarted_node" is_default_profile="true">
+    <rtps><participantID>{id}</participantID></rtps>
+  </participant>
+</profiles>
+"""
+
+
+def fresh_participant(directory: Path, participant_id: int) -> dict[str, str]:
+    """Environment for a node restarted after a SIGKILL: its own Fast DDS participant id, so
+    it cannot inherit the dead node's shared-memory port (README, "Faults")."""
+    path = directory / f"fastdds_participant_{participant_id}.xml"
+    path.write_text(FRESH_PARTICIPANT.format(id=participant_id), encoding="utf-8")
+    return {"FASTRTPS_DEFAULT_PROFILES_FILE": str(path)}
+
+
 def child_env(**extra: str) -> dict[str, str]:
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"

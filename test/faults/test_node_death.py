@@ -11,13 +11,21 @@ import time
 
 import numpy as np
 import pytest
-from faults_util import LogWatch, child_env, module_cmd, ros_args, two_robots
+from faults_util import LogWatch, child_env, fresh_participant, module_cmd, ros_args, two_robots
 from nodes_util import reliable
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
 
 CMD_TIMEOUT = 0.5
 STOP_MARGIN = CMD_TIMEOUT + 0.5 + 0.15  # watchdog + v_max / a_max to rest + 3 steps
+RTF = 2.0
+# Fast DDS 2.14's shared-memory transport: a process SIGKILLed while it writes into a port that
+# others write into too (the simulator's) leaves that port locked, and every other local writer
+# to it blocks for healthy_check_timeout (1 s wall) before the port is rebuilt; measured here:
+# the surviving planner froze for 1.00 s inside publish(). Hosts share no port (test_netns), so
+# on a fleet this does not happen; on one machine a neighbour may stand still this long (the
+# freeze at RTF, plus braking and the ramp back to speed), and then it must drive on.
+SHM_STALL = 1.0 * RTF + 0.5
 
 
 def _p(name, value):
@@ -26,7 +34,7 @@ def _p(name, value):
     return Parameter(name, value=value)
 
 
-def _sim(ros, path, rtf: float = 2.0):
+def _sim(ros, path, rtf: float = RTF):
     from apf_multi.nodes.simulator import SimulatorNode
 
     return ros.add(SimulatorNode(context=ros.context, parameter_overrides=[
@@ -34,14 +42,24 @@ def _sim(ros, path, rtf: float = 2.0):
         _p("startup_timeout", 60.0), _p("startup_settle", 0.3)]))
 
 
-def _planner(procs, path, ns: str, name: str, **extra):
+def _planner(procs, path, ns: str, name: str, env: dict[str, str] | None = None, **extra):
     return procs(module_cmd("planner", *ros_args(ns, scenario=path, use_sim_time=True,
-                                                  **extra)), child_env(), name)
+                                                  **extra)), child_env(**(env or {})), name)
 
 
 def _speeds(sim, robot: int, t_from: float) -> np.ndarray:
     tr = sim.trace()
     return tr.v[tr.t >= t_from, robot]
+
+
+def _drove_on(sim, robot: int, t_kill: float) -> float:
+    """Sim seconds ``robot`` (not the one whose node died) spent below 0.5 m/s after
+    ``t_kill``; fails unless that is within SHM_STALL and it is driving again now."""
+    v = _speeds(sim, robot, t_kill)
+    slow = float(np.count_nonzero(v < 0.5) * sim.dt)
+    assert slow <= SHM_STALL, f"robot {robot} slow for {slow:.2f} sim s after the kill"
+    assert v.size and v[-1] > 0.5, f"robot {robot} did not drive on: {v[-5:]}"
+    return slow
 
 
 def test_killed_planner_stops_its_robot_and_a_restarted_one_takes_over(
@@ -52,23 +70,26 @@ def test_killed_planner_stops_its_robot_and_a_restarted_one_takes_over(
     sim = _sim(ros, path)
     pa = _planner(procs, path, "/dpa", "planner_a")
     _planner(procs, path, "/dpb", "planner_b")
-    assert ros.wait(lambda: sim.sim_time >= 3.0, timeout=40), (sim.started, pa.report())
+    # both planners must be driving before the kill (a loaded machine starts them late)
+    assert ros.wait(lambda: sim.sim_time >= 3.0 and bool(np.all(sim.base.v > 0.5)),
+                    timeout=40), (sim.started, sim.base.v, pa.report())
     pa.kill()
     t_kill = sim.sim_time
     faults.fault()
-    assert ros.wait(lambda: sim.sim_time >= t_kill + STOP_MARGIN + 1.0, timeout=20)
+    assert ros.wait(lambda: sim.sim_time >= t_kill + SHM_STALL + 1.0, timeout=20)
     stopped = _speeds(sim, 0, t_kill + STOP_MARGIN)
     assert stopped.size and np.all(stopped == 0.0), f"robot dpa still moving: {stopped[:5]}"
-    assert _speeds(sim, 1, t_kill + STOP_MARGIN).min() > 0.5, "the other robot stopped too"
+    slow = _drove_on(sim, 1, t_kill)
     assert sim.stale[0] and not sim.stale[1]
     x_stop = sim.base.pose[0, 0]
-    pa2 = _planner(procs, path, "/dpa", "planner_a2")
+    pa2 = _planner(procs, path, "/dpa", "planner_a2", env=fresh_participant(tmp_path, 90))
     assert ros.wait(lambda: sim.finished, timeout=60), (sim.sim_time, pa2.report())
     summary = sim.summary(False)
     assert summary["robots"]["dpa"]["reached"] and summary["robots"]["dpb"]["reached"], summary
     assert summary["collisions"] == 0
     assert 1.0 < x_stop < 13.0, x_stop  # it was stopped part way, not at the start or goal
-    faults.note = f"killed at t={t_kill:.2f}s, stopped by t+{STOP_MARGIN:.2f}s, restarted"
+    faults.note = (f"killed at t={t_kill:.2f}s, stopped by t+{STOP_MARGIN:.2f}s, restarted; "
+                   f"neighbour slow {slow:.2f} sim s")
 
 
 def test_killed_supervisor_leaves_the_master_stopped_not_boosting(
@@ -89,22 +110,26 @@ def test_killed_supervisor_leaves_the_master_stopped_not_boosting(
     test = ros.node("death_s_test")
     test.create_subscription(DiagnosticArray, "/supervisor/status", lambda m: status.append(
         {kv.key: kv.value for kv in m.status[0].values}) if m.status else None, reliable())
-    assert ros.wait(lambda: sim.sim_time >= 3.0 and status and status[-1]["boosting"] == "true",
-                    timeout=40), (status[-1:], sup.report())
-    assert sim.base.v[0] > 0.6, "master not boosted above its planner's 0.3 m/s"
+    # the supervisor's output publisher is new, so its first boosted commands can go out before
+    # DDS has matched it with the simulator: wait for the boost to reach the base, not the status
+    assert ros.wait(lambda: sim.sim_time >= 3.0 and status and status[-1]["boosting"] == "true"
+                    and sim.base.v[0] > 0.6, timeout=40), \
+        ("master not boosted above its planner's 0.3 m/s", status[-1:], sim.base.v[0],
+         sup.report())
     sup.kill()
     t_kill = sim.sim_time
     faults.fault()
-    assert ros.wait(lambda: sim.sim_time >= t_kill + STOP_MARGIN + 1.0, timeout=20)
+    assert ros.wait(lambda: sim.sim_time >= t_kill + SHM_STALL + 1.0, timeout=20)
     stopped = _speeds(sim, 0, t_kill + STOP_MARGIN)
     assert np.all(stopped == 0.0), f"master still moving after its supervisor died: {stopped}"
-    assert _speeds(sim, 1, t_kill + STOP_MARGIN).min() > 0.5
-    procs(module_cmd("supervisor", *ros_args(scenario=path, use_sim_time=True)),
-          child_env(), "supervisor2")
+    slow = _drove_on(sim, 1, t_kill)
+    sup2 = procs(module_cmd("supervisor", *ros_args(scenario=path, use_sim_time=True)),
+                 child_env(**fresh_participant(tmp_path, 91)), "supervisor2")
     t_restart = sim.sim_time
     assert ros.wait(lambda: sim.sim_time > t_restart and sim.base.v[0] > 0.6, timeout=30), \
-        "master did not resume through a restarted supervisor"
-    faults.note = "master stops (watchdog); resumes when the supervisor is back"
+        ("master did not resume through a restarted supervisor", status[-1:], sup2.report())
+    faults.note = (f"master stops (watchdog); resumes when the supervisor is back; "
+                   f"neighbour slow {slow:.2f} sim s")
 
 
 def test_killed_simulator_planner_publishes_zero_and_says_why(ros, procs, tmp_path,
