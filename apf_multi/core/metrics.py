@@ -37,7 +37,12 @@ def summarize(
     goals: np.ndarray | None = None,
     boosts: int | None = None,
 ) -> dict[str, Any]:
-    """The summary dict of ``apf-multi run --json`` (``goals`` override the scenario's)."""
+    """The summary dict of ``apf-multi run --json`` (``goals`` override the scenario's).
+
+    ``boosts`` counts boosted robot-steps: for the paper's rule (one master) the steps at which
+    the master's speed was raised. Without it, the trace's per-step flag is counted, which is
+    the same number for every strategy that boosts one robot at a time.
+    """
     goals = scenario.goals if goals is None else goals
     n = len(trace.names)
     radii = scenario.radii

@@ -130,7 +130,7 @@ class RunResult:
     supervisor: bool
     trace: Trace
     wall_time: float
-    boosts: int
+    boosts: int  # boosted robot-steps (the paper's rule: the master's boosted steps)
     strategy: str = "paper"
     virtual_obstacles: list = field(default_factory=list)
 
