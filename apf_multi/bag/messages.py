@@ -34,6 +34,7 @@ TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 CLOCK = "rosgraph_msgs/msg/Clock"
+LASER_SCAN = "sensor_msgs/msg/LaserScan"
 DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
 STRING = "std_msgs/msg/String"
 STATUS_TYPE = DIAGNOSTIC_ARRAY

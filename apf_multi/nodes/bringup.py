@@ -28,7 +28,8 @@ bag_dir            ''        recorder: bag folder or parent ('' = its default, b
 summary_file       ''        also write the summary JSON here
 trace_file         ''        save the simulator's Trace (.npz, or .csv)
 scan               false     simulator publishes /NAME/scan (LaserScan, one per step) and
-                             the planners take their obstacles from it, not /obstacles
+                             the planners take their obstacles from it, not /obstacles;
+                             the recorder records the scans
 ================== ========= ===============================================================
 
 Anything else (gains, timeouts, ...) goes to the hosted nodes by name, e.g.
@@ -141,7 +142,8 @@ def build(bring) -> dict[str, Any]:
     if p["record"]:
         extra = [Parameter("bag_dir", value=p["bag_dir"])] if p["bag_dir"] else []
         nodes["recorder"] = _recorder(bring, common + sim_time + extra + [
-            Parameter("supervisor", value=with_supervisor)])
+            Parameter("supervisor", value=with_supervisor),
+            Parameter("scan", value=bool(p["scan"]))])
     return nodes
 
 

@@ -5,7 +5,8 @@ deserialize/serialize round trip). What is recorded:
 
 * from the ``scenario`` parameter (a scenario file): every ``/NAME/odom``, ``/NAME/cmd_vel``,
   ``/NAME/goal_pose``, the master's ``/MASTER/cmd_vel_nav``, ``/obstacles``,
-  ``/supervisor/status`` and ``/clock``; the scenario text goes into the bag's
+  ``/supervisor/status`` and ``/clock`` (and every ``/NAME/scan`` with ``scan:=true``, as
+  ``sim scan:=true`` sets it); the scenario text goes into the bag's
   ``custom_data`` (and the ``apf_multi`` MCAP metadata record) with ``supervisor``;
 * or exactly the ``topics`` parameter (a list of names), if given.
 
@@ -29,8 +30,9 @@ SIGTERM close the bag properly.
 Parameters: ``scenario`` (path), ``bag_dir`` (default ``bags/``: a parent folder, the bag is
 ``<scenario>_<YYYYmmdd-HHMMSS>`` in it; a path that does not exist is the bag itself),
 ``topics`` (string list), ``supervisor`` (bool, default: the scenario's setting),
-``cmd_vel_stamped`` (bool), ``flush_period`` (s), ``queue_depth`` (subscription history,
-default 1000, so a busy moment does not drop messages), ``discovery_period`` (s).
+``cmd_vel_stamped`` (bool), ``scan`` (bool), ``flush_period`` (s), ``queue_depth``
+(subscription history, default 1000, so a busy moment does not drop messages),
+``discovery_period`` (s).
 
 Hosting it in another process (``sim``): Fast DDS allows one type per topic within a
 process. Construct :class:`RecorderNode` after the host's own publishers/subscriptions and
@@ -94,7 +96,7 @@ def status_type() -> str:
 
 
 def scenario_topics(names: Sequence[str], master: str | None, *,
-                    cmd_vel_stamped: bool = False) -> list[TopicSpec]:
+                    cmd_vel_stamped: bool = False, scan: bool = False) -> list[TopicSpec]:
     """The recorded topics of a run with these robots (see the module doc)."""
     cmd = msgs.TWIST_STAMPED if cmd_vel_stamped else msgs.TWIST
     specs = [TopicSpec("/clock", msgs.CLOCK), TopicSpec("/obstacles", msgs.MARKER_ARRAY, True),
@@ -102,6 +104,8 @@ def scenario_topics(names: Sequence[str], master: str | None, *,
     for name in names:
         specs += [TopicSpec(f"/{name}/odom", msgs.ODOMETRY), TopicSpec(f"/{name}/cmd_vel", cmd),
                   TopicSpec(f"/{name}/goal_pose", msgs.POSE_STAMPED)]
+        if scan:
+            specs.append(TopicSpec(f"/{name}/scan", msgs.LASER_SCAN))
     if master is not None:
         specs.append(TopicSpec(f"/{master}/cmd_vel_nav", cmd))
     return specs
@@ -159,7 +163,7 @@ class RecorderNode(Node):
 
     def __init__(self, scenario_path: str | None = None, bag_dir: str | None = None,
                  topics: Sequence[str] | None = None, *, supervisor: bool | None = None,
-                 cmd_vel_stamped: bool = False, flush_period: float = 0.5,
+                 cmd_vel_stamped: bool = False, scan: bool = False, flush_period: float = 0.5,
                  queue_depth: int = 1000, discovery_period: float = 0.5,
                  node_name: str = "recorder", **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
@@ -175,6 +179,7 @@ class RecorderNode(Node):
             explicit = list(self.declare_parameter(
                 "topics", Parameter.Type.STRING_ARRAY).value or [])
         stamped = bool(self.declare_parameter("cmd_vel_stamped", bool(cmd_vel_stamped)).value)
+        with_scan = bool(self.declare_parameter("scan", bool(scan)).value)
         period = float(self.declare_parameter("flush_period", float(flush_period)).value)
         self._depth = int(self.declare_parameter("queue_depth", int(queue_depth)).value)
         discovery = float(self.declare_parameter("discovery_period",
@@ -197,7 +202,7 @@ class RecorderNode(Node):
             master = scenario.master_index
             known = {s.topic: s for s in scenario_topics(
                 scenario.names, None if master is None else scenario.names[master],
-                cmd_vel_stamped=stamped)}
+                cmd_vel_stamped=stamped, scan=with_scan)}
         specs = ([known.get(t, TopicSpec(t, None, t in LATCHED_TOPICS)) for t in
                   (self.resolve_topic_name(t) for t in explicit)] if explicit
                  else list(known.values()))

@@ -201,15 +201,20 @@ def test_planner_rejects_bad_scans_and_keeps_the_last(ros) -> None:
 @pytest.mark.timeout(240)
 def test_case2_with_scan_input_in_lockstep(procs, tmp_path) -> None:
     """Measured: with scan:=true both robots of case 2 still arrive, without a collision,
-    within a few seconds of the obstacle-list run (headless 61.35 s; scan 62.6 s)."""
+    within a few seconds of the obstacle-list run (headless 61.35 s; scan 62.6 s); the bag
+    holds every robot's scans, one per odometry sample."""
+    from rosbags.highlevel import AnyReader
+
     from apf_multi.core.runner import run
     from apf_multi.core.scenario import load_scenario
 
     case2 = REPO / "config" / "case2.yaml"
     summary_file = tmp_path / "summary.json"
+    bag = tmp_path / "bag"
     sim = procs([*python_module("apf_multi.nodes.bringup"), "--ros-args",
                  "-p", f"scenario:={case2}", "-p", "real_time_factor:=0.0", "-p", "scan:=true",
-                 "-p", "record:=false", "-p", f"summary_file:={summary_file}"],
+                 "-p", "record:=true", "-p", f"bag_dir:={bag}",
+                 "-p", f"summary_file:={summary_file}"],
                 dict(os.environ), "sim")
     assert sim.wait(200) == 0, sim.report()
     got = json.loads(summary_file.read_text())
@@ -218,3 +223,12 @@ def test_case2_with_scan_input_in_lockstep(procs, tmp_path) -> None:
     assert all(r["reached"] for r in got["robots"].values()), got["robots"]
     headless = run(load_scenario(case2)).trace.t[-1]
     assert abs(got["sim_time"] - headless) < 0.1 * headless, (got["sim_time"], headless)
+    with AnyReader([bag]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        types = {c.topic: c.msgtype for c in reader.connections}
+        first = next(reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(
+            [c for c in reader.connections if c.topic == "/robot1/scan"]))
+    for name in ("robot1", "robot2"):
+        assert types[f"/{name}/scan"] == "sensor_msgs/msg/LaserScan", types
+        assert counts[f"/{name}/scan"] == counts[f"/{name}/odom"] > 1000, counts
+    assert len(first.ranges) > 0 and first.header.frame_id, first.header
