@@ -82,6 +82,7 @@ class Escape:
         self.master_rule = MasterSupervisor(self.v_min, self.d_min)
         self.done = np.zeros(n, dtype=bool)
         self.boosts = 0
+        self.row_boosts = np.zeros(n, dtype=np.int64)  # boosted steps of each robot
         self.rng = np.random.default_rng(self.seed)
         self.kick = np.zeros(n, dtype=complex)
         self.kick_until = np.full(n, -np.inf)
@@ -239,12 +240,14 @@ class Escape:
                 return False
             v[m], boosted = self.master_rule.apply(float(v[m]), float(distance[m]))
             self.boosts += int(boosted)
+            self.row_boosts[m] += int(boosted)
             return boosted
         if self.strategy == "vmin_all":
             self.done |= distance < self.d_min
             boost = active & ~self.done & (v < self.v_min)
             v += boost * self.v_min
             self.boosts += int(boost.sum())
+            self.row_boosts += boost
             return bool(boost.any())
         return False
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from apf_multi.core.control import ControlGains, Limits, force_to_command, limit_command
-from apf_multi.core.escape import make_escape
+from apf_multi.core.escape import Escape, make_escape
 from apf_multi.core.fields import Gains, field_force
 from apf_multi.core.frames import observed_yaw
 from apf_multi.core.geometry import FloatArray, Obstacles
@@ -48,6 +48,38 @@ def plan(
         force = force + extra_force
     v, w = force_to_command(force, pose[:, 2], control, limits)
     return v * active, w * active
+
+
+PLANNER_STRATEGIES = ("vmin_all", "vortex", "vortex_follow")
+"""Strategies a ROS planner node runs itself, from the fleet's poses, with the same results
+as this runner (each robot's command depends on the robots' poses and goals only). ``paper``
+runs in the supervisor node; ``paper_safe``, ``random`` and ``virtual_obstacle`` need state
+(obstacle knowledge at the master's relay, every robot's speed, shared virtual obstacles)
+that the nodes do not have, and stay headless."""
+
+
+def strategy_gains(gains: Gains, strategy: str, vortex: float) -> Gains:
+    """The field gains a strategy plans with (``vortex`` adds its tangential field)."""
+    return replace(gains, vortex=vortex) if strategy == "vortex" else gains
+
+
+def fleet_step(escape: Escape, t: float, pose: FloatArray, speed: FloatArray,
+               seen: FloatArray, goals: FloatArray, radii: FloatArray, gains: Gains,
+               control: ControlGains, limits: Limits, active: FloatArray,
+               distance: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, bool]:
+    """One control step of every robot under ``escape``: ``(v_nav, v, w, boosted)``.
+
+    ``pose``/``speed`` are the true state (the strategy's bookkeeping), ``seen`` the poses
+    as planners receive them; ``v_nav`` is the field's command before the strategy's speed
+    rules, ``v``/``w`` after them. A planner node calls this with its view of the fleet and
+    keeps its own row.
+    """
+    escape.before_plan(t, pose, speed, distance)
+    v, w = plan(seen, goals, radii, escape.obstacles, gains, control, limits, active,
+                escape.extra_force(t, distance, gains.k_att))
+    v_nav = v.copy()
+    boosted = escape.command(v, w, seen, distance, active)
+    return v_nav, v, w, boosted
 
 
 def observe(pose: FloatArray) -> FloatArray:
@@ -150,9 +182,7 @@ def run(scenario: Scenario, supervisor: bool | None = None, max_steps: int | Non
     radii = scenario.radii
     limits = scenario.limits
     escape = make_escape(scenario, use_supervisor)
-    gains = scenario.gains
-    if escape.strategy == "vortex":
-        gains = replace(gains, vortex=scenario.supervisor.vortex)
+    gains = strategy_gains(scenario.gains, escape.strategy, scenario.supervisor.vortex)
     deadlock = (StuckDetector(scenario.stuck, limits.v_max, scenario.supervisor.d_min)
                 if stop_on_deadlock else None)
     base = Base(scenario.starts, limits)
@@ -183,12 +213,9 @@ def run(scenario: Scenario, supervisor: bool | None = None, max_steps: int | Non
         if deadlock is not None and _deadlocked(deadlock, t, base.v, distance, active,
                                                 stop_on_deadlock):
             break
-        escape.before_plan(t, base.pose, base.v, distance)
-        seen = observe(base.pose)
-        v_cmd, w_cmd = plan(seen, goals, radii, escape.obstacles, gains, scenario.control,
-                            limits, active, escape.extra_force(t, distance, gains.k_att))
-        v_nav_buf[k] = v_cmd
-        boost_buf[k] = escape.command(v_cmd, w_cmd, seen, distance, active)
+        v_nav_buf[k], v_cmd, w_cmd, boost_buf[k] = fleet_step(
+            escape, t, base.pose, base.v, observe(base.pose), goals, radii, gains,
+            scenario.control, limits, active, distance)
         v_cmd_buf[k] = v_cmd
         w_cmd_buf[k] = w_cmd
         base.step(v_cmd, w_cmd, dt)

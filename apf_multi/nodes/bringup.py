@@ -46,6 +46,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from apf_multi.core.runner import PLANNER_STRATEGIES
 from apf_multi.nodes import EXECUTORS
 from apf_multi.nodes.params import Param, declare, load_scenario_param
 
@@ -96,14 +97,18 @@ def build(bring) -> dict[str, Any]:
     path = scenario.source
     lockstep = p["real_time_factor"] == 0.0
     master = scenario.master_index
-    with_supervisor = bool(p["supervisor"]) and master is not None
-    if p["supervisor"] and master is None:
+    strategy = (scenario.supervisor.strategy
+                if p["supervisor"] and scenario.supervisor.enabled else "none")
+    # vmin_all, vortex, vortex_follow run in the planners; the supervisor node is 'paper'
+    in_planners = strategy in PLANNER_STRATEGIES
+    with_supervisor = bool(p["supervisor"]) and master is not None and not in_planners
+    if p["supervisor"] and master is None and not in_planners:
         bring.get_logger().info(f"scenario {scenario.name!r} has no master: no supervisor")
-    strategy = getattr(scenario.supervisor, "strategy", "paper")
-    if with_supervisor and scenario.supervisor.enabled and strategy != "paper":
+    if strategy not in ("none", "paper", *PLANNER_STRATEGIES):
         bring.get_logger().warning(
-            f"scenario {scenario.name!r} asks for supervisor.strategy {strategy!r}; the ROS "
-            "supervisor node implements 'paper' (the non-minimum speed rule on the master)")
+            f"scenario {scenario.name!r} asks for supervisor.strategy {strategy!r}, which "
+            f"runs headless only; the ROS graph runs 'paper' (the supervisor node) instead "
+            f"(in the nodes: paper, {', '.join(PLANNER_STRATEGIES)})")
     common = [Parameter("scenario", value=path),
               Parameter("cmd_vel_stamped", value=bool(p["cmd_vel_stamped"]))]
     sim_time = [Parameter("use_sim_time", value=True)]
@@ -114,7 +119,7 @@ def build(bring) -> dict[str, Any]:
     scan_planner = ([Parameter("obstacle_source", value="scan"),
                      Parameter("scan_reliability", value="reliable")] if p["scan"] else [])
     nodes: dict[str, Any] = {"scenario": scenario, "supervised": with_supervisor,
-                             "planners": []}
+                             "planners": [], "planner_strategy": in_planners}
     if p["simulator"]:
         nodes["simulator"] = SimulatorNode(scenario=scenario, parameter_overrides=common + [
             Parameter("real_time_factor", value=float(p["real_time_factor"])),
@@ -129,6 +134,7 @@ def build(bring) -> dict[str, Any]:
                                                  parameter_overrides=(
                 common + sim_time + [
                     Parameter("robot", value=name),
+                    Parameter("strategy", value=strategy if in_planners else "none"),
                     Parameter("lockstep", value=lockstep),
                     Parameter("cmd_vel_topic", value=topic),
                     Parameter("control_rate", value=float(p["control_rate"])),
@@ -229,6 +235,8 @@ def _report(bring, nodes: dict[str, Any], sim, wall: float) -> None:
     # a hosted supervisor's state, else what a separate one reported on /supervisor/status
     if sup is not None:
         boosts, supervised = sup.rule.boosts, bool(sup.p["enabled"])
+    elif nodes.get("planner_strategy") and nodes["planners"]:
+        boosts, supervised = sum(pl.boosts for pl in nodes["planners"]), True
     else:
         boosts, supervised = sim.supervisor_boosts, sim.supervisor_enabled
     summary = sim.summary(supervised, boosts=boosts)

@@ -574,7 +574,9 @@ def odometry_from_cdr(data: bytes, frame: str | None = None) -> OdometryValues:
     check_finite(twist, "odometry twist", MAX_SPEED)
     if frame is not None:
         check_frame(frame_id, frame, "odometry")
-    yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    # numpy's arctan2, as the core's observe(): math.atan2 differs in the last bit for ~7 %
+    # of headings, which is enough for a lockstep run to drift from the headless one
+    yaw = float(quaternion_to_yaw(qx, qy, qz, qw))
     return OdometryValues(sec * 1_000_000_000 + nanosec, frame_id, px, py, yaw, twist[0],
                           twist[5])
 

@@ -12,6 +12,15 @@ The command is :func:`apf_multi.core.runner.plan` over the robots this planner k
 fixed ``robots`` order with its own row active, so it equals the headless runner's row. A
 robot within ``goal_tolerance`` of its goal stops (latched until a new goal).
 
+Escape strategies (``strategy``, default: the scenario's ``supervisor.strategy`` when the
+supervisor is enabled and the strategy is one of
+:data:`apf_multi.core.runner.PLANNER_STRATEGIES`): ``vmin_all``, ``vortex`` and
+``vortex_follow`` run here, in every robot's planner, as
+:func:`apf_multi.core.runner.fleet_step` over the whole fleet (the poses it receives, the
+scenario's goals for the other robots, its own goal) keeping its own row, so a lockstep run
+equals the headless one; ``neighbour_radius`` is not used then. ``paper`` belongs to the
+supervisor node; ``none`` is plain APF.
+
 Timing: at ``control_rate`` Hz from the latest inputs; with ``lockstep``, exactly one
 command per own odometry message instead, computed once the neighbour poses of that same
 time are in (so a lockstep simulator run is deterministic). Odometry older than
@@ -56,7 +65,13 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from apf_multi.core.control import ControlGains, Limits
 from apf_multi.core.fields import Gains
 from apf_multi.core.geometry import Obstacles
-from apf_multi.core.runner import plan
+from apf_multi.core.runner import (
+    PLANNER_STRATEGIES,
+    fleet_step,
+    goal_distances,
+    plan,
+    strategy_gains,
+)
 from apf_multi.nodes import Rejections
 from apf_multi.nodes import conversions as conv
 from apf_multi.nodes.params import Param, declare, load_scenario_param, names_check, ros_name
@@ -71,6 +86,14 @@ CONTROL_NAMES = ("k_v", "k_w", "goal_tolerance")
 
 def _format_check(value: str) -> str | None:
     return None if "{name}" in value else f"must contain {{name}}, got {value!r}"
+
+
+def _default_strategy(scenario) -> str:
+    """The scenario's strategy when it is enabled and runs in planners, else ``none``."""
+    if scenario is None or not scenario.supervisor.enabled:
+        return "none"
+    strategy = scenario.supervisor.strategy
+    return strategy if strategy in PLANNER_STRATEGIES else "none"
 
 
 def planner_params(node: Node, scenario, robot: str) -> list[Param]:
@@ -125,6 +148,10 @@ def planner_params(node: Node, scenario, robot: str) -> list[Param]:
               "simulator; not in lockstep; 0 = never", lo=0.0, hi=3600.0),
         Param("lockstep", False, "one command per own odometry (for a lockstep simulator)",
               read_only=True),
+        Param("strategy", _default_strategy(scenario), "escape strategy run in this "
+              "planner: none, or one of " + ", ".join(PLANNER_STRATEGIES) + " (paper runs "
+              "in the supervisor node)", read_only=True,
+              choices=("none", *PLANNER_STRATEGIES)),
         Param("wait_for_obstacles", True, "publish zero until the obstacles are known (from "
               "the scenario or the obstacles topic)", read_only=True),
         *SCAN_PARAMS,
@@ -203,6 +230,16 @@ class PlannerNode(Rejections, Node):
         if math.isfinite(p["goal_x"]) and math.isfinite(p["goal_y"]):
             self.goal = np.array([p["goal_x"], p["goal_y"]])
         self.active = True
+        self.escape = None  # a planner-side strategy's fleet state (see _new_escape)
+        self.strategy = p["strategy"]
+        self.boosts = 0  # steps at which the strategy raised this robot's speed
+        if self.strategy != "none":
+            if scenario is None or list(scenario.names) != names:
+                from apf_multi.nodes.params import ParameterError
+                raise ParameterError(f"{self.get_fully_qualified_name()}: strategy "
+                                     f"{self.strategy!r} needs the scenario of the fleet "
+                                     f"(its robots, goals and limits)")
+            self._new_escape()
         self.obstacles: Obstacles | None = scenario.obstacles if scenario is not None else None
         self.wait_for_obstacles = bool(p["wait_for_obstacles"])
         self.scan_source = p["obstacle_source"] == "scan"
@@ -277,6 +314,8 @@ class PlannerNode(Rejections, Node):
         where = (f"goal ({self.goal[0]:g}, {self.goal[1]:g})" if self.goal is not None
                  else "no goal yet")
         rate = "lockstep" if self.lockstep else "{:g} Hz".format(p["control_rate"])
+        if self.strategy != "none":
+            rate = f"strategy {self.strategy}, {rate}"
         self.get_logger().info(
             f"{self.robot}: {where}, {n} robots known, {rate} on "
             f"{self.cmd_pub.topic_name} ({conv.twist_type(self.stamped).__name__})")
@@ -380,6 +419,8 @@ class PlannerNode(Rejections, Node):
     def _set_goal(self, x: float, y: float) -> None:
         self.goal = np.array([x, y], dtype=float)
         self.active = True
+        if self.escape is not None:
+            self._new_escape()  # a new goal is a new run of the strategy
         self.get_logger().info(f"new goal ({x:g}, {y:g})")
 
     def _on_obstacles(self, msg) -> None:
@@ -510,6 +551,8 @@ class PlannerNode(Rejections, Node):
             self.get_logger().info(f"reached goal ({self.goal[0]:g}, {self.goal[1]:g})")
         if not self.active:
             return 0.0, 0.0
+        if self.escape is not None:
+            return self._fleet_command()
         use = self.seen.copy()
         use[self.me] = True
         if self.neighbour_radius > 0:
@@ -528,6 +571,38 @@ class PlannerNode(Rejections, Node):
         v, w = plan(pose, goals, self.radii[idx], obstacles or Obstacles(), self.gains,
                     self.control, limits, active)
         return float(v[me]), float(w[me])
+
+
+    def _new_escape(self) -> None:
+        """Fresh strategy state for the fleet (also on a new goal)."""
+        from apf_multi.core.escape import make_escape
+
+        self.escape = make_escape(self.scenario, True)
+        self.escape.strategy = self.strategy
+        self.fleet_goals = self.scenario.goals.copy()
+        self.fleet_active = np.ones(self.n, dtype=bool)
+
+    def _fleet_command(self) -> tuple[float, float]:
+        """The strategy's command: :func:`fleet_step` over every robot, own row kept."""
+        me, esc = self.me, self.escape
+        goals = self.fleet_goals
+        goals[me] = self.goal
+        distance = goal_distances(self.pose, goals)
+        self.fleet_active &= distance > self.control.goal_tolerance
+        obstacles = (self.scan_obstacles() if self.scan_source else self.obstacles) \
+            or Obstacles()
+        if esc.base_obstacles is not obstacles:
+            esc.obstacles = esc.base_obstacles = obstacles
+        esc.gains = self.gains
+        gains = strategy_gains(self.gains, self.strategy, self.scenario.supervisor.vortex)
+        before = int(esc.row_boosts[me])
+        # speeds: unused by the planner strategies (their rules read poses and goals only)
+        _, v, w, _ = fleet_step(esc, self.own_stamp * 1e-9, self.pose, np.zeros(self.n),
+                                self.pose, goals, self.radii, gains, self.control,
+                                self.limits, self.fleet_active, distance)
+        self.boosts += int(esc.row_boosts[me]) - before
+        return float(v[me]), float(w[me])
+
 
 
 def _namespace_basename(namespace: str) -> str:

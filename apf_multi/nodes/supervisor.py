@@ -9,6 +9,8 @@ within ``goal_tolerance``: the headless runner's order) and ``enabled``; with st
 odometry (older than ``odom_timeout``, receipt time) it stops boosting and passes the
 planner's command through, saying so once. Odometry older than the last master sample
 (by < 1 s) is dropped; a bigger step back (a restarted simulation) resets the stuck detector.
+It runs ``paper`` only: for a scenario whose strategy runs in the planners (``vmin_all``,
+``vortex``, ``vortex_follow``) ``enabled`` defaults to false, a pass-through relay.
 
 If this node dies, nothing reaches ``/MASTER/cmd_vel`` any more and the base's watchdog (the
 simulator's ``cmd_timeout``) stops the master: it stops, it does not fall back to the plain
@@ -32,6 +34,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from apf_multi.core.runner import PLANNER_STRATEGIES
 from apf_multi.core.scenario import SupervisorSpec
 from apf_multi.core.supervisor import MasterSupervisor, StuckDetector, StuckParams
 from apf_multi.nodes import Rejections
@@ -71,9 +74,11 @@ class SupervisorNode(Rejections, Node):
             Param("robots", list(s.names) if s is not None else [], "every robot's name, for "
                   "the status ('' = the master only)", read_only=True, check=names_check,
                   type_="string_array"),
-            Param("enabled", bool(sup.enabled) if s is not None else True,
+            Param("enabled", bool(sup.enabled and sup.strategy not in PLANNER_STRATEGIES)
+                  if s is not None else True,
                   "apply the non-minimum speed rule, else pass the command through "
-                  "(default: the scenario's supervisor.enabled)"),
+                  "(default: the scenario's supervisor.enabled, false when its strategy "
+                  "runs in the planners)"),
             Param("v_min", float(sup.v_min), "minimum master speed (m/s)", **pos),
             Param("d_min", float(sup.d_min), "the rule ends within this distance (m)", **pos),
             Param("goal_x", math.nan, "master goal x (default: the scenario's)",
@@ -210,7 +215,8 @@ class SupervisorNode(Rejections, Node):
             return
         self.position[i] = (o.x, o.y)
         self.speed[i] = o.v
-        d = math.hypot(o.x - self.goals[i, 0], o.y - self.goals[i, 1])
+        dx, dy = o.x - self.goals[i, 0], o.y - self.goals[i, 1]
+        d = math.sqrt(dx * dx + dy * dy)  # as the core's goal_distances (hypot rounds apart)
         tol = self.p["goal_tolerance"]
         if d <= tol:
             self.reached[i] = True

@@ -157,3 +157,16 @@ def test_odometry_and_commands_are_checked() -> None:
     with pytest.raises(conv.BadMessage, match="frame"):
         conv.goal_values(conv.make_goal(1.0, 2.0, "map"), "odom")
     assert conv.goal_values(conv.make_goal(1.0, 2.0, "odom"), "odom") == (1.0, 2.0)
+
+
+def test_decoded_odometry_heading_is_the_cores_observed_heading_bit_for_bit() -> None:
+    """A planner's heading from odometry CDR equals :func:`observed_yaw`, the heading the
+    headless runner plans with, in every bit (``math.atan2`` differs for ~7 % of them)."""
+    from apf_multi.bag.messages import odometry
+    from apf_multi.core.frames import observed_yaw
+    from apf_multi.nodes.conversions import odometry_from_cdr
+
+    yaws = np.random.default_rng(5).uniform(-math.pi, math.pi, 2000)
+    got = np.array([odometry_from_cdr(odometry(0, 1.0, 2.0, float(y), 0.0, 0.0)).yaw
+                    for y in yaws])
+    assert np.array_equal(got, observed_yaw(yaws))
