@@ -40,7 +40,7 @@ def _truthy(text: str) -> bool:
 
 def _nodes(context, *args, **kwargs):
     from apf_multi.core.scenario import load_scenario
-    from apf_multi.nodes.bringup import neighbour_radius
+    from apf_multi.nodes.bringup import escape_roles, neighbour_radius
 
     arg = {name: LaunchConfiguration(name).perform(context) for name in (
         "scenario", "real_time_factor", "supervisor", "record", "cmd_vel_stamped",
@@ -49,7 +49,8 @@ def _nodes(context, *args, **kwargs):
     rtf = float(arg["real_time_factor"])
     stamped = _truthy(arg["cmd_vel_stamped"])
     master = scenario.master_index
-    supervised = _truthy(arg["supervisor"]) and master is not None
+    # paper: the supervisor node; vmin_all, vortex, vortex_follow: inside every planner
+    strategy, supervised = escape_roles(scenario, _truthy(arg["supervisor"]))
     simulated = _truthy(arg["simulator"])
     common = {"scenario": arg["scenario"], "cmd_vel_stamped": stamped,
               "use_sim_time": simulated}
@@ -67,6 +68,7 @@ def _nodes(context, *args, **kwargs):
             output="screen",
             parameters=[common | {
                 "robot": name,
+                "strategy": strategy,
                 "lockstep": rtf == 0.0,
                 "cmd_vel_topic": "cmd_vel_nav" if supervised and i == master else "cmd_vel",
                 "control_rate": float(arg["control_rate"]),
@@ -79,7 +81,8 @@ def _nodes(context, *args, **kwargs):
     if _truthy(arg["record"]):
         actions.append(Node(package=PACKAGE, executable="recorder", name="recorder",
                             output="screen",
-                            parameters=[common | {"supervisor": supervised}]))
+                            parameters=[common | {"supervisor": supervised
+                                                  or strategy != "none"}]))
     return actions
 
 

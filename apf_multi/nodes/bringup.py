@@ -84,6 +84,20 @@ def neighbour_radius(scenario) -> float:
     return float(scenario.gains.rho0_robot + 2.0 * scenario.radii.max() + 1.0)
 
 
+def escape_roles(scenario, supervisor: bool) -> tuple[str, bool]:
+    """Who runs the scenario's escape strategy on the graph: ``(strategy, supervisor_node)``.
+
+    ``strategy`` is what every planner runs (``none`` or one of ``PLANNER_STRATEGIES``);
+    ``supervisor_node`` whether the master's supervisor node sits in its command chain
+    (``paper``; also the pass-through relay of a disabled supervisor).
+    """
+    strategy = scenario.supervisor.strategy if supervisor and scenario.supervisor.enabled \
+        else "none"
+    if strategy in PLANNER_STRATEGIES:
+        return strategy, False
+    return "none", bool(supervisor) and scenario.master_index is not None
+
+
 def build(bring) -> dict[str, Any]:
     """Create the hosted nodes from the ``sim`` node's parameters."""
     from rclpy.parameter import Parameter
@@ -97,14 +111,13 @@ def build(bring) -> dict[str, Any]:
     path = scenario.source
     lockstep = p["real_time_factor"] == 0.0
     master = scenario.master_index
-    strategy = (scenario.supervisor.strategy
-                if p["supervisor"] and scenario.supervisor.enabled else "none")
-    # vmin_all, vortex, vortex_follow run in the planners; the supervisor node is 'paper'
-    in_planners = strategy in PLANNER_STRATEGIES
-    with_supervisor = bool(p["supervisor"]) and master is not None and not in_planners
+    planner_strategy, with_supervisor = escape_roles(scenario, bool(p["supervisor"]))
+    in_planners = planner_strategy != "none"
     if p["supervisor"] and master is None and not in_planners:
         bring.get_logger().info(f"scenario {scenario.name!r} has no master: no supervisor")
-    if strategy not in ("none", "paper", *PLANNER_STRATEGIES):
+    strategy = scenario.supervisor.strategy
+    if p["supervisor"] and scenario.supervisor.enabled and strategy not in (
+            "none", "paper", *PLANNER_STRATEGIES):
         bring.get_logger().warning(
             f"scenario {scenario.name!r} asks for supervisor.strategy {strategy!r}, which "
             f"runs headless only; the ROS graph runs 'paper' (the supervisor node) instead "
@@ -134,7 +147,7 @@ def build(bring) -> dict[str, Any]:
                                                  parameter_overrides=(
                 common + sim_time + [
                     Parameter("robot", value=name),
-                    Parameter("strategy", value=strategy if in_planners else "none"),
+                    Parameter("strategy", value=planner_strategy),
                     Parameter("lockstep", value=lockstep),
                     Parameter("cmd_vel_topic", value=topic),
                     Parameter("control_rate", value=float(p["control_rate"])),
@@ -148,7 +161,7 @@ def build(bring) -> dict[str, Any]:
     if p["record"]:
         extra = [Parameter("bag_dir", value=p["bag_dir"])] if p["bag_dir"] else []
         nodes["recorder"] = _recorder(bring, common + sim_time + extra + [
-            Parameter("supervisor", value=with_supervisor),
+            Parameter("supervisor", value=with_supervisor or in_planners),
             Parameter("scan", value=bool(p["scan"]))])
     return nodes
 

@@ -1,0 +1,145 @@
+"""launch/apf_multi.launch.py, run the way ``ros2 launch`` runs it, over real DDS.
+
+There is no ``launch`` / ``launch_ros`` wheel on PyPI, so this test stands in for them: tiny
+stand-ins for the five launch classes the file uses record what it asks for, the
+OpaqueFunction is called with the launch arguments, and every ``Node`` action is started as
+launch_ros starts one: ``<prefix>/lib/apf_multi/EXE --ros-args -r __node:=NAME -r __ns:=/NS
+--params-file FILE`` with the parameters in a ``/**: ros__parameters:`` file. What it checks
+is the file's content (arguments, nodes, parameters and their wiring), not the launch
+library: case 2 in lockstep through separate processes, recorded, both robots arrive.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import signal
+import sys
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from nodes_util import REPO, reliable
+
+pytestmark = pytest.mark.ros
+
+LAUNCH_FILE = "apf_multi.launch.py"
+
+
+class _Action:
+    def __init__(self, *args, **kwargs) -> None:
+        self.args, self.kwargs = args, kwargs
+
+
+class _Configuration:
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def perform(self, context: dict[str, str]) -> str:
+        return context[self.name]
+
+
+def _stand_ins(monkeypatch) -> None:
+    """``launch``, ``launch.actions``, ``launch.substitutions``, ``launch_ros.actions``."""
+    launch = types.ModuleType("launch")
+    launch.LaunchDescription = lambda entities: list(entities)
+    actions = types.ModuleType("launch.actions")
+    actions.DeclareLaunchArgument = type("DeclareLaunchArgument", (_Action,), {})
+    actions.OpaqueFunction = type("OpaqueFunction", (_Action,), {})
+    substitutions = types.ModuleType("launch.substitutions")
+    substitutions.LaunchConfiguration = _Configuration
+    launch_ros = types.ModuleType("launch_ros")
+    ros_actions = types.ModuleType("launch_ros.actions")
+    ros_actions.Node = type("Node", (_Action,), {})
+    for name, module in (("launch", launch), ("launch.actions", actions),
+                         ("launch.substitutions", substitutions), ("launch_ros", launch_ros),
+                         ("launch_ros.actions", ros_actions)):
+        monkeypatch.setitem(sys.modules, name, module)
+
+
+def _load(path: Path):
+    spec = importlib.util.spec_from_file_location("apf_multi_launch", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _command(prefix, node, tmp_path: Path, i: int) -> list[str]:
+    kw = node.kwargs
+    exe = prefix.prefix / "lib" / kw["package"] / kw["executable"]
+    cmd = [str(exe), "--ros-args"]
+    if kw.get("name"):
+        cmd += ["-r", f"__node:={kw['name']}"]
+    if kw.get("namespace"):
+        cmd += ["-r", f"__ns:=/{kw['namespace'].lstrip('/')}"]
+    for j, params in enumerate(kw.get("parameters", [])):
+        file = tmp_path / f"params_{i}_{j}.yaml"
+        file.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}), encoding="utf-8")
+        cmd += ["--params-file", str(file)]
+    return cmd
+
+
+@pytest.mark.timeout(240)
+def test_launch_file_runs_case2_as_separate_processes(colcon_prefix, procs, ros, tmp_path,
+                                                      monkeypatch) -> None:
+    from nav_msgs.msg import Odometry
+
+    from apf_multi.bag.analysis import analyze_bag
+    from apf_multi.core.runner import run
+    from apf_multi.core.scenario import load_scenario
+
+    _stand_ins(monkeypatch)
+    monkeypatch.setenv("AMENT_PREFIX_PATH", colcon_prefix.env["AMENT_PREFIX_PATH"])
+    installed = colcon_prefix.prefix / "share" / "apf_multi" / "launch" / LAUNCH_FILE
+    entities = _load(installed).generate_launch_description()
+    declared = {e.args[0]: e.kwargs["default_value"] for e in entities
+                if type(e).__name__ == "DeclareLaunchArgument"}
+    assert Path(declared["scenario"]).name == "case2.yaml", declared
+    assert Path(declared["scenario"]).is_file()
+    opaque = [e for e in entities if type(e).__name__ == "OpaqueFunction"]
+    assert len(opaque) == 1
+    case2 = REPO / "config" / "case2.yaml"
+    context = declared | {"scenario": str(case2), "real_time_factor": "0.0"}
+    nodes = opaque[0].kwargs["function"](context)
+    kinds = sorted(n.kwargs["executable"] for n in nodes)
+    assert kinds == ["planner", "planner", "recorder", "sim", "supervisor"], kinds
+
+    env = dict(colcon_prefix.env)
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION"):
+        env[key] = os.environ[key]
+    env.pop("ROS_STATIC_PEERS", None)
+    env["PYTHONUNBUFFERED"] = "1"
+    started = [procs(_command(colcon_prefix, n, tmp_path, i), env,
+                     f"{n.kwargs['executable']}_{i}", cwd=tmp_path)
+               for i, n in enumerate(nodes)]
+
+    scenario = load_scenario(case2)
+    position = np.full((len(scenario.names), 2), np.nan)
+    watch = ros.node("launch_watch")
+    for i, name in enumerate(scenario.names):
+        watch.create_subscription(Odometry, f"/{name}/odom", lambda m, i=i: position.__setitem__(
+            i, (m.pose.pose.position.x, m.pose.pose.position.y)), reliable(50))
+    tol = scenario.control.goal_tolerance
+    arrived = ros.wait(lambda: bool(np.all(np.linalg.norm(position - scenario.goals, axis=1)
+                                           <= tol)), timeout=180)
+    assert arrived, (position, "\n".join(p.report() for p in started))
+    ros.spin_for(1.0)  # the last samples reach the recorder
+    for p in started:  # Ctrl-C, as on `ros2 launch`
+        os.killpg(p.popen.pid, signal.SIGINT)
+    codes = [p.wait(20) for p in started]
+    assert codes == [0] * len(started), "\n".join(p.report() for p in started)
+
+    bags = list((tmp_path / "bags").glob("case2_*"))
+    assert len(bags) == 1, list(tmp_path.iterdir())
+    _, got = analyze_bag(bags[0], progress=False)
+    want = run(scenario).trace
+    step = scenario.step
+    for i, name in enumerate(scenario.names):
+        robot = got["robots"][name]
+        reached_at = want.t[np.flatnonzero(np.linalg.norm(
+            want.pose[:, i, :2] - scenario.goals[i], axis=1) <= tol)[0]]
+        assert robot["reached"], got["robots"]
+        assert abs(robot["time_to_goal"] - reached_at) <= 2 * step + 1e-9, (name, robot)
+    assert got["collisions"] == 0 and got["boosts"] > 0, got
