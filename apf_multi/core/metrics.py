@@ -39,9 +39,9 @@ def summarize(
 ) -> dict[str, Any]:
     """The summary dict of ``apf-multi run --json`` (``goals`` override the scenario's).
 
-    ``boosts`` counts boosted robot-steps: for the paper's rule (one master) the steps at which
-    the master's speed was raised. Without it, the trace's per-step flag is counted, which is
-    the same number for every strategy that boosts one robot at a time.
+    ``boosts``: samples at which the strategy raised some robot's speed (for the paper's rule
+    the master's boosted steps). Without it, the trace's per-sample flag is counted, which is
+    that number; callers with a supervisor's own count (one robot) pass it.
     """
     goals = scenario.goals if goals is None else goals
     n = len(trace.names)

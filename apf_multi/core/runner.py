@@ -162,7 +162,7 @@ class RunResult:
     supervisor: bool
     trace: Trace
     wall_time: float
-    boosts: int  # boosted robot-steps (the paper's rule: the master's boosted steps)
+    boosts: int  # boosted robot-steps (the summary's `boosts` counts boosted samples)
     strategy: str = "paper"
     virtual_obstacles: list = field(default_factory=list)
 

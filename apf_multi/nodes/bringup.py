@@ -218,13 +218,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             executor.add_node(node)
         sim = nodes.get("simulator")
         began = time.monotonic()
+        final = None
         with contextlib.suppress(KeyboardInterrupt, ExternalShutdownException):
             spin_until(executor, lambda: sim is not None and sim.finished)
+            # read now: during the drain the lockstep planners answer the last sample,
+            # one strategy step more than the run had
+            final = _escape_state(nodes, sim)
             if nodes.get("recorder") is not None:
                 # the last samples are still queued for the recorder: let it take them
                 spin_until(executor, lambda: False, timeout=DRAIN_TIME, poll=0.05)
         if sim is not None:
-            _report(bring, nodes, sim, time.monotonic() - began)
+            _report(bring, nodes, sim, time.monotonic() - began, final)
         return 0
     finally:
         recorder = nodes.get("recorder")
@@ -239,19 +243,25 @@ def main(argv: Sequence[str] | None = None) -> int:
             rclpy.shutdown()
 
 
-def _report(bring, nodes: dict[str, Any], sim, wall: float) -> None:
+def _escape_state(nodes: dict[str, Any], sim) -> tuple[int, bool]:
+    """``(boosts, supervised)``: a hosted supervisor's state; when the hosted planners run the
+    strategy, the samples at which any of them boosted (the summary's definition); else what
+    a separate supervisor reported."""
+    sup = nodes.get("supervisor")
+    if sup is not None:
+        return sup.rule.boosts, bool(sup.p["enabled"])
+    if nodes.get("planner_strategy") and nodes["planners"]:
+        return len(set().union(*(pl.boosted_stamps for pl in nodes["planners"]))), True
+    return sim.supervisor_boosts, sim.supervisor_enabled
+
+
+def _report(bring, nodes: dict[str, Any], sim, wall: float,
+            final: tuple[int, bool] | None = None) -> None:
     """Print the summary JSON (stdout) and a one-line human report (stderr)."""
     if not sim.started or not sim._t_rec:
         print("sim: no sample was simulated", file=sys.stderr)
         return
-    sup = nodes.get("supervisor")
-    # a hosted supervisor's state, else what a separate one reported on /supervisor/status
-    if sup is not None:
-        boosts, supervised = sup.rule.boosts, bool(sup.p["enabled"])
-    elif nodes.get("planner_strategy") and nodes["planners"]:
-        boosts, supervised = sum(pl.boosts for pl in nodes["planners"]), True
-    else:
-        boosts, supervised = sim.supervisor_boosts, sim.supervisor_enabled
+    boosts, supervised = final if final is not None else _escape_state(nodes, sim)
     summary = sim.summary(supervised, boosts=boosts)
     summary["ros"] = {
         "lockstep": sim.lockstep, "real_time_factor": sim.measured_rtf(),

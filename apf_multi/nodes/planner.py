@@ -232,7 +232,8 @@ class PlannerNode(Rejections, Node):
         self.active = True
         self.escape = None  # a planner-side strategy's fleet state (see _new_escape)
         self.strategy = p["strategy"]
-        self.boosts = 0  # steps at which the strategy raised this robot's speed
+        self.boosts = 0  # steps at which the strategy raised this robot's speed ...
+        self.boosted_stamps: set[int] = set()  # ... and the odometry stamps they answered
         if self.strategy != "none":
             if scenario is None or list(scenario.names) != names:
                 from apf_multi.nodes.params import ParameterError
@@ -417,9 +418,10 @@ class PlannerNode(Rejections, Node):
         self._set_goal(x, y)
 
     def _set_goal(self, x: float, y: float) -> None:
+        same = self.goal is not None and self.goal[0] == x and self.goal[1] == y
         self.goal = np.array([x, y], dtype=float)
         self.active = True
-        if self.escape is not None:
+        if self.escape is not None and not same:
             self._new_escape()  # a new goal is a new run of the strategy
         self.get_logger().info(f"new goal ({x:g}, {y:g})")
 
@@ -595,12 +597,18 @@ class PlannerNode(Rejections, Node):
             esc.obstacles = esc.base_obstacles = obstacles
         esc.gains = self.gains
         gains = strategy_gains(self.gains, self.strategy, self.scenario.supervisor.vortex)
+        t = self.own_stamp * 1e-9
+        if self.lockstep:  # sample k of the simulator: the runner's time is k * step
+            step = self.scenario.step
+            t = round(self.own_stamp / round(step * 1e9)) * step
         before = int(esc.row_boosts[me])
         # speeds: unused by the planner strategies (their rules read poses and goals only)
-        _, v, w, _ = fleet_step(esc, self.own_stamp * 1e-9, self.pose, np.zeros(self.n),
-                                self.pose, goals, self.radii, gains, self.control,
-                                self.limits, self.fleet_active, distance)
-        self.boosts += int(esc.row_boosts[me]) - before
+        _, v, w, _ = fleet_step(esc, t, self.pose, np.zeros(self.n), self.pose, goals,
+                                self.radii, gains, self.control, self.limits,
+                                self.fleet_active, distance)
+        if esc.row_boosts[me] > before:
+            self.boosts += 1
+            self.boosted_stamps.add(self.own_stamp)
         return float(v[me]), float(w[me])
 
 

@@ -52,13 +52,13 @@ def _speeds(sim, robot: int, t_from: float) -> np.ndarray:
     return tr.v[tr.t >= t_from, robot]
 
 
-def _drove_on(sim, robot: int, t_kill: float) -> float:
+def _drove_on(ros, sim, robot: int, t_kill: float) -> float:
     """Sim seconds ``robot`` (not the one whose node died) spent below 0.5 m/s after
-    ``t_kill``; fails unless that is within SHM_STALL and it is driving again now."""
-    v = _speeds(sim, robot, t_kill)
-    slow = float(np.count_nonzero(v < 0.5) * sim.dt)
+    ``t_kill``; fails unless it drives (again) and that time is within SHM_STALL."""
+    assert ros.wait(lambda: sim.base.v[robot] > 0.5, timeout=10), \
+        f"robot {robot} did not drive on: {_speeds(sim, robot, t_kill)[-5:]}"
+    slow = float(np.count_nonzero(_speeds(sim, robot, t_kill) < 0.5) * sim.dt)
     assert slow <= SHM_STALL, f"robot {robot} slow for {slow:.2f} sim s after the kill"
-    assert v.size and v[-1] > 0.5, f"robot {robot} did not drive on: {v[-5:]}"
     return slow
 
 
@@ -79,7 +79,7 @@ def test_killed_planner_stops_its_robot_and_a_restarted_one_takes_over(
     assert ros.wait(lambda: sim.sim_time >= t_kill + SHM_STALL + 1.0, timeout=20)
     stopped = _speeds(sim, 0, t_kill + STOP_MARGIN)
     assert stopped.size and np.all(stopped == 0.0), f"robot dpa still moving: {stopped[:5]}"
-    slow = _drove_on(sim, 1, t_kill)
+    slow = _drove_on(ros, sim, 1, t_kill)
     assert sim.stale[0] and not sim.stale[1]
     x_stop = sim.base.pose[0, 0]
     pa2 = _planner(procs, path, "/dpa", "planner_a2", env=fresh_participant(tmp_path, 90))
@@ -122,7 +122,7 @@ def test_killed_supervisor_leaves_the_master_stopped_not_boosting(
     assert ros.wait(lambda: sim.sim_time >= t_kill + SHM_STALL + 1.0, timeout=20)
     stopped = _speeds(sim, 0, t_kill + STOP_MARGIN)
     assert np.all(stopped == 0.0), f"master still moving after its supervisor died: {stopped}"
-    slow = _drove_on(sim, 1, t_kill)
+    slow = _drove_on(ros, sim, 1, t_kill)
     sup2 = procs(module_cmd("supervisor", *ros_args(scenario=path, use_sim_time=True)),
                  child_env(**fresh_participant(tmp_path, 91)), "supervisor2")
     t_restart = sim.sim_time

@@ -230,5 +230,8 @@ def test_case2_with_scan_input_in_lockstep(procs, tmp_path) -> None:
             [c for c in reader.connections if c.topic == "/robot1/scan"]))
     for name in ("robot1", "robot2"):
         assert types[f"/{name}/scan"] == "sensor_msgs/msg/LaserScan", types
-        assert counts[f"/{name}/scan"] == counts[f"/{name}/odom"] > 1000, counts
+        # one scan per odometry sample; the bag is closed after a short drain, which may
+        # cut between the last sample's odometry and its scan
+        assert abs(counts[f"/{name}/scan"] - counts[f"/{name}/odom"]) <= 1, counts
+        assert counts[f"/{name}/scan"] > 1000, counts
     assert len(first.ranges) > 0 and first.header.frame_id, first.header

@@ -31,9 +31,8 @@ def _headless(path) -> dict:
     from apf_multi.core.scenario import load_scenario
 
     scenario = load_scenario(path)
-    result = run(scenario)
-    return summarize(result.trace, scenario, result.supervisor, result.wall_time,
-                     boosts=result.boosts)
+    result = run(scenario)  # `boosts` as `apf-multi run --json` counts them
+    return summarize(result.trace, scenario, result.supervisor, result.wall_time)
 
 
 @pytest.mark.timeout(240)
@@ -41,9 +40,12 @@ def _headless(path) -> dict:
 def test_planner_strategies_in_lockstep_equal_headless(procs, tmp_path, strategy) -> None:
     path = _scenario(tmp_path, strategy)
     summary_file = tmp_path / "summary.json"
+    # recorded: bringup then drains the recorder after the run, while the lockstep planners
+    # answer the last sample (a strategy step the run did not have, not counted)
     sim = procs([*python_module("apf_multi.nodes.bringup"), "--ros-args",
                  "-p", f"scenario:={path}", "-p", "real_time_factor:=0.0",
-                 "-p", "record:=false", "-p", f"summary_file:={summary_file}"],
+                 "-p", "record:=true", "-p", f"bag_dir:={tmp_path / 'bag'}",
+                 "-p", f"summary_file:={summary_file}"],
                 dict(os.environ), "sim")
     assert sim.wait(200) == 0, sim.report()
     got = json.loads(summary_file.read_text())

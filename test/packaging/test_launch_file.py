@@ -143,3 +143,28 @@ def test_launch_file_runs_case2_as_separate_processes(colcon_prefix, procs, ros,
         assert robot["reached"], got["robots"]
         assert abs(robot["time_to_goal"] - reached_at) <= 2 * step + 1e-9, (name, robot)
     assert got["collisions"] == 0 and got["boosts"] > 0, got
+
+
+def test_launch_file_gives_planner_strategies_to_the_planners(tmp_path, monkeypatch) -> None:
+    """A vortex_follow scenario: every planner gets ``strategy: vortex_follow``, the master's
+    publishes ``cmd_vel`` itself and no supervisor node is started (a params file would
+    silently carry a misspelt name, so the names are checked against the planner's)."""
+    from apf_multi.core.families import generate, to_yaml
+    from apf_multi.nodes.planner import planner_params
+
+    _stand_ins(monkeypatch)
+    path = tmp_path / "corridor.yaml"
+    path.write_text(to_yaml(generate("corridor", None, 0, "vortex_follow")), encoding="utf-8")
+    module = _load(REPO / "launch" / LAUNCH_FILE)
+    context = {"scenario": str(path), "real_time_factor": "0.0", "supervisor": "true",
+               "record": "false", "cmd_vel_stamped": "false", "simulator": "true",
+               "control_rate": "20.0"}
+    nodes = module._nodes(context)
+    planners = [n for n in nodes if n.kwargs["executable"] == "planner"]
+    assert sorted(n.kwargs["executable"] for n in nodes) == ["planner", "planner", "sim"]
+    declared = {p.name for p in planner_params(None, None, "robot1")} | {
+        "scenario", "robot", "use_sim_time"}
+    for node in planners:
+        params = node.kwargs["parameters"][0]
+        assert params["strategy"] == "vortex_follow" and params["cmd_vel_topic"] == "cmd_vel"
+        assert set(params) <= declared, set(params) - declared
