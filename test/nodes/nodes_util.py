@@ -159,6 +159,26 @@ def python_module(module: str) -> list[str]:
     return [sys.executable, "-m", module]
 
 
+def lockstep_sim(procs, scenario: Path, tmp_path: Path, timeout: float = 200.0,
+                 **params) -> dict:
+    """Run ``sim`` (the bring-up module) on ``scenario`` in lockstep, recorded into
+    ``tmp_path/bag``; return its summary after checking it exited 0, with no lockstep
+    timeout and no rejected message."""
+    import json
+
+    summary_file = tmp_path / "summary.json"
+    args = {"scenario": scenario, "real_time_factor": 0.0, "record": True,
+            "bag_dir": tmp_path / "bag", "summary_file": summary_file} | params
+    cmd = [*python_module("apf_multi.nodes.bringup"), "--ros-args"]
+    for name, value in args.items():
+        cmd += ["-p", f"{name}:={str(value).lower() if isinstance(value, bool) else value}"]
+    sim = procs(cmd, dict(os.environ), "sim")
+    assert sim.wait(timeout) == 0, sim.report()
+    got = json.loads(summary_file.read_text())
+    assert got["ros"]["lockstep_timeouts"] == 0 and not got["ros"]["rejected"], sim.report()
+    return got
+
+
 @pytest.fixture
 def ros() -> Iterator[Ros]:
     """An rclpy context + executor for this test only."""

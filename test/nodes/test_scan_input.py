@@ -7,13 +7,11 @@ comes); the paper's case 2 is run through ``sim`` with ``scan:=true`` in lockste
 
 from __future__ import annotations
 
-import json
 import math
-import os
 
 import numpy as np
 import pytest
-from nodes_util import REPO, python_module, reliable, write_scenario
+from nodes_util import REPO, lockstep_sim, reliable, write_scenario
 
 pytestmark = pytest.mark.ros
 
@@ -209,16 +207,8 @@ def test_case2_with_scan_input_in_lockstep(procs, tmp_path) -> None:
     from apf_multi.core.scenario import load_scenario
 
     case2 = REPO / "config" / "case2.yaml"
-    summary_file = tmp_path / "summary.json"
     bag = tmp_path / "bag"
-    sim = procs([*python_module("apf_multi.nodes.bringup"), "--ros-args",
-                 "-p", f"scenario:={case2}", "-p", "real_time_factor:=0.0", "-p", "scan:=true",
-                 "-p", "record:=true", "-p", f"bag_dir:={bag}",
-                 "-p", f"summary_file:={summary_file}"],
-                dict(os.environ), "sim")
-    assert sim.wait(200) == 0, sim.report()
-    got = json.loads(summary_file.read_text())
-    assert got["ros"]["lockstep_timeouts"] == 0 and not got["ros"]["rejected"], sim.report()
+    got = lockstep_sim(procs, case2, tmp_path, scan=True)
     assert got["collisions"] == 0, got
     assert all(r["reached"] for r in got["robots"].values()), got["robots"]
     headless = run(load_scenario(case2)).trace.t[-1]

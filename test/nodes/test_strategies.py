@@ -8,11 +8,8 @@ brings both robots through) must give the headless summary on every key but wall
 
 from __future__ import annotations
 
-import json
-import os
-
 import pytest
-from nodes_util import python_module
+from nodes_util import lockstep_sim
 
 pytestmark = pytest.mark.ros
 
@@ -39,17 +36,9 @@ def _headless(path) -> dict:
 @pytest.mark.parametrize("strategy", ["vortex_follow", "vortex", "vmin_all"])
 def test_planner_strategies_in_lockstep_equal_headless(procs, tmp_path, strategy) -> None:
     path = _scenario(tmp_path, strategy)
-    summary_file = tmp_path / "summary.json"
     # recorded: bringup then drains the recorder after the run, while the lockstep planners
     # answer the last sample (a strategy step the run did not have, not counted)
-    sim = procs([*python_module("apf_multi.nodes.bringup"), "--ros-args",
-                 "-p", f"scenario:={path}", "-p", "real_time_factor:=0.0",
-                 "-p", "record:=true", "-p", f"bag_dir:={tmp_path / 'bag'}",
-                 "-p", f"summary_file:={summary_file}"],
-                dict(os.environ), "sim")
-    assert sim.wait(200) == 0, sim.report()
-    got = json.loads(summary_file.read_text())
-    assert got["ros"]["lockstep_timeouts"] == 0 and not got["ros"]["rejected"], sim.report()
+    got = lockstep_sim(procs, path, tmp_path)
     want = _headless(path)
     for key, value in want.items():
         if key != "wall_time":
