@@ -131,6 +131,21 @@ def _coerce(p: Param, parameter):
     return parameter
 
 
+def _say_wrong_type(node, q) -> None:
+    """rclpy refuses a value of the wrong type before any callback, with a reason that does
+    not name the parameter (``Wrong parameter type, expected 'Type.DOUBLE' ...``); log one
+    line that does."""
+    from rclpy.parameter import Parameter
+
+    if q.type_ == Parameter.Type.NOT_SET or not node.has_parameter(q.name):
+        return
+    have = node.get_parameter(q.name).type_
+    if have not in (Parameter.Type.NOT_SET, q.type_):
+        node.get_logger().warning(
+            f"parameter {q.name}: refused {q.value!r} of type {q.type_.name.lower()}; it "
+            f"takes type {have.name.lower()}")
+
+
 def declare(node, specs: Iterable[Param],
             on_change: Callable[[str, Any], None] | None = None) -> dict[str, Any]:
     """Declare ``specs`` on ``node`` and return their start-up values by name.
@@ -155,8 +170,11 @@ def declare(node, specs: Iterable[Param],
         node._apf_param_specs = registry
 
         def pre_set(parameters):
-            return [_coerce(registry[q.name], q) if q.name in registry else q
-                    for q in parameters]
+            out = [_coerce(registry[q.name], q) if q.name in registry else q
+                   for q in parameters]
+            for q in out:
+                _say_wrong_type(node, q)
+            return out
 
         node.add_pre_set_parameters_callback(pre_set)
     registry.update(by_name)

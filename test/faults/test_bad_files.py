@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from faults_util import child_env, module_cmd, ros_args
+from faults_util import LogWatch, child_env, module_cmd, ros_args
 
 R = "robots:\n  - {name: a, start: [0, 0, 0], goal: [1, 1]}\n"
 HEAD = "name: h\nstep: 0.05\n"
@@ -115,6 +115,7 @@ def test_out_of_range_parameters_at_run_time_are_refused(ros, faults) -> None:
 
     pl = ros.add(PlannerNode(namespace="/prt", context=ros.context, parameter_overrides=[
         _p("goal_x", 1.0), _p("goal_y", 1.0)]))
+    logs = LogWatch(ros.node("prt_logs"), {pl.get_logger().name})
     for name, value in RUNTIME_CASES:
         before = pl.get_parameter_or(name).value
         try:
@@ -124,10 +125,14 @@ def test_out_of_range_parameters_at_run_time_are_refused(ros, faults) -> None:
             ok, reason = False, str(exc)
         faults.fault()
         assert not ok, f"{name} := {value!r} accepted"
-        # rclpy's own type check answers before the node's callback and does not say the
-        # name; the result is per parameter, so `ros2 param set` still shows which one
-        assert name in reason or (isinstance(value, str) and "Wrong parameter type" in reason
-                                  and isinstance(before, float)), (name, reason)
+        # rclpy's own type check answers before the node's callbacks and does not say the
+        # name; the node logs a line that does
+        if isinstance(value, str) and isinstance(before, float):
+            assert "Wrong parameter type" in reason, (name, reason)
+            assert ros.wait(lambda name=name: logs.matching(f"parameter {name}: refused"),
+                            timeout=5), (name, logs.lines)
+        else:
+            assert name in reason, (name, reason)
         assert pl.get_parameter_or(name).value == before
     assert math.isfinite(pl.limits.v_max[0]) and pl.limits.v_max[0] > 0
     assert pl.set_parameters([Parameter("v_max", value=0.7)])[0].successful
