@@ -286,8 +286,9 @@ def _report(bring, nodes: dict[str, Any], sim, wall: float,
         sim.trace().save(p["trace_file"])
     arrived = [n for n, r in summary["robots"].items() if r["reached"]]
     print(f"sim: {summary['scenario']}: {len(arrived)}/{len(summary['robots'])} robots "
-          f"arrived in {summary['sim_time']:.2f} s sim time, {wall:.2f} s wall "
-          f"(real-time factor {sim.measured_rtf():.2f})", file=sys.stderr)
+          f"arrived in {summary['sim_time']:.2f} s sim time, {wall:.2f} s wall in all "
+          f"(stepping {sim.wall_time:.2f} s: real-time factor {sim.measured_rtf():.2f})",
+          file=sys.stderr)
 
 
 if __name__ == "__main__":

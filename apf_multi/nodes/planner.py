@@ -612,7 +612,6 @@ class PlannerNode(Rejections, Node):
         return float(v[me]), float(w[me])
 
 
-
 def _namespace_basename(namespace: str) -> str:
     base = namespace.rstrip("/").rsplit("/", 1)[-1]
     return base or "robot"
