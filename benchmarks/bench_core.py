@@ -140,10 +140,11 @@ def main() -> None:
     rows.append(("forces 50 robots x 50 obstacles: textbook loop / vectorized",
                  f"{t_loop * 1e3:.1f} ms / {t_vec * 1e3:.3f} ms", t_loop / t_vec, 30.0))
 
-    # 2. headless case 2 (supervisor on and off)
+    # 2. headless case 2 (supervisor on and off): a run takes 0.1-0.4 s, so the best of 3x as
+    # many repetitions (timeit's estimator: the run least disturbed by other load)
     for sup in (False, True):
         scenario = load_scenario(REPO / "config" / "case2.yaml")
-        best = min((run(scenario, supervisor=sup) for _ in range(reps)),
+        best = min((run(scenario, supervisor=sup) for _ in range(3 * reps)),
                    key=lambda r: r.wall_time)
         sim = float(best.trace.t[-1])
         rows.append((f"headless case 2, supervisor {'on' if sup else 'off'}: sim / wall",
