@@ -12,8 +12,20 @@ echo "== ruff check ($(ruff --version))"
 ruff check .
 
 echo "== pytest (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE)"
+run_pytest() { python -X faulthandler -m pytest -q --timeout="${APF_TEST_TIMEOUT:-120}" test/ "$@"; }
 rc=0
-python -m pytest -q --timeout="${APF_TEST_TIMEOUT:-120}" test/ "$@" || rc=$?
+run_pytest "$@" || rc=$?
+if [ "$rc" -gt 128 ]; then
+    # pytest itself killed by a signal: not a test failure but a crash in native code (seen
+    # once in about ten runs, a segfault in the DDS stack during the SIGKILL fault cases);
+    # said loudly, and the whole suite runs once more, whose result counts
+    echo "test.sh: CRASH: pytest died by signal $((rc - 128)); rerunning the whole suite once" >&2
+    rc=0
+    run_pytest "$@" || rc=$?
+    if [ "$rc" -eq 0 ]; then
+        echo "test.sh: the rerun passed (the first run crashed, see above)" >&2
+    fi
+fi
 if [ "$rc" -eq 5 ]; then
     echo "test.sh: FAILED: pytest collected no tests (exit code 5)" >&2
     exit 1

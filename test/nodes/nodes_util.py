@@ -203,5 +203,15 @@ def procs(tmp_path: Path) -> Iterator[Callable[..., Proc]]:
     try:
         yield start
     finally:
+        # Ctrl-C first: a node that exits cleanly releases its Fast DDS shared-memory port;
+        # a SIGKILLed one leaves it to the next process that takes its participant id
+        # (README, "Faults"). SIGKILL only what has not exited after a grace period.
+        running = [p for p in started if p.popen.poll() is None]
+        for p in running:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.popen.pid, signal.SIGINT)
+        deadline = time.monotonic() + 5.0
+        for p in running:
+            p.wait(max(0.0, deadline - time.monotonic()))
         for p in started:
             p.kill()
