@@ -44,6 +44,13 @@ _apf_env_main() {
     fi
 
     if [ ! -x "$venv/bin/python" ]; then
+        if [ -z "${APF_PYTHON:-}" ] && [ -n "${VIRTUAL_ENV:-}" ] && [ "$VIRTUAL_ENV" != "$venv" ]; then
+            # another venv is active (e.g. another clone's): its python3 is not the system's,
+            # and its packages must not decide the mode of this one
+            py="$(PATH="$(printf '%s' ":$PATH:" | sed "s#:$VIRTUAL_ENV/bin:#:#g; s#^:##; s#:\$##")" \
+                  command -v python3)" || return 1
+            echo "env.sh: not using the active venv $VIRTUAL_ENV; creating from $py" >&2
+        fi
         if "$py" -c 'import rclpy' >/dev/null 2>&1; then
             mode=system
             echo "env.sh: rclpy found on $py: venv with --system-site-packages, no ROS wheels" >&2
