@@ -79,7 +79,15 @@ def spin_until(executor: Any, done: Callable[[], bool], context: Any = None,
     while context.ok() and not done():
         if deadline is not None and time.monotonic() >= deadline:
             break
-        executor.spin_once(timeout_sec=poll)
+        try:
+            executor.spin_once(timeout_sec=poll)
+        except RuntimeError:
+            # rclpy's events executor can fail to hand one last message to Python while
+            # Ctrl-C shuts the context down ("Unable to convert call argument '0' to Python
+            # object"): that is the shutdown, not an error; anything else is raised
+            if context.ok():
+                raise
+            break
     return done()
 
 
