@@ -532,28 +532,26 @@ def plot_summary(summary: list[dict], out: Path) -> list[Path]:
         ax.grid(axis="y", alpha=0.3)
         ax.set_title(f"{metric.replace('_', ' ')} ({interval})")
 
+    def save(fig, legend_ax, anchor: float, name: str) -> None:
+        legend_ax.legend(ncol=min(len(strategies), 7), fontsize=8, loc="upper center",
+                         bbox_to_anchor=(0.5, anchor))
+        fig.tight_layout()
+        written.append(out / name)
+        fig.savefig(written[-1], dpi=110)
+        plt.close(fig)
+
     fig, axes = plt.subplots(4, 1, figsize=(max(8, 2.2 * len(groups) + 3), 14), sharex=True)
     for ax, metric in zip(axes, RATES, strict=True):
         bars(ax, metric, 100.0, "%, 95 % Wilson interval")
         top = max((e[metric + "_hi"] for e in summary), default=1.0)
         ax.set_ylim(0, 105 if metric != "collision" else max(5.0, 120 * top))
         ax.set_ylabel("%")
-    axes[0].legend(ncol=min(len(strategies), 7), fontsize=8, loc="upper center",
-                   bbox_to_anchor=(0.5, 1.35))
-    fig.tight_layout()
-    written.append(out / "rates.png")
-    fig.savefig(written[-1], dpi=110)
-    plt.close(fig)
+    save(fig, axes[0], 1.35, "rates.png")
 
     fig, axes = plt.subplots(2, 1, figsize=(max(8, 2.2 * len(groups) + 3), 8), sharex=True)
     bars(axes[0], "time_to_goal", 1.0, "s, successful runs, 95 % t interval")
     axes[0].set_ylabel("s")
     bars(axes[1], "path_efficiency", 1.0, "successful runs, 95 % t interval")
     axes[1].set_ylim(0, 1.05)
-    axes[0].legend(ncol=min(len(strategies), 7), fontsize=8, loc="upper center",
-                   bbox_to_anchor=(0.5, 1.3))
-    fig.tight_layout()
-    written.append(out / "means.png")
-    fig.savefig(written[-1], dpi=110)
-    plt.close(fig)
+    save(fig, axes[0], 1.3, "means.png")
     return written

@@ -131,8 +131,8 @@ def build(bring) -> dict[str, Any]:
                  Parameter("scan_rate", value=1.0 / scenario.step)] if p["scan"] else [])
     scan_planner = ([Parameter("obstacle_source", value="scan"),
                      Parameter("scan_reliability", value="reliable")] if p["scan"] else [])
-    nodes: dict[str, Any] = {"scenario": scenario, "supervised": with_supervisor,
-                             "planners": [], "planner_strategy": in_planners}
+    nodes: dict[str, Any] = {"scenario": scenario, "planners": [],
+                             "planner_strategy": in_planners}
     if p["simulator"]:
         nodes["simulator"] = SimulatorNode(scenario=scenario, parameter_overrides=common + [
             Parameter("real_time_factor", value=float(p["real_time_factor"])),

@@ -232,8 +232,7 @@ class PlannerNode(Rejections, Node):
         self.active = True
         self.escape = None  # a planner-side strategy's fleet state (see _new_escape)
         self.strategy = p["strategy"]
-        self.boosts = 0  # steps at which the strategy raised this robot's speed ...
-        self.boosted_stamps: set[int] = set()  # ... and the odometry stamps they answered
+        self.boosted_stamps: set[int] = set()  # samples at which the strategy boosted it
         if self.strategy != "none":
             if scenario is None or list(scenario.names) != names:
                 from apf_multi.nodes.params import ParameterError
@@ -326,6 +325,11 @@ class PlannerNode(Rejections, Node):
     def _rebuild_gains(self) -> None:
         p = self.p
         self.gains = Gains(**{g: p[g] for g in GAIN_NAMES})
+        # what a planner-side strategy plans with (vortex adds its tangential field)
+        vortex = self.scenario.supervisor.vortex if self.scenario is not None else 0.0
+        self.strategy_gains = strategy_gains(self.gains, p["strategy"], vortex)
+        if getattr(self, "escape", None) is not None:
+            self.escape.gains = self.gains
         self.control = ControlGains(**{g: p[g] for g in CONTROL_NAMES})
         n = self.n
         inf = np.full(n, np.inf)
@@ -510,12 +514,7 @@ class PlannerNode(Rejections, Node):
         timeout = self.p["odom_timeout"]
         age = self._now() - self.own_received
         if timeout > 0 and not 0.0 <= age <= timeout:  # negative: the clock went back
-            if not self.stale_said:
-                self.stale_said = True
-                self.get_logger().warning(
-                    f"odometry is stale ({age:.2f} s > odom_timeout {timeout:g} s): "
-                    "publishing zero")
-            self._publish(0.0, 0.0, self.own_stamp)
+            self._stop_stale(f"odometry is stale ({age:.2f} s > odom_timeout {timeout:g} s)")
             return
         v, w = self.command()
         self._publish(v, w, self.own_stamp)
@@ -527,11 +526,14 @@ class PlannerNode(Rejections, Node):
         age = time.monotonic() - self.own_wall
         if age <= timeout:
             return
+        self._stop_stale(f"no odometry for {age:.2f} wall s (odom_wall_timeout {timeout:g} s; "
+                         "the simulator or /clock may be gone)")
+
+    def _stop_stale(self, why: str) -> None:
+        """Publish zero for stale odometry, saying why once (until odometry is back)."""
         if not self.stale_said:
             self.stale_said = True
-            self.get_logger().warning(
-                f"no odometry for {age:.2f} wall s (odom_wall_timeout {timeout:g} s; the "
-                "simulator or /clock may be gone): publishing zero")
+            self.get_logger().warning(f"{why}: publishing zero")
         self._publish(0.0, 0.0, self.own_stamp)
 
     def _publish(self, v: float, w: float, stamp: int | None) -> None:
@@ -581,6 +583,7 @@ class PlannerNode(Rejections, Node):
 
         self.escape = make_escape(self.scenario, True)
         self.escape.strategy = self.strategy
+        self.escape.gains = self.gains
         self.fleet_goals = self.scenario.goals.copy()
         self.fleet_active = np.ones(self.n, dtype=bool)
 
@@ -595,8 +598,6 @@ class PlannerNode(Rejections, Node):
             or Obstacles()
         if esc.base_obstacles is not obstacles:
             esc.obstacles = esc.base_obstacles = obstacles
-        esc.gains = self.gains
-        gains = strategy_gains(self.gains, self.strategy, self.scenario.supervisor.vortex)
         t = self.own_stamp * 1e-9
         if self.lockstep:  # sample k of the simulator: the runner's time is k * step
             step = self.scenario.step
@@ -604,10 +605,9 @@ class PlannerNode(Rejections, Node):
         before = int(esc.row_boosts[me])
         # speeds: unused by the planner strategies (their rules read poses and goals only)
         _, v, w, _ = fleet_step(esc, t, self.pose, np.zeros(self.n), self.pose, goals,
-                                self.radii, gains, self.control, self.limits,
+                                self.radii, self.strategy_gains, self.control, self.limits,
                                 self.fleet_active, distance)
         if esc.row_boosts[me] > before:
-            self.boosts += 1
             self.boosted_stamps.add(self.own_stamp)
         return float(v[me]), float(w[me])
 
