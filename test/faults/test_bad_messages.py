@@ -94,9 +94,10 @@ def _messages():
                                      *[p.ravel() for p in o.polygons()]]))
 
     twist = conv.make_command(False)
-    conv.fill_command(twist, 0.5, 0.1)
+    twist.linear.x, twist.angular.z = 0.5, 0.1
     stamped = conv.make_command(True, "x/base_link")
-    conv.fill_command(stamped, 0.5, 0.1, 7)
+    stamped.twist.linear.x, stamped.twist.angular.z = 0.5, 0.1
+    conv.set_stamp(stamped.header.stamp, 7)
     pa = PoseArray()
     pa.header.frame_id = "odom"
     pa.poses = [Pose(), Pose()]

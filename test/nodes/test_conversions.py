@@ -148,7 +148,8 @@ def test_odometry_and_commands_are_checked() -> None:
     cmd.linear.x, cmd.angular.z = 0.7, -0.2
     assert conv.command_values(cmd) == (0.7, -0.2, None)
     stamped = TwistStamped()
-    conv.fill_command(stamped, 0.7, -0.2, 42)
+    stamped.twist.linear.x, stamped.twist.angular.z = 0.7, -0.2
+    conv.set_stamp(stamped.header.stamp, 42)
     assert conv.command_values(stamped) == (0.7, -0.2, 42)
     for value in (math.nan, math.inf, -1e4):
         cmd.angular.z = value

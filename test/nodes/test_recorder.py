@@ -84,9 +84,11 @@ def test_records_every_published_message(ros, scenario: Path, tmp_path: Path) ->
     from rosgraph_msgs.msg import Clock
     from visualization_msgs.msg import Marker, MarkerArray
 
-    from apf_multi.nodes.recorder import RecorderNode, message_class, status_type
+    from apf_multi.nodes.conversions import message_class
+    from apf_multi.nodes.recorder import RecorderNode
+    from apf_multi.wire.names import DIAGNOSTIC_ARRAY
 
-    status_cls = message_class(status_type())  # DiagnosticArray, or String without the wheel
+    status_cls = message_class(DIAGNOSTIC_ARRAY)
     pub = ros.node("publisher")
     latched = pub.create_publisher(MarkerArray, "/obstacles", QoSProfile(
         depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
@@ -132,7 +134,7 @@ def test_records_every_published_message(ros, scenario: Path, tmp_path: Path) ->
     assert topics["/obstacles"]["offered_qos_profiles"][0]["durability"] == "transient_local"
     assert topics["/r1/odom"]["offered_qos_profiles"][0]["reliability"] == "reliable"
     assert topics["/r1/odom"]["type_description_hash"].startswith("RIHS01_")
-    assert topics["/supervisor/status"]["type"] == status_type()
+    assert topics["/supervisor/status"]["type"] == DIAGNOSTIC_ARRAY
     from rosbags.highlevel import AnyReader
 
     with AnyReader([bag]) as reader:
@@ -255,7 +257,7 @@ def test_explicit_topics_and_sim_time(ros, tmp_path: Path) -> None:
 
     with AnyReader([bag]) as reader:
         [(conn, t, raw)] = list(reader.messages())
-        assert conn.msgtype == msgs.STRING and t == 100 * 10**9
+        assert conn.msgtype == "std_msgs/msg/String" and t == 100 * 10**9
         assert reader.deserialize(raw, conn.msgtype).data == "hello"
 
 

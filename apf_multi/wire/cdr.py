@@ -1,0 +1,164 @@
+"""CDR basics shared by every message layout: the encapsulation header, alignment, strings,
+and numpy gathers of fixed-size fields at many message offsets at once.
+
+A serialized ROS 2 message starts with a 4-byte encapsulation header: two bytes naming the
+representation (big-endian on the wire) and two option bytes. Only plain CDR is laid out the
+way these decoders expect: ``CDR_LE`` (0x0001, what rmw_fastrtps_cpp and rmw_cyclonedds_cpp
+send on little-endian hosts) and ``CDR_BE`` (0x0000). Parameter lists and XCDR2 (which
+another vendor's robot base may send) place fields elsewhere; they are refused by name,
+never decoded from the wrong offsets. Alignment is relative to the first byte after the
+header (the body).
+"""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+from numpy.typing import NDArray
+
+HEADER_SIZE = 4
+CDR_BE = 0x0000
+CDR_LE = 0x0001
+
+# Representation identifiers of the DDS-RTPS 2.5 / DDS-XTypes 1.3 specifications.
+REPRESENTATIONS = {
+    0x0000: "CDR_BE", 0x0001: "CDR_LE", 0x0002: "PL_CDR_BE", 0x0003: "PL_CDR_LE",
+    0x0004: "XML", 0x0006: "CDR2_BE", 0x0007: "CDR2_LE", 0x0008: "D_CDR2_BE",
+    0x0009: "D_CDR2_LE", 0x000A: "PL_CDR2_BE", 0x000B: "PL_CDR2_LE", 0x0010: "CDR2_BE",
+    0x0011: "CDR2_LE", 0x0012: "PL_CDR2_BE", 0x0013: "PL_CDR2_LE", 0x0014: "D_CDR2_BE",
+    0x0015: "D_CDR2_LE",
+}
+
+CDR_LE_HEADER = b"\x00\x01\x00\x00"
+CDR_BE_HEADER = b"\x00\x00\x00\x00"
+
+Bytes = bytes | bytearray | memoryview
+U8 = NDArray[np.uint8]
+I64 = NDArray[np.int64]
+F64 = NDArray[np.float64]
+Mask = NDArray[np.bool_]
+
+
+class CdrError(ValueError):
+    """Bytes that are not plain CDR of the expected layout; ``str(exc)`` says why."""
+
+
+def representation_name(rep: int) -> str:
+    """``CDR_LE``, ``PL_CDR_BE``, ... or ``unknown 0x....``."""
+    return REPRESENTATIONS.get(rep, f"unknown 0x{rep:04x}")
+
+
+def byte_order(data: Bytes, what: str) -> str:
+    """``'<'`` for CDR_LE, ``'>'`` for CDR_BE (struct prefixes); CdrError for anything else."""
+    if len(data) < HEADER_SIZE:
+        raise CdrError(f"{what}: {len(data)} bytes, shorter than the CDR header")
+    rep = (data[0] << 8) | data[1]
+    if rep == CDR_LE:
+        return "<"
+    if rep == CDR_BE:
+        return ">"
+    raise CdrError(f"{what}: encapsulation {representation_name(rep)} is not plain CDR "
+                   "(CDR_LE or CDR_BE); refused rather than misread")
+
+
+def align(offset: int, n: int) -> int:
+    """``offset`` rounded up to a multiple of ``n``."""
+    return (offset + n - 1) // n * n
+
+
+def string_end(data: Bytes, offset: int, order: str = "<") -> int:
+    """Body offset just past a CDR string whose uint32 length starts at body ``offset``."""
+    (length,) = struct.unpack_from(order + "I", data, HEADER_SIZE + offset)
+    return offset + 4 + length
+
+
+def read_string(data: Bytes, offset: int, order: str = "<") -> tuple[str, int]:
+    """The CDR string at body ``offset`` (length with its NUL, then the bytes) and its end."""
+    (length,) = struct.unpack_from(order + "I", data, HEADER_SIZE + offset)
+    start = HEADER_SIZE + offset + 4
+    if length < 1 or start + length > len(data):
+        raise CdrError(f"string of length {length} at {offset} does not fit")
+    return bytes(data[start:start + length - 1]).decode("utf-8"), offset + 4 + length
+
+
+def write_string(value: str, offset: int) -> tuple[bytes, int]:
+    """Little-endian bytes (padding to 4, length, chars, NUL) of a string at body ``offset``."""
+    raw = value.encode("utf-8") + b"\0"
+    pad = align(offset, 4) - offset
+    return b"\0" * pad + struct.pack("<I", len(raw)) + raw, offset + pad + 4 + len(raw)
+
+
+# ---------------------------------------------------------------------------------------
+# many messages at once: a buffer, message starts (at the encapsulation header) and lengths
+
+
+def gather(buf: U8, pos: I64, nbytes: int, dtype: str) -> NDArray[np.generic]:
+    """``nbytes`` at each position of ``pos`` in ``buf`` viewed as ``dtype`` (one row each).
+
+    ``buf`` is seen through a view whose row ``i`` is the ``nbytes`` starting at byte ``i``
+    (stride 1, unaligned), so the gather indexes one row per message.
+    """
+    item = np.dtype(dtype).itemsize
+    rows = len(buf) - nbytes + 1
+    if rows <= 0:
+        raise IndexError("buffer shorter than a field")
+    view: NDArray[np.generic] = np.ndarray(shape=(rows, nbytes // item), dtype=dtype,
+                                           buffer=buf, strides=(1, item))
+    return view[pos]
+
+
+def take(buf: U8, pos: I64, ok: Mask, nbytes: int, dtype: str) -> NDArray[np.generic]:
+    """Like :func:`gather` for the rows where ``ok`` (bounds already checked); zeros elsewhere."""
+    if ok.all() and len(pos):
+        return gather(buf, pos, nbytes, dtype)
+    out = np.zeros((len(pos), nbytes // np.dtype(dtype).itemsize), dtype=dtype)
+    if ok.any():
+        out[ok] = gather(buf, pos[ok], nbytes, dtype)
+    return out
+
+
+def batch_order(buf: U8, starts: I64, lengths: I64) -> tuple[Mask, Mask]:
+    """Per message: (is CDR_LE, is CDR_BE), the other representations neither."""
+    ok = (lengths >= HEADER_SIZE) & (starts >= 0) & (starts + lengths <= len(buf))
+    head = take(buf, starts, ok, 2, "u1")
+    little = ok & (head[:, 0] == 0) & (head[:, 1] == 1)
+    big = ok & (head[:, 0] == 0) & (head[:, 1] == 0)
+    return little, big
+
+
+def batch_header(buf: U8, starts: I64, lengths: I64, ok: Mask, order: str
+                 ) -> tuple[I64, I64, Mask]:
+    """A std_msgs/Header at the body start: stamp (ns), end of ``frame_id`` (body offset) and
+    the rows where it fits (within ``ok``)."""
+    body = starts + HEADER_SIZE
+    body_len = lengths - HEADER_SIZE
+    ok = ok & (lengths >= HEADER_SIZE + 12)
+    head = take(buf, body, ok, 12, order + "u4").astype(np.int64)
+    sec = head[:, 0].astype(np.uint32).view(np.int32).astype(np.int64)
+    end = 12 + head[:, 2]  # frame_id: uint32 length (with its NUL), then the characters
+    ok &= (head[:, 2] >= 1) & (end <= body_len)
+    return sec * 1_000_000_000 + head[:, 1], np.where(ok, end, 12), ok
+
+
+def batch_string_end(buf: U8, starts: I64, lengths: I64, offset: I64, ok: Mask, order: str
+                     ) -> tuple[I64, Mask]:
+    """Body offset past a string whose length field is at the 4-aligned ``offset``."""
+    rel = (offset + 3) & ~3
+    body_len = lengths - HEADER_SIZE
+    ok = ok & (rel + 4 <= body_len)
+    n = take(buf, starts + HEADER_SIZE + rel, ok, 4, order + "u4")[:, 0].astype(np.int64)
+    end = rel + 4 + n
+    ok &= (n >= 1) & (end <= body_len)
+    return np.where(ok, end, rel), ok
+
+
+def split_stamp(stamp_ns: int) -> tuple[int, int]:
+    """``(sec, nanosec)`` of integer nanoseconds (builtin_interfaces/Time)."""
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    return sec, nanosec
+
+
+def split_stamps(stamps_ns: NDArray[np.integer]) -> tuple[I64, I64]:
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    return stamps // 1_000_000_000, stamps % 1_000_000_000
