@@ -1,77 +1,68 @@
-"""``apf-multi analyze BAG [--json] [--plots DIR] [--compare BAG2] [--scenario FILE]``.
+"""Bag analysis: the summary of a recorded run, computed with the same function as the
+headless run (:func:`apf_multi.core.metrics.summarize`), so keys and meanings agree.
 
-Reads the run out of a bag (:func:`apf_multi.bag.reader.read_run`) and computes the summary
-with the same function as ``apf-multi run`` (:func:`apf_multi.core.metrics.summarize`), so
-the keys and their meaning are the same; the numbers of a headless run and of its bag agree.
-Only ``wall_time`` differs in meaning: here it is the time spent analysing the bag (opening,
-reading, decoding, summarising; plots excluded), not the run's compute time.
-
-``--scenario FILE`` is used when the bag carries no scenario, and overrides the one it
-carries otherwise (a note says so when they differ). ``--json`` prints one JSON object per
-bag, one per line (two lines with ``--compare``: BAG first). Notes (resampling, goal
-overrides) go to stderr. Bad input raises :class:`~apf_multi.errors.BagError`: exit 2.
+:func:`analyze_bag` reads one bag (:func:`apf_multi.bag.run.read_run`) and returns an
+:class:`Analysis` (the rebuilt run, its summary, the notes to show). Only ``wall_time``
+differs in meaning from ``apf-multi run``: here it is the time spent analysing the bag
+(opening, reading, decoding, summarising; plots excluded). The summary's ``sources`` says
+where each input came from (the bag, the scenario file, nowhere). :func:`write_run_plots`
+draws analyses (:mod:`apf_multi.bag.plots`). Nothing here prints; the command line
+(:mod:`apf_multi.cli.analyze`) does.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
 import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from apf_multi.bag.reader import RecordedRun, read_run
-from apf_multi.core.metrics import summarize
-from apf_multi.core.scenario import Scenario, load_scenario
+from apf_multi.bag.run import RecordedRun, read_run, summarize_run
+from apf_multi.core.scenario import Scenario
+
+
+@dataclass
+class Analysis:
+    """One analysed bag."""
+
+    run: RecordedRun
+    summary: dict[str, Any]
+
+    def __iter__(self) -> Iterator[Any]:
+        """``run, summary = analyze_bag(...)`` unpacks."""
+        return iter((self.run, self.summary))
+
+    @property
+    def notes(self) -> list[str]:
+        return self.run.notes
+
+    @property
+    def label(self) -> str:
+        path = self.run.path
+        name = path.name[:-len(path.suffix)] if path.suffix else path.name
+        sup = self.summary["supervisor"]
+        return f"{name} (supervisor {'unknown' if sup is None else 'on' if sup else 'off'})"
 
 
 def analyze_bag(path: str | Path, scenario: Scenario | None = None,
-                progress: bool | None = None) -> tuple[RecordedRun, dict[str, Any]]:
+                progress: bool | None = None) -> Analysis:
     """Read one bag and summarise it; ``wall_time`` = seconds this took."""
     began = time.perf_counter()
     run = read_run(path, scenario, progress=progress)
-    summary = summarize(run.trace, run.scenario, run.supervisor, 0.0, goals=run.goals,
-                        boosts=run.boosts)
+    summary = summarize_run(run)
     summary["wall_time"] = time.perf_counter() - began
-    return run, summary
+    return Analysis(run, summary)
 
 
-def _label(run: RecordedRun, summary: dict[str, Any]) -> str:
-    name = run.path.name[:-len(run.path.suffix)] if run.path.suffix else run.path.name
-    return f"{name} (supervisor {'on' if summary['supervisor'] else 'off'})"
+def write_run_plots(analyses: Sequence[Analysis], out_dir: str | Path) -> list[Path]:
+    """The figures of one run (or two side by side) in ``out_dir``; returns the files."""
+    from apf_multi.bag.plots import RunView, write_plots
 
-
-def analyze_command(args: argparse.Namespace) -> int:
-    """The ``analyze`` sub-command; returns the exit status (errors raise BagError)."""
-    from apf_multi.cli import _print_summary
-
-    scenario_file = getattr(args, "scenario", None)
-    scenario = load_scenario(scenario_file) if scenario_file else None
-    bags = [args.bag] + ([args.compare] if getattr(args, "compare", None) else [])
-    results = [analyze_bag(bag, scenario) for bag in bags]
-    for run, _ in results:
-        for note in run.notes:
-            print(f"apf-multi analyze: {run.path}: note: {note}", file=sys.stderr)
-    if getattr(args, "json", False):
-        for _, summary in results:
-            json.dump(summary, sys.stdout)
-            sys.stdout.write("\n")
-    else:
-        for k, (run, summary) in enumerate(results):
-            if len(results) > 1:
-                print(("" if k == 0 else "\n") + f"== {run.path}")
-            _print_summary(summary, out=sys.stdout)
-    plots_dir = getattr(args, "plots", None)
-    if plots_dir:
-        from apf_multi.bag.plots import RunView, write_plots
-
-        views = []
-        for run, summary in results:
-            label = _label(run, summary)
-            if any(v.label == label for v in views):
-                label += f" #{len(views) + 1}"
-            views.append(RunView(label, run.trace, run.scenario, run.goals, summary))
-        for info in write_plots(views, plots_dir):
-            print(f"apf-multi analyze: wrote {info.path}", file=sys.stderr)
-    return 0
+    views: list[RunView] = []
+    for a in analyses:
+        label = a.label
+        if any(v.label == label for v in views):
+            label += f" #{len(views) + 1}"
+        views.append(RunView(label, a.run.trace, a.run.scenario, a.run.goals, a.summary))
+    return [Path(info.path) for info in write_plots(views, out_dir)]

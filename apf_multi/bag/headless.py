@@ -9,7 +9,9 @@ of runs gets bags without a ROS graph. Per sample ``k`` (log time = header stamp
 * ``/supervisor/status`` (DiagnosticArray) when the scenario has a master (the ``sim``
   hosts the supervisor node then, enabled or not): master, enabled (the run's supervisor
   setting), boosting (this sample's command was boosted), boosts so far, done, stuck,
-  reached. One per sample (the node publishes at 5 Hz and on every change of boosting);
+  reached, no_progress (the keys of :data:`apf_multi.wire.names.STATUS_KEYS`, by the
+  supervisor node's rules). One per sample (the node publishes at 5 Hz and on every
+  change of boosting);
 * ``/NAME/cmd_vel_nav`` (the planner's command before the supervisor: ``v_nav``,
   ``w_cmd``) for the master, and for every other robot whose command a strategy changed
   (``vmin_all`` boosts them all), and ``/NAME/cmd_vel`` for every robot (the
@@ -38,6 +40,10 @@ from apf_multi.bag.writer import (
 )
 from apf_multi.core.runner import RunResult
 from apf_multi.core.supervisor import MasterSupervisor, StuckDetector
+from apf_multi.wire import names as wire_names
+
+PROGRESS_STEP = 0.5  # m closer to its goal that counts as progress (the supervisor node's)
+PROGRESS_WINDOW = 30.0  # s without progress -> no_progress (the node's default)
 
 
 def _status_rows(result: RunResult, dist: np.ndarray) -> list[dict[str, str]]:
@@ -51,6 +57,8 @@ def _status_rows(result: RunResult, dist: np.ndarray) -> list[dict[str, str]]:
     sup = MasterSupervisor(scenario.supervisor.v_min, scenario.supervisor.d_min)
     stuck_det = StuckDetector(scenario.stuck, scenario.limits.v_max, scenario.supervisor.d_min)
     reached_mask = np.zeros(len(names), dtype=bool)
+    best = np.full(len(names), np.inf)
+    progress_at = np.zeros(len(names))
     rows = []
     last = len(trace.t) - 1
     for k in range(len(trace.t)):
@@ -60,11 +68,16 @@ def _status_rows(result: RunResult, dist: np.ndarray) -> list[dict[str, str]]:
                 and trace.v_nav is not None):
             _, boosted = sup.apply(float(trace.v_nav[k, m]), float(dist[k, m]))
         stuck = stuck_det.update(float(trace.t[k]), np.abs(trace.v[k]), dist[k])
+        closer = dist[k] < best - PROGRESS_STEP
+        best = np.where(closer, dist[k], best)
+        progress_at = np.where(closer, trace.t[k], progress_at)
+        no_progress = ~reached_mask & (trace.t[k] - progress_at > PROGRESS_WINDOW)
         rows.append(msgs.status_values(
             master=names[m], enabled=result.supervisor, boosting=bool(boosted),
             boosts=sup.boosts, done=sup.done,
             stuck=[n for n, s in zip(names, stuck, strict=True) if s],
-            reached=[n for n, r in zip(names, reached_mask, strict=True) if r]))
+            reached=[n for n, r in zip(names, reached_mask, strict=True) if r],
+            no_progress=[n for n, p in zip(names, no_progress, strict=True) if p]))
     return rows
 
 
@@ -94,7 +107,7 @@ def write_run_bag(result: RunResult, bag_dir: str | os.PathLike, *,
 
     odom = [msgs.odometry_batch(stamps, trace.pose[:, i, 0], trace.pose[:, i, 1],
                                 trace.pose[:, i, 2], trace.v[:, i], trace.w[:, i],
-                                odom_frame, f"{name}/base_link")
+                                odom_frame, wire_names.base_frame(name))
             for i, name in enumerate(names)]
     have_cmd = trace.v_cmd is not None and trace.w_cmd is not None
     cmd = ([commands(trace.v_cmd[:, i], trace.w_cmd[:, i]) for i in range(len(names))]
@@ -115,14 +128,16 @@ def write_run_bag(result: RunResult, bag_dir: str | os.PathLike, *,
     with BagWriter(path, custom_data=run_custom_data(scenario.text, result.supervisor,
                                                      scenario.name),
                    flush_period=None, auto_flush=False) as bag:
-        ch_clock = bag.add_topic("/clock", msgs.CLOCK, [DEFAULT_QOS])
-        ch_obst = bag.add_topic("/obstacles", msgs.MARKER_ARRAY, [LATCHED_QOS])
-        ch_odom = [bag.add_topic(f"/{n}/odom", msgs.ODOMETRY, [DEFAULT_QOS]) for n in names]
-        ch_status = (bag.add_topic("/supervisor/status", msgs.STATUS_TYPE, [DEFAULT_QOS])
+        wn = wire_names
+        ch_clock = bag.add_topic(wn.CLOCK_TOPIC, msgs.CLOCK, [DEFAULT_QOS])
+        ch_obst = bag.add_topic(wn.OBSTACLES_TOPIC, msgs.MARKER_ARRAY, [LATCHED_QOS])
+        ch_odom = [bag.add_topic(wn.odom_topic(n), msgs.ODOMETRY, [DEFAULT_QOS])
+                   for n in names]
+        ch_status = (bag.add_topic(wn.STATUS_TOPIC, msgs.DIAGNOSTIC_ARRAY, [DEFAULT_QOS])
                      if status is not None else None)
-        ch_nav = {i: bag.add_topic(f"/{names[i]}/cmd_vel_nav", cmd_type, [DEFAULT_QOS])
+        ch_nav = {i: bag.add_topic(wn.cmd_vel_nav_topic(names[i]), cmd_type, [DEFAULT_QOS])
                   for i in nav}
-        ch_cmd = [bag.add_topic(f"/{n}/cmd_vel", cmd_type, [DEFAULT_QOS]) for n in names
+        ch_cmd = [bag.add_topic(wn.cmd_vel_topic(n), cmd_type, [DEFAULT_QOS]) for n in names
                   ] if have_cmd else []
         write = bag.write
         start = int(stamps[0]) if n_samples else 0

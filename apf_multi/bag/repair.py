@@ -5,8 +5,10 @@ nor ``mcap``'s seeking reader opens. Its finished chunks are intact, though: thi
 reads the file front to back with ``mcap``'s non-seeking :class:`~mcap.stream_reader.
 StreamReader`, keeps every chunk whose CRC checks out (the one being written when the
 process died is dropped), and writes a new, complete ``.mcap`` plus a ``metadata.yaml``
-with the true counts. The original file is kept beside it as ``<name>.mcap.broken`` (and
-the old metadata as ``metadata.yaml.broken``). Schemas, channel metadata
+with the true counts. The original files are kept OUTSIDE the bag folder, in a sibling
+folder ``<bag>.broken/`` (``ros2 bag info`` counts everything inside a bag folder), and the
+repaired bag's ``custom_data`` says it was cut short (``apf_multi.repaired``: why, and the
+time of its last message), which ``apf-multi analyze`` reports. Schemas, channel metadata
 (``offered_qos_profiles``, ``topic_type_hash``), message times and sequence numbers are kept;
 ``custom_data`` comes from the old metadata.yaml or, failing that, from the ``apf_multi``
 MCAP metadata record, which the writer puts right after the header.
@@ -14,11 +16,9 @@ MCAP metadata record, which the writer puts right after the header.
 
 from __future__ import annotations
 
-import argparse
 import os
 import shutil
 import struct
-import sys
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,16 +30,16 @@ from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from apf_multi.bag.writer import (
-    MCAP_METADATA_NAME,
     METADATA_FILE,
     BagWriter,
     message_definition,
     write_metadata_file,
 )
 from apf_multi.errors import BagError
+from apf_multi.wire.names import MCAP_MAGIC as _MAGIC
+from apf_multi.wire.names import MCAP_METADATA_NAME, REPAIRED_KEY
 
 BROKEN_SUFFIX = ".broken"
-_MAGIC = b"\x89MCAP0\r\n"
 
 
 @dataclass
@@ -49,7 +49,7 @@ class RepairReport:
     bag: Path
     mcap: Path
     repaired: bool  # False: the bag was complete and consistent, nothing was touched
-    broken: Path | None = None  # where the original .mcap was kept
+    broken: Path | None = None  # the folder (outside the bag) where the originals were kept
     messages: int = 0
     topics: dict[str, int] = field(default_factory=dict)
     chunks: int = 0
@@ -177,9 +177,7 @@ def _find_mcap(path: Path) -> tuple[Path, Path]:
             return path, mcaps[0]
     mcaps = sorted(path.glob("*.mcap"))
     if not mcaps:
-        broken = sorted(path.glob(f"*.mcap{BROKEN_SUFFIX}"))
-        extra = f" (only {broken[0].name}: already repaired?)" if broken else ""
-        raise BagError(f"{path}: no .mcap file in this folder{extra}")
+        raise BagError(f"{path}: no .mcap file in this folder")
     if len(mcaps) > 1:
         raise BagError(f"{path}: several .mcap files ({', '.join(m.name for m in mcaps)}); "
                        "give the one to repair")
@@ -247,6 +245,9 @@ def _type_hash(channel: Channel, msgtype: str) -> str:
         return ""
 
 
+_REPAIRED = "recording cut short (its MCAP had no summary); repaired by apf-multi bag repair"
+
+
 def repair_bag(path: str | os.PathLike) -> RepairReport:
     """Repair the bag at ``path`` (folder, or its .mcap) in place; see the module doc."""
     folder, mcap = _find_mcap(Path(path))
@@ -260,7 +261,7 @@ def repair_bag(path: str | os.PathLike) -> RepairReport:
         if _metadata_counts(meta) == complete_counts:
             report.stop_reason = "complete file"
             return report
-    broken = mcap.with_name(mcap.name + BROKEN_SUFFIX)
+    broken = folder.parent / (folder.name + BROKEN_SUFFIX)
     if broken.exists():
         raise BagError(f"{broken}: exists (left by an earlier repair); move it away first")
 
@@ -276,6 +277,7 @@ def repair_bag(path: str | os.PathLike) -> RepairReport:
             if writer is None:
                 # the apf_multi record is right after the header: known by the first message
                 custom = custom or dict(state.metadata.get(MCAP_METADATA_NAME, {}))
+                custom[REPAIRED_KEY] = _REPAIRED
                 writer = BagWriter(tmp, custom_data=custom, flush_period=None,
                                    auto_flush=False, mcap_name=mcap.name,
                                    library="apf_multi bag repair")
@@ -293,6 +295,7 @@ def repair_bag(path: str | os.PathLike) -> RepairReport:
             writer.write(new_id, message.log_time, message.data, message.publish_time)
         if writer is None:  # not a single message survived: still a valid, empty bag
             custom = custom or dict(state.metadata.get(MCAP_METADATA_NAME, {}))
+            custom[REPAIRED_KEY] = _REPAIRED
             writer = BagWriter(tmp, custom_data=custom, flush_period=None, auto_flush=False,
                                mcap_name=mcap.name, library="apf_multi bag repair")
         info = writer.close()["rosbag2_bagfile_information"]
@@ -302,9 +305,10 @@ def repair_bag(path: str | os.PathLike) -> RepairReport:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
 
-    os.replace(mcap, broken)
+    broken.mkdir()
+    os.replace(mcap, broken / mcap.name)
     if (folder / METADATA_FILE).exists():
-        os.replace(folder / METADATA_FILE, folder / (METADATA_FILE + BROKEN_SUFFIX))
+        os.replace(folder / METADATA_FILE, broken / METADATA_FILE)
     os.replace(tmp / mcap.name, mcap)
     write_metadata_file(folder, {"rosbag2_bagfile_information": info})
     shutil.rmtree(tmp, ignore_errors=True)
@@ -335,12 +339,4 @@ def scan_bag(path: str | os.PathLike) -> tuple[dict[str, int], ScanState]:
     return counts, state
 
 
-def repair_command(args: argparse.Namespace) -> int:
-    """``apf-multi bag repair BAG``: repair and print what was recovered."""
-    report = repair_bag(args.bag)
-    print(report.describe(), file=sys.stdout)
-    return 0
-
-
-__all__ = ["RepairReport", "ScanState", "iter_recoverable", "repair_bag", "repair_command",
-           "scan_bag"]
+__all__ = ["RepairReport", "ScanState", "iter_recoverable", "repair_bag", "scan_bag"]

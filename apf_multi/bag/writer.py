@@ -44,13 +44,20 @@ import yaml
 from mcap.writer import CompressionType, Writer
 
 from apf_multi.errors import BagError
+from apf_multi.wire.names import (
+    MCAP_METADATA_NAME,
+    SCENARIO_KEY,
+    SCENARIO_NAME_KEY,
+    SUPERVISOR_KEY,
+)
+
+__all__ = ["MCAP_METADATA_NAME", "SCENARIO_KEY", "SCENARIO_NAME_KEY", "SUPERVISOR_KEY",
+           "BagWriter", "bag_information", "message_definition", "resolve_bag_path",
+           "run_custom_data", "write_metadata_file"]
 
 METADATA_VERSION = 9
 ROS_DISTRO = "jazzy"
 STORAGE_ID = "mcap"
-SCENARIO_KEY = "apf_multi.scenario"
-SUPERVISOR_KEY = "apf_multi.supervisor"
-MCAP_METADATA_NAME = "apf_multi"
 METADATA_FILE = "metadata.yaml"
 
 # rmw's RMW_DURATION_INFINITE as rosbag2 writes it ({sec, nsec} of 2**63 - 1 ns).
@@ -63,7 +70,11 @@ except AttributeError:  # pragma: no cover - depends on how PyYAML was built
 
 
 class _Dumper(_BaseDumper):  # type: ignore[misc, valid-type]
-    """Safe YAML dumper that prints multi-line strings (the scenario text) as ``|`` blocks."""
+    """Safe YAML dumper that prints multi-line strings (the scenario text) as ``|`` blocks
+    and never writes anchors / aliases (rosbag2 writes every QoS profile out in full)."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True
 
 
 def _str_representer(dumper: yaml.SafeDumper, value: str) -> yaml.Node:
@@ -116,16 +127,16 @@ def qos_yaml(profiles: Sequence[Mapping[str, Any]]) -> str:
 # message definitions
 
 
-@cache
-def _typestore():
-    from rosbags.typesys import Stores, get_typestore
-
-    return get_typestore(Stores.ROS2_JAZZY)
+_MSG_FIELD_TYPE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
+_PRIMITIVES = frozenset({"bool", "byte", "char", "float32", "float64", "int8", "uint8",
+                         "int16", "uint16", "int32", "uint32", "int64", "uint64", "string",
+                         "wstring"})
 
 
 def _share_msg_file(msgtype: str) -> Path | None:
-    """``<prefix>/share/pkg/msg/Type.msg`` from AMENT_PREFIX_PATH (types rosbags lacks)."""
-    pkg, _, name = msgtype.split("/")
+    """``<prefix>/share/pkg/msg/Type.msg`` from AMENT_PREFIX_PATH (``pkg/Type`` too)."""
+    parts = msgtype.split("/")
+    pkg, name = parts[0], parts[-1]
     for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
         candidate = Path(prefix) / "share" / pkg / "msg" / f"{name}.msg"
         if prefix and candidate.is_file():
@@ -133,7 +144,43 @@ def _share_msg_file(msgtype: str) -> Path | None:
     return None
 
 
-def _register_from_share(store, msgtype: str, seen: set[str]) -> None:
+def _msg_dependencies(text: str, package: str) -> list[str]:
+    """Field types of a .msg text, as rosbag2 finds them (sorted, package-qualified)."""
+    deps = set()
+    for match in _MSG_FIELD_TYPE.finditer(text):
+        name = match.group(1)
+        if name in _PRIMITIVES:
+            continue
+        deps.add(name if "/" in name else f"{package}/{name}")
+    return sorted(deps)
+
+
+def share_definition(msgtype: str) -> str | None:
+    """The ``ros2msg`` text rosbag2 writes: the type's .msg file as is (comments included),
+    then each dependency (depth first, sorted, each once) after a line of 80 ``=`` and
+    ``MSG: pkg/Type``; None if a .msg file is not on AMENT_PREFIX_PATH."""
+    seen: set[str] = set()
+
+    def text_of(name: str) -> str | None:
+        path = _share_msg_file(name)
+        if path is None:
+            return None
+        text = path.read_text(encoding="utf-8")
+        out = text
+        for dep in _msg_dependencies(text, name.split("/")[0]):
+            if dep in seen:
+                continue
+            seen.add(dep)
+            sub = text_of(dep)
+            if sub is None:
+                return None
+            out += "\n" + "=" * 80 + "\nMSG: " + dep + "\n" + sub
+        return out
+
+    return text_of(msgtype)
+
+
+def _register_from_share(store: Any, msgtype: str, seen: set[str]) -> None:
     from rosbags.typesys import get_types_from_msg
 
     if msgtype in store.types or msgtype in seen:
@@ -154,13 +201,19 @@ def _register_from_share(store, msgtype: str, seen: set[str]) -> None:
 
 @cache
 def message_definition(msgtype: str) -> tuple[str, str]:
-    """``(ros2msg text with dependencies, RIHS01 type hash)`` of ``pkg/msg/Type``."""
+    """``(ros2msg text with dependencies, RIHS01 type hash)`` of ``pkg/msg/Type``: the text
+    as rosbag2 writes it from the installed .msg files (:func:`share_definition`), or, where
+    they are not installed, rosbags' text of the same definitions (without comments)."""
+    from apf_multi.bag.messages import typestore
+
     if msgtype.count("/") != 2:
         raise BagError(f"message type {msgtype!r} is not of the form pkg/msg/Type")
-    store = _typestore()
+    store = typestore()
     if msgtype not in store.types:
         _register_from_share(store, msgtype, set())
-    text, _ = store.generate_msgdef(msgtype, ros_version=2)
+    text = share_definition(msgtype)
+    if text is None:
+        text, _ = store.generate_msgdef(msgtype, ros_version=2)
     return text, store.hash_rihs01(msgtype)
 
 
@@ -206,9 +259,6 @@ def resolve_bag_path(bag_dir: str | os.PathLike, scenario_name: str,
         n += 1
         candidate = path / f"{base}_{n}"
     return candidate
-
-
-SCENARIO_NAME_KEY = "apf_multi.scenario_name"
 
 
 def run_custom_data(scenario_text: str, supervisor: bool,

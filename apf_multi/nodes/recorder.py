@@ -10,13 +10,13 @@ deserialize/serialize round trip). What is recorded:
   ``custom_data`` (and the ``apf_multi`` MCAP metadata record) with ``supervisor``;
 * or exactly the ``topics`` parameter (a list of names), if given.
 
-Types: known topics are subscribed at once with their conventional type (cmd_vel: Twist,
-or TwistStamped when ``cmd_vel_stamped``; ``/supervisor/status``: DiagnosticArray if
-importable, else String); every ``discovery_period`` the graph is checked, and a topic
-whose publishers use another type or QoS is subscribed again to match them (rosbag2's rule:
-reliable if every publisher is, transient-local if every publisher is). ``/obstacles`` is
-subscribed transient-local from the start, so the latched MarkerArray is recorded even when
-the recorder joins late. A topic enters the bag (channel + metadata.yaml entry) with its
+Types: known topics are subscribed at once with their conventional type (cmd_vel: Twist, or
+TwistStamped when ``cmd_vel_stamped``; ``/supervisor/status``: DiagnosticArray); every
+``discovery_period`` the graph is checked, and a topic whose publishers use another type or
+QoS is subscribed again to match them (rosbag2's rule: reliable if every publisher is,
+transient-local if every publisher is). ``/obstacles`` is subscribed transient-local from
+the start, so the latched MarkerArray is recorded even when the recorder joins late.
+A topic enters the bag (channel + metadata.yaml entry) with its
 first message; its ``offered_qos_profiles`` are the publishers' QoS read from the graph then.
 
 Log time (and MCAP publish time) of a message = this node's clock when the callback runs:
@@ -45,7 +45,6 @@ SingleThreadedExecutor).
 
 from __future__ import annotations
 
-import importlib
 import os
 import sys
 from collections.abc import Sequence
@@ -62,7 +61,6 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
-from apf_multi.bag import messages as msgs
 from apf_multi.bag.writer import (
     DEFAULT_QOS,
     LATCHED_QOS,
@@ -72,8 +70,10 @@ from apf_multi.bag.writer import (
     run_custom_data,
 )
 from apf_multi.errors import BagError, UsageError
+from apf_multi.nodes.conversions import message_class
+from apf_multi.wire import names as msgs
 
-LATCHED_TOPICS = frozenset({"/obstacles"})
+LATCHED_TOPICS = msgs.LATCHED_TOPICS
 _INFINITE_NS = (1 << 63) - 1
 
 
@@ -86,39 +86,22 @@ class TopicSpec:
     latched: bool = False
 
 
-def status_type() -> str:
-    """DiagnosticArray when diagnostic_msgs is installed, else std_msgs/String (JSON)."""
-    try:
-        importlib.import_module("diagnostic_msgs.msg")
-    except ImportError:
-        return msgs.STRING
-    return msgs.DIAGNOSTIC_ARRAY
-
-
 def scenario_topics(names: Sequence[str], master: str | None, *,
                     cmd_vel_stamped: bool = False, scan: bool = False) -> list[TopicSpec]:
     """The recorded topics of a run with these robots (see the module doc)."""
     cmd = msgs.TWIST_STAMPED if cmd_vel_stamped else msgs.TWIST
-    specs = [TopicSpec("/clock", msgs.CLOCK), TopicSpec("/obstacles", msgs.MARKER_ARRAY, True),
-             TopicSpec("/supervisor/status", status_type())]
+    specs = [TopicSpec(msgs.CLOCK_TOPIC, msgs.CLOCK),
+             TopicSpec(msgs.OBSTACLES_TOPIC, msgs.MARKER_ARRAY, True),
+             TopicSpec(msgs.STATUS_TOPIC, msgs.DIAGNOSTIC_ARRAY)]
     for name in names:
-        specs += [TopicSpec(f"/{name}/odom", msgs.ODOMETRY), TopicSpec(f"/{name}/cmd_vel", cmd),
-                  TopicSpec(f"/{name}/goal_pose", msgs.POSE_STAMPED)]
+        specs += [TopicSpec(msgs.odom_topic(name), msgs.ODOMETRY),
+                  TopicSpec(msgs.cmd_vel_topic(name), cmd),
+                  TopicSpec(msgs.goal_topic(name), msgs.POSE_STAMPED)]
         if scan:
-            specs.append(TopicSpec(f"/{name}/scan", msgs.LASER_SCAN))
+            specs.append(TopicSpec(msgs.scan_topic(name), msgs.LASER_SCAN))
     if master is not None:
-        specs.append(TopicSpec(f"/{master}/cmd_vel_nav", cmd))
+        specs.append(TopicSpec(msgs.cmd_vel_nav_topic(master), cmd))
     return specs
-
-
-def message_class(msgtype: str) -> type:
-    """The rclpy message class of ``pkg/msg/Type``."""
-    pkg, kind, name = msgtype.split("/")
-    try:
-        return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
-    except (ImportError, AttributeError):
-        raise UsageError(f"message type {msgtype} is not installed (no Python package "
-                         f"{pkg})") from None
 
 
 def _duration(value: Any) -> dict[str, int]:

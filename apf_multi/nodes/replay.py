@@ -24,30 +24,21 @@ recorded rate (the bag's receive times) scaled by ``--rate``.
 from __future__ import annotations
 
 import argparse
-import importlib
 import signal
 import sys
 import threading
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from apf_multi.errors import BagError, UsageError
+from apf_multi.wire.names import CLOCK_TOPIC as CLOCK
+from apf_multi.wire.names import OBSTACLES_TOPIC as OBSTACLES
 
-OBSTACLES = "/obstacles"
-CLOCK = "/clock"
 DEPTH = 100
 EXIT_BAD_INPUT = 2
-
-
-def _message_class(msgtype: str) -> Any | None:
-    """The rclpy message class of ``pkg/msg/Type`` or None when it cannot be imported."""
-    try:
-        pkg, kind, name = msgtype.split("/")
-        return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
-    except (ValueError, ImportError, AttributeError):
-        return None
 
 
 def _qos(topic: str, offered: list[Any]) -> Any:
@@ -66,8 +57,19 @@ def _qos(topic: str, offered: list[Any]) -> Any:
                       durability=DurabilityPolicy.VOLATILE)
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="replay", description=__doc__.splitlines()[0])
+@dataclass(frozen=True)
+class ReplayOptions:
+    """What to replay and how (the command line's arguments, typed)."""
+
+    bag: str
+    rate: float = 1.0
+    wait_for: tuple[str, ...] = ()
+    wait_timeout: float = 30.0
+    quiet: bool = False
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The replay arguments, shared by ``replay`` and ``apf-multi replay``."""
     p.add_argument("bag", help="bag folder, .mcap or .db3")
     p.add_argument("--rate", type=float, default=1.0, help="playback rate (1.0 = recorded)")
     p.add_argument("--wait-for", action="append", default=[], metavar="TOPIC",
@@ -75,33 +77,42 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--wait-timeout", type=float, default=30.0, metavar="S",
                    help="longest wait for --wait-for subscribers (seconds, default 30)")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    return p
+
+
+def options_from(args: argparse.Namespace) -> ReplayOptions:
+    return ReplayOptions(args.bag, float(args.rate), tuple(args.wait_for),
+                         float(args.wait_timeout), bool(args.quiet))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``replay`` and ``apf-multi replay``; returns the exit status."""
-    args, ros_args = _parser().parse_known_args(list(sys.argv[1:] if argv is None else argv))
+    """Entry point of the ``replay`` executable; returns the exit status."""
+    parser = argparse.ArgumentParser(prog="replay", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    args, ros_args = parser.parse_known_args(list(sys.argv[1:] if argv is None else argv))
     try:
-        if not args.rate > 0:
-            raise UsageError(f"--rate must be positive, got {args.rate}")
-        return _replay(args, ros_args)
+        return replay_bag(options_from(args), ros_args)
     except UsageError as exc:
         print(f"replay: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
 
-def _replay(args: argparse.Namespace, ros_args: list[str]) -> int:
-    from apf_multi.bag.reader import BagSource
+def replay_bag(options: ReplayOptions, ros_args: Sequence[str] = ()) -> int:
+    """Publish the bag onto the graph (see the module doc); returns the exit status.
+    Bad input raises :class:`~apf_multi.errors.UsageError`."""
+    from apf_multi.bag.sources import RosbagsSource, identify
 
+    if not options.rate > 0:
+        raise UsageError(f"--rate must be positive, got {options.rate}")
     stop = threading.Event()
 
     def on_signal(signum: int, frame: Any) -> None:
         stop.set()
 
-    with BagSource(Path(args.bag)) as source:
+    path = Path(options.bag)
+    with RosbagsSource(path, identify(path)) as source:
         conns = source.reader.connections
         if not conns:
-            raise BagError(f"{args.bag}: the bag has no topics")
+            raise BagError(f"{options.bag}: the bag has no topics")
         import rclpy
         from rclpy.context import Context
         from rclpy.signals import SignalHandlerOptions
@@ -113,7 +124,7 @@ def _replay(args: argparse.Namespace, ros_args: list[str]) -> int:
         try:
             node = rclpy.create_node("apf_multi_replay", context=context)
             try:
-                return _play(node, source, conns, args, stop)
+                return _play(node, source, conns, options, stop)
             finally:
                 node.destroy_node()
         finally:
@@ -122,10 +133,12 @@ def _replay(args: argparse.Namespace, ros_args: list[str]) -> int:
                 signal.signal(s, handler)
 
 
-def _play(node: Any, source: Any, conns: list[Any], args: argparse.Namespace,
+def _play(node: Any, source: Any, conns: list[Any], args: ReplayOptions,
           stop: threading.Event) -> int:
     from builtin_interfaces.msg import Time
     from rosgraph_msgs.msg import Clock
+
+    from apf_multi.nodes.conversions import message_class
 
     say = (lambda msg: None) if args.quiet else (lambda msg: print(f"replay: {msg}",
                                                                    file=sys.stderr))
@@ -135,7 +148,10 @@ def _play(node: Any, source: Any, conns: list[Any], args: argparse.Namespace,
         if conn.topic in by_topic:
             publishers[conn.id] = by_topic[conn.topic]
             continue
-        cls = _message_class(conn.msgtype)
+        try:
+            cls = message_class(conn.msgtype)
+        except UsageError:
+            cls = None
         if cls is None:
             say(f"skipping {conn.topic}: message type {conn.msgtype} cannot be imported")
             continue
@@ -153,7 +169,7 @@ def _play(node: Any, source: Any, conns: list[Any], args: argparse.Namespace,
         f"{duration:.2f} s at rate {args.rate:g}"
         f"{', /clock synthesized' if synth_clock else ''}")
     clock_topic = {CLOCK: clock_pub} if clock_pub is not None else {}
-    missing = _wait_for_subscribers({**by_topic, **clock_topic}, args.wait_for,
+    missing = _wait_for_subscribers({**by_topic, **clock_topic}, list(args.wait_for),
                                     args.wait_timeout, stop)
     if missing:
         say(f"no subscriber on {', '.join(missing)} after {args.wait_timeout:g} s; playing")

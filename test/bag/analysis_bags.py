@@ -58,21 +58,50 @@ def stamp(t: float) -> tuple[int, int]:
     return ns // 1_000_000_000, ns % 1_000_000_000
 
 
+def obstacle_dict(specs) -> dict[str, Any]:
+    """The /obstacles MarkerArray of the convention (apf_multi.wire.markers) as a dict."""
+    from apf_multi.wire.markers import obstacle_markers
+
+    markers = []
+    for f in obstacle_markers(specs):
+        markers.append({
+            "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": "odom"},
+            "ns": f.ns, "id": f.id, "type": f.type, "action": f.action,
+            "pose": {"position": {"x": f.position[0], "y": f.position[1], "z": 0.0},
+                     "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
+            "scale": {"x": f.scale[0], "y": f.scale[1], "z": f.scale[2]},
+            "color": {"r": f.color[0], "g": f.color[1], "b": f.color[2], "a": f.color[3]},
+            "frame_locked": f.frame_locked,
+            "points": [{"x": x, "y": y, "z": 0.0} for x, y in f.points]})
+    return {"markers": markers}
+
+
 def run_messages(result: RunResult, stamp_offsets: dict[str, float] | None = None,
                  stamped_cmd: bool = False, goal_poses: dict[str, tuple[float, float]] | None
-                 = None, only: set[str] | None = None
+                 = None, only: set[str] | None = None, obstacles: Any = True,
+                 jitter: dict[str, float] | None = None, zero_stamps: set[str] | None = None,
+                 drop: set[str] | None = None, seed: int = 0
                  ) -> list[tuple[str, str, int, dict[str, Any]]]:
     """(topic, type, log time ns, message as nested dict) in publication order.
 
-    ``stamp_offsets`` shifts one robot's odometry stamps (unaligned clocks); ``goal_poses``
-    adds one PoseStamped goal per robot; ``only`` keeps just these topics.
+    ``stamp_offsets`` shifts one robot's odometry stamps (unaligned clocks); ``jitter``
+    adds uniform 0..J s to each of a robot's stamps (seeded); ``zero_stamps`` robots get
+    header stamps of 0 (an unstamped driver); ``goal_poses`` adds one PoseStamped goal per
+    robot; ``obstacles``: True = the scenario's obstacles as /obstacles, False = no
+    /obstacles topic, or a list of specs to publish instead; ``drop``: topics left out;
+    ``only`` keeps just these topics.
     """
     tr, sc = result.trace, result.scenario
     offsets = stamp_offsets or {}
+    rng = np.random.default_rng(seed)
+    jitters = {name: rng.uniform(0.0, j, len(tr.t)) for name, j in (jitter or {}).items()}
+    zeros = zero_stamps or set()
     master = sc.master_index
     out: list[tuple[str, str, int, dict[str, Any]]] = []
-    obstacles = {"markers": []}
-    out.append(("/obstacles", "visualization_msgs/msg/MarkerArray", 0, obstacles))
+    if obstacles is not False:
+        specs = sc.obstacle_specs if obstacles is True else obstacles
+        out.append(("/obstacles", "visualization_msgs/msg/MarkerArray", 0,
+                    obstacle_dict(specs)))
     cmd_type = "geometry_msgs/msg/TwistStamped" if stamped_cmd else "geometry_msgs/msg/Twist"
     for k, t in enumerate(tr.t):
         log = int(round(t * 1e9))
@@ -82,7 +111,10 @@ def run_messages(result: RunResult, stamp_offsets: dict[str, float] | None = Non
         for i, name in enumerate(tr.names):
             x, y, yaw = tr.pose[k, i]
             qx, qy, qz, qw = (float(c) for c in yaw_to_quaternion(yaw))
-            s2, n2 = stamp(t + offsets.get(name, 0.0))
+            s2, n2 = stamp(t + offsets.get(name, 0.0)
+                           + (jitters[name][k] if name in jitters else 0.0))
+            if name in zeros:
+                s2, n2 = 0, 0
             out.append((f"/{name}/odom", "nav_msgs/msg/Odometry", log, {
                 "header": {"stamp": {"sec": s2, "nanosec": n2}, "frame_id": "odom"},
                 "child_frame_id": f"{name}/base_link",
@@ -112,7 +144,7 @@ def run_messages(result: RunResult, stamp_offsets: dict[str, float] | None = Non
             "pose": {"position": {"x": gx, "y": gy, "z": 0.0},
                      "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}))
     out.sort(key=lambda m: m[2])  # stable: keeps publication order within a time
-    return [m for m in out if only is None or m[0] in only]
+    return [m for m in out if (only is None or m[0] in only) and m[0] not in (drop or ())]
 
 
 def _typestore():

@@ -20,10 +20,11 @@ from pathlib import Path
 import pytest
 from analysis_bags import DEADLOCK_SCENARIO, TINY_SCENARIO, write_mcap_ros2, write_rosbags
 
-from apf_multi.cli import _print_summary, main
+from apf_multi.cli import main
+from apf_multi.cli.output import print_summary as _print_summary
 from apf_multi.core.metrics import summarize
 from apf_multi.core.runner import run
-from apf_multi.core.scenario import load_scenario
+from apf_multi.core.scenario import load_scenario, parse_scenario_text
 
 SCENARIOS = {"tiny": TINY_SCENARIO, "deadlock": DEADLOCK_SCENARIO}
 
@@ -57,7 +58,11 @@ def cli(*argv: str) -> tuple[int, str, str]:
 
 
 def assert_same_summary(got: dict, want: dict, path: str = "") -> None:
-    """Every key equal (floats to 1e-9), ``wall_time`` excepted."""
+    """Every key equal (floats to 1e-9), ``wall_time`` excepted; a bag's summary also says
+    where its keys came from (``sources``), which a headless run's does not."""
+    if not path:
+        assert "sources" in got and "sources" not in want
+        got = {k: v for k, v in got.items() if k != "sources"}
     assert set(got) == set(want), f"{path}: keys {sorted(got)} != {sorted(want)}"
     for key in want:
         if key == "wall_time":
@@ -95,7 +100,8 @@ def test_bag_summary_equals_headless_summary(tmp_path, runs, writer, name):
     assert code == 0, err
     got = json.loads(out)
     assert_same_summary(got, want)
-    assert got == {**want, "wall_time": got["wall_time"]}  # in fact bit-identical
+    assert {k: v for k, v in got.items() if k != "sources"} == {
+        **want, "wall_time": got["wall_time"]}  # in fact bit-identical
     assert 0 < got["wall_time"] < 30
     assert err == ""
 
@@ -148,13 +154,52 @@ def test_plots_option_writes_the_figures(tmp_path, runs):
 def test_scenario_option(tmp_path, runs, scenario_files):
     result, want = runs["tiny"]
     bare = write_mcap_ros2(tmp_path / "bare.mcap", result, metadata={})
-    code, out, err = cli("analyze", bare, "--json")
-    assert code == 2
-    assert out == ""
-    assert err.startswith("apf-multi: error: ") and "--scenario" in err
     code, out, err = cli("analyze", bare, "--json", "--scenario", scenario_files["tiny"])
     assert code == 0, err
     assert_same_summary(json.loads(out), want)
+
+
+def test_without_any_scenario_every_metric_that_needs_none(tmp_path, runs):
+    """No scenario in the bag and none given: paths, speeds, separations (centre distances),
+    stuck intervals from the bag; what needs a goal or a radius is null, saying why."""
+    # long enough a stall for the default stuck window (5 s; the scenario's is 1 s)
+    scenario = parse_scenario_text(DEADLOCK_SCENARIO.replace("duration: 12.0",
+                                                             "duration: 20.0"), "long.yaml")
+    result = run(scenario)
+    want = summarize(result.trace, scenario, result.supervisor, result.wall_time)
+    bare = write_mcap_ros2(tmp_path / "bare.mcap", result, metadata={})
+    code, out, err = cli("analyze", bare, "--json")
+    assert code == 0, err
+    got = json.loads(out)
+    assert set(got["robots"]) == set(want["robots"])
+    for name, robot in got["robots"].items():
+        ref = want["robots"][name]
+        assert robot["path_length"] == pytest.approx(ref["path_length"], abs=1e-9)
+        assert robot["reached"] is None and robot["final_distance_to_goal"] is None
+        assert robot["min_obstacle_clearance"] is None
+        assert robot["stuck_intervals"], name  # both robots stall head-on
+        assert got["sources"]["robots"][name]["reached"].startswith("unknown")
+    radii = sum(r.radius for r in result.scenario.robots)
+    assert got["min_separation"] == pytest.approx(want["min_separation"] + radii, abs=1e-9)
+    assert "centre distance" in got["sources"]["min_separation"]
+    assert got["collisions"] is None and got["supervisor"] is None
+    assert got["boosts"] == want["boosts"]  # cmd_vel_nav vs cmd_vel are in the bag
+    assert got["local_minimum"] is True
+    code, text, err = cli("analyze", bare)
+    assert code == 0 and "supervisor unknown" in text and "goal unknown" in text
+
+
+def test_no_command_topics_boosts_null_with_a_reason(tmp_path, runs):
+    result, _ = runs["tiny"]
+    bag = write_rosbags(tmp_path / "nocmd", result, storage="mcap",
+                        drop={"/robot1/cmd_vel", "/robot1/cmd_vel_nav", "/robot2/cmd_vel"})
+    code, out, err = cli("analyze", bag, "--json")
+    assert code == 0, err
+    got = json.loads(out)
+    assert got["boosts"] is None and "unknown" in got["sources"]["boosts"]
+    assert got["sources"]["supervisor"].startswith("bag custom_data")
+    code, text, _ = cli("analyze", bag)
+    assert "boosts n/a (unknown" in text
 
 
 def test_bad_inputs_exit_2_without_traceback(tmp_path, runs):

@@ -91,7 +91,7 @@ def test_status_replays_the_supervisor(result: RunResult, tmp_path: Path) -> Non
     bag = write_run_bag(result, tmp_path / "bag")
     status = [s for _, s in read_all(bag)["/supervisor/status"]]
     values = [{kv.key: kv.value for kv in s.status[0].values} for s in status]
-    assert set(values[0]) == set(msgs.STATUS_KEYS)
+    assert list(values[0]) == _supervisor_node_keys(result)
     assert {(v["master"], v["enabled"]) for v in values} == {("r1", "true")}
     assert status[0].status[0].name == "apf_multi: supervisor"
     boosted = np.array([v["boosting"] == "true" for v in values])
@@ -166,3 +166,22 @@ def test_cli_run_writes_a_bag(tmp_path: Path, capsys: pytest.CaptureFixture) -> 
     made = list((tmp_path / "bags").iterdir())
     assert len(made) == 1 and (made[0] / "metadata.yaml").exists()
     assert "bag written to" in capsys.readouterr().err
+
+
+def _supervisor_node_keys(result: RunResult) -> list[str]:
+    """The keys the supervisor NODE publishes (its own status(), not a shared constant)."""
+    import rclpy
+    from rclpy.context import Context
+
+    from apf_multi.nodes.supervisor import SupervisorNode
+
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        node = SupervisorNode(context=context, scenario=result.scenario)
+        try:
+            return list(node.status())
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

@@ -7,7 +7,6 @@ The bags are written here with mcap-ros2-support's writer and with rosbags' writ
 from __future__ import annotations
 
 import sqlite3
-from itertools import product
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +24,7 @@ from apf_multi.bag import reader as R
 from apf_multi.core.runner import run
 from apf_multi.core.scenario import parse_scenario_text
 from apf_multi.errors import BagError
+from apf_multi.wire.names import ODOMETRY
 
 
 @pytest.fixture(scope="module")
@@ -42,100 +42,6 @@ def tiny():
 @pytest.fixture(scope="module")
 def deadlock():
     return run(parse_scenario_text(DEADLOCK_SCENARIO, "deadlock.yaml"))
-
-
-def _odom(store, frame: str, child: str, values: np.ndarray, sec: int, nsec: int):
-    t = store.types
-    vec = t["geometry_msgs/msg/Vector3"]
-    return t["nav_msgs/msg/Odometry"](
-        header=t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](
-            sec=sec, nanosec=nsec), frame_id=frame),
-        child_frame_id=child,
-        pose=t["geometry_msgs/msg/PoseWithCovariance"](
-            pose=t["geometry_msgs/msg/Pose"](
-                position=t["geometry_msgs/msg/Point"](x=values[0], y=values[1], z=values[2]),
-                orientation=t["geometry_msgs/msg/Quaternion"](
-                    x=values[3], y=values[4], z=values[5], w=values[6])),
-            covariance=np.arange(36, dtype=float)),
-        twist=t["geometry_msgs/msg/TwistWithCovariance"](
-            twist=t["geometry_msgs/msg/Twist"](
-                linear=vec(x=values[7], y=values[8], z=values[9]),
-                angular=vec(x=values[10], y=values[11], z=values[12])),
-            covariance=-np.arange(36, dtype=float)))
-
-
-def _pack(raws: list[bytes], pad: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Messages at odd offsets of one buffer (as inside an MCAP chunk)."""
-    buf, starts = b"", []
-    for raw in raws:
-        buf += b"\xee" * pad
-        starts.append(len(buf))
-        buf += raw
-    return (np.frombuffer(buf, np.uint8), np.array(starts), np.array([len(r) for r in raws]))
-
-
-def test_decode_odometry_matches_rosbags_for_every_string_alignment(store):
-    rng = np.random.default_rng(1)
-    raws, expected = [], []
-    # frame_id / child_frame_id lengths 0..8: every alignment of the second string and of
-    # the float64 block relative to the CDR body
-    for n1, n2 in product(range(9), range(9)):
-        values = rng.normal(size=13)
-        sec, nsec = int(rng.integers(0, 2**31 - 1)), int(rng.integers(0, 10**9))
-        msg = _odom(store, "f" * n1, "c" * n2, values, sec, nsec)
-        raws.append(bytes(store.serialize_cdr(msg, R.ODOMETRY)))
-        expected.append((sec * 10**9 + nsec, values))
-    buf, starts, lengths = _pack(raws)
-    dec = R.decode_odometry(buf, starts, lengths)
-    assert dec["ok"].all()
-    for i, (stamp, values) in enumerate(expected):
-        back = store.deserialize_cdr(raws[i], R.ODOMETRY)
-        assert dec["stamp_ns"][i] == stamp
-        p, tw = back.pose.pose, back.twist.twist
-        assert dec["position"][i].tolist() == [p.position.x, p.position.y, p.position.z]
-        assert dec["orientation"][i].tolist() == [p.orientation.x, p.orientation.y,
-                                                  p.orientation.z, p.orientation.w]
-        assert dec["linear"][i].tolist() == [tw.linear.x, tw.linear.y, tw.linear.z]
-        assert dec["angular"][i].tolist() == [tw.angular.x, tw.angular.y, tw.angular.z]
-        assert dec["position"][i].tolist() == values[:3].tolist()
-        assert dec["angular"][i, 2] == values[12]
-
-
-def test_decode_odometry_negative_seconds_and_refusals(store):
-    values = np.arange(13, dtype=float)
-    good = bytes(store.serialize_cdr(_odom(store, "odom", "r/base_link", values, -3, 5),
-                                     R.ODOMETRY))
-    big = bytes(store.serialize_cdr(_odom(store, "odom", "r/base_link", values, 1, 2),
-                                    R.ODOMETRY, little_endian=False))
-    truncated = good[:200]
-    bad_len = bytearray(good)
-    bad_len[12:16] = (10**6).to_bytes(4, "little")  # frame_id longer than the message
-    buf, starts, lengths = _pack([good, big, truncated, bytes(bad_len), good[:3]])
-    dec = R.decode_odometry(buf, starts, lengths)
-    assert dec["ok"].tolist() == [True, False, False, False, False]
-    assert dec["stamp_ns"][0] == -3 * 10**9 + 5
-    assert dec["linear"][0].tolist() == [7.0, 8.0, 9.0]
-
-
-def test_decode_twist_and_twist_stamped(store):
-    t = store.types
-    vec = t["geometry_msgs/msg/Vector3"]
-    raws_plain, raws_stamped = [], []
-    for k in range(6):
-        tw = t["geometry_msgs/msg/Twist"](linear=vec(x=k + 0.5, y=1.0, z=2.0),
-                                          angular=vec(x=3.0, y=4.0, z=-k - 0.25))
-        raws_plain.append(bytes(store.serialize_cdr(tw, R.TWIST)))
-        st = t["geometry_msgs/msg/TwistStamped"](
-            header=t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](
-                sec=k, nanosec=7), frame_id="x" * k), twist=tw)
-        raws_stamped.append(bytes(store.serialize_cdr(st, R.TWIST_STAMPED)))
-    for raws, stamped in ((raws_plain, False), (raws_stamped, True)):
-        dec = R.decode_twist(*_pack(raws), stamped)
-        assert dec["ok"].all()
-        assert dec["linear"][:, 0].tolist() == [k + 0.5 for k in range(6)]
-        assert dec["angular"][:, 2].tolist() == [-k - 0.25 for k in range(6)]
-        if stamped:
-            assert dec["stamp_ns"].tolist() == [k * 10**9 + 7 for k in range(6)]
 
 
 def _check_trace(rec: R.RecordedRun, result) -> None:
@@ -182,11 +88,13 @@ def test_sqlite3_rosbags_bag_gives_the_headless_trace(tmp_path, tiny):
 
 def test_rosbags_mcap_folder_fast_and_generic_paths_agree(tmp_path, tiny, monkeypatch):
     bag = write_rosbags(tmp_path / "mcap_bag", tiny, storage="mcap", stamped_cmd=True)
-    with R.BagSource(bag) as source:
-        assert source._fast_mcap_ok()
-        topics = {"/robot1/odom", "/robot2/odom", "/robot1/cmd_vel", "/robot1/cmd_vel_nav"}
+    topics = {"/robot1/odom", "/robot2/odom", "/robot1/cmd_vel", "/robot1/cmd_vel_nav"}
+    with R.open_bag(bag) as source:
+        assert isinstance(source, R.McapSource)
         fast = R.read_topics(source, topics)
-        monkeypatch.setattr(R.BagSource, "_fast_mcap_ok", lambda self: False)
+    from apf_multi.bag.sources import identify
+
+    with R.RosbagsSource(bag, identify(bag)) as source:
         generic = R.read_topics(source, topics)
     assert set(fast) == topics == set(generic)
     for topic in topics:
@@ -215,7 +123,9 @@ def test_mcap_without_message_indexes_is_scanned(tmp_path, tiny, store):
         w.add_metadata("apf_multi", {"apf_multi.scenario": tiny.scenario.text,
                                      "apf_multi.supervisor": "true"})
         w.finish()
-    summary = R._mcap_summary(path)
+    from apf_multi.bag.sources import mcap_summary
+
+    summary = mcap_summary(path)
     assert summary.chunk_indexes and not any(c.message_index_offsets
                                              for c in summary.chunk_indexes)
     _check_trace(R.read_run(path), tiny)
@@ -225,8 +135,8 @@ def test_big_endian_messages_fall_back_to_rosbags(tmp_path, tiny, store):
     def to_big_endian(topic: str, raw: bytes) -> bytes:
         if topic != "/robot2/odom":
             return raw
-        msg = store.deserialize_cdr(raw, R.ODOMETRY)
-        return bytes(store.serialize_cdr(msg, R.ODOMETRY, little_endian=False))
+        msg = store.deserialize_cdr(raw, ODOMETRY)
+        return bytes(store.serialize_cdr(msg, ODOMETRY, little_endian=False))
 
     bag = write_rosbags(tmp_path / "be", tiny, storage="mcap", transform=to_big_endian)
     _check_trace(R.read_run(bag), tiny)
@@ -247,18 +157,23 @@ def test_unaligned_stamps_are_resampled(tmp_path, tiny):
     assert rec.resampled
     assert any("resampled" in n for n in rec.notes)
     ref = tiny.trace
-    # the grid runs from robot2's first stamp (0.02 s) to robot1's last one, 50 ms apart
+    # the grid runs from robot2's first stamp (0.02 s) to robot2's last one (the latest),
+    # 50 ms apart: every robot's last sample is on it
     assert rec.trace.t[0] == pytest.approx(0.02, abs=1e-9)
     assert np.allclose(np.diff(rec.trace.t), 0.05, atol=1e-9)
     n = len(rec.trace.t)
-    assert n == len(ref.t) - 1
-    assert rec.trace.t[-1] <= ref.t[-1]
-    # robot2 is sampled at its own stamps; robot1 interpolated 40 % of the way to the next
-    assert np.allclose(rec.trace.pose[:, 1, :2], ref.pose[:n, 1, :2], atol=1e-7)
-    mid = 0.6 * ref.pose[:n, 0, :2] + 0.4 * ref.pose[1:n + 1, 0, :2]
-    assert np.allclose(rec.trace.pose[:, 0, :2], mid, atol=1e-7)
-    assert np.allclose(rec.trace.v[:, 0], 0.6 * ref.v[:n, 0] + 0.4 * ref.v[1:n + 1, 0],
+    assert n == len(ref.t)
+    assert rec.trace.t[-1] == pytest.approx(ref.t[-1] + 0.02, abs=1e-9)
+    # robot2 is sampled at its own stamps; robot1 interpolated 40 % of the way to the next,
+    # and held at its last pose for the final 20 ms
+    assert np.allclose(rec.trace.pose[:, 1, :2], ref.pose[:, 1, :2], atol=1e-7)
+    mid = 0.6 * ref.pose[:-1, 0, :2] + 0.4 * ref.pose[1:, 0, :2]
+    assert np.allclose(rec.trace.pose[:-1, 0, :2], mid, atol=1e-7)
+    assert np.array_equal(rec.trace.pose[-1, 0, :2], ref.pose[-1, 0, :2])
+    assert np.allclose(rec.trace.v[:-1, 0], 0.6 * ref.v[:-1, 0] + 0.4 * ref.v[1:, 0],
                        atol=1e-7)
+    assert any("robot1's odometry ends 0.020 s before the last sample" in n
+               for n in rec.notes)
 
 
 def test_goal_pose_overrides_the_scenario_goal(tmp_path, tiny):
@@ -270,8 +185,8 @@ def test_goal_pose_overrides_the_scenario_goal(tmp_path, tiny):
 
 def test_scenario_sources_and_missing_scenario(tmp_path, tiny):
     bare = write_mcap_ros2(tmp_path / "bare.mcap", tiny, metadata={})
-    with pytest.raises(BagError, match="carries no scenario.*--scenario"):
-        R.read_run(bare)
+    alone = R.read_run(bare)  # no scenario: the bag's own data only
+    assert alone.scenario_from is None and alone.supervisor is None
     other = tiny.scenario.text.replace("name: tiny", "name: renamed")
     scenario_file = tmp_path / "renamed.yaml"
     scenario_file.write_text(other)
@@ -325,7 +240,7 @@ def test_progress_bar_only_when_asked_for(tmp_path, tiny, capsys, monkeypatch):
     bag = write_mcap_ros2(tmp_path / "p.mcap", tiny)
     R.read_run(bag)
     assert capsys.readouterr().err == ""  # not a tty, short read
-    monkeypatch.setattr(R, "LONG_READ", 10)
+    monkeypatch.setattr("apf_multi.bag.run.LONG_READ", 10)
     R.read_run(bag)
     assert "reading" in capsys.readouterr().err
     R.read_run(bag, progress=False)

@@ -3,7 +3,6 @@ that rosbags and mcap read, the original is kept; a SIGKILLed writer loses < 1 s
 
 from __future__ import annotations
 
-import argparse
 import os
 import shutil
 import signal
@@ -18,9 +17,10 @@ from mcap.reader import make_reader
 from test_writer import metadata_counts, read_with_mcap, read_with_rosbags
 
 from apf_multi.bag import messages as msgs
-from apf_multi.bag.repair import repair_bag, repair_command, scan_bag
+from apf_multi.bag.repair import repair_bag, scan_bag
 from apf_multi.bag.writer import SCENARIO_KEY, BagWriter, run_custom_data
 from apf_multi.errors import BagError
+from apf_multi.wire.names import REPAIRED_KEY
 
 PER_CHUNK = 40
 CHUNKS = 12
@@ -73,9 +73,12 @@ def test_killed_bag_does_not_open_but_repairs(killed, tmp_path: Path) -> None:
     assert read_with_rosbags(bag) == expected
     assert read_with_mcap(bag / "bag_0.mcap") == expected
     assert metadata_counts(bag) == expected
-    assert (bag / "bag_0.mcap.broken").stat().st_size == sizes[-1]
+    # the original is kept OUTSIDE the bag folder; inside: the bag's two files only
+    assert (tmp_path / "bag.broken" / "bag_0.mcap").stat().st_size == sizes[-1]
+    assert sorted(p.name for p in bag.iterdir()) == ["bag_0.mcap", "metadata.yaml"]
     info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert info["custom_data"][SCENARIO_KEY] == "name: cut\n"
+    assert "cut short" in info["custom_data"][REPAIRED_KEY]
     with (bag / "bag_0.mcap").open("rb") as fh:
         channels = make_reader(fh).get_summary().channels.values()
     assert all(c.metadata["offered_qos_profiles"].startswith("- history: keep_last")
@@ -122,7 +125,9 @@ def test_repair_command_prints_the_recovery(killed, tmp_path: Path,
                                             capsys: pytest.CaptureFixture) -> None:
     src, sizes = killed
     copy_cut(src, tmp_path / "bag", sizes[4] + 3)
-    assert repair_command(argparse.Namespace(bag=str(tmp_path / "bag"))) == 0
+    from apf_multi.cli import main
+
+    assert main(["bag", "repair", str(tmp_path / "bag")]) == 0
     out = capsys.readouterr().out
     assert f"recovered {5 * PER_CHUNK} messages on 2 topics from 5 chunks" in out
 

@@ -4,6 +4,7 @@ chunks, bag folders that are never overwritten; and the CDR message builders."""
 from __future__ import annotations
 
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -44,9 +45,8 @@ def write_sample_bag(path: Path, n: int = 50) -> dict[str, int]:
         obst = bag.add_topic("/obstacles", msgs.MARKER_ARRAY, [LATCHED_QOS])
         clock = bag.add_topic("/clock", msgs.CLOCK)
         status = bag.add_topic("/supervisor/status", msgs.DIAGNOSTIC_ARRAY)
-        text = bag.add_topic("/supervisor/status_json", msgs.STRING)
-        values = msgs.status_values(master="r1", boosting=True, boosts=2, done=False,
-                                    stuck=["r1"], reached=[])
+        values = msgs.status_values(master="r1", enabled=True, boosting=True, boosts=2,
+                                    done=False, stuck=["r1"], reached=[])
         bag.write(obst, 0, msgs.obstacle_markers(OBSTACLES))
         bag.write(goal, 0, msgs.pose_stamped(0, 5.0, 6.0, 0.3))
         for k in range(n):
@@ -57,10 +57,8 @@ def write_sample_bag(path: Path, n: int = 50) -> dict[str, int]:
             bag.write(cmd, t, msgs.twist(1.0, -0.5))
             bag.write(nav, t, msgs.twist_stamped(t, 0.7, -0.5))
             bag.write(status, t, msgs.supervisor_status(t, values))
-            bag.write(text, t, msgs.supervisor_status_string(values))
     return {"/r1/odom": n, "/r1/cmd_vel": n, "/r1/cmd_vel_nav": n, "/r1/goal_pose": 1,
-            "/obstacles": 1, "/clock": n, "/supervisor/status": n,
-            "/supervisor/status_json": n}
+            "/obstacles": 1, "/clock": n, "/supervisor/status": n}
 
 
 def read_with_rosbags(path: Path) -> dict[str, int]:
@@ -134,8 +132,22 @@ def test_format_is_rosbag2_jazzy(tmp_path: Path) -> None:
         assert channel.metadata["topic_type_hash"].startswith("RIHS01_")
     odom_schema = next(s for s in summary.schemas.values() if s.name == msgs.ODOMETRY)
     text = odom_schema.data.decode()
-    assert "=" * 80 + "\nMSG: geometry_msgs/Pose\n" in text
-    assert text.startswith("std_msgs/Header header\n")
+    # rosbag2's text: the installed .msg files as they are (comments included), each
+    # dependency after a line of 80 '=' and "MSG: pkg/Type", as rosbag2 names it
+    share = Path(sys.prefix) / "share"
+    odom_msg = share / "nav_msgs" / "msg" / "Odometry.msg"
+    if odom_msg.is_file():
+        assert text.startswith(odom_msg.read_text())
+        assert text.startswith("# This represents an estimate of a position")
+        pose = (share / "geometry_msgs" / "msg" / "Pose.msg").read_text()
+        assert "=" * 80 + "\nMSG: geometry_msgs/Pose\n" + pose in text
+        assert text.count("\nMSG: ") == 9 and "MSG: std_msgs/Header\n" in text
+    else:  # no installed interfaces: rosbags' text of the same definitions
+        assert "=" * 80 + "\nMSG: geometry_msgs/Pose\n" in text
+    # no YAML anchors / aliases, which rosbag2 never writes
+    for raw in ((bag / "metadata.yaml").read_text(),
+                records["rosbag2"]["serialized_metadata"]):
+        assert "&id" not in raw and "*id" not in raw
 
 
 def test_type_hash_matches_the_installed_interface(tmp_path: Path) -> None:
@@ -281,16 +293,14 @@ def test_messages_decode_to_the_numbers() -> None:
     assert (poly.ns, poly.id, poly.type) == ("polygons", 1, 4) and poly.scale.x == 0.2
     assert [(p.x, p.y) for p in poly.points] == [(0, 0), (2, 0), (2, 1), (0, 0)]
     assert circle.header.frame_id == "odom" and circle.color.a == 1.0
-    values = msgs.status_values(master="r1", boosting=False, boosts=4, done=True,
-                                stuck=["r1", "r2"], reached=["r2"])
+    values = msgs.status_values(master="r1", enabled=True, boosting=False, boosts=4,
+                                done=True, stuck=["r1", "r2"], reached=["r2"])
     status = msgs.deserialize(msgs.supervisor_status(0, values), msgs.DIAGNOSTIC_ARRAY)
     assert {kv.key: kv.value for kv in status.status[0].values} == {
         "master": "r1", "enabled": "true", "boosting": "false", "boosts": "4",
-        "done": "true", "stuck": "r1,r2", "reached": "r2"}
+        "done": "true", "stuck": "r1,r2", "reached": "r2", "no_progress": ""}
     assert [kv.key for kv in status.status[0].values] == list(msgs.STATUS_KEYS)
     assert status.status[0].level == 1 and status.status[0].message == "done; stuck: r1,r2"
-    assert json.loads(msgs.deserialize(msgs.supervisor_status_string(values),
-                                       msgs.STRING).data) == values
     with pytest.raises(TypeError, match="no field"):
         msgs.make(msgs.TWIST, nonsense=1)
 

@@ -1,0 +1,114 @@
+"""Raw batches (:mod:`apf_multi.bag.sources`) -> per-topic arrays, with the wire layer's
+numpy decoders (:mod:`apf_multi.wire`). A message those decoders refuse (not plain CDR,
+malformed) is deserialized with rosbags from the bag's own definition, or named in a
+:class:`~apf_multi.errors.BagError`."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from apf_multi.bag.sources import Batch, Progress, Source, reason
+from apf_multi.errors import BagError
+from apf_multi.wire import odometry, twist
+from apf_multi.wire.cdr import F64, I64
+from apf_multi.wire.names import ODOMETRY, TWIST, TWIST_STAMPED
+
+DECODABLE = (ODOMETRY, TWIST, TWIST_STAMPED)
+
+
+@dataclass
+class TopicArrays:
+    """Decoded messages of one topic in recording order."""
+
+    msgtype: str
+    log_time: I64
+    stamp_ns: I64
+    linear: F64
+    angular: F64
+    position: F64 | None = None
+    orientation: F64 | None = None
+
+    def __len__(self) -> int:
+        return len(self.log_time)
+
+
+Columns = dict[str, np.ndarray]
+
+
+def _decode(batch: Batch) -> tuple[Columns, np.ndarray]:
+    if batch.msgtype == ODOMETRY:
+        o = odometry.decode_batch(batch.buf, batch.starts, batch.lengths)
+        return ({"stamp_ns": o.stamp_ns, "position": o.position, "orientation": o.orientation,
+                 "linear": o.linear, "angular": o.angular}, o.ok)
+    t = twist.decode_batch(batch.buf, batch.starts, batch.lengths,
+                           batch.msgtype == TWIST_STAMPED)
+    return {"stamp_ns": t.stamp_ns, "linear": t.linear, "angular": t.angular}, t.ok
+
+
+def _vec(v: object, names: str = "xyz") -> list[float]:
+    return [float(getattr(v, k)) for k in names]
+
+
+def _fallback(source: Source, batch: Batch, cols: Columns, ok: np.ndarray) -> None:
+    """Deserialize with rosbags the messages the wire decoders refused (in place)."""
+    for i in np.flatnonzero(~ok):
+        s, n = int(batch.starts[i]), int(batch.lengths[i])
+        raw = batch.buf[s:s + n].tobytes()
+        try:
+            msg = source.deserialize(raw, batch.msgtype)
+        except Exception as exc:  # noqa: BLE001 - rosbags raises several error types
+            raise BagError(f"{source.path}: a {batch.msgtype} message on "
+                           f"{batch.names[batch.topic[i]]} cannot be decoded "
+                           f"({reason(exc)})") from None
+        tw = msg if batch.msgtype == TWIST else msg.twist.twist if batch.msgtype == ODOMETRY \
+            else msg.twist
+        if batch.msgtype != TWIST:
+            cols["stamp_ns"][i] = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        cols["linear"][i] = _vec(tw.linear)
+        cols["angular"][i] = _vec(tw.angular)
+        if batch.msgtype == ODOMETRY:
+            cols["position"][i] = _vec(msg.pose.pose.position)
+            cols["orientation"][i] = _vec(msg.pose.pose.orientation, "xyzw")
+
+
+def read_topics(source: Source, topics: Iterable[str], progress: Progress | None = None
+                ) -> dict[str, TopicArrays]:
+    """Decode every message of the given Odometry / Twist / TwistStamped topics."""
+    wanted = set(topics)
+    for topic in wanted:
+        info = source.topics.get(topic)
+        if info is not None and info.msgtype not in DECODABLE:
+            raise BagError(f"{source.path}: topic {topic} has type {info.msgtype}, which the "
+                           "analysis cannot read")
+    pieces: dict[str, list[Columns]] = {}
+    for batch in source.batches(wanted, progress):
+        cols, ok = _decode(batch)
+        if not ok.all():
+            _fallback(source, batch, cols, ok)
+        cols["log_time"] = batch.log_time
+        which = batch.topic
+        if len(batch.names) == 1:
+            pieces.setdefault(batch.names[0], []).append(cols)
+            continue
+        order = np.argsort(which, kind="stable")
+        which = which[order]
+        bounds = np.searchsorted(which, np.arange(len(batch.names) + 1))
+        for i, topic in enumerate(batch.names):
+            a, b = bounds[i], bounds[i + 1]
+            if b > a:
+                rows = order[a:b]
+                pieces.setdefault(topic, []).append({k: v[rows] for k, v in cols.items()})
+    out: dict[str, TopicArrays] = {}
+    names = {f.name for f in fields(TopicArrays)}
+    for topic, parts in pieces.items():
+        merged = {k: np.concatenate([c[k] for c in parts]) if len(parts) > 1 else parts[0][k]
+                  for k in parts[0] if k in names}
+        log_time = merged["log_time"]
+        if len(log_time) > 1 and np.any(log_time[1:] < log_time[:-1]):
+            order = np.argsort(log_time, kind="stable")
+            merged = {k: v[order] for k, v in merged.items()}
+        out[topic] = TopicArrays(source.topics[topic].msgtype, **merged)
+    return out

@@ -1,0 +1,517 @@
+"""Where a bag's messages come from: storage classes behind one protocol, as rosbags does.
+
+:func:`open_bag` identifies a bag (a rosbag2 folder with ``metadata.yaml``, a bare ``.mcap``,
+a bare sqlite3 ``.db3``) and returns a :class:`Source`:
+
+* :class:`McapSource` - the fast path, for indexed MCAP files (chunked, uncompressed or
+  zstd / lz4 chunks, as rosbag2, rosbags and ``mcap``'s writers make them, whatever the chunk
+  size): ``mcap``'s reader gives the summary (channels, schemas, counts, chunk indexes,
+  metadata) once per file; each chunk is decompressed once into one buffer per group of
+  chunks and the records of all chunks of a group are walked in lockstep with numpy (one
+  vector step per record position, not one Python step per message), so a bag chunked every
+  0.5 s costs about what a bag of 1 MiB chunks costs;
+* :class:`RosbagsSource` - the generic path (sqlite3, rosbag2 file/message compression,
+  unindexed or unsummarised MCAP): ``rosbags.highlevel.AnyReader``, raw bytes batched.
+
+Both yield :class:`Batch` es of raw CDR (one message type each) that the decoders in
+:mod:`apf_multi.bag.decode` turn into arrays; neither deserializes a message.
+"""
+
+from __future__ import annotations
+
+import mmap
+import struct
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import yaml
+
+from apf_multi.errors import BagError
+from apf_multi.wire.cdr import I64, U8, gather
+from apf_multi.wire.names import (
+    MCAP_MAGIC,
+    MCAP_METADATA_NAME,
+    ROSBAG2_METADATA_NAME,
+    SQLITE_MAGIC,
+)
+
+Progress = Callable[[int], None]
+GROUP_BYTES = 256 << 20  # decompressed bytes walked at once by the MCAP fast path
+_BATCH = 8192  # generic path: messages joined per batch
+_OP_MESSAGE = 0x05
+
+
+@dataclass
+class Batch:
+    """Raw messages of one type: CDR data at ``starts`` (``lengths`` bytes) in ``buf``;
+    message ``i`` is on topic ``names[topic[i]]``, received at ``log_time[i]`` (ns)."""
+
+    msgtype: str
+    names: tuple[str, ...]
+    topic: I64
+    buf: U8
+    starts: I64
+    lengths: I64
+    log_time: I64
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    msgtype: str
+    count: int
+
+
+class Source(Protocol):
+    """An opened bag."""
+
+    path: Path
+    topics: dict[str, TopicInfo]
+    custom: dict[str, str]
+    """``metadata.yaml`` custom_data, then the ``rosbag2`` and ``apf_multi`` MCAP metadata
+    records (later ones win)."""
+
+    def batches(self, topics: set[str], progress: Progress | None = None) -> Iterator[Batch]:
+        """Raw messages of ``topics`` in batches of one type; within a topic in recording
+        order. ``names`` of every batch = ``sorted(topics in the bag)``."""
+        ...
+
+    def messages(self, topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
+        """``(topic, log time ns, raw bytes)`` of small topics, in time order."""
+        ...
+
+    def deserialize(self, data: bytes, msgtype: str) -> Any:
+        """A message object (rosbags) of the bag's definition of ``msgtype``."""
+        ...
+
+    def close(self) -> None: ...
+
+
+def reason(exc: BaseException) -> str:
+    text = " ".join(str(a) for a in exc.args) or type(exc).__name__
+    return " ".join(text.split())
+
+
+# ---------------------------------------------------------------------------------------
+# identifying a bag
+
+
+@dataclass
+class BagFiles:
+    kind: str  # "mcap", "sqlite3", or the metadata's storage_identifier
+    files: list[Path]
+    meta: dict[str, Any] | None  # rosbag2_bagfile_information
+
+    @property
+    def compression_mode(self) -> str:
+        return str((self.meta or {}).get("compression_mode", "") or "").lower()
+
+    @property
+    def custom_data(self) -> dict[str, str]:
+        raw = (self.meta or {}).get("custom_data") or {}
+        return {str(k): str(v) for k, v in raw.items()} if isinstance(raw, dict) else {}
+
+
+def identify(path: Path) -> BagFiles:
+    """Kind of bag, its storage files and its metadata (BagError naming what is wrong)."""
+    if not path.exists():
+        raise BagError(f"{path}: no such bag (file or folder does not exist)")
+    if path.is_dir():
+        meta_path = path / "metadata.yaml"
+        storage = sorted(p.name for p in path.iterdir() if p.suffix in (".mcap", ".db3"))
+        if not meta_path.is_file():
+            hint = (f" (it holds {', '.join(storage)}: a recording that was killed before it "
+                    "closed? try `apf-multi bag repair`, or pass the file itself)"
+                    ) if storage else ""
+            raise BagError(f"{path}: not a rosbag2 bag: no metadata.yaml{hint}")
+        try:
+            meta = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
+            info = meta["rosbag2_bagfile_information"]
+            names = info.get("relative_file_paths") or []
+            if not isinstance(names, list):
+                raise TypeError("relative_file_paths is not a list")
+            files = [path / Path(str(p)).name for p in names]
+            kind = str(info.get("storage_identifier", "") or "rosbag2")
+        except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError,
+                AttributeError) as exc:
+            why = "no rosbag2_bagfile_information" if isinstance(exc, KeyError) else reason(exc)
+            raise BagError(f"{meta_path}: not rosbag2 metadata ({why})") from None
+        missing = [f.name for f in files if not f.is_file()]
+        if missing:
+            raise BagError(f"{meta_path}: relative_file_paths names {', '.join(missing)}, "
+                           "which is not in the bag folder")
+        if not files:
+            raise BagError(f"{meta_path}: relative_file_paths is empty")
+        return BagFiles(kind, files, info)
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(16)
+    except OSError as exc:
+        raise BagError(f"{path}: cannot be read ({reason(exc)})") from None
+    if head.startswith(MCAP_MAGIC):
+        if path.suffix != ".mcap":
+            raise BagError(f"{path}: an MCAP file must be named *.mcap to be opened")
+        return BagFiles("mcap", [path], None)
+    if head.startswith(SQLITE_MAGIC):
+        if path.suffix != ".db3":
+            raise BagError(f"{path}: a sqlite3 bag must be named *.db3 to be opened")
+        return BagFiles("sqlite3", [path], None)
+    raise BagError(f"{path}: not a bag (neither a rosbag2 folder, an MCAP nor a sqlite3 file)")
+
+
+def mcap_complete(path: Path) -> bool:
+    """The file ends with the MCAP magic (a killed writer leaves no footer)."""
+    try:
+        with path.open("rb") as fh:
+            fh.seek(-len(MCAP_MAGIC), 2)
+            return fh.read(len(MCAP_MAGIC)) == MCAP_MAGIC
+    except OSError:
+        return False
+
+
+def mcap_summary(path: Path) -> Any:
+    """``mcap``'s Summary of a complete file, or None (no footer, no summary, unreadable)."""
+    from mcap.reader import make_reader
+
+    if not mcap_complete(path):
+        return None
+    try:
+        with path.open("rb") as fh:
+            return make_reader(fh).get_summary()
+    except Exception:  # noqa: BLE001 - any parse problem: the generic path reports it
+        return None
+
+
+def mcap_metadata(path: Path, summary: Any = None) -> dict[str, dict[str, str]]:
+    """Metadata records of an MCAP file by name: through the summary's metadata index, or,
+    without one, read front to back by ``mcap``'s StreamReader (chunks not decompressed)."""
+    from mcap.reader import make_reader
+    from mcap.records import Metadata
+    from mcap.stream_reader import StreamReader
+
+    out: dict[str, dict[str, str]] = {}
+    try:
+        with path.open("rb") as fh:
+            if summary is not None and summary.metadata_indexes:
+                for record in make_reader(fh).iter_metadata():
+                    out[record.name] = dict(record.metadata)
+                return out
+            for record in StreamReader(fh, skip_magic=False, emit_chunks=True).records:
+                if isinstance(record, Metadata):
+                    out[record.name] = dict(record.metadata)
+    except Exception:  # noqa: BLE001 - a cut or corrupt file: keep what was read
+        pass
+    return out
+
+
+def _custom_from_records(records: dict[str, dict[str, str]]) -> dict[str, str]:
+    custom: dict[str, str] = {}
+    rosbag2 = records.get(ROSBAG2_METADATA_NAME, {})
+    if "serialized_metadata" in rosbag2:
+        try:
+            meta = yaml.safe_load(rosbag2["serialized_metadata"]) or {}
+            info = meta.get("rosbag2_bagfile_information", meta)
+            custom.update({str(k): str(v) for k, v in (info.get("custom_data") or {}).items()})
+        except (yaml.YAMLError, AttributeError):
+            pass
+    custom.update(records.get(MCAP_METADATA_NAME, {}))
+    return custom
+
+
+def open_bag(path: str | Path) -> Source:
+    """The source for the bag at ``path``: :class:`McapSource` when every file is an indexed
+    MCAP without rosbag2 compression, else :class:`RosbagsSource`."""
+    bag = identify(Path(path))
+    if bag.files and all(p.suffix == ".mcap" for p in bag.files) and \
+            bag.compression_mode in ("", "none"):
+        summaries = [mcap_summary(p) for p in bag.files]
+        if all(s is not None and s.chunk_indexes for s in summaries):
+            return McapSource(Path(path), bag, summaries)
+    return RosbagsSource(Path(path), bag)
+
+
+# ---------------------------------------------------------------------------------------
+# the MCAP fast path
+
+
+def _decompress(raw: memoryview, compression: str, size: int) -> bytes | memoryview:
+    if compression == "":
+        return raw
+    if compression == "zstd":
+        import zstandard
+
+        return zstandard.ZstdDecompressor().decompress(raw, max_output_size=size)
+    if compression == "lz4":
+        import lz4.frame
+
+        return bytes(lz4.frame.decompress(raw))
+    raise BagError(f"unsupported MCAP chunk compression {compression!r}")
+
+
+_CHUNK_HEAD = struct.Struct("<BQQQQIi")  # opcode, length, start, end, size, crc, comp len
+
+
+def walk_records(buf: U8, begins: I64, ends: I64) -> tuple[I64, I64]:
+    """Positions and lengths of every record in the regions ``[begins[k], ends[k])`` of
+    ``buf`` (each a sequence of MCAP records: opcode u8, length u64, body), in file order.
+
+    All regions advance together, one numpy step per record index, so the Python work is
+    the number of records of the longest region, not the number of records."""
+    p = begins.copy()
+    rows_pos: list[I64] = []
+    rows_len: list[I64] = []
+    active = np.flatnonzero(p + 9 <= ends)
+    while len(active):
+        at = p[active]
+        length = gather(buf, at + 1, 8, "<u8")[:, 0].astype(np.int64)
+        nxt = at + 9 + length
+        bad = (length < 0) | (nxt > ends[active])
+        if bad.any():
+            raise BagError("a record runs past the end of its MCAP chunk (corrupt chunk)")
+        pos_row = np.full(len(p), -1, np.int64)
+        len_row = np.zeros(len(p), np.int64)
+        pos_row[active] = at
+        len_row[active] = length
+        rows_pos.append(pos_row)
+        rows_len.append(len_row)
+        p[active] = nxt
+        active = active[nxt + 9 <= ends[active]]
+    if not rows_pos:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    pos = np.stack(rows_pos, 1).ravel()  # region-major = file order
+    lengths = np.stack(rows_len, 1).ravel()
+    keep = pos >= 0
+    return pos[keep], lengths[keep]
+
+
+class McapSource:
+    """Indexed MCAP files read with ``mcap``'s summary and numpy (see the module doc)."""
+
+    def __init__(self, path: Path, bag: BagFiles, summaries: list[Any]) -> None:
+        self.path = path
+        self.files = bag.files
+        self._summaries = summaries
+        self.topics: dict[str, TopicInfo] = {}
+        self._schema_text: dict[str, str] = {}
+        counts: dict[str, int] = {}
+        for summary in summaries:
+            stats = summary.statistics
+            for cid, ch in summary.channels.items():
+                schema = summary.schemas.get(ch.schema_id)
+                msgtype = schema.name if schema is not None else ""
+                if schema is not None and schema.encoding == "ros2msg":
+                    self._schema_text.setdefault(msgtype, schema.data.decode("utf-8", "replace"))
+                n = stats.channel_message_counts.get(cid, 0) if stats is not None else 0
+                counts[ch.topic] = counts.get(ch.topic, 0) + n
+                self.topics.setdefault(ch.topic, TopicInfo(msgtype, 0))
+        self.topics = {t: TopicInfo(i.msgtype, counts[t]) for t, i in self.topics.items()}
+        self.custom = dict(bag.custom_data)
+        for p, summary in zip(self.files, summaries, strict=True):
+            self.custom.update(_custom_from_records(mcap_metadata(p, summary)))
+        self._store: Any = None
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> McapSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def batches(self, topics: set[str], progress: Progress | None = None) -> Iterator[Batch]:
+        names = tuple(sorted(t for t in topics if t in self.topics))
+        if not names:
+            return
+        for path, summary in zip(self.files, self._summaries, strict=True):
+            yield from self._file_batches(path, summary, names, progress)
+
+    def _file_batches(self, path: Path, summary: Any, names: tuple[str, ...],
+                      progress: Progress | None) -> Iterator[Batch]:
+        index = {t: i for i, t in enumerate(names)}
+        lookup = np.full(max(summary.channels, default=0) + 1, -1, np.int64)
+        types: dict[int, str] = {}
+        for cid, ch in summary.channels.items():
+            if ch.topic in index:
+                lookup[cid] = index[ch.topic]
+                types[index[ch.topic]] = self.topics[ch.topic].msgtype
+        chunks = sorted((c for c in summary.chunk_indexes
+                         if not c.message_index_offsets
+                         or any(0 <= cid < len(lookup) and lookup[cid] >= 0
+                                for cid in c.message_index_offsets)),
+                        key=lambda c: c.chunk_start_offset)
+        with path.open("rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            view = memoryview(mm)
+            try:
+                group: list[Any] = []
+                size = 0
+                for chunk in chunks:
+                    group.append(chunk)
+                    size += chunk.uncompressed_size
+                    if size >= GROUP_BYTES:
+                        yield from self._group(view, group, names, lookup, types, progress)
+                        group, size = [], 0
+                if group:
+                    yield from self._group(view, group, names, lookup, types, progress)
+            finally:
+                view.release()
+
+    def _group(self, view: memoryview, chunks: list[Any], names: tuple[str, ...],
+               lookup: I64, types: dict[int, str], progress: Progress | None
+               ) -> Iterator[Batch]:
+        total = sum(c.uncompressed_size for c in chunks)
+        buf = np.empty(total, np.uint8)
+        begins = np.empty(len(chunks), np.int64)
+        at = 0
+        for k, c in enumerate(chunks):
+            off = c.chunk_start_offset
+            head = _CHUNK_HEAD.unpack_from(view, off)
+            comp_len = head[6]
+            comp = bytes(view[off + 41:off + 41 + comp_len]).decode()
+            (rec_len,) = struct.unpack_from("<Q", view, off + 41 + comp_len)
+            start = off + 49 + comp_len
+            raw = view[start:start + rec_len]
+            try:
+                data = _decompress(raw, comp, c.uncompressed_size)
+            except BagError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - zstd / lz4 errors
+                raise BagError(f"{self.path}: an MCAP chunk at byte {off} cannot be "
+                               f"decompressed ({reason(exc)})") from None
+            n = len(data)
+            buf[at:at + n] = np.frombuffer(data, np.uint8)
+            begins[k] = at
+            at += n
+        ends = np.append(begins[1:], at)
+        pos, length = walk_records(buf, begins, ends)
+        is_msg = (buf[pos] == _OP_MESSAGE) & (length >= 22)
+        pos, length = pos[is_msg], length[is_msg]
+        cid = gather(buf, pos + 9, 2, "<u2")[:, 0].astype(np.int64)
+        known = cid < len(lookup)
+        topic = np.where(known, lookup[np.where(known, cid, 0)], -1)
+        wanted = topic >= 0
+        pos, length, topic = pos[wanted], length[wanted], topic[wanted]
+        log_time = gather(buf, pos + 15, 8, "<u8")[:, 0].astype(np.int64)
+        by_type: dict[str, list[int]] = {}
+        for t, msgtype in types.items():
+            by_type.setdefault(msgtype, []).append(t)
+        for msgtype, members in by_type.items():
+            rows = np.isin(topic, members) if len(by_type) > 1 else slice(None)
+            yield Batch(msgtype, names, topic[rows], buf, pos[rows] + 31, length[rows] - 22,
+                        log_time[rows])
+            if progress:
+                progress(int(np.count_nonzero(rows)) if len(by_type) > 1 else len(pos))
+
+    def _typestore(self) -> Any:
+        if self._store is None:
+            from apf_multi.bag.messages import typestore
+
+            self._store = typestore()
+        return self._store
+
+    def deserialize(self, data: bytes, msgtype: str) -> Any:
+        store = self._typestore()
+        if msgtype not in store.types and msgtype in self._schema_text:
+            from rosbags.typesys import get_types_from_msg
+
+            store.register(get_types_from_msg(self._schema_text[msgtype], msgtype))
+        return store.deserialize_cdr(data, msgtype)
+
+    def messages(self, topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
+        from mcap.reader import make_reader
+
+        wanted = [t for t in topics if t in self.topics]
+        if not wanted:
+            return
+        for path in self.files:
+            with path.open("rb") as fh:
+                for _, channel, message in make_reader(fh).iter_messages(topics=wanted):
+                    yield channel.topic, message.log_time, message.data
+
+
+# ---------------------------------------------------------------------------------------
+# the generic path
+
+
+class RosbagsSource:
+    """Any bag rosbags reads (``AnyReader``), raw bytes batched."""
+
+    def __init__(self, path: Path, bag: BagFiles) -> None:
+        from rosbags.highlevel import AnyReader, AnyReaderError
+        from rosbags.rosbag2.errors import ReaderError
+
+        from apf_multi.bag.messages import typestore
+
+        self.path = path
+        self.files = bag.files
+        try:
+            self.reader: Any = AnyReader([path], default_typestore=typestore())
+            self.reader.open()
+        except (AnyReaderError, ReaderError, OSError, KeyError, ValueError, TypeError,
+                AttributeError) as exc:
+            hint = ""
+            if any(p.suffix == ".mcap" and not mcap_complete(p) for p in bag.files):
+                hint = ("; an MCAP file has no footer (recording killed?): try "
+                        "`apf-multi bag repair`")
+            raise BagError(f"{path}: cannot be read as a bag ({reason(exc)}){hint}") from None
+        self.topics = {name: TopicInfo(info.msgtype or "", int(info.msgcount))
+                       for name, info in self.reader.topics.items()}
+        self.custom = dict(bag.custom_data)
+        for p in bag.files:
+            if p.suffix == ".mcap":
+                self.custom.update(_custom_from_records(mcap_metadata(p, mcap_summary(p))))
+
+    def close(self) -> None:
+        if self.reader is not None:
+            self.reader.close()
+            self.reader = None
+
+    def __enter__(self) -> RosbagsSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def deserialize(self, data: bytes, msgtype: str) -> Any:
+        return self.reader.deserialize(data, msgtype)
+
+    def messages(self, topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
+        conns = [c for c in self.reader.connections if c.topic in topics]
+        if not conns:
+            return
+        for conn, t_ns, data in self.reader.messages(connections=conns):
+            yield conn.topic, t_ns, data
+
+    def batches(self, topics: set[str], progress: Progress | None = None) -> Iterator[Batch]:
+        names = tuple(sorted(t for t in topics if t in self.topics))
+        if not names:
+            return
+        index = {t: i for i, t in enumerate(names)}
+        conns = [c for c in self.reader.connections if c.topic in index]
+        pending: dict[str, tuple[list[bytes], list[int], list[int]]] = {}
+        for conn, t_ns, data in self.reader.messages(connections=conns):
+            msgtype = self.topics[conn.topic].msgtype
+            datas, times, which = pending.setdefault(msgtype, ([], [], []))
+            datas.append(data)
+            times.append(t_ns)
+            which.append(index[conn.topic])
+            if len(datas) >= _BATCH:
+                yield _join(msgtype, names, datas, times, which)
+                if progress:
+                    progress(len(datas))
+                del pending[msgtype]
+        for msgtype, (datas, times, which) in pending.items():
+            yield _join(msgtype, names, datas, times, which)
+            if progress:
+                progress(len(datas))
+
+
+def _join(msgtype: str, names: tuple[str, ...], datas: list[bytes], times: list[int],
+          which: list[int]) -> Batch:
+    lengths = np.fromiter((len(d) for d in datas), dtype=np.int64, count=len(datas))
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+    buf = np.frombuffer(b"".join(datas), dtype=np.uint8)
+    return Batch(msgtype, names, np.array(which, np.int64), buf, starts, lengths,
+                 np.array(times, dtype=np.int64))
