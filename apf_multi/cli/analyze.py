@@ -1,0 +1,61 @@
+"""``apf-multi analyze BAG [--json] [--plots DIR] [--compare BAG2] [--scenario FILE]``.
+
+``--scenario FILE`` supplies what the bag lacks (it carries no scenario, or lacks obstacles,
+goals, radii...) and overrides the scenario the bag carries (a note says so when they
+differ). ``--json`` prints one JSON object per bag, one per line (BAG first). Notes
+(resampling, stamps, goals, a cut-short recording) go to stderr. The summaries are printed
+before the plots are written: a plot folder that cannot be written is one error line
+naming it (exit 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from apf_multi.cli.output import EXIT_BAD_INPUT, error_line, one_line, print_summary
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser("analyze", help="summarise a recorded bag (and plot it)")
+    p.add_argument("bag", help="bag folder or .mcap / .db3 file")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plots", metavar="DIR", help="write PNG figures here")
+    p.add_argument("--compare", metavar="BAG2", help="a second bag drawn beside the first")
+    p.add_argument("--scenario", metavar="FILE",
+                   help="scenario file for what the bag lacks (overrides the bag's)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from apf_multi.bag.analysis import analyze_bag, write_run_plots
+    from apf_multi.core.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario) if args.scenario else None
+    bags = [args.bag] + ([args.compare] if args.compare else [])
+    analyses = [analyze_bag(bag, scenario) for bag in bags]
+    for a in analyses:
+        for note in a.notes:
+            print(f"apf-multi analyze: {a.run.path}: note: {one_line(note)}", file=sys.stderr)
+    if args.json:
+        for a in analyses:
+            json.dump(a.summary, sys.stdout)
+            sys.stdout.write("\n")
+    else:
+        for k, a in enumerate(analyses):
+            if len(analyses) > 1:
+                print(("" if k == 0 else "\n") + f"== {a.run.path}")
+            print_summary(a.summary)
+    sys.stdout.flush()
+    if args.plots:
+        try:
+            written = write_run_plots(analyses, args.plots)
+        except OSError as exc:
+            print(error_line(f"--plots {args.plots}: cannot be written "
+                             f"({exc.strerror or exc})"), file=sys.stderr)
+            return EXIT_BAD_INPUT
+        for path in written:
+            print(f"apf-multi analyze: wrote {path}", file=sys.stderr)
+    return 0
