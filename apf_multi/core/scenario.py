@@ -27,6 +27,7 @@ from apf_multi.core.geometry import (
 )
 from apf_multi.core.supervisor import StuckParams
 from apf_multi.errors import UsageError
+from apf_multi.wire.names import MAX_ROBOT_NAME_LENGTH
 
 
 class ScenarioError(UsageError, ValueError):
@@ -137,7 +138,8 @@ _TOP_KEYS = {
 }
 _ROBOT_KEYS = {"name", "start", "goal", "radius", "v_max", "w_max", "a_max", "alpha_max", "master"}
 _LIMIT_KEYS = {"radius", "v_max", "w_max", "a_max", "alpha_max"}
-_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*\Z")
+
 MAX_STEPS = 10**8
 MAX_ROBOTS = 10000
 MAX_OBSTACLES = 100000
@@ -229,15 +231,58 @@ _StrictLoader.add_implicit_resolver(
 )
 
 
+MAX_NESTING = 32
+"""Deepest list / mapping nesting a scenario may have (the deepest real field is 4)."""
+
+
+def _nesting_depth(text: str) -> tuple[int, int]:
+    """Deepest flow-collection nesting (``[`` / ``{``) of ``text`` and the line where it is
+    first reached, ignoring quoted strings and comments (checked before YAML parses it:
+    PyYAML's parser recurses once per level and dies of RecursionError)."""
+    depth = deepest = 0
+    line = at = 1
+    quote = ""
+    comment = False
+    for ch in text:
+        if ch == "\n":
+            line += 1
+            comment = False
+            continue
+        if comment:
+            continue
+        if quote:
+            quote = "" if ch == quote else quote
+        elif ch in "'\"":
+            quote = ch
+        elif ch == "#":
+            comment = True
+        elif ch in "[{":
+            depth += 1
+            if depth > deepest:
+                deepest, at = depth, line
+        elif ch in "]}":
+            depth = max(0, depth - 1)
+    return deepest, at
+
+
 def parse_scenario_text(text: str, source: str = "<scenario>", default_name: str = "scenario"
                         ) -> Scenario:
+    if "\0" in text:
+        raise ScenarioError(source, f"line {text[:text.index(chr(0))].count(chr(10)) + 1}",
+                            "not valid YAML (a NUL byte)")
+    deepest, line = _nesting_depth(text)
+    if deepest > MAX_NESTING:
+        raise ScenarioError(source, f"line {line}", f"nested more than {MAX_NESTING} levels "
+                            "deep (no scenario field is)")
     try:
         data = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else "yaml"
-        raise ScenarioError(source, where, f"not valid YAML ({getattr(exc, 'problem', exc)})"
-                            ) from None
+        problem = " ".join(str(getattr(exc, "problem", exc)).split())
+        raise ScenarioError(source, where, f"not valid YAML ({problem})") from None
+    except RecursionError:  # block-style nesting deep enough to exhaust the stack
+        raise ScenarioError(source, "yaml", "nested too deeply") from None
     return parse_scenario(data, source, text=text, default_name=default_name)
 
 
@@ -251,6 +296,8 @@ def parse_scenario(data: Any, source: str = "<scenario>", text: str = "",
     name = data.get("name", default_name)
     if not isinstance(name, str) or not name:
         raise c.fail("name", f"must be a non-empty string, got {name!r}")
+    if not name.isprintable():
+        raise c.fail("name", f"must be one line of printable characters, got {name!r}")
 
     step = c.number(data.get("step", 0.05), "step", positive=True, limit=10.0)
     duration = c.number(data.get("duration", 300.0), "duration", positive=True, limit=1e7)
@@ -339,6 +386,10 @@ def _robot(c: _Checker, raw: Any, i: int, defaults: dict[str, float]) -> RobotSp
     name = raw["name"]
     if not isinstance(name, str) or not _NAME.match(name):
         raise c.fail(f"{where}.name", f"must be a ROS name ([A-Za-z][A-Za-z0-9_]*), got {name!r}")
+    if len(name) > MAX_ROBOT_NAME_LENGTH:
+        raise c.fail(f"{where}.name", f"{len(name)} characters, at most "
+                     f"{MAX_ROBOT_NAME_LENGTH} (its longest topic, /NAME/cmd_vel_nav, must "
+                     "fit ROS 2's topic name limit)")
     start = c.vector(raw["start"], f"{where}.start", (2, 3))
     if len(start) == 2:
         start = (*start, 0.0)
@@ -389,16 +440,30 @@ def _obstacle(c: _Checker, raw: Any, where: str) -> dict:
     if not isinstance(body, list) or len(body) < 3:
         raise c.fail(f"{where}.polygon", "must be a list of at least 3 [x, y] vertices")
     verts = np.array([c.vector(v, f"{where}.polygon[{k}]", (2,)) for k, v in enumerate(body)])
-    if not _is_convex(verts):
+    if not is_convex_polygon(verts):
         raise c.fail(f"{where}.polygon", "must be convex with non-zero area")
     return {"polygon": verts.tolist()}
 
 
-def _is_convex(verts: np.ndarray) -> bool:
+def is_convex_polygon(verts: np.ndarray) -> bool:
+    """True for a simple convex polygon of non-zero area (either orientation).
+
+    Every turn must go the same way AND the turns must add up to one full turn: a
+    pentagram turns the same way at every vertex but winds twice, so it is refused.
+    """
     edges = np.roll(verts, -1, axis=0) - verts
-    cross = edges[:, 0] * np.roll(edges[:, 1], -1) - edges[:, 1] * np.roll(edges[:, 0], -1)
-    nonzero = cross[np.abs(cross) > 1e-12]
-    return len(nonzero) >= 3 and (np.all(nonzero > 0) or np.all(nonzero < 0))
+    nxt = np.roll(edges, -1, axis=0)
+    cross = edges[:, 0] * nxt[:, 1] - edges[:, 1] * nxt[:, 0]
+    dot = edges[:, 0] * nxt[:, 0] + edges[:, 1] * nxt[:, 1]
+    turning = np.abs(cross) > 1e-12
+    if np.count_nonzero(turning) < 3:
+        return False
+    if not (np.all(cross[turning] > 0) or np.all(cross[turning] < 0)):
+        return False
+    if np.any(~turning & (dot < 0)):  # a vertex where the outline doubles back
+        return False
+    total = float(np.sum(np.arctan2(cross, dot)))
+    return abs(abs(total) - 2 * np.pi) < 1e-6
 
 
 def _check_consistency(c: _Checker, s: Scenario) -> None:
