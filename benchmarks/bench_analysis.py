@@ -1,30 +1,38 @@
-"""Bag analysis speed: this package's reader against deserializing every message with rosbags.
+"""Bag analysis speed: ``apf-multi analyze`` against rosbags deserializing every message.
 
     python benchmarks/bench_analysis.py [--messages 1000000] [--robots 10]
-                                        [--compression zstd|none] [--keep DIR]
+                                        [--chunking live,1mib] [--keep DIR]
 
-Writes a bare ``.mcap`` of ``--messages`` ``nav_msgs/Odometry`` messages (``--robots``
-topics ``/robotK/odom``, one message per robot per 50 ms step, the scenario in an MCAP
-metadata record) with the ``mcap`` writer: one message is serialized with rosbags, the
-rest are that template with stamp, pose and twist patched in by numpy, so writing is
-fast. Then, in the same run, it times:
+For each chunking it writes a bare ``.mcap`` (zstd chunks, ``mcap``'s writer) of
+``--messages`` ``nav_msgs/Odometry`` messages (``--robots`` topics ``/robotK/odom``, one
+message per robot per 50 ms step, encoded by the wire layer's numpy encoder; the scenario
+in an ``apf_multi`` metadata record):
 
-* ``apf_multi read_topics``: :func:`apf_multi.bag.reader.read_topics` (every odometry
-  field this package uses, decoded from raw CDR with numpy);
-* ``apf_multi read_run``: the whole ``read_run`` (trace + scenario), and ``+ summarize``;
-* ``rosbags raw``: ``AnyReader.messages`` only, bytes not looked at (a floor for any
-  per-message reader);
-* ``rosbags deserialize``: ``AnyReader.messages`` + ``typestore.deserialize_cdr`` of every
-  message, fields copied out (the baseline the issue names).
+* ``live``: a chunk every 0.5 s of recorded time, as the recorder writes while recording
+  (its ``flush_period``) - 100 messages per chunk at 10 robots;
+* ``1mib``: 1 MiB chunks (rosbag2's and rosbags' default).
 
-and prints a table with messages/s and the speed-up over the baseline (target >= 4x). Both
-paths are warmed up first on a small bag (imports, type registration). The decoded arrays
-of both paths are compared; a mismatch fails the benchmark (exit 1).
+Then, in one run, per chunking:
+
+* ``apf-multi analyze (process)``: the whole command as a user runs it, in a new process
+  (start-up, imports, reading, decoding, summary, JSON out);
+* ``rosbags deserialize (process)``: a new process that opens the bag with rosbags'
+  ``AnyReader`` and deserializes every message with its typestore, copying out the fields
+  the analysis uses (the baseline the issue names);
+* in this process: ``read_run`` (fast MCAP path), ``generic path`` (rosbags' iteration +
+  this package's numpy decode: what the fast path itself gains), ``rosbags raw`` (iteration
+  only, bytes not looked at) and ``rosbags deserialize``.
+
+It prints a table per chunking and the ratios the issue asks for (whole processes: >= 8x on
+``live`` (aim 10x), >= 20x on ``1mib``). The decoded values of this package and of rosbags
+are compared; a mismatch fails the benchmark (exit 1). Ratios measured on a loaded machine
+are indicative only.
 """
 
 from __future__ import annotations
 
 import argparse
+import subprocess
 import sys
 import tempfile
 import time
@@ -32,12 +40,14 @@ from pathlib import Path
 
 import numpy as np
 
-TARGET_SPEEDUP = 4.0
 STEP = 0.05
+TARGETS = {"live": 8.0, "1mib": 20.0}
+AIM = {"live": 10.0}
 
 
 def scenario_text(robots: int, steps: int) -> str:
-    lines = ["name: bench", f"step: {STEP}", f"duration: {steps * STEP:.2f}", "robots:"]
+    lines = ["name: bench", f"step: {STEP}", f"duration: {max(steps, 1) * STEP:.2f}",
+             "robots:"]
     for k in range(robots):
         master = ", master: true" if k == 0 else ""
         lines.append(f"  - {{name: robot{k}, start: [0, {3 * k}, 0], goal: [50, {3 * k}]"
@@ -45,177 +55,182 @@ def scenario_text(robots: int, steps: int) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_bag(path: Path, messages: int, robots: int, compression: str) -> tuple[int, float]:
+def write_bag(path: Path, messages: int, robots: int, chunking: str) -> tuple[int, float]:
     """Write the benchmark bag; return (messages written, seconds)."""
     from mcap.writer import CompressionType, Writer
-    from rosbags.typesys import Stores, get_typestore
+
+    from apf_multi.bag.writer import message_definition
+    from apf_multi.wire.odometry import encode_batch
 
     began = time.perf_counter()
-    store = get_typestore(Stores.ROS2_JAZZY)
-    steps = messages // robots
+    steps = max(1, messages // robots)
     t = np.arange(steps) * STEP
     ns = np.rint(t * 1e9).astype(np.int64)
-    comp = CompressionType.ZSTD if compression == "zstd" else CompressionType.NONE
-    msgdef = store.generate_msgdef("nav_msgs/msg/Odometry", ros_version=2)[0].encode()
+    msgdef = message_definition("nav_msgs/msg/Odometry")[0].encode()
+    flush_every = int(round(0.5 / STEP)) if chunking == "live" else 0
+    chunk_size = 1 << 40 if chunking == "live" else 1 << 20
     with path.open("wb") as fh:
-        writer = Writer(fh, compression=comp)
+        writer = Writer(fh, compression=CompressionType.ZSTD, chunk_size=chunk_size)
         writer.start(profile="ros2", library="apf_multi bench_analysis")
+        writer.add_metadata("apf_multi", {"apf_multi.scenario": scenario_text(robots, steps - 1),
+                                          "apf_multi.supervisor": "false"})
         schema = writer.register_schema("nav_msgs/msg/Odometry", "ros2msg", msgdef)
         blocks = []
         for k in range(robots):
-            template = _template(store, f"robot{k}/base_link")
-            rows = np.repeat(template[None, :], steps, axis=0)
             x = 0.5 * t
             y = 3.0 * k + np.sin(0.1 * t + k)
             yaw = np.arctan2(0.1 * np.cos(0.1 * t + k), 0.5)
-            _patch(rows, template, ns, x, y, yaw, np.full(steps, 0.5), np.gradient(yaw, STEP))
+            rows = encode_batch(ns, x, y, yaw, np.full(steps, 0.5), np.gradient(yaw, STEP),
+                                "odom", f"robot{k}/base_link")
             channel = writer.register_channel(f"/robot{k}/odom", "cdr", schema)
             blocks.append((channel, rows))
         for step in range(steps):
+            stamp = int(ns[step])
             for channel, rows in blocks:
-                writer.add_message(channel, int(ns[step]), rows[step].tobytes(), int(ns[step]))
-        writer.add_metadata("apf_multi", {"apf_multi.scenario": scenario_text(robots, steps - 1),
-                                          "apf_multi.supervisor": "false"})
+                writer.add_message(channel, stamp, rows[step], stamp)
+            if flush_every and (step + 1) % flush_every == 0:
+                writer.flush()  # the recorder closes its chunk every flush_period
         writer.finish()
     return steps * robots, time.perf_counter() - began
 
 
-_POSE_AT: dict[int, int] = {}
-
-
-def _template(store, child: str) -> np.ndarray:
-    """One serialized Odometry (stamp, pose and twist zero) to copy and patch."""
-    types = store.types
-    vector3, point = types["geometry_msgs/msg/Vector3"], types["geometry_msgs/msg/Point"]
-    zero = vector3(x=0.0, y=0.0, z=0.0)
-    msg = types["nav_msgs/msg/Odometry"](
-        header=types["std_msgs/msg/Header"](
-            stamp=types["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id="odom"),
-        child_frame_id=child,
-        pose=types["geometry_msgs/msg/PoseWithCovariance"](
-            pose=types["geometry_msgs/msg/Pose"](
-                position=point(x=0.0, y=0.0, z=0.0),
-                orientation=types["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)),
-            covariance=np.zeros(36)),
-        twist=types["geometry_msgs/msg/TwistWithCovariance"](
-            twist=types["geometry_msgs/msg/Twist"](linear=zero, angular=zero),
-            covariance=np.zeros(36)))
-    raw = np.frombuffer(bytes(store.serialize_cdr(msg, "nav_msgs/msg/Odometry")), np.uint8)
-    # where the pose starts: after both strings, 8-aligned relative to the CDR body
-    len1 = 5  # "odom\0"
-    rel2 = (12 + len1 + 3) & ~3
-    len2 = len(child) + 1
-    _POSE_AT[len(raw)] = 4 + ((rel2 + 4 + len2 + 7) & ~7)
-    return raw.copy()
-
-
-def _patch(rows: np.ndarray, template: np.ndarray, ns: np.ndarray, x, y, yaw, v, w) -> None:
-    p = _POSE_AT[len(template)]
-    rows[:, 4:8] = (ns // 1_000_000_000).astype("<i4").view(np.uint8).reshape(-1, 4)
-    rows[:, 8:12] = (ns % 1_000_000_000).astype("<u4").view(np.uint8).reshape(-1, 4)
-    pose = np.column_stack([x, y, np.zeros_like(x), np.zeros_like(x), np.zeros_like(x),
-                            np.sin(yaw / 2), np.cos(yaw / 2)]).astype("<f8")
-    rows[:, p:p + 56] = pose.view(np.uint8).reshape(len(x), 56)
-    twist = np.column_stack([v, np.zeros_like(v), np.zeros_like(v), np.zeros_like(v),
-                             np.zeros_like(v), w]).astype("<f8")
-    rows[:, p + 344:p + 392] = twist.view(np.uint8).reshape(len(x), 48)
-
-
-def time_ours(path: Path, topics: set[str]) -> tuple[float, dict]:
-    from apf_multi.bag.reader import BagSource, read_topics
-
-    began = time.perf_counter()
-    with BagSource(path) as source:
-        arrays = read_topics(source, topics)
-    return time.perf_counter() - began, arrays
-
-
-def time_rosbags(path: Path, topics: set[str], deserialize: bool) -> tuple[float, dict]:
+def rosbags_deserialize(path: Path, topics: set[str]) -> tuple[float, dict[str, np.ndarray]]:
     from rosbags.highlevel import AnyReader
 
     began = time.perf_counter()
-    out: dict[str, list] = {t: [] for t in topics}
+    out: dict[str, list[tuple[float, ...]]] = {t: [] for t in topics}
     with AnyReader([path]) as reader:
         conns = [c for c in reader.connections if c.topic in topics]
         store = reader.typestore
         for conn, _, raw in reader.messages(connections=conns):
-            if not deserialize:
-                continue
             msg = store.deserialize_cdr(raw, conn.msgtype)
             p, tw = msg.pose.pose, msg.twist.twist
             out[conn.topic].append((msg.header.stamp.sec * 1_000_000_000
                                     + msg.header.stamp.nanosec, p.position.x, p.position.y,
-                                    p.orientation.z, p.orientation.w, tw.linear.x, tw.angular.z))
+                                    p.orientation.z, p.orientation.w, tw.linear.x,
+                                    tw.angular.z))
     return time.perf_counter() - began, {t: np.array(v) for t, v in out.items()}
 
 
-def time_read_run(path: Path) -> tuple[float, float]:
-    from apf_multi.bag.reader import read_run
-    from apf_multi.core.metrics import summarize
+def rosbags_raw(path: Path, topics: set[str]) -> float:
+    from rosbags.highlevel import AnyReader
 
     began = time.perf_counter()
-    run = read_run(path, progress=False)
-    read = time.perf_counter() - began
-    summarize(run.trace, run.scenario, run.supervisor, 0.0, goals=run.goals, boosts=run.boosts)
-    return read, time.perf_counter() - began
+    with AnyReader([path]) as reader:
+        conns = [c for c in reader.connections if c.topic in topics]
+        for _ in reader.messages(connections=conns):
+            pass
+    return time.perf_counter() - began
 
 
-def same(ours: dict, theirs: dict) -> bool:
+def ours(path: Path, topics: set[str], generic: bool) -> tuple[float, dict]:
+    from apf_multi.bag.decode import read_topics
+    from apf_multi.bag.sources import RosbagsSource, identify, open_bag
+
+    began = time.perf_counter()
+    source = RosbagsSource(path, identify(path)) if generic else open_bag(path)
+    try:
+        arrays = read_topics(source, topics)
+    finally:
+        source.close()
+    return time.perf_counter() - began, arrays
+
+
+def time_read_run(path: Path) -> float:
+    from apf_multi.bag.run import read_run
+
+    began = time.perf_counter()
+    read_run(path, progress=False)
+    return time.perf_counter() - began
+
+
+def process(argv: list[str]) -> float:
+    began = time.perf_counter()
+    subprocess.run(argv, check=True, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - began
+
+
+def same(mine: dict, theirs: dict) -> bool:
     for topic, rows in theirs.items():
-        a = ours[topic]
-        mine = np.column_stack([a.stamp_ns, a.position[:, 0], a.position[:, 1],
-                                a.orientation[:, 2], a.orientation[:, 3], a.linear[:, 0],
-                                a.angular[:, 2]])
-        if mine.shape != rows.shape or not np.array_equal(mine, rows):
+        a = mine[topic]
+        got = np.column_stack([a.stamp_ns, a.position[:, 0], a.position[:, 1],
+                               a.orientation[:, 2], a.orientation[:, 3], a.linear[:, 0],
+                               a.angular[:, 2]])
+        if got.shape != rows.shape or not np.array_equal(got, rows):
             return False
     return True
+
+
+def bench(folder: Path, chunking: str, messages: int, robots: int) -> tuple[dict, bool]:
+    path = folder / f"bench_{chunking}.mcap"
+    path.unlink(missing_ok=True)
+    n, t_write = write_bag(path, messages, robots, chunking)
+    from mcap.reader import make_reader
+
+    with path.open("rb") as fh:
+        chunks = len(make_reader(fh).get_summary().chunk_indexes)
+    print(f"\n== {chunking}: {n} Odometry messages, {robots} robots, {chunks} zstd chunks, "
+          f"{path.stat().st_size / 2**20:.0f} MiB, written in {t_write:.1f} s")
+    topics = {f"/robot{k}/odom" for k in range(robots)}
+    exe = Path(sys.executable).parent / "apf-multi"
+    cli = [str(exe)] if exe.exists() else [sys.executable, "-m", "apf_multi.cli"]
+    rows = {
+        "apf-multi analyze (process)": process([*cli, "analyze", str(path), "--json"]),
+        "rosbags deserialize (process)": process([sys.executable, __file__, "--baseline",
+                                                  str(path), "--robots", str(robots)]),
+        "read_run (fast MCAP path)": time_read_run(path),
+    }
+    t_fast, fast = ours(path, topics, generic=False)
+    rows["read_topics (fast MCAP path)"] = t_fast
+    t_generic, generic = ours(path, topics, generic=True)
+    rows["generic path (rosbags iteration + numpy decode)"] = t_generic
+    rows["rosbags raw (no decoding)"] = rosbags_raw(path, topics)
+    t_deser, theirs = rosbags_deserialize(path, topics)
+    rows["rosbags deserialize"] = t_deser
+    ok = same(fast, theirs) and same(generic, theirs)
+    base = rows["rosbags deserialize (process)"]
+    print(f"{'path':50s} {'seconds':>8s} {'msg/s':>12s} {'vs baseline':>12s}")
+    for name, secs in rows.items():
+        print(f"{name:50s} {secs:8.2f} {n / secs:12,.0f} {base / secs:11.1f}x")
+    path.unlink()
+    return rows, ok
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--messages", type=int, default=1_000_000)
     parser.add_argument("--robots", type=int, default=10)
-    parser.add_argument("--compression", choices=("zstd", "none"), default="zstd")
-    parser.add_argument("--keep", metavar="DIR", help="write the bag here and keep it")
+    parser.add_argument("--chunking", default="live,1mib", help="live, 1mib or both")
+    parser.add_argument("--keep", metavar="DIR", help="write the bags here")
+    parser.add_argument("--baseline", metavar="BAG", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-
+    if args.baseline:  # the baseline as a whole process
+        rosbags_deserialize(Path(args.baseline), {f"/robot{k}/odom" for k in range(args.robots)})
+        return 0
+    verdicts = []
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(args.keep or tmp)
         folder.mkdir(parents=True, exist_ok=True)
-        path = folder / "bench_odometry.mcap"
-        path.unlink(missing_ok=True)
-        n, t_write = write_bag(path, args.messages, args.robots, args.compression)
-        size = path.stat().st_size / 2**20
-        print(f"wrote {n} Odometry messages ({args.robots} robots, {args.compression}, "
-              f"{size:.0f} MiB) in {t_write:.1f} s: {path}")
-        topics = {f"/robot{k}/odom" for k in range(args.robots)}
-        # warm up both paths (imports, type registration) on a small bag: time steady state
-        small = folder / "warmup.mcap"
-        small.unlink(missing_ok=True)
-        write_bag(small, 100 * args.robots, args.robots, args.compression)
-        time_ours(small, topics), time_read_run(small), time_rosbags(small, topics, True)
-        small.unlink()
-        t_ours, ours = time_ours(path, topics)
-        t_read, t_summary = time_read_run(path)
-        t_raw, _ = time_rosbags(path, topics, deserialize=False)
-        t_deser, theirs = time_rosbags(path, topics, deserialize=True)
-        ok = same(ours, theirs)
-
-    rows = [
-        ("apf_multi read_topics", t_ours),
-        ("apf_multi read_run", t_read),
-        ("apf_multi read_run + summarize", t_summary),
-        ("rosbags raw (no decoding)", t_raw),
-        ("rosbags deserialize (baseline)", t_deser),
-    ]
-    print(f"\n{'path':34s} {'seconds':>9s} {'msg/s':>12s} {'vs baseline':>12s}")
-    for name, secs in rows:
-        print(f"{name:34s} {secs:9.2f} {n / secs:12,.0f} {t_deser / secs:11.1f}x")
-    speedup = t_deser / t_read
-    verdict = "PASS" if speedup >= TARGET_SPEEDUP and ok else "FAIL"
-    print(f"\nread_run speed-up over rosbags deserialization: {speedup:.1f}x "
-          f"(target >= {TARGET_SPEEDUP:.0f}x); decoded values identical: {ok}  [{verdict}]")
-    return 0 if verdict == "PASS" else 1
+        warm = folder / "warmup.mcap"  # imports and caches warm in this process
+        write_bag(warm, 100 * args.robots, args.robots, "live")
+        ours(warm, {f"/robot{k}/odom" for k in range(args.robots)}, False)
+        warm.unlink()
+        results = {c: bench(folder, c, args.messages, args.robots)
+                   for c in args.chunking.split(",")}
+    print()
+    for chunking, (rows, ok) in results.items():
+        ratio = rows["rosbags deserialize (process)"] / rows["apf-multi analyze (process)"]
+        fast_gain = (rows["generic path (rosbags iteration + numpy decode)"]
+                     / rows["read_topics (fast MCAP path)"])
+        target = TARGETS.get(chunking, 8.0)
+        good = ratio >= target and ok
+        verdicts.append(good)
+        aim = f", aim {AIM[chunking]:.0f}x" if chunking in AIM else ""
+        print(f"{chunking}: apf-multi analyze {ratio:.1f}x faster than rosbags deserializing "
+              f"every message, whole processes (target >= {target:.0f}x{aim}); fast path "
+              f"{fast_gain:.1f}x the generic path; values identical: {ok}  "
+              f"[{'PASS' if good else 'FAIL'}]")
+    return 0 if all(verdicts) else 1
 
 
 if __name__ == "__main__":

@@ -85,22 +85,22 @@ def read_topics(source: Source, topics: Iterable[str], progress: Progress | None
                            "analysis cannot read")
     pieces: dict[str, list[Columns]] = {}
     for batch in source.batches(wanted, progress):
+        which = batch.topic
+        if len(batch.names) > 1 and len(which) > 1 and np.any(which[1:] < which[:-1]):
+            # decode in topic order: each topic's rows are then one slice (a view)
+            order = np.argsort(which, kind="stable")
+            batch = Batch(batch.msgtype, batch.names, which[order], batch.buf,
+                          batch.starts[order], batch.lengths[order], batch.log_time[order])
+            which = batch.topic
         cols, ok = _decode(batch)
         if not ok.all():
             _fallback(source, batch, cols, ok)
         cols["log_time"] = batch.log_time
-        which = batch.topic
-        if len(batch.names) == 1:
-            pieces.setdefault(batch.names[0], []).append(cols)
-            continue
-        order = np.argsort(which, kind="stable")
-        which = which[order]
         bounds = np.searchsorted(which, np.arange(len(batch.names) + 1))
         for i, topic in enumerate(batch.names):
             a, b = bounds[i], bounds[i + 1]
             if b > a:
-                rows = order[a:b]
-                pieces.setdefault(topic, []).append({k: v[rows] for k, v in cols.items()})
+                pieces.setdefault(topic, []).append({k: v[a:b] for k, v in cols.items()})
     out: dict[str, TopicArrays] = {}
     names = {f.name for f in fields(TopicArrays)}
     for topic, parts in pieces.items():

@@ -263,12 +263,13 @@ def _read(source: Source, path: Path, scenario_in: Scenario | str | Path | None,
 
 
 def _stamps_missing(stamps: IntArray) -> bool:
-    """Zero more than once (an unstamped driver), or fewer distinct stamps than half the
-    messages (a driver that stamps rarely)."""
+    """Zero more than once (an unstamped driver), or more than half the messages repeating
+    the stamp before them (a driver that stamps rarely)."""
     if len(stamps) < 2:
         return False
     zeros = int(np.count_nonzero(stamps == 0))
-    return zeros > 1 or len(np.unique(stamps)) * 2 < len(stamps)
+    repeats = int(np.count_nonzero(stamps[1:] == stamps[:-1]))
+    return zeros > 1 or repeats * 2 > len(stamps)
 
 
 def _choose_times(odoms: list[TopicArrays], topics: list[str]) -> tuple[list[IntArray], str]:
@@ -284,6 +285,8 @@ def _choose_times(odoms: list[TopicArrays], topics: list[str]) -> tuple[list[Int
 
 def _dedupe_sorted(stamps: IntArray) -> IntArray:
     """Indices that sort by stamp, keeping the first message of each stamp."""
+    if len(stamps) < 2 or np.all(stamps[1:] > stamps[:-1]):
+        return np.arange(len(stamps))  # already increasing (the usual case): no sort
     order = np.argsort(stamps, kind="stable")
     s = stamps[order]
     keep = np.concatenate([[True], s[1:] != s[:-1]])

@@ -39,7 +39,8 @@ from apf_multi.wire.names import (
 )
 
 Progress = Callable[[int], None]
-GROUP_BYTES = 256 << 20  # decompressed bytes walked at once by the MCAP fast path
+GROUP_BYTES = 32 << 20  # decompressed bytes walked at once by the MCAP fast path (one
+# buffer, reused: its pages are touched once, and it stays in the caches' reach)
 _BATCH = 8192  # generic path: messages joined per batch
 _OP_MESSAGE = 0x05
 
@@ -184,6 +185,100 @@ def mcap_summary(path: Path) -> Any:
         return None
 
 
+@dataclass
+class McapIndex:
+    """What the fast path needs from an MCAP file's summary section, read once.
+
+    Chunk indexes (one per chunk: thousands in a bag chunked every 0.5 s) are unpacked with
+    ``struct`` here, about 30x faster than ``mcap``'s record reader, which spends ~30 us of
+    Python per chunk index; schemas, channels, statistics and metadata records (a few)
+    are read by ``mcap``'s own record classes."""
+
+    schemas: dict[int, Any]
+    channels: dict[int, Any]
+    counts: dict[int, int]  # messages per channel id (the Statistics record)
+    metadata: dict[str, dict[str, str]]
+    chunk_start: I64  # file offset of each Chunk record
+    chunk_compression: list[str]
+    compressed_size: I64
+    uncompressed_size: I64
+    chunk_channels: list[frozenset[int]]  # channel ids with messages (empty: unknown)
+
+
+_FOOTER_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
+_U32, _U64 = struct.Struct("<I"), struct.Struct("<Q")
+_INDEX_ENTRY = np.dtype([("channel", "<u2"), ("offset", "<u8")])  # message_index_offsets
+
+
+def read_mcap_index(path: Path) -> McapIndex | None:
+    """The summary of a complete, summarised MCAP file; None otherwise."""
+    import io
+
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Channel, Metadata, MetadataIndex, Schema, Statistics
+
+    try:
+        with path.open("rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            size = len(mm)
+            if size < 2 * len(MCAP_MAGIC) + _FOOTER_SIZE or \
+                    mm[size - len(MCAP_MAGIC):] != MCAP_MAGIC:
+                return None
+            foot = size - len(MCAP_MAGIC) - _FOOTER_SIZE
+            if mm[foot] != 0x02:
+                return None
+            (start,) = _U64.unpack_from(mm, foot + 9)
+            if not 0 < start <= foot:
+                return None
+            schemas: dict[int, Any] = {}
+            channels: dict[int, Any] = {}
+            counts: dict[int, int] = {}
+            metadata_at: list[Any] = []
+            starts, comps, csizes, usizes, chans = [], [], [], [], []
+            pos = start
+            while pos + 9 <= foot:
+                op = mm[pos]
+                (length,) = _U64.unpack_from(mm, pos + 1)
+                body = pos + 9
+                if op == 0x08:  # ChunkIndex
+                    starts.append(_U64.unpack_from(mm, body + 16)[0])
+                    (map_len,) = _U32.unpack_from(mm, body + 32)
+                    ids = frozenset(np.frombuffer(mm, _INDEX_ENTRY, map_len // 10,
+                                                  body + 36)["channel"].tolist())
+                    at = body + 36 + map_len + 8  # past message_index_length
+                    (clen,) = _U32.unpack_from(mm, at)
+                    comps.append(mm[at + 4:at + 4 + clen].decode())
+                    csizes.append(_U64.unpack_from(mm, at + 4 + clen)[0])
+                    usizes.append(_U64.unpack_from(mm, at + 12 + clen)[0])
+                    chans.append(ids)
+                elif op in (0x03, 0x04, 0x0B, 0x0D):
+                    stream = ReadDataStream(io.BytesIO(mm[body:body + length]))
+                    if op == 0x03:
+                        record = Schema.read(stream)
+                        schemas[record.id] = record
+                    elif op == 0x04:
+                        record = Channel.read(stream)
+                        channels[record.id] = record
+                    elif op == 0x0B:
+                        counts = dict(Statistics.read(stream).channel_message_counts)
+                    else:
+                        metadata_at.append(MetadataIndex.read(stream))
+                pos = body + length
+            metadata: dict[str, dict[str, str]] = {}
+            for index in metadata_at:
+                body = index.offset + 9
+                record = Metadata.read(ReadDataStream(io.BytesIO(
+                    mm[body:index.offset + index.length])))
+                metadata[record.name] = dict(record.metadata)
+    except (OSError, ValueError, struct.error, UnicodeDecodeError, IndexError):
+        return None
+    if not starts:
+        return None
+    if not metadata_at:  # written without a metadata index: read the records in order
+        metadata = mcap_metadata(path)
+    return McapIndex(schemas, channels, counts, metadata, np.array(starts, np.int64), comps,
+                     np.array(csizes, np.int64), np.array(usizes, np.int64), chans)
+
+
 def mcap_metadata(path: Path, summary: Any = None) -> dict[str, dict[str, str]]:
     """Metadata records of an MCAP file by name: through the summary's metadata index, or,
     without one, read front to back by ``mcap``'s StreamReader (chunks not decompressed)."""
@@ -226,9 +321,9 @@ def open_bag(path: str | Path) -> Source:
     bag = identify(Path(path))
     if bag.files and all(p.suffix == ".mcap" for p in bag.files) and \
             bag.compression_mode in ("", "none"):
-        summaries = [mcap_summary(p) for p in bag.files]
-        if all(s is not None and s.chunk_indexes for s in summaries):
-            return McapSource(Path(path), bag, summaries)
+        indexes = [read_mcap_index(p) for p in bag.files]
+        if all(i is not None for i in indexes):
+            return McapSource(Path(path), bag, [i for i in indexes if i is not None])
     return RosbagsSource(Path(path), bag)
 
 
@@ -287,29 +382,27 @@ def walk_records(buf: U8, begins: I64, ends: I64) -> tuple[I64, I64]:
 
 
 class McapSource:
-    """Indexed MCAP files read with ``mcap``'s summary and numpy (see the module doc)."""
+    """Indexed MCAP files read with their summary and numpy (see the module doc)."""
 
-    def __init__(self, path: Path, bag: BagFiles, summaries: list[Any]) -> None:
+    def __init__(self, path: Path, bag: BagFiles, indexes: list[McapIndex]) -> None:
         self.path = path
         self.files = bag.files
-        self._summaries = summaries
-        self.topics: dict[str, TopicInfo] = {}
+        self._indexes = indexes
         self._schema_text: dict[str, str] = {}
         counts: dict[str, int] = {}
-        for summary in summaries:
-            stats = summary.statistics
-            for cid, ch in summary.channels.items():
-                schema = summary.schemas.get(ch.schema_id)
+        types: dict[str, str] = {}
+        for index in indexes:
+            for cid, ch in index.channels.items():
+                schema = index.schemas.get(ch.schema_id)
                 msgtype = schema.name if schema is not None else ""
                 if schema is not None and schema.encoding == "ros2msg":
                     self._schema_text.setdefault(msgtype, schema.data.decode("utf-8", "replace"))
-                n = stats.channel_message_counts.get(cid, 0) if stats is not None else 0
-                counts[ch.topic] = counts.get(ch.topic, 0) + n
-                self.topics.setdefault(ch.topic, TopicInfo(msgtype, 0))
-        self.topics = {t: TopicInfo(i.msgtype, counts[t]) for t, i in self.topics.items()}
+                counts[ch.topic] = counts.get(ch.topic, 0) + index.counts.get(cid, 0)
+                types.setdefault(ch.topic, msgtype)
+        self.topics = {t: TopicInfo(types[t], counts[t]) for t in types}
         self.custom = dict(bag.custom_data)
-        for p, summary in zip(self.files, summaries, strict=True):
-            self.custom.update(_custom_from_records(mcap_metadata(p, summary)))
+        for index in indexes:
+            self.custom.update(_custom_from_records(index.metadata))
         self._store: Any = None
 
     def close(self) -> None:
@@ -322,67 +415,70 @@ class McapSource:
         self.close()
 
     def batches(self, topics: set[str], progress: Progress | None = None) -> Iterator[Batch]:
+        """As :meth:`Source.batches`; a batch's ``buf`` is valid until the next batch."""
         names = tuple(sorted(t for t in topics if t in self.topics))
         if not names:
             return
-        for path, summary in zip(self.files, self._summaries, strict=True):
-            yield from self._file_batches(path, summary, names, progress)
+        for path, index in zip(self.files, self._indexes, strict=True):
+            yield from self._file_batches(path, index, names, progress)
 
-    def _file_batches(self, path: Path, summary: Any, names: tuple[str, ...],
+    def _file_batches(self, path: Path, index: McapIndex, names: tuple[str, ...],
                       progress: Progress | None) -> Iterator[Batch]:
-        index = {t: i for i, t in enumerate(names)}
-        lookup = np.full(max(summary.channels, default=0) + 1, -1, np.int64)
+        slot = {t: i for i, t in enumerate(names)}
+        lookup = np.full(max(index.channels, default=0) + 1, -1, np.int64)
         types: dict[int, str] = {}
-        for cid, ch in summary.channels.items():
-            if ch.topic in index:
-                lookup[cid] = index[ch.topic]
-                types[index[ch.topic]] = self.topics[ch.topic].msgtype
-        chunks = sorted((c for c in summary.chunk_indexes
-                         if not c.message_index_offsets
-                         or any(0 <= cid < len(lookup) and lookup[cid] >= 0
-                                for cid in c.message_index_offsets)),
-                        key=lambda c: c.chunk_start_offset)
-        with path.open("rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
-            view = memoryview(mm)
-            try:
-                group: list[Any] = []
+        for cid, ch in index.channels.items():
+            if ch.topic in slot:
+                lookup[cid] = slot[ch.topic]
+                types[slot[ch.topic]] = self.topics[ch.topic].msgtype
+        wanted = {cid for cid, ch in index.channels.items() if ch.topic in slot}
+        keep = [k for k, ids in enumerate(index.chunk_channels) if not ids or ids & wanted]
+        order = sorted(keep, key=lambda k: int(index.chunk_start[k]))
+        groups: list[list[int]] = [[]]
+        size = 0
+        for k in order:
+            if size >= GROUP_BYTES:
+                groups.append([])
                 size = 0
-                for chunk in chunks:
-                    group.append(chunk)
-                    size += chunk.uncompressed_size
-                    if size >= GROUP_BYTES:
-                        yield from self._group(view, group, names, lookup, types, progress)
-                        group, size = [], 0
+            groups[-1].append(k)
+            size += int(index.uncompressed_size[k])
+        largest = max((int(index.uncompressed_size[g].sum()) for g in groups if g), default=0)
+        buf = np.empty(largest, np.uint8)
+        with path.open("rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            for group in groups:
                 if group:
-                    yield from self._group(view, group, names, lookup, types, progress)
-            finally:
-                view.release()
+                    yield from self._group(mm, index, group, buf, names, lookup, types,
+                                           progress)
 
-    def _group(self, view: memoryview, chunks: list[Any], names: tuple[str, ...],
-               lookup: I64, types: dict[int, str], progress: Progress | None
-               ) -> Iterator[Batch]:
-        total = sum(c.uncompressed_size for c in chunks)
-        buf = np.empty(total, np.uint8)
-        begins = np.empty(len(chunks), np.int64)
+    def _group(self, mm: mmap.mmap, index: McapIndex, group: list[int], buf: U8,
+               names: tuple[str, ...], lookup: I64, types: dict[int, str],
+               progress: Progress | None) -> Iterator[Batch]:
+        import zstandard
+
+        dctx = zstandard.ZstdDecompressor()
+        begins = np.empty(len(group), np.int64)
         at = 0
-        for k, c in enumerate(chunks):
-            off = c.chunk_start_offset
-            head = _CHUNK_HEAD.unpack_from(view, off)
-            comp_len = head[6]
-            comp = bytes(view[off + 41:off + 41 + comp_len]).decode()
-            (rec_len,) = struct.unpack_from("<Q", view, off + 41 + comp_len)
-            start = off + 49 + comp_len
-            raw = view[start:start + rec_len]
+        for j, k in enumerate(group):
+            off = int(index.chunk_start[k])
+            comp = index.chunk_compression[k]
+            records = off + 9 + 8 + 8 + 8 + 4 + 4 + len(comp) + 8
+            n = int(index.uncompressed_size[k])
+            raw = mm[records:records + int(index.compressed_size[k])]
             try:
-                data = _decompress(raw, comp, c.uncompressed_size)
+                if comp == "zstd":
+                    data = dctx.decompress(raw, max_output_size=n)
+                else:
+                    data = _decompress(raw, comp, n)
             except BagError:
                 raise
             except Exception as exc:  # noqa: BLE001 - zstd / lz4 errors
                 raise BagError(f"{self.path}: an MCAP chunk at byte {off} cannot be "
                                f"decompressed ({reason(exc)})") from None
-            n = len(data)
+            if len(data) != n:
+                raise BagError(f"{self.path}: an MCAP chunk at byte {off} holds {len(data)} "
+                               f"bytes, its index says {n}")
             buf[at:at + n] = np.frombuffer(data, np.uint8)
-            begins[k] = at
+            begins[j] = at
             at += n
         ends = np.append(begins[1:], at)
         pos, length = walk_records(buf, begins, ends)
@@ -398,11 +494,16 @@ class McapSource:
         for t, msgtype in types.items():
             by_type.setdefault(msgtype, []).append(t)
         for msgtype, members in by_type.items():
-            rows = np.isin(topic, members) if len(by_type) > 1 else slice(None)
-            yield Batch(msgtype, names, topic[rows], buf, pos[rows] + 31, length[rows] - 22,
-                        log_time[rows])
+            if len(by_type) > 1:
+                rows = np.isin(topic, members)
+                yield Batch(msgtype, names, topic[rows], buf, pos[rows] + 31,
+                            length[rows] - 22, log_time[rows])
+                count = int(np.count_nonzero(rows))
+            else:
+                yield Batch(msgtype, names, topic, buf, pos + 31, length - 22, log_time)
+                count = len(pos)
             if progress:
-                progress(int(np.count_nonzero(rows)) if len(by_type) > 1 else len(pos))
+                progress(count)
 
     def _typestore(self) -> Any:
         if self._store is None:
@@ -428,7 +529,7 @@ class McapSource:
         for path in self.files:
             with path.open("rb") as fh:
                 for _, channel, message in make_reader(fh).iter_messages(topics=wanted):
-                    yield channel.topic, message.log_time, message.data
+                    yield channel.topic, message.log_time, bytes(message.data)
 
 
 # ---------------------------------------------------------------------------------------

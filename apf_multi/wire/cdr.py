@@ -96,16 +96,16 @@ def write_string(value: str, offset: int) -> tuple[bytes, int]:
 def gather(buf: U8, pos: I64, nbytes: int, dtype: str) -> NDArray[np.generic]:
     """``nbytes`` at each position of ``pos`` in ``buf`` viewed as ``dtype`` (one row each).
 
-    ``buf`` is seen through a view whose row ``i`` is the ``nbytes`` starting at byte ``i``
-    (stride 1, unaligned), so the gather indexes one row per message.
-    """
-    item = np.dtype(dtype).itemsize
+    ``buf`` is seen as overlapping ``nbytes``-wide void items, one starting at every byte
+    (stride 1), so the gather is one fancy index copying ``nbytes`` per message."""
     rows = len(buf) - nbytes + 1
     if rows <= 0:
         raise IndexError("buffer shorter than a field")
-    view: NDArray[np.generic] = np.ndarray(shape=(rows, nbytes // item), dtype=dtype,
-                                           buffer=buf, strides=(1, item))
-    return view[pos]
+    view: NDArray[np.void] = np.ndarray(shape=(rows,), dtype=f"V{nbytes}", buffer=buf,
+                                        strides=(1,))
+    items = view[pos]
+    item = np.dtype(dtype).itemsize
+    return items.view(dtype).reshape(len(pos), nbytes // item)
 
 
 def take(buf: U8, pos: I64, ok: Mask, nbytes: int, dtype: str) -> NDArray[np.generic]:

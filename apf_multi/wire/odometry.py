@@ -197,6 +197,9 @@ def decode_batch(buf: U8, starts: ArrayLike, lengths: ArrayLike) -> OdometryBatc
         at = s + HEADER_SIZE + block
         pose = take(buf, at + POSITION, ok, 56, order + "f8")
         twist = take(buf, at + LINEAR, ok, 48, order + "f8")
+        if ok.all():  # the usual case: every message little-endian and well formed
+            return OdometryBatch(stamp, pose[:, :3], pose[:, 3:7], twist[:, :3],
+                                 twist[:, 3:6], ok)
         out.stamp_ns[ok] = stamp[ok]
         out.position[ok] = pose[ok, :3]
         out.orientation[ok] = pose[ok, 3:7]

@@ -152,6 +152,8 @@ def decode_batch(buf: U8, starts: ArrayLike, lengths: ArrayLike, stamped: bool
             stamp, ok, rel = np.zeros(n, np.int64), rows.copy(), np.zeros(n, np.int64)
         ok &= rel + TWIST_SIZE <= n_ - HEADER_SIZE
         vals = take(buf, s + HEADER_SIZE + rel, ok, TWIST_SIZE, order + "f8")
+        if ok.all():
+            return TwistBatch(stamp, vals[:, :3], vals[:, 3:6], ok)
         out.stamp_ns[ok] = stamp[ok]
         out.linear[ok] = vals[ok, :3]
         out.angular[ok] = vals[ok, 3:6]
