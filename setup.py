@@ -40,6 +40,8 @@ TEST_REQUIRES = [
     'pytest-timeout',
     'hypothesis',
     'ruff',
+    'mypy',  # --strict on apf_multi/bag and apf_multi/wire (scripts/test.sh)
+    'types-PyYAML',
     # colcon itself (colcon-core pins setuptools<80, which `setup.py install/develop` needs);
     # the common extensions bring colcon-ros (ament_python), colcon-bash (setup.bash), ...
     'colcon-common-extensions',

@@ -11,6 +11,9 @@ cd "$root"
 echo "== ruff check ($(ruff --version))"
 ruff check .
 
+echo "== mypy --strict ($(mypy --version)): the typed packages (settings in pyproject.toml)"
+mypy apf_multi/bag apf_multi/wire
+
 echo "== pytest (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE)"
 run_pytest() { python -X faulthandler -m pytest -q --timeout="${APF_TEST_TIMEOUT:-120}" test/ "$@"; }
 rc=0

@@ -81,7 +81,7 @@ def _status_rows(result: RunResult, dist: np.ndarray) -> list[dict[str, str]]:
     return rows
 
 
-def write_run_bag(result: RunResult, bag_dir: str | os.PathLike, *,
+def write_run_bag(result: RunResult, bag_dir: str | os.PathLike[str], *,
                   cmd_vel_stamped: bool = False, odom_frame: str = "odom") -> Path:
     """Write ``result`` as a bag; returns the bag folder.
 
@@ -98,7 +98,7 @@ def write_run_bag(result: RunResult, bag_dir: str | os.PathLike, *,
     master = scenario.master_index
     cmd_type = msgs.TWIST_STAMPED if cmd_vel_stamped else msgs.TWIST
 
-    def commands(v: np.ndarray, w: np.ndarray) -> list[bytes]:
+    def commands(v: np.ndarray, w: np.ndarray) -> list[bytes | None]:
         ok = ~(np.isnan(v) | np.isnan(w))
         vv, ww = np.where(ok, v, 0.0), np.where(ok, w, 0.0)
         data = (msgs.twist_stamped_batch(stamps, vv, ww) if cmd_vel_stamped
@@ -109,17 +109,19 @@ def write_run_bag(result: RunResult, bag_dir: str | os.PathLike, *,
                                 trace.pose[:, i, 2], trace.v[:, i], trace.w[:, i],
                                 odom_frame, wire_names.base_frame(name))
             for i, name in enumerate(names)]
-    have_cmd = trace.v_cmd is not None and trace.w_cmd is not None
-    cmd = ([commands(trace.v_cmd[:, i], trace.w_cmd[:, i]) for i in range(len(names))]
-           if have_cmd else [])
-    nav_robots: list[int] = []
-    if have_cmd and trace.v_nav is not None:
-        changed = np.any(~np.isnan(trace.v_nav) & (trace.v_nav != trace.v_cmd), axis=0)
+    v_cmd, w_cmd = trace.v_cmd, trace.w_cmd
+    have_cmd = v_cmd is not None and w_cmd is not None
+    cmd = ([commands(v_cmd[:, i], w_cmd[:, i]) for i in range(len(names))]
+           if v_cmd is not None and w_cmd is not None else [])
+    v_nav = trace.v_nav
+    nav: dict[int, list[bytes | None]] = {}
+    if v_cmd is not None and w_cmd is not None and v_nav is not None:
+        changed = np.any(~np.isnan(v_nav) & (v_nav != v_cmd), axis=0)
         nav_robots = sorted({i for i in range(len(names)) if changed[i]}
                             | ({master} if master is not None else set()))
-    nav = {i: commands(trace.v_nav[:, i], trace.w_cmd[:, i]) for i in nav_robots}
+        nav = {i: commands(v_nav[:, i], w_cmd[:, i]) for i in nav_robots}
     clocks = msgs.clock_batch(stamps)
-    status = None
+    status: list[bytes] = []
     if master is not None:
         dist = np.linalg.norm(trace.pose[:, :, :2] - scenario.goals[None, :, :], axis=2)
         status = [msgs.supervisor_status(int(s), row)
@@ -134,7 +136,7 @@ def write_run_bag(result: RunResult, bag_dir: str | os.PathLike, *,
         ch_odom = [bag.add_topic(wn.odom_topic(n), msgs.ODOMETRY, [DEFAULT_QOS])
                    for n in names]
         ch_status = (bag.add_topic(wn.STATUS_TOPIC, msgs.DIAGNOSTIC_ARRAY, [DEFAULT_QOS])
-                     if status is not None else None)
+                     if status else None)
         ch_nav = {i: bag.add_topic(wn.cmd_vel_nav_topic(names[i]), cmd_type, [DEFAULT_QOS])
                   for i in nav}
         ch_cmd = [bag.add_topic(wn.cmd_vel_topic(n), cmd_type, [DEFAULT_QOS]) for n in names
@@ -150,9 +152,11 @@ def write_run_bag(result: RunResult, bag_dir: str | os.PathLike, *,
             if ch_status is not None:
                 write(ch_status, t, status[k])
             for i, ch in ch_nav.items():
-                if nav[i][k] is not None:
-                    write(ch, t, nav[i][k])
-            for ch, data in zip(ch_cmd, cmd, strict=True):
-                if data[k] is not None:
-                    write(ch, t, data[k])
+                nav_k = nav[i][k]
+                if nav_k is not None:
+                    write(ch, t, nav_k)
+            for ch, commands_of in zip(ch_cmd, cmd, strict=True):
+                cmd_k = commands_of[k]
+                if cmd_k is not None:
+                    write(ch, t, cmd_k)
     return path

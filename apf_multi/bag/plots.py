@@ -46,7 +46,7 @@ class RunView:
     trace: Trace
     scenario: Scenario
     goals: np.ndarray
-    summary: dict
+    summary: dict[str, Any]
 
 
 @dataclass
@@ -286,7 +286,7 @@ def _describe(ax: Any, run: str, kind: str) -> AxesInfo:
             x, y = (np.asarray(d, dtype=float) for d in artist.get_data())
             if kind != "trajectories" and gid in ("v_min", "stuck_threshold", "contact"):
                 x = np.asarray(ax.get_xlim())
-            entry = {"n": int(len(x))}
+            entry: dict[str, Any] = {"n": int(len(x))}
             if len(x):
                 entry.update(x=[float(np.nanmin(x)), float(np.nanmax(x))],
                              y=[float(np.nanmin(y)), float(np.nanmax(y))])

@@ -22,7 +22,7 @@ import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import yaml
 from mcap.exceptions import McapError
@@ -88,12 +88,12 @@ class ScanState:
 class _CountingFile:
     """A read-only file wrapper that tracks the position (StreamReader does not expose it)."""
 
-    def __init__(self, fh) -> None:
+    def __init__(self, fh: BinaryIO) -> None:
         self._fh = fh
         self.pos = 0
 
     def read(self, n: int = -1) -> bytes:
-        data = self._fh.read(n)
+        data: bytes = self._fh.read(n)
         self.pos += len(data)
         return data
 
@@ -108,7 +108,8 @@ def iter_recoverable(path: Path, state: ScanState) -> Iterator[tuple[Channel, Me
         fh.seek(0)
         counting = _CountingFile(fh)
         state.bytes_read = len(_MAGIC)
-        reader = StreamReader(counting, emit_chunks=True, validate_crcs=False,
+        reader = StreamReader(counting,  # type: ignore[arg-type]  # a duck-typed read()
+                              emit_chunks=True, validate_crcs=False,
                               record_size_limit=max(size, 1024))
         records = reader.records
         while True:
@@ -188,7 +189,8 @@ def _read_metadata(folder: Path) -> dict[str, Any] | None:
     try:
         text = (folder / METADATA_FILE).read_text(encoding="utf-8")
         data = yaml.safe_load(text)
-        return data["rosbag2_bagfile_information"]
+        info = data["rosbag2_bagfile_information"]
+        return info if isinstance(info, dict) else None
     except (OSError, yaml.YAMLError, KeyError, TypeError):
         return None
 
@@ -248,7 +250,7 @@ def _type_hash(channel: Channel, msgtype: str) -> str:
 _REPAIRED = "recording cut short (its MCAP had no summary); repaired by apf-multi bag repair"
 
 
-def repair_bag(path: str | os.PathLike) -> RepairReport:
+def repair_bag(path: str | os.PathLike[str]) -> RepairReport:
     """Repair the bag at ``path`` (folder, or its .mcap) in place; see the module doc."""
     folder, mcap = _find_mcap(Path(path))
     meta = _read_metadata(folder)
@@ -328,7 +330,7 @@ def repair_bag(path: str | os.PathLike) -> RepairReport:
     return report
 
 
-def scan_bag(path: str | os.PathLike) -> tuple[dict[str, int], ScanState]:
+def scan_bag(path: str | os.PathLike[str]) -> tuple[dict[str, int], ScanState]:
     """Count the recoverable messages per topic without writing anything (also works on a
     bag that is still being recorded: everything up to the last finished chunk)."""
     _, mcap = _find_mcap(Path(path))

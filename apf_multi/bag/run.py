@@ -110,7 +110,8 @@ class RecordedRun:
 
     @property
     def goals_known(self) -> NDArray[np.bool_]:
-        return np.isfinite(self.goals).all(axis=1)
+        known: NDArray[np.bool_] = np.asarray(np.isfinite(self.goals).all(axis=1), bool)
+        return known
 
 
 # ---------------------------------------------------------------------------------------
@@ -290,7 +291,8 @@ def _dedupe_sorted(stamps: IntArray) -> IntArray:
     order = np.argsort(stamps, kind="stable")
     s = stamps[order]
     keep = np.concatenate([[True], s[1:] != s[:-1]])
-    return order[keep]
+    kept: IntArray = order[keep]
+    return kept
 
 
 def _times(stamps_ns: IntArray, step: float | None) -> FloatArray:
@@ -342,7 +344,8 @@ def _build_trace(names: list[str], odoms: list[TopicArrays], times: list[IntArra
 def _resample(per_robot: list[Samples]) -> tuple[IntArray, FloatArray, FloatArray, FloatArray]:
     start = max(int(r[0][0]) for r in per_robot)
     stop = max(int(r[0][-1]) for r in per_robot)
-    diffs = np.concatenate([np.diff(r[0]) for r in per_robot if len(r[0]) > 1] or [[0]])
+    steps = [np.diff(r[0]) for r in per_robot if len(r[0]) > 1]
+    diffs = np.concatenate(steps) if steps else np.zeros(1, np.int64)
     diffs = diffs[diffs > 0]
     if any(int(r[0][-1]) < start for r in per_robot) or not len(diffs):
         raise BagError("the robots' odometry does not overlap in time; cannot align samples")

@@ -293,9 +293,9 @@ def mcap_metadata(path: Path, summary: Any = None) -> dict[str, dict[str, str]]:
                 for record in make_reader(fh).iter_metadata():
                     out[record.name] = dict(record.metadata)
                 return out
-            for record in StreamReader(fh, skip_magic=False, emit_chunks=True).records:
-                if isinstance(record, Metadata):
-                    out[record.name] = dict(record.metadata)
+            for item in StreamReader(fh, skip_magic=False, emit_chunks=True).records:
+                if isinstance(item, Metadata):
+                    out[item.name] = dict(item.metadata)
     except Exception:  # noqa: BLE001 - a cut or corrupt file: keep what was read
         pass
     return out
@@ -307,7 +307,7 @@ def _custom_from_records(records: dict[str, dict[str, str]]) -> dict[str, str]:
     if "serialized_metadata" in rosbag2:
         try:
             meta = yaml.safe_load(rosbag2["serialized_metadata"]) or {}
-            info = meta.get("rosbag2_bagfile_information", meta)
+            info = meta.get("rosbag2_bagfile_information", meta) or {}
             custom.update({str(k): str(v) for k, v in (info.get("custom_data") or {}).items()})
         except (yaml.YAMLError, AttributeError):
             pass
@@ -463,7 +463,8 @@ class McapSource:
             comp = index.chunk_compression[k]
             records = off + 9 + 8 + 8 + 8 + 4 + 4 + len(comp) + 8
             n = int(index.uncompressed_size[k])
-            raw = mm[records:records + int(index.compressed_size[k])]
+            raw = memoryview(mm)[records:records + int(index.compressed_size[k])]
+            data: bytes | memoryview
             try:
                 if comp == "zstd":
                     data = dctx.decompress(raw, max_output_size=n)

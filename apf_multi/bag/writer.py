@@ -69,7 +69,7 @@ except AttributeError:  # pragma: no cover - depends on how PyYAML was built
     _BaseDumper = yaml.SafeDumper
 
 
-class _Dumper(_BaseDumper):  # type: ignore[misc, valid-type]
+class _Dumper(_BaseDumper):  # type: ignore[misc]
     """Safe YAML dumper that prints multi-line strings (the scenario text) as ``|`` blocks
     and never writes anchors / aliases (rosbag2 writes every QoS profile out in full)."""
 
@@ -232,7 +232,7 @@ def is_bag_folder(path: Path) -> bool:
     return (path / METADATA_FILE).is_file() or any(path.glob("*.mcap"))
 
 
-def resolve_bag_path(bag_dir: str | os.PathLike, scenario_name: str,
+def resolve_bag_path(bag_dir: str | os.PathLike[str], scenario_name: str,
                      when: datetime | None = None) -> Path:
     """Where a new bag goes, given ``--bag DIR`` / the recorder's ``bag_dir``.
 
@@ -304,7 +304,7 @@ class BagWriter:
     methods are thread-safe.
     """
 
-    path: str | os.PathLike
+    path: str | os.PathLike[str]
     custom_data: Mapping[str, str] | None = None
     flush_period: float | None = 0.5
     chunk_size: int = 1 << 20
@@ -419,7 +419,8 @@ class BagWriter:
                 elif now - self._chunk_opened >= self.flush_period:
                     self._flush_locked()  # the open chunk is old: this message starts anew
                     self._chunk_opened = now
-            self._writer.add_message(channel_id, log_time, data,
+            self._writer.add_message(channel_id, log_time,
+                                     data if isinstance(data, bytes) else bytes(data),
                                      log_time if publish_time is None else publish_time,
                                      record.count)
             record.count += 1
@@ -518,7 +519,7 @@ class BagWriter:
     def _write_metadata_file(self, info: dict[str, Any] | None = None) -> None:
         info = self._bag_info() if info is None else info
         self.metadata = {"rosbag2_bagfile_information": info}
-        write_metadata_file(self.path, self.metadata)
+        write_metadata_file(Path(self.path), self.metadata)
         self._metadata_dirty = False
 
 

@@ -70,7 +70,7 @@ def align(offset: int, n: int) -> int:
 def string_end(data: Bytes, offset: int, order: str = "<") -> int:
     """Body offset just past a CDR string whose uint32 length starts at body ``offset``."""
     (length,) = struct.unpack_from(order + "I", data, HEADER_SIZE + offset)
-    return offset + 4 + length
+    return offset + 4 + int(length)
 
 
 def read_string(data: Bytes, offset: int, order: str = "<") -> tuple[str, int]:

@@ -198,8 +198,9 @@ def decode_batch(buf: U8, starts: ArrayLike, lengths: ArrayLike) -> OdometryBatc
         pose = take(buf, at + POSITION, ok, 56, order + "f8")
         twist = take(buf, at + LINEAR, ok, 48, order + "f8")
         if ok.all():  # the usual case: every message little-endian and well formed
-            return OdometryBatch(stamp, pose[:, :3], pose[:, 3:7], twist[:, :3],
-                                 twist[:, 3:6], ok)
+            p = pose.astype(np.float64, copy=False)
+            t = twist.astype(np.float64, copy=False)
+            return OdometryBatch(stamp, p[:, :3], p[:, 3:7], t[:, :3], t[:, 3:6], ok)
         out.stamp_ns[ok] = stamp[ok]
         out.position[ok] = pose[ok, :3]
         out.orientation[ok] = pose[ok, 3:7]

@@ -58,7 +58,8 @@ def scan_values(msg: Any, frame: str | None = None) -> ScanValues:
         raise BadMessage(f"scan: {len(msg.intensities)} intensities for {n} ranges")
     ranges = np.asarray(msg.ranges, dtype=float)
     stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-    return ScanValues(stamp, msg.header.frame_id, float(msg.angle_min) + inc * np.arange(n),
+    angles = (float(msg.angle_min) + inc * np.arange(n)).astype(np.float64)
+    return ScanValues(stamp, msg.header.frame_id, angles,
                       ranges, float(msg.range_min), float(msg.range_max))
 
 

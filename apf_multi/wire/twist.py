@@ -153,7 +153,8 @@ def decode_batch(buf: U8, starts: ArrayLike, lengths: ArrayLike, stamped: bool
         ok &= rel + TWIST_SIZE <= n_ - HEADER_SIZE
         vals = take(buf, s + HEADER_SIZE + rel, ok, TWIST_SIZE, order + "f8")
         if ok.all():
-            return TwistBatch(stamp, vals[:, :3], vals[:, 3:6], ok)
+            v = vals.astype(np.float64, copy=False)
+            return TwistBatch(stamp, v[:, :3], v[:, 3:6], ok)
         out.stamp_ns[ok] = stamp[ok]
         out.linear[ok] = vals[ok, :3]
         out.angular[ok] = vals[ok, 3:6]

@@ -185,3 +185,22 @@ def _supervisor_node_keys(result: RunResult) -> list[str]:
             node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+
+
+def test_status_no_progress_as_the_supervisor_node_reports_it(tmp_path: Path) -> None:
+    """Head-on without the supervisor: both stall; no_progress names them once they have
+    come no PROGRESS_STEP closer for PROGRESS_WINDOW, and never before."""
+    from analysis_bags import DEADLOCK_SCENARIO
+
+    from apf_multi.bag.headless import PROGRESS_WINDOW
+
+    text = DEADLOCK_SCENARIO.replace("duration: 12.0", "duration: 45.0")
+    result = run(parse_scenario_text(text, "headon.yaml"))
+    bag = write_run_bag(result, tmp_path / "bag")
+    status = read_all(bag)["/supervisor/status"]
+    rows = [(t / 1e9, {kv.key: kv.value for kv in s.status[0].values}["no_progress"])
+            for t, s in status]
+    flagged = [t for t, v in rows if v == "robot1,robot2"]
+    assert flagged
+    assert all(v == "" for t, v in rows if t <= PROGRESS_WINDOW)
+    assert flagged[0] > PROGRESS_WINDOW
