@@ -52,9 +52,12 @@ def _vec(v: object, names: str = "xyz") -> list[float]:
     return [float(getattr(v, k)) for k in names]
 
 
-def _fallback(source: Source, batch: Batch, cols: Columns, ok: np.ndarray) -> None:
+def _fallback(source: Source, batch: Batch, cols: Columns, ok: np.ndarray,
+              wanted: set[str]) -> None:
     """Deserialize with rosbags the messages the wire decoders refused (in place)."""
     for i in np.flatnonzero(~ok):
+        if batch.names[batch.topic[i]] not in wanted:
+            continue
         s, n = int(batch.starts[i]), int(batch.lengths[i])
         raw = batch.buf[s:s + n].tobytes()
         try:
@@ -74,32 +77,61 @@ def _fallback(source: Source, batch: Batch, cols: Columns, ok: np.ndarray) -> No
             cols["orientation"][i] = _vec(msg.pose.pose.orientation, "xyzw")
 
 
+RawMessages = dict[str, list[tuple[int, bytes]]]
+
+
 def read_topics(source: Source, topics: Iterable[str], progress: Progress | None = None
                 ) -> dict[str, TopicArrays]:
     """Decode every message of the given Odometry / Twist / TwistStamped topics."""
+    arrays, _ = read_bag(source, topics, (), progress)
+    return arrays
+
+
+def read_bag(source: Source, topics: Iterable[str], raw_topics: Iterable[str],
+             progress: Progress | None = None) -> tuple[dict[str, TopicArrays], RawMessages]:
+    """One pass over the bag: ``topics`` (Odometry / Twist / TwistStamped) decoded into
+    arrays, and the messages of ``raw_topics`` (any type; small topics such as goals,
+    obstacles, status) as ``(log time, bytes)`` in recording order."""
     wanted = set(topics)
+    raw_wanted = set(raw_topics) - wanted
     for topic in wanted:
         info = source.topics.get(topic)
         if info is not None and info.msgtype not in DECODABLE:
             raise BagError(f"{source.path}: topic {topic} has type {info.msgtype}, which the "
                            "analysis cannot read")
     pieces: dict[str, list[Columns]] = {}
-    for batch in source.batches(wanted, progress):
+    raw: RawMessages = {}
+    for batch in source.batches(wanted | raw_wanted, progress):
         which = batch.topic
+        if batch.msgtype not in DECODABLE or not any(batch.names[i] in wanted
+                                                     for i in np.unique(which)):
+            for i, s, n, t in zip(which.tolist(), batch.starts.tolist(),
+                                  batch.lengths.tolist(), batch.log_time.tolist(),
+                                  strict=True):
+                if batch.names[i] in raw_wanted:
+                    raw.setdefault(batch.names[i], []).append((t, batch.buf[s:s + n].tobytes()))
+            continue
         if len(batch.names) > 1 and len(which) > 1 and np.any(which[1:] < which[:-1]):
             # decode in topic order: each topic's rows are then one slice (a view)
             order = np.argsort(which, kind="stable")
             batch = Batch(batch.msgtype, batch.names, which[order], batch.buf,
                           batch.starts[order], batch.lengths[order], batch.log_time[order])
             which = batch.topic
+        bounds = np.searchsorted(which, np.arange(len(batch.names) + 1))
+        extra = [i for i, t in enumerate(batch.names) if t in raw_wanted
+                 and bounds[i + 1] > bounds[i]]
+        for i in extra:  # a raw topic of a decodable type (e.g. a cmd_vel kept raw)
+            for k in range(bounds[i], bounds[i + 1]):
+                s, n = int(batch.starts[k]), int(batch.lengths[k])
+                raw.setdefault(batch.names[i], []).append(
+                    (int(batch.log_time[k]), batch.buf[s:s + n].tobytes()))
         cols, ok = _decode(batch)
         if not ok.all():
-            _fallback(source, batch, cols, ok)
+            _fallback(source, batch, cols, ok, wanted)
         cols["log_time"] = batch.log_time
-        bounds = np.searchsorted(which, np.arange(len(batch.names) + 1))
         for i, topic in enumerate(batch.names):
             a, b = bounds[i], bounds[i + 1]
-            if b > a:
+            if b > a and topic in wanted:
                 pieces.setdefault(topic, []).append({k: v[a:b] for k, v in cols.items()})
     out: dict[str, TopicArrays] = {}
     names = {f.name for f in fields(TopicArrays)}
@@ -111,4 +143,6 @@ def read_topics(source: Source, topics: Iterable[str], progress: Progress | None
             order = np.argsort(log_time, kind="stable")
             merged = {k: v[order] for k, v in merged.items()}
         out[topic] = TopicArrays(source.topics[topic].msgtype, **merged)
-    return out
+    for messages in raw.values():
+        messages.sort(key=lambda m: m[0])
+    return out, raw

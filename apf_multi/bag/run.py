@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from apf_multi.bag.decode import TopicArrays, read_topics
+from apf_multi.bag.decode import RawMessages, TopicArrays, read_bag
 from apf_multi.bag.sources import Source, TopicInfo, open_bag, reason
 from apf_multi.core.control import ControlGains
 from apf_multi.core.frames import quaternion_to_yaw
@@ -195,10 +195,12 @@ def _read(source: Source, path: Path, scenario_in: Scenario | str | Path | None,
     cmd_topics = {t for n in names for t in (cmd_vel_topic(n), cmd_vel_nav_topic(n))
                   if source.topics.get(t, TopicInfo("", 0)).msgtype in COMMAND_TYPES}
     wanted = set(odom_topics) | cmd_topics
-    total = sum(source.topics[t].count for t in wanted)
+    small = {goal_topic(n) for n in names} | {OBSTACLES_TOPIC, STATUS_TOPIC}
+    small = {t for t in small if t in source.topics}
+    total = sum(source.topics[t].count for t in wanted | small)
     update, bar = (None, None) if progress is False else _progress_bar(total, "reading")
     try:
-        arrays = read_topics(source, wanted, update)
+        arrays, raw = read_bag(source, wanted, small, update)
     finally:
         if bar is not None:
             bar.close()
@@ -220,11 +222,12 @@ def _read(source: Source, path: Path, scenario_in: Scenario | str | Path | None,
         notes.append("robots' odometry stamps do not align: resampled onto a common "
                      f"grid of {len(trace.t)} samples by linear interpolation")
 
-    goals, goal_sources, goal_notes = _goals(source, names, scenario)
+    goals, goal_sources, goal_notes = _goals(source, names, scenario, raw)
     notes += goal_notes
-    obstacles, obstacle_specs, obstacle_source, obstacle_notes = _obstacles(source, scenario)
+    obstacles, obstacle_specs, obstacle_source, obstacle_notes = _obstacles(source, scenario,
+                                                                            raw)
     notes += obstacle_notes
-    status = _last_status(source, notes)
+    status = _last_status(source, notes, raw)
     supervisor, supervisor_source = _supervisor_flag(source, scenario, status)
     sources["supervisor"] = supervisor_source
     boosts, boost_source = _attach_commands(trace, stamps, names, arrays, status)
@@ -372,7 +375,14 @@ def _resample(per_robot: list[Samples]) -> tuple[IntArray, FloatArray, FloatArra
 # goals, obstacles, status
 
 
-def _goals(source: Source, names: list[str], scenario: Scenario | None
+def _messages(raw: RawMessages, topics: set[str]) -> list[tuple[str, bytes]]:
+    """``(topic, bytes)`` of ``topics`` in time order (each topic in recording order)."""
+    merged = [(t, topic, data) for topic in topics for t, data in raw.get(topic, [])]
+    merged.sort(key=lambda m: m[0])
+    return [(topic, data) for _, topic, data in merged]
+
+
+def _goals(source: Source, names: list[str], scenario: Scenario | None, raw: RawMessages
            ) -> tuple[FloatArray, list[str], list[str]]:
     goals = np.full((len(names), 2), np.inf)
     origin = ["unknown: no goal_pose in the bag and no scenario"] * len(names)
@@ -384,7 +394,7 @@ def _goals(source: Source, names: list[str], scenario: Scenario | None
     present = {t for t in topics if source.topics.get(t, TopicInfo("", 0)).msgtype
                == POSE_STAMPED}
     last: dict[str, tuple[float, float]] = {}
-    for topic, _, data in source.messages(present):
+    for topic, data in _messages(raw, present):
         try:
             _, frame, x, y, _ = decode_pose_stamped(data)
         except BadMessage as exc:
@@ -405,13 +415,13 @@ def _goals(source: Source, names: list[str], scenario: Scenario | None
     return goals, origin, notes
 
 
-def _obstacles(source: Source, scenario: Scenario | None
+def _obstacles(source: Source, scenario: Scenario | None, raw: RawMessages
                ) -> tuple[Obstacles, tuple[dict[str, Any], ...], str, list[str]]:
     notes: list[str] = []
     specs: list[dict[str, Any]] | None = None
     if source.topics.get(OBSTACLES_TOPIC, TopicInfo("", 0)).msgtype == MARKER_ARRAY:
         last = None
-        for _, _, data in source.messages({OBSTACLES_TOPIC}):
+        for _, data in _messages(raw, {OBSTACLES_TOPIC}):
             last = data
         if last is not None:
             try:
@@ -429,11 +439,11 @@ def _obstacles(source: Source, scenario: Scenario | None
     return Obstacles(), (), "none", notes
 
 
-def _last_status(source: Source, notes: list[str]) -> dict[str, str] | None:
+def _last_status(source: Source, notes: list[str], raw: RawMessages) -> dict[str, str] | None:
     if source.topics.get(STATUS_TOPIC, TopicInfo("", 0)).msgtype != DIAGNOSTIC_ARRAY:
         return None
     values = None
-    for _, _, data in source.messages({STATUS_TOPIC}):
+    for _, data in _messages(raw, {STATUS_TOPIC}):
         try:
             found = supervisor_values(decode_status(data))
         except BadMessage as exc:
