@@ -22,7 +22,6 @@ from typing import Any
 
 import numpy as np
 
-from apf_multi.core.frames import quaternion_to_yaw
 from apf_multi.core.geometry import Obstacles
 from apf_multi.errors import UsageError
 from apf_multi.wire import markers as wire_markers
@@ -36,7 +35,6 @@ from apf_multi.wire.checks import (
     BadMessage,
     check_finite,
     check_frame,
-    check_quaternion,
 )
 from apf_multi.wire.markers import (
     CIRCLES_NS,
@@ -52,11 +50,11 @@ from apf_multi.wire.scan import MAX_SCAN_BEAMS, ScanValues, scan_to_obstacles, s
 __all__ = [
     "CIRCLES_NS", "MAX_COORDINATE", "MAX_OBSTACLES", "MAX_SCAN_BEAMS", "MAX_SPEED",
     "POLYGONS_NS", "BadMessage", "CommandEncoder", "OdometryEncoder", "OdometryValues",
-    "ScanValues", "check_finite", "check_frame", "command_from_cdr", "command_values",
+    "ScanValues", "check_finite", "check_frame", "command_from_cdr",
     "fill_odometry", "fill_scan", "goal_values", "make_command", "make_goal", "make_odometry",
     "make_scan", "markers_to_obstacles", "markers_to_specs", "message_class",
-    "obstacles_to_markers", "odometry_from_cdr", "odometry_values", "pose_array_cdr",
-    "pose_array_from_cdr", "pose_array_values", "scan_to_obstacles", "scan_values",
+    "obstacles_to_markers", "odometry_from_cdr", "pose_array_cdr",
+    "pose_array_from_cdr", "scan_to_obstacles", "scan_values",
     "set_command_cdr", "set_stamp", "specs_to_obstacles", "stamp_to_ns", "status_type",
     "status_values", "twist_type",
 ]
@@ -127,22 +125,6 @@ def fill_odometry(msg: Any, stamp_ns: int, x: float, y: float, qz: float, qw: fl
     msg.twist.twist.angular.z = w
 
 
-def odometry_values(msg: Any, frame: str | None = None) -> OdometryValues:
-    """Checked pose, heading and velocities of an rclpy Odometry (as :func:`odometry_from_cdr`)."""
-    p = msg.pose.pose.position
-    q = msg.pose.pose.orientation
-    t = msg.twist.twist
-    check_finite((p.x, p.y, p.z), "odometry position", MAX_COORDINATE)
-    check_quaternion((q.x, q.y, q.z, q.w), "odometry orientation")
-    check_finite((t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z),
-                 "odometry twist", MAX_SPEED)
-    if frame is not None:
-        check_frame(msg.header.frame_id, frame, "odometry")
-    return OdometryValues(stamp_to_ns(msg.header.stamp), msg.header.frame_id, float(p.x),
-                          float(p.y), float(quaternion_to_yaw(q.x, q.y, q.z, q.w)),
-                          float(t.linear.x), float(t.angular.z))
-
-
 # ---------------------------------------------------------------------------------------
 # velocity commands
 
@@ -159,15 +141,6 @@ def make_command(stamped: bool, frame: str = "") -> Any:
     if stamped:
         msg.header.frame_id = frame
     return msg
-
-
-def command_values(msg: Any) -> tuple[float, float, int | None]:
-    """Checked ``(v, w, stamp_ns)`` of an rclpy Twist (stamp None) or TwistStamped."""
-    twist = msg.twist if hasattr(msg, "twist") else msg
-    check_finite((twist.linear.x, twist.linear.y, twist.linear.z, twist.angular.x,
-                  twist.angular.y, twist.angular.z), "velocity command", MAX_SPEED)
-    stamp = stamp_to_ns(msg.header.stamp) if hasattr(msg, "header") else None
-    return float(twist.linear.x), float(twist.angular.z), stamp
 
 
 # ---------------------------------------------------------------------------------------
@@ -261,22 +234,6 @@ def fill_scan(msg: Any, stamp_ns: int, ranges: np.ndarray) -> None:
     """Write one scan's stamp and ranges (float32) into a reused LaserScan."""
     set_stamp(msg.header.stamp, stamp_ns)
     msg.ranges = array.array("f", np.asarray(ranges, dtype=np.float32).tobytes())
-
-
-# ---------------------------------------------------------------------------------------
-# robot poses
-
-
-def pose_array_values(msg: Any) -> tuple[int, str, np.ndarray]:
-    """Same as :func:`pose_array_from_cdr` for an rclpy PoseArray."""
-    body = np.array([(p.position.x, p.position.y, p.position.z, p.orientation.x,
-                      p.orientation.y, p.orientation.z, p.orientation.w) for p in msg.poses],
-                    dtype=float).reshape(-1, 7)
-    check_finite(body[:, :3], "robot poses position", MAX_COORDINATE)
-    check_finite(body[:, 3:], "robot poses orientation", MAX_QUATERNION)
-    pose = np.column_stack([body[:, 0], body[:, 1],
-                            quaternion_to_yaw(body[:, 3], body[:, 4], body[:, 5], body[:, 6])])
-    return stamp_to_ns(msg.header.stamp), msg.header.frame_id, pose
 
 
 # ---------------------------------------------------------------------------------------

@@ -108,7 +108,6 @@ def test_robot_poses_cdr_is_a_real_pose_array() -> None:
             stamp, got_frame, got = conv.pose_array_from_cdr(blob)
             assert (stamp, got_frame) == (12_345_678_901, frame)
             assert np.array_equal(got, observe(pose)), "heading as a subscriber decodes it"
-        assert np.array_equal(conv.pose_array_values(msg)[2], observe(pose))
     bad = conv.pose_array_cdr(np.array([[math.nan, 0.0, 0.0]]), 0, "odom")
     with pytest.raises(conv.BadMessage):
         conv.pose_array_from_cdr(bad)
@@ -117,44 +116,50 @@ def test_robot_poses_cdr_is_a_real_pose_array() -> None:
 
 
 def test_odometry_and_commands_are_checked() -> None:
+    """The wire layer's raw decoders on rclpy's own serialization (another CDR writer)."""
     from geometry_msgs.msg import Twist, TwistStamped
+    from rclpy.serialization import serialize_message
 
+    from apf_multi.core.frames import yaw_to_quaternion
     from apf_multi.core.runner import observe
     from apf_multi.nodes import conversions as conv
 
+    def odom(msg):
+        return serialize_message(msg)
+
     msg = conv.make_odometry("r1", "odom")
     conv.fill_odometry(msg, 1_500_000_000, 1.0, 2.0, 0.0, 1.0, 0.5, -0.25)
-    o = conv.odometry_values(msg, "odom")
+    o = conv.odometry_from_cdr(odom(msg), "odom")
     assert (o.stamp_ns, o.x, o.y, o.yaw, o.v, o.w) == (1_500_000_000, 1.0, 2.0, 0.0, 0.5, -0.25)
     assert msg.child_frame_id == "r1/base_link"
     yaw = 2.5
-    from apf_multi.core.frames import yaw_to_quaternion
     _, _, qz, qw = yaw_to_quaternion(yaw)
     conv.fill_odometry(msg, 0, 0.0, 0.0, float(qz), float(qw), 0.0, 0.0)
-    assert conv.odometry_values(msg).yaw == observe(np.array([[0.0, 0.0, yaw]]))[0, 2]
+    assert conv.odometry_from_cdr(odom(msg)).yaw == observe(np.array([[0.0, 0.0, yaw]]))[0, 2]
     with pytest.raises(conv.BadMessage, match="frame"):
-        conv.odometry_values(msg, "map")
+        conv.odometry_from_cdr(odom(msg), "map")
     for field, value in [("x", math.nan), ("y", math.inf), ("x", 1e7)]:
         bad = conv.make_odometry("r1", "odom")
         setattr(bad.pose.pose.position, field, value)
         with pytest.raises(conv.BadMessage):
-            conv.odometry_values(bad)
+            conv.odometry_from_cdr(odom(bad))
     zero_q = conv.make_odometry("r1", "odom")
     zero_q.pose.pose.orientation.w = 0.0
     with pytest.raises(conv.BadMessage, match="quaternion"):
-        conv.odometry_values(zero_q)
+        conv.odometry_from_cdr(odom(zero_q))
 
     cmd = Twist()
     cmd.linear.x, cmd.angular.z = 0.7, -0.2
-    assert conv.command_values(cmd) == (0.7, -0.2, None)
+    assert conv.command_from_cdr(serialize_message(cmd), False) == (0.7, -0.2, None)
     stamped = TwistStamped()
+    stamped.header.frame_id = "r1/base_link"
     stamped.twist.linear.x, stamped.twist.angular.z = 0.7, -0.2
     conv.set_stamp(stamped.header.stamp, 42)
-    assert conv.command_values(stamped) == (0.7, -0.2, 42)
+    assert conv.command_from_cdr(serialize_message(stamped), True) == (0.7, -0.2, 42)
     for value in (math.nan, math.inf, -1e4):
         cmd.angular.z = value
         with pytest.raises(conv.BadMessage):
-            conv.command_values(cmd)
+            conv.command_from_cdr(serialize_message(cmd), False)
     with pytest.raises(conv.BadMessage, match="frame"):
         conv.goal_values(conv.make_goal(1.0, 2.0, "map"), "odom")
     assert conv.goal_values(conv.make_goal(1.0, 2.0, "odom"), "odom") == (1.0, 2.0)
