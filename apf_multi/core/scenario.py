@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +25,7 @@ from apf_multi.core.geometry import (
     obstacle_clearance_matrix,
     robot_pairs,
 )
+from apf_multi.core.scale import default_duration, fleet_parameters
 from apf_multi.core.supervisor import StuckParams
 from apf_multi.errors import UsageError
 
@@ -188,10 +189,13 @@ class _Checker:
                                    f"got {value!r}")
         return tuple(self.number(v, f"{where}[{i}]") for i, v in enumerate(value))
 
-    def section(self, data: dict, key: str, cls: type, numbers: dict[str, dict]) -> Any:
+    def section(self, data: dict, key: str, cls: type, numbers: dict[str, dict],
+                defaults: dict[str, Any] | None = None) -> Any:
+        """``cls`` from section ``key``; keys the file leaves out come from ``defaults``
+        (the scale-free ones, see :func:`_scaled_defaults`), else from ``cls``."""
         raw = self.mapping(data.get(key, {}) or {}, key, set(numbers))
         values = {k: self.number(v, f"{key}.{k}", **numbers[k]) for k, v in raw.items()}
-        return cls(**values)
+        return cls(**{**(defaults or {}), **values})
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -252,25 +256,6 @@ def parse_scenario(data: Any, source: str = "<scenario>", text: str = "",
     if not isinstance(name, str) or not name:
         raise c.fail("name", f"must be a non-empty string, got {name!r}")
 
-    step = c.number(data.get("step", 0.05), "step", positive=True, limit=10.0)
-    duration = c.number(data.get("duration", 300.0), "duration", positive=True, limit=1e7)
-    if duration < step:
-        raise c.fail("duration", f"must be at least one step ({step}), got {duration}")
-    if duration / step > MAX_STEPS:
-        raise c.fail("step", f"duration / step must be at most {MAX_STEPS:.0e} steps, got "
-                             f"{duration / step:.3g}")
-    pos = {"positive": True}
-    gains = c.section(data, "gains", Gains, {
-        "k_att": pos, "eta_obstacle": pos, "rho0_obstacle": pos, "eta_robot": pos,
-        "rho0_robot": pos})
-    control = c.section(data, "control", ControlGains, {
-        "k_v": pos, "k_w": pos, "goal_tolerance": pos})
-    stuck = c.section(data, "stuck", StuckParams, {"speed_fraction": pos, "window": pos})
-    if stuck.speed_fraction >= 1:
-        raise c.fail("stuck.speed_fraction", f"must be below 1, got {stuck.speed_fraction}")
-
-    supervisor = _supervisor(c, data.get("supervisor", {}) or {})
-
     defaults_raw = c.mapping(data.get("defaults", {}) or {}, "defaults", _LIMIT_KEYS)
     defaults = {k: c.number(v, f"defaults.{k}", positive=True) for k, v in defaults_raw.items()}
 
@@ -297,6 +282,28 @@ def parse_scenario(data: Any, source: str = "<scenario>", text: str = "",
         if "polygon" in spec:
             polygons.append(np.array(spec["polygon"], dtype=float))
     obstacles = Obstacles.build(circles, polygons)
+
+    scaled = _scaled_defaults(robots, obstacles)
+    step = c.number(data.get("step", scaled["step"]), "step", positive=True, limit=10.0)
+    duration = c.number(data.get("duration", scaled["duration"]), "duration", positive=True,
+                        limit=1e7)
+    if duration < step:
+        raise c.fail("duration", f"must be at least one step ({step}), got {duration}")
+    if duration / step > MAX_STEPS:
+        raise c.fail("step", f"duration / step must be at most {MAX_STEPS:.0e} steps, got "
+                             f"{duration / step:.3g}")
+    pos = {"positive": True}
+    gains = c.section(data, "gains", Gains, {
+        "k_att": pos, "eta_obstacle": pos, "rho0_obstacle": pos, "eta_robot": pos,
+        "rho0_robot": pos}, scaled["gains"])
+    control = c.section(data, "control", ControlGains, {
+        "k_v": pos, "k_w": pos, "goal_tolerance": pos}, scaled["control"])
+    stuck = c.section(data, "stuck", StuckParams, {"speed_fraction": pos, "window": pos},
+                      scaled["stuck"])
+    if stuck.speed_fraction >= 1:
+        raise c.fail("stuck.speed_fraction", f"must be below 1, got {stuck.speed_fraction}")
+
+    supervisor = _supervisor(c, data.get("supervisor", {}) or {}, scaled["supervisor"])
     scenario = Scenario(
         name=name, robots=robots, obstacles=obstacles, obstacle_specs=tuple(specs), gains=gains,
         control=control, supervisor=supervisor, stuck=stuck, step=step, duration=duration,
@@ -307,7 +314,34 @@ def parse_scenario(data: Any, source: str = "<scenario>", text: str = "",
     return scenario
 
 
-def _supervisor(c: _Checker, raw: Any) -> SupervisorSpec:
+def _scaled_defaults(robots: tuple[RobotSpec, ...], obstacles: Obstacles) -> dict[str, Any]:
+    """What a file leaves out, derived from its robots and goals by
+    :func:`apf_multi.core.scale.fleet_parameters` (never a fixed number of metres or
+    seconds): the values of the sections ``gains``, ``control``, ``stuck``, ``supervisor``
+    and the ``step`` and ``duration``."""
+    radii = np.array([r.radius for r in robots])
+    goals = np.array([r.goal for r in robots], dtype=float).reshape(-1, 2)
+    clearance = None
+    if obstacles.count:
+        clearance = float(obstacle_clearance_matrix(goals, radii, obstacles).min())
+    gap = None
+    if len(robots) > 1:
+        delta = np.linalg.norm(goals[:, None, :] - goals[None, :, :], axis=2)
+        gaps = delta - radii[:, None] - radii[None, :]
+        gaps[np.diag_indices(len(robots))] = np.inf
+        gap = float(gaps.min())
+    p = fleet_parameters(radii, [r.v_max for r in robots], [r.a_max for r in robots],
+                         [r.w_max for r in robots], goal_clearance=clearance, goal_gap=gap)
+    travel = max(math.dist(r.start[:2], r.goal) / r.v_max for r in robots)
+    return {
+        "gains": asdict(p.gains), "control": asdict(p.control), "stuck": asdict(p.stuck),
+        "supervisor": p.strategy.supervisor_fields(), "step": p.step,
+        "duration": default_duration(travel, p.scale),
+    }
+
+
+def _supervisor(c: _Checker, raw: Any, defaults: dict[str, Any] | None = None
+                ) -> SupervisorSpec:
     numbers = ("v_min", "d_min", "safety_distance", "horizon", "perturbation_gain",
                "perturbation_time", "virtual_radius", "vortex", "robot_vortex",
                "follow_vortex", "follow_window", "follow_progress", "follow_leave",
@@ -327,7 +361,7 @@ def _supervisor(c: _Checker, raw: Any) -> SupervisorSpec:
         if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
             raise c.fail("supervisor.seed", f"must be a non-negative integer, got {seed!r}")
         values["seed"] = seed
-    return SupervisorSpec(**values)
+    return SupervisorSpec(**{**(defaults or {}), **values})
 
 
 def _robot(c: _Checker, raw: Any, i: int, defaults: dict[str, float]) -> RobotSpec:

@@ -27,6 +27,10 @@ from apf_multi.core.runner import RunResult
 # Both robots reach their goals (time_to_goal set), the supervisor boosts the master.
 TINY_SCENARIO = """\
 name: tiny
+# explicit gains: these runs were designed with fixed gains, not the scale-free
+# defaults a scenario without gains gets (apf_multi.core.scale)
+gains: {k_att: 1.0, eta_obstacle: 100.0, rho0_obstacle: 5.0, eta_robot: 100.0, rho0_robot: 5.0}
+control: {k_v: 0.5, k_w: 2.0, goal_tolerance: 0.5}
 step: 0.05
 duration: 25.0
 supervisor: {enabled: true, v_min: 0.3, d_min: 2.0}
@@ -41,6 +45,10 @@ obstacles:
 # Head-on without the supervisor: both robots stall (stuck intervals, a local minimum).
 DEADLOCK_SCENARIO = """\
 name: deadlock
+# explicit gains: these runs were designed with fixed gains, not the scale-free
+# defaults a scenario without gains gets (apf_multi.core.scale)
+gains: {k_att: 1.0, eta_obstacle: 100.0, rho0_obstacle: 5.0, eta_robot: 100.0, rho0_robot: 5.0}
+control: {k_v: 0.5, k_w: 2.0, goal_tolerance: 0.5}
 step: 0.05
 duration: 12.0
 supervisor: {enabled: false, v_min: 0.3, d_min: 2.0}

@@ -22,6 +22,10 @@ from apf_multi.errors import BagError
 
 SCENARIO = """\
 name: twobots
+# explicit gains: these runs were designed with fixed gains, not the scale-free
+# defaults a scenario without gains gets (apf_multi.core.scale)
+gains: {k_att: 1.0, eta_obstacle: 100.0, rho0_obstacle: 5.0, eta_robot: 100.0, rho0_robot: 5.0}
+control: {k_v: 0.5, k_w: 2.0, goal_tolerance: 0.5}
 step: 0.05
 duration: 15.0
 robots:
