@@ -26,6 +26,9 @@ def _print_summary(summary: dict, out=None) -> None:
           f"{'n/a' if sep is None else f'{sep:.2f} m'}  local minimum "
           f"{'yes' if summary['local_minimum'] else 'no'}  boosts {summary.get('boosts', 0)}",
           file=out)
+    for dead in summary.get("deadlocks", []):
+        print(f"deadlock: {', '.join(dead['robots'])} stuck together "
+              f"{dead['start']:.1f}-{dead['end']:.1f} s", file=out)
     for name, r in summary["robots"].items():
         ttg = ("not reached" if r["time_to_goal"] is None
                else f"reached at {r['time_to_goal']:.2f} s")
@@ -36,12 +39,27 @@ def _print_summary(summary: dict, out=None) -> None:
               f"{'n/a' if clear is None else f'{clear:.2f} m'}, stuck {stuck}", file=out)
 
 
+def _load_with_warnings(path: str):
+    """The scenario, its load-time warnings (why it cannot succeed) said once each on
+    stderr as ``apf-multi: warning: ...``."""
+    import warnings
+
+    from apf_multi.core.feasibility import ScenarioWarning
+    from apf_multi.core.scenario import load_scenario
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ScenarioWarning)
+        scenario = load_scenario(path)
+    for message in scenario.warnings:
+        print(f"apf-multi: warning: {path}: {message}", file=sys.stderr)
+    return scenario
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from apf_multi.core.metrics import summarize
     from apf_multi.core.runner import run
-    from apf_multi.core.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    scenario = _load_with_warnings(args.scenario)
     supervisor = None if args.supervisor is None else args.supervisor
     result = run(scenario, supervisor=supervisor)
     summary = summarize(result.trace, scenario, result.supervisor, result.wall_time)

@@ -10,8 +10,16 @@ Definitions:
 - ``min_separation``: smallest disc-to-disc gap between two robots (negative: overlap);
 - ``collisions``: contacts that begin (robot-robot or robot-obstacle pairs going from a gap
   to an overlap), counted once per contact, not once per sample;
-- ``stuck_intervals``: see :func:`apf_multi.core.supervisor.stuck_intervals`;
-- ``local_minimum``: some instant at which every robot is stuck.
+- ``stuck_intervals``: the intervals during which a robot not at its goal (farther than
+  ``control.goal_tolerance``) stayed slower than ``stuck.speed_fraction * v_max`` for at
+  least ``stuck.window`` (:func:`apf_multi.core.supervisor.stuck_intervals`); a robot at
+  rest 1.5 m short of its goal is stuck, whatever the supervisor's ``d_min``;
+- ``local_minimum``: some instant at which every robot still away from its goal is stuck
+  (robots parked at their goals do not hide it; a single trapped robot is one);
+- ``deadlocks``: every set of two or more robots away from their goals that are stuck
+  together (at the same time, each within ``gains.rho0_robot`` of another of the set) for
+  at least ``stuck.window``: ``{"robots": [names], "start": s, "end": s}``, in order of
+  start, see :func:`deadlocks`.
 """
 
 from __future__ import annotations
@@ -24,7 +32,7 @@ import numpy as np
 from apf_multi.core.geometry import obstacle_pairs, robot_pairs
 from apf_multi.core.runner import Trace
 from apf_multi.core.scenario import Scenario
-from apf_multi.core.supervisor import all_stuck_at_once, stuck_intervals
+from apf_multi.core.supervisor import stuck_intervals
 
 _CHUNK_ELEMENTS = 2_000_000
 
@@ -54,10 +62,11 @@ def summarize(
     clearance, obstacle_contacts = _obstacle_stats(trace, scenario)
     separation, robot_contacts = _robot_stats(trace, radii)
     intervals = [
-        stuck_intervals(trace.t, trace.v[:, i], dist[:, i], float(v_max[i]),
-                        scenario.supervisor.d_min, scenario.stuck)
+        stuck_intervals(trace.t, trace.v[:, i], dist[:, i], float(v_max[i]), tol,
+                        scenario.stuck)
         for i in range(n)
     ]
+    stuck = stuck_mask(trace.t, intervals)
     master = scenario.master_index
     robots = {}
     for i, name in enumerate(trace.names):
@@ -78,10 +87,91 @@ def summarize(
         "wall_time": float(wall_time),
         "collisions": int(obstacle_contacts + robot_contacts),
         "min_separation": _finite_or_none(separation),
-        "local_minimum": all_stuck_at_once(intervals),
+        "local_minimum": local_minimum(stuck, dist > tol),
+        "deadlocks": [
+            {"robots": [trace.names[i] for i in group], "start": t0, "end": t1}
+            for group, t0, t1 in deadlocks(trace.t, stuck, pos, radii,
+                                           scenario.gains.rho0_robot, scenario.stuck.window)],
         "boosts": int(trace.boosted.sum()) if boosts is None else int(boosts),
         "robots": robots,
     }
+
+
+def stuck_mask(t: np.ndarray, intervals: list[list[tuple[float, float]]]) -> np.ndarray:
+    """``(T, N)`` booleans: robot ``i`` is inside one of its stuck intervals at sample k."""
+    mask = np.zeros((len(t), len(intervals)), dtype=bool)
+    for i, spans in enumerate(intervals):
+        for a, b in spans:
+            mask[np.searchsorted(t, a, "left"):np.searchsorted(t, b, "right"), i] = True
+    return mask
+
+
+def local_minimum(stuck: np.ndarray, away: np.ndarray) -> bool:
+    """Some sample at which at least one robot is away from its goal and every robot away
+    from its goal is stuck."""
+    if not stuck.size:
+        return False
+    return bool(np.any(away.any(axis=1) & np.all(stuck | ~away, axis=1)))
+
+
+def deadlocks(t: np.ndarray, stuck: np.ndarray, pos: np.ndarray, radii: np.ndarray,
+              reach: float, window: float) -> list[tuple[tuple[int, ...], float, float]]:
+    """Groups of two or more robots stuck together: ``(robots, start, end)``.
+
+    Time is cut where the set of stuck robots changes; within each piece the stuck robots
+    are linked when their discs come within ``reach`` (the robots' influence distance) at
+    one of five samples spread over the piece, and each connected set of two or more is a
+    group. Consecutive pieces with the same group extend it; a group counts when it lasts
+    ``window``.
+    """
+    if stuck.shape[1] < 2 or not stuck.any():
+        return []
+    change = np.flatnonzero(np.any(stuck[1:] != stuck[:-1], axis=1)) + 1
+    bounds = np.concatenate([[0], change, [len(t)]])
+    open_groups: dict[tuple[int, ...], float] = {}
+    last: dict[tuple[int, ...], float] = {}
+    found: list[tuple[tuple[int, ...], float, float]] = []
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        rows = np.flatnonzero(stuck[a])
+        groups: set[tuple[int, ...]] = set()
+        if len(rows) >= 2:
+            # stuck robots barely move: a few samples of the piece are enough
+            p = pos[np.unique(np.linspace(a, b - 1, 5).round().astype(int))][:, rows]
+            gap = (np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=3)
+                   - radii[rows][:, None] - radii[rows][None, :]).min(axis=0)
+            groups = {g for g in _components(gap <= reach) if len(g) >= 2}
+            groups = {tuple(int(rows[k]) for k in g) for g in groups}
+        for g in list(open_groups):
+            if g not in groups:
+                start = open_groups.pop(g)
+                if last[g] - start >= window - 1e-9:
+                    found.append((g, start, last[g]))
+        for g in groups:
+            open_groups.setdefault(g, float(t[a]))
+            last[g] = float(t[b - 1])
+    for g, start in open_groups.items():
+        if last[g] - start >= window - 1e-9:
+            found.append((g, start, last[g]))
+    return sorted(found, key=lambda x: (x[1], x[0]))
+
+
+def _components(adjacent: np.ndarray) -> list[tuple[int, ...]]:
+    """Connected components of a small symmetric boolean adjacency matrix."""
+    n = len(adjacent)
+    seen = np.zeros(n, dtype=bool)
+    out = []
+    for start in range(n):
+        if seen[start]:
+            continue
+        frontier = np.zeros(n, dtype=bool)
+        frontier[start] = True
+        member = frontier.copy()
+        while frontier.any():
+            frontier = adjacent[frontier].any(axis=0) & ~member
+            member |= frontier
+        seen |= member
+        out.append(tuple(int(i) for i in np.flatnonzero(member)))
+    return out
 
 
 def _finite_or_none(x: float) -> float | None:

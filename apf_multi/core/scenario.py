@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -16,8 +17,10 @@ from typing import Any
 import numpy as np
 import yaml
 
+from apf_multi.core import feasibility
 from apf_multi.core.control import ControlGains, Limits
 from apf_multi.core.escape import STRATEGIES
+from apf_multi.core.feasibility import ScenarioWarning
 from apf_multi.core.fields import Gains
 from apf_multi.core.geometry import (
     Obstacles,
@@ -95,6 +98,7 @@ class Scenario:
     source: str = "<scenario>"
     text: str = ""
     extras: dict = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()  # why it cannot succeed (load_scenario; see feasibility)
 
     @property
     def names(self) -> list[str]:
@@ -208,7 +212,23 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(source, "file", "does not exist") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(source, "file", f"cannot be read ({exc})") from None
-    return parse_scenario_text(text, source, default_name=path.stem)
+    scenario = parse_scenario_text(text, source, default_name=path.stem)
+    found = feasibility_warnings(scenario)
+    for message in found:
+        warnings.warn(f"{source}: {message}", ScenarioWarning, stacklevel=2)
+    return replace(scenario, warnings=found)
+
+
+def feasibility_warnings(s: Scenario) -> tuple[str, ...]:
+    """Why this scenario cannot succeed as written, one sentence per problem, naming the
+    robots (:mod:`apf_multi.core.feasibility`): shared goals, goals the field holds short,
+    goals a robot cannot get to. Empty when none is found."""
+    names, goals, radii = s.names, s.goals, s.radii
+    return tuple(
+        feasibility.shared_goals(names, goals, radii)
+        + feasibility.held_short(names, goals, radii, s.obstacles, s.gains,
+                                 s.control.goal_tolerance)
+        + feasibility.unreachable(names, s.starts, goals, radii, s.obstacles))
 
 
 class _StrictLoader(yaml.SafeLoader):

@@ -69,7 +69,9 @@ def assert_same_summary(got: dict, want: dict, path: str = "") -> None:
         elif isinstance(b, list):
             assert len(a) == len(b), where
             for i, (x, y) in enumerate(zip(a, b, strict=True)):
-                if isinstance(y, list):
+                if isinstance(y, dict):  # e.g. a deadlock: robots, start, end
+                    assert_same_summary(x, y, f"{where}[{i}]")
+                elif isinstance(y, list):
                     assert x == pytest.approx(y, abs=1e-9), f"{where}[{i}]"
                 else:
                     assert x == pytest.approx(y, abs=1e-9), f"{where}[{i}]"
