@@ -9,10 +9,13 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from apf_multi.cli.output import EXIT_BAD_INPUT, error_line, print_summary
+from apf_multi.cli.output import EXIT_BAD_INPUT, error_line, one_line, print_summary
 from apf_multi.errors import UsageError
+
+if TYPE_CHECKING:
+    from apf_multi.core.scenario import Scenario
 
 
 def add_parser(sub: Any) -> None:
@@ -29,12 +32,26 @@ def add_parser(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
+def load_with_warnings(path: str) -> Scenario:
+    """The scenario, its load-time warnings (why it cannot succeed) said once each on
+    stderr as ``apf-multi: warning: ...``."""
+    import warnings
+
+    from apf_multi.core.feasibility import ScenarioWarning
+    from apf_multi.core.scenario import load_scenario
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ScenarioWarning)
+        scenario = load_scenario(path)
+    for message in scenario.warnings:
+        print(f"apf-multi: warning: {one_line(f'{path}: {message}')}", file=sys.stderr)
+    return scenario
+
+
 def run(args: argparse.Namespace) -> int:
     from apf_multi.core.metrics import summarize
     from apf_multi.core.runner import run as run_scenario
-    from apf_multi.core.scenario import load_scenario
-
-    scenario = load_scenario(args.scenario)
+    scenario = load_with_warnings(args.scenario)
     result = run_scenario(scenario, supervisor=args.supervisor)
     summary = summarize(result.trace, scenario, result.supervisor, result.wall_time)
     if args.json:
