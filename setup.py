@@ -35,7 +35,15 @@ ROS_WHEELS = [
     'ros-jazzy-ament-index-python',
 ]
 
+# `apf-multi sweep --scheduler tcp://HOST:PORT` (a Dask distributed cluster) and the local
+# Dask engine; optional: without it the sweep runs on a multiprocessing pool.
+DASK_REQUIRES = [
+    'dask',
+    'distributed',
+]
+
 TEST_REQUIRES = [
+    *DASK_REQUIRES,
     'pytest',
     'pytest-timeout',
     'hypothesis',
@@ -84,6 +92,7 @@ setup(
     ],
     extras_require={
         'ros': ROS_WHEELS,
+        'dask': DASK_REQUIRES,
         'test': TEST_REQUIRES,
     },
     entry_points={

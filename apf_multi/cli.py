@@ -10,6 +10,7 @@ import argparse
 import json
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 from apf_multi.errors import UsageError
 
@@ -85,9 +86,52 @@ def cmd_scenario(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from apf_multi.sweep import sweep_command
+    """``apf-multi sweep``: the typed :func:`apf_multi.sweep.run_sweep` with a progress bar.
 
-    return sweep_command(args)
+    Exit status: 0 complete, 130 Ctrl-C, 1 cluster lost mid-sweep (what finished is kept;
+    the same command resumes), 2 what cannot start (one line, no traceback).
+    """
+    import logging
+
+    from tqdm import tqdm
+
+    from apf_multi.core.families import FAMILIES
+    from apf_multi.sweep import SweepProgress, SweepSpec, parse_names, run_sweep, strategy_names
+
+    spec = SweepSpec(parse_names(args.family, FAMILIES, "family"),
+                     parse_names(args.strategies, strategy_names(), "strategy"),
+                     args.seeds, Path(args.out), n=args.n, workers=args.workers,
+                     scheduler=args.scheduler)
+    # distributed logs every lost connection and retry itself; this command says it once
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    bar: tqdm | None = None
+
+    def progress(p: SweepProgress) -> None:
+        nonlocal bar
+        if bar is None:
+            print(f"sweep: {p.todo} runs to do ({p.kept} already in {p.results}), "
+                  f"{p.engine}", file=sys.stderr)
+            bar = tqdm(total=p.todo, unit="run", file=sys.stderr, mininterval=0.5,
+                       dynamic_ncols=True)
+        bar.update(p.done - bar.n)
+
+    try:
+        result = run_sweep(spec, progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    if result.status == "interrupted":
+        print(f"sweep: interrupted after {result.elapsed:.0f} s; {result.rows} runs kept in "
+              f"{result.results}; run the same command again to resume", file=sys.stderr)
+        return 130
+    if result.status == "failed":
+        print(f"sweep: {result.detail}; {result.rows} runs kept in {result.results}; run the "
+              "same command again (with a live --scheduler) to resume", file=sys.stderr)
+        return 1
+    print(f"sweep: {result.todo} runs in {result.elapsed:.1f} s "
+          f"({result.todo / max(result.elapsed, 1e-9):.2f} runs/s); "
+          f"results in {result.out / 'results.md'}", file=sys.stderr)
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -133,7 +177,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--strategies", default="none,paper", help="comma-separated, or 'all'")
     p.add_argument("--seeds", type=int, default=100)
     p.add_argument("--n", type=int, default=None, help="number of robots")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local processes (default: all cores)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
+                   help="run on a Dask cluster: the address of its `dask scheduler`")
     p.add_argument("--out", required=True, help="results folder (resumes if it exists)")
     p.set_defaults(func=cmd_sweep)
 

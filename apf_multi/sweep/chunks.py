@@ -1,0 +1,199 @@
+"""The unit of sweep work: a chunk of runs, executed by :func:`run_chunk`, which returns rows.
+
+A chunk is runs of one family, robot count and strategy over several seeds. Every engine
+(the local pool, a Dask cluster) hands chunks to :func:`run_chunk` and nothing else, so how
+the runs of a chunk are computed can change (a batched runner stepping the chunk's seeds as
+one array, compiled kernels) without touching the scheduling: it must return one row per
+seed, in the chunk's seed order, equal to what :func:`run_one` gives (``wall_time`` aside).
+
+Rows are plain ``dict[str, str]`` keyed by :data:`COLUMNS` (what ``results.csv`` holds), so
+they cross process and host boundaries as they are; failure scenario files are rebuilt from
+a row by :func:`failure_yaml` where the results are kept, never written by a worker (a
+cluster's workers do not share the results folder).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+from apf_multi.core.families import family_parameters, generate, header_for, to_yaml
+
+DEADLOCK_HOLD = 10.0
+"""Seconds every robot under way must stay stuck before a sweep run is ended as a deadlock
+(twice ``stuck.window``, so ``random`` and ``virtual_obstacle`` get their chance first)."""
+
+COLUMNS = (
+    "family", "n", "strategy", "seed", "success", "deadlock", "timeout", "local_minimum",
+    "collision", "collisions", "reached", "time_to_goal", "path_efficiency", "min_separation",
+    "min_clearance", "boosts", "sim_time", "wall_time",
+)
+KEY = ("family", "n", "strategy", "seed")
+
+Row = dict[str, str]
+"""One run's line of ``results.csv``: every column of :data:`COLUMNS` as its CSV text."""
+RunKey = tuple[str, str, str, str]
+"""(family, n, strategy, seed) as text: what identifies a run in ``results.csv``."""
+
+MAX_CHUNK_SEEDS = 16
+"""Upper bound on the seeds of one chunk (a chunk of the door family is ~1 s of work)."""
+
+
+def strategy_names() -> tuple[str, ...]:
+    """Every escape strategy a sweep can run, in report order."""
+    from apf_multi.core.escape import STRATEGIES
+
+    return tuple(STRATEGIES)
+
+
+def run_key(row: Row) -> RunKey:
+    """The key of a row (what resumption and de-duplication compare)."""
+    return (row["family"], row["n"], row["strategy"], row["seed"])
+
+
+def format_value(x: object, digits: int = 4) -> str:
+    """A value as CSV text: floats to ``digits`` significant digits, None/nan/inf empty."""
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return ""
+    return f"{x:.{digits}g}" if isinstance(x, float) else str(x)
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """Runs of ``family`` with ``n`` robots under ``strategy``, one per seed of ``seeds``."""
+
+    family: str
+    n: int
+    strategy: str
+    seeds: tuple[int, ...]
+
+    def __len__(self) -> int:
+        return len(self.seeds)
+
+    def label(self) -> str:
+        """Short, unique within a sweep: names the chunk in logs and cluster task keys."""
+        return f"{self.family}-n{self.n}-{self.strategy}-s{self.seeds[0]}+{len(self.seeds)}"
+
+
+def run_one(family: str, n: int | None, seed: int, strategy: str) -> Row:
+    """Generate, run and summarise one scenario; its row of ``results.csv``."""
+    from apf_multi.core.metrics import summarize
+    from apf_multi.core.runner import run
+    from apf_multi.core.scenario import parse_scenario
+
+    began = time.perf_counter()
+    data = generate(family, n=n, seed=seed, strategy=strategy)
+    scenario = parse_scenario(data, f"<{data['name']}>")
+    result = run(scenario, stop_on_deadlock=DEADLOCK_HOLD)
+    summary = summarize(result.trace, scenario, result.supervisor, result.wall_time)
+    robots = list(summary["robots"].values())
+    success = all(r["reached"] for r in robots)
+    ended_early = summary["sim_time"] < scenario.duration - 0.5 * scenario.step
+    deadlock = not success and (ended_early or summary["local_minimum"])
+    straight = [math.dist(r.start[:2], r.goal) for r in scenario.robots]
+    ratios = [s / max(r["path_length"], s, 1e-9)
+              for s, r in zip(straight, robots, strict=True) if r["reached"]]
+    clearances = [r["min_obstacle_clearance"] for r in robots
+                  if r["min_obstacle_clearance"] is not None]
+    row: dict[str, object] = {
+        "family": family, "n": len(scenario.robots), "strategy": strategy, "seed": seed,
+        "success": int(success), "deadlock": int(deadlock),
+        "timeout": int(not success and not deadlock),
+        "local_minimum": int(summary["local_minimum"]),
+        "collision": int(summary["collisions"] > 0), "collisions": summary["collisions"],
+        "reached": sum(r["reached"] for r in robots),
+        "time_to_goal": max(r["time_to_goal"] for r in robots) if success else None,
+        "path_efficiency": math.fsum(ratios) / len(ratios) if ratios else None,
+        "min_separation": summary["min_separation"],
+        "min_clearance": min(clearances) if clearances else None,
+        "boosts": summary["boosts"], "sim_time": summary["sim_time"],
+    }
+    row["wall_time"] = time.perf_counter() - began
+    return {k: format_value(row[k]) for k in COLUMNS}
+
+
+def run_chunk(chunk: Chunk) -> list[Row]:
+    """The rows of every run of ``chunk``, in its seed order.
+
+    The one function every engine executes: the place where a batched or compiled runner
+    replaces the per-run loop.
+    """
+    return [run_one(chunk.family, chunk.n, seed, chunk.strategy) for seed in chunk.seeds]
+
+
+# ---------------------------------------------------------------------------------------
+# planning
+
+
+def robot_count(family: str, n: int | None) -> int:
+    """The robots a run of ``family`` has: ``n``, or the family's default."""
+    return int(family_parameters(family)["n"]) if n is None else n
+
+
+def chunk_seeds(runs: int, slots: int) -> int:
+    """Seeds per chunk: about six chunks per worker slot (to balance uneven run times),
+    at most :data:`MAX_CHUNK_SEEDS` (so an interrupted sweep loses little)."""
+    return max(1, min(MAX_CHUNK_SEEDS, math.ceil(runs / max(slots * 6, 1))))
+
+
+def plan_chunks(families: Iterable[str], n: int | None, seeds: int,
+                strategies: Sequence[str], done: set[RunKey], size: int) -> list[Chunk]:
+    """The runs not in ``done``, as chunks of at most ``size`` seeds.
+
+    Seed blocks come first and strategies within them, so whatever part of a sweep has
+    finished covers every strategy on the same seeds.
+    """
+    chunks = []
+    for family in families:
+        count = robot_count(family, n)
+        for first in range(0, seeds, size):
+            block = range(first, min(first + size, seeds))
+            for strategy in strategies:
+                todo = tuple(s for s in block
+                             if (family, str(count), strategy, str(s)) not in done)
+                if todo:
+                    chunks.append(Chunk(family, count, strategy, todo))
+    return chunks
+
+
+# ---------------------------------------------------------------------------------------
+# failures and code identity
+
+
+def failure_stem(row: Row) -> str:
+    """File name (without ``.yaml``) of a failed run's scenario."""
+    return f"{row['family']}_n{row['n']}_{row['strategy']}_s{row['seed']}"
+
+
+def failure_yaml(row: Row) -> str:
+    """The scenario of a failed run (regenerated: families are deterministic per seed), with
+    a header saying how it ended, ready for ``apf-multi run FILE --bag DIR``."""
+    family, n, seed, strategy = row["family"], int(row["n"]), int(row["seed"]), row["strategy"]
+    outcome = "deadlock" if row["deadlock"] == "1" else "timeout"
+    header = (header_for(family, n, seed, strategy)
+              + f"\nSweep outcome: {outcome}, {row['reached']}/{n} robots arrived,"
+              f" {row['collisions']} collisions, ended at {row['sim_time']} s"
+              f" (stop_on_deadlock={DEADLOCK_HOLD:g} s).")
+    return to_yaml(generate(family, n=n, seed=seed, strategy=strategy), header)
+
+
+@lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """What decides a row: a hash of this package's source and the numpy version.
+
+    Workers of a cluster must give the rows this machine would; comparing fingerprints
+    catches a host with another version installed before its rows are mixed in.
+    """
+    import numpy
+
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256(f"numpy {numpy.__version__}\n".encode())
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0")
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
