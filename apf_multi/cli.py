@@ -91,6 +91,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     Exit status: 0 complete, 130 Ctrl-C, 1 cluster lost mid-sweep (what finished is kept;
     the same command resumes), 2 what cannot start (one line, no traceback).
     """
+    import contextlib
     import logging
 
     from tqdm import tqdm
@@ -102,8 +103,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                      parse_names(args.strategies, strategy_names(), "strategy"),
                      args.seeds, Path(args.out), n=args.n, workers=args.workers,
                      scheduler=args.scheduler)
-    # distributed logs every lost connection and retry itself; this command says it once
-    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    if args.scheduler is not None:
+        # distributed logs every lost connection and retry (with tracebacks) itself; this
+        # command says it once. Its import sets its loggers' levels, so quiet them after.
+        with contextlib.suppress(ImportError):
+            import distributed  # noqa: F401
+
+        for name in ["distributed", *logging.root.manager.loggerDict]:
+            if name.split(".")[0] == "distributed":  # some have levels of their own
+                logging.getLogger(name).setLevel(logging.CRITICAL)
     bar: tqdm | None = None
 
     def progress(p: SweepProgress) -> None:

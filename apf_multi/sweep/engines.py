@@ -24,6 +24,7 @@ import uuid
 from collections.abc import Callable, Sequence
 from types import TracebackType
 from typing import Any, Protocol
+from urllib.parse import urlsplit
 
 from apf_multi.sweep.chunks import Chunk, Row, code_fingerprint, run_chunk
 from apf_multi.sweep.results import SweepError
@@ -117,6 +118,23 @@ def run_chunk_checked(chunk: Chunk, fingerprint: str) -> list[Row]:
     return run_chunk(chunk)
 
 
+def check_address(address: str) -> str:
+    """``tcp://HOST:PORT`` (``HOST:PORT`` means tcp; ``tls://`` too), or :class:`SweepError`
+    saying why not."""
+    if "://" not in address:
+        address = f"tcp://{address}"
+    parts = urlsplit(address)
+    try:
+        port = parts.port
+    except ValueError:
+        port = None
+    if parts.scheme not in ("tcp", "tls") or not parts.hostname or port is None or (
+            parts.path not in ("", "/")):
+        raise SweepError(f"--scheduler {address!r} is not a Dask scheduler address "
+                         "(tcp://HOST:PORT, as `dask scheduler` prints it)")
+    return address
+
+
 class DaskEngine:
     """A Dask distributed cluster: its scheduler at ``address`` and whatever workers it has.
 
@@ -130,7 +148,7 @@ class DaskEngine:
         except ImportError:
             raise SweepError("--scheduler needs dask and distributed: "
                              "pip install 'apf_multi[dask]'") from None
-        self.address = address
+        self.address = check_address(address)
         try:
             self.client: Any = Client(address, timeout=timeout, set_as_default=False)
         except (OSError, TimeoutError, ValueError, TypeError) as exc:
@@ -154,7 +172,7 @@ class DaskEngine:
         except BaseException:
             self.close()
             raise
-        self.description = f"Dask cluster at {address}"
+        self.description = f"Dask cluster at {self.address}"
 
     def slots(self) -> int:
         info = self.client.scheduler_info()
@@ -170,7 +188,7 @@ class DaskEngine:
                                       key=f"apf-sweep-{token}-{chunk.label()}")
                    for chunk in chunks]
         try:
-            for future in as_completed(futures):
+            for future in as_completed(futures, loop=self.client.loop):
                 try:
                     rows = future.result()
                 except FutureCancelledError as exc:
