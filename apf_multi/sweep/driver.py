@@ -22,6 +22,7 @@ from apf_multi.sweep.engines import (
     Engine,
     LocalEngine,
     available_cores,
+    check_address,
 )
 from apf_multi.sweep.reports import Summary, write_reports
 from apf_multi.sweep.results import (
@@ -82,6 +83,8 @@ class SweepSpec:
         if self.workers is not None and self.scheduler is not None:
             raise SweepError("--workers is for local runs; with --scheduler the cluster's "
                              "workers run the sweep (start them with --nworkers/--nthreads)")
+        if self.scheduler is not None:
+            check_address(self.scheduler)
         if self.chunk_seeds is not None and self.chunk_seeds < 1:
             raise SweepError(f"chunk_seeds must be at least 1, got {self.chunk_seeds}")
         for family in self.families:  # a bad n fails here, before any run
