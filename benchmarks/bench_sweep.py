@@ -1,115 +1,336 @@
-"""Sweep speed: ``--seeds`` seeds x every strategy of one family, on all cores.
+"""Sweep speed, side by side in one run: old code against current, pool against Dask,
+the headless core against ir-sim. A script that prints ratios, not a timed test.
 
-    python benchmarks/bench_sweep.py [--family door] [--seeds 500] [--workers N]
-                                     [--out DIR] [--profile RUNS]
+    python benchmarks/bench_sweep.py [--family door] [--seeds 100] [--workers N]
+        [--old fd64105] [--repeat 1] [--skip old,engines,irsim] [--irsim-venv DIR]
+        [--robots 2,20,100] [--steps 500]
 
-Runs :func:`apf_multi.sweep.sweep_command` exactly as ``apf-multi sweep FAMILY --strategies
-all --seeds N`` does (into a fresh temporary folder unless ``--out`` is given, so nothing
-is resumed) and prints the wall time, runs/s, simulated steps/s, the machine's load before
-and after (the machine may be shared) and whether the target (< 600 s) is met.
+1. **old vs current**: ``apf-multi sweep FAMILY --strategies all --seeds N --workers W``
+   with the code of commit ``--old`` (``git archive`` into a temporary folder, imported
+   through ``PYTHONPATH``, same venv and dependencies) and with this checkout's, each in a
+   fresh process into a fresh folder; runs/s of each, the ratio (current / old; the target
+   of issue 13 is >= 10), and whether the rows agree (every column but ``wall_time``).
+2. **engines**: the current code on the local pool and on a Dask ``LocalCluster`` with the
+   same worker processes (one thread each, on 127.0.0.1), same sweep: which is faster here.
+3. **headless core vs ir-sim** (2.12.0, installed by this script into its own venv, not a
+   dependency of the package): the same world, robots on a circle swapping sides with a
+   0.02 s step, 2 / 20 / 100 robots; steps/s of each and the ratio per size. ir-sim's robots
+   (diff drive, its default world settings otherwise) use its ``dash`` behaviour (straight
+   to the goal) and its ``rvo`` one (reciprocal velocity obstacles: the robots avoid each
+   other, as ours do); ours are the headless runner (field, control, limits, unicycle,
+   trace) with the supervisor off. The old code's core is timed too (current / old).
 
-``--profile RUNS`` also profiles RUNS runs in this process (one core) with cProfile and
-prints where the time goes, grouped by module: the field, the runner loop, the summary,
-scenario generation and parsing.
+Every timed job runs at the priority of this script (run it with ``nice -n 19`` on a shared
+machine) and prints the load average: on a loaded machine the ratios hold better than the
+absolute figures.
 """
 
 from __future__ import annotations
 
 import argparse
-import cProfile
 import csv
+import json
 import os
 import platform
-import pstats
+import subprocess
 import sys
+import tarfile
 import tempfile
 import time
-from collections import defaultdict
 from pathlib import Path
 
-TARGET_S = 600.0
+REPO = Path(__file__).resolve().parents[1]
+OLD = "fd64105"
+IRSIM_VERSION = "2.12.0"
+STEP = 0.02
+BEHAVIOURS = ("dash", "rvo")
+"""ir-sim behaviours timed: ``dash`` (straight to the goal, no avoidance: ir-sim's cheapest
+step) and ``rvo`` (reciprocal velocity obstacles: robots avoid each other, as ours do)."""
 
 
-def _load() -> str:
+def load() -> str:
     try:
         return " ".join(f"{x:.2f}" for x in os.getloadavg())
     except OSError:
         return "n/a"
 
 
-def bench(family: str, seeds: int, workers: int | None, out: Path) -> dict:
-    from apf_multi.core.escape import STRATEGIES
-    from apf_multi.sweep import available_cores, sweep_command
+def checkout(commit: str, into: Path) -> Path:
+    """The tree of ``commit`` under ``into`` (``git archive``: no worktree to clean up)."""
+    archive = subprocess.run(["git", "-C", str(REPO), "archive", "--format=tar", commit],
+                             check=True, capture_output=True).stdout
+    into.mkdir(parents=True)
+    tar_path = into.with_suffix(".tar")
+    tar_path.write_bytes(archive)
+    with tarfile.open(tar_path) as tar:
+        tar.extractall(into, filter="data")
+    tar_path.unlink()
+    return into
 
-    args = argparse.Namespace(family=family, strategies="all", seeds=seeds, n=None,
-                              workers=workers, out=str(out))
-    load_before = _load()
-    began = time.perf_counter()
-    code = sweep_command(args)
-    wall = time.perf_counter() - began
-    if code != 0:
-        raise SystemExit(f"sweep failed with status {code}")
+
+def env_for(code: Path) -> dict[str, str]:
+    """An environment in which ``import apf_multi`` is the package under ``code``."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(code), *filter(None, [env.get("PYTHONPATH")])])
+    return env
+
+
+def which_code(env: dict[str, str]) -> str:
+    return subprocess.run([sys.executable, "-c", "import apf_multi; print(apf_multi.__file__)"],
+                          env=env, check=True, capture_output=True, text=True).stdout.strip()
+
+
+def rows_of(out: Path) -> list[tuple[str, ...]]:
     with (out / "results.csv").open(newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    steps = sum(float(r["sim_time"]) for r in rows) / 0.05
-    return {"family": family, "seeds": seeds, "strategies": len(STRATEGIES),
-            "runs": len(rows), "wall": wall, "workers": workers or available_cores(),
-            "steps": steps, "cpu_in_runs": sum(float(r["wall_time"]) for r in rows),
-            "load_before": load_before, "load_after": _load()}
+        return sorted(tuple(v for k, v in r.items() if k != "wall_time")
+                      for r in csv.DictReader(fh))
 
 
-def profile(family: str, runs: int) -> None:
-    from apf_multi.core.escape import STRATEGIES
-    from apf_multi.sweep import run_one
+def cli_sweep(code: Path, family: str, seeds: int, workers: int, out: Path) -> float:
+    """Wall time of ``apf-multi sweep`` with the code under ``code`` (a fresh process)."""
+    cmd = [sys.executable, "-m", "apf_multi.cli", "sweep", family, "--strategies", "all",
+           "--seeds", str(seeds), "--workers", str(workers), "--out", str(out)]
+    began = time.perf_counter()
+    proc = subprocess.run(cmd, env=env_for(code), capture_output=True, text=True,
+                          cwd=out.parent)
+    wall = time.perf_counter() - began
+    if proc.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
+    return wall
 
-    jobs = [(seed, s) for seed in range(runs) for s in STRATEGIES][:runs]
-    prof = cProfile.Profile()
-    prof.enable()
-    for seed, strategy in jobs:
-        run_one(family, None, seed, strategy)
-    prof.disable()
-    stats = pstats.Stats(prof)
-    total = stats.total_tt
-    by_module: dict[str, float] = defaultdict(float)
-    for (filename, _, _), (_, _, tottime, _, _) in stats.stats.items():
-        name = Path(filename).name if "apf_multi" in filename else (
-            "numpy" if "numpy" in filename else ("yaml" if "yaml" in filename else
-                                                 ("builtins/C" if filename == "~" else "other")))
-        by_module[name] += tottime
-    print(f"\nprofile of {len(jobs)} runs in one process: {total:.2f} s "
-          f"({total / len(jobs) * 1000:.1f} ms/run); own time by module:")
-    for name, t in sorted(by_module.items(), key=lambda kv: -kv[1])[:12]:
-        print(f"  {name:24s} {t:7.2f} s  {100 * t / total:5.1f} %")
-    print("\ntop functions by own time:")
-    stats.sort_stats("tottime").print_stats(12)
+
+# ---------------------------------------------------------------------------------------
+# 1. old vs current
+
+
+def old_vs_current(args: argparse.Namespace, tmp: Path, old_code: Path) -> None:
+    print(f"\n== 1. the same sweep, code of {args.old} vs current: {args.family}, "
+          f"{args.seeds} seeds x all strategies, {args.workers} workers")
+    print(f"   old code: {which_code(env_for(old_code))}")
+    print(f"   current:  {which_code(env_for(REPO))}")
+    best: dict[str, float] = {}
+    outs: dict[str, Path] = {}
+    for i in range(args.repeat):
+        for name, code in (("old", old_code), ("current", REPO)):
+            out = tmp / f"sweep_{name}_{i}" / "out"
+            out.parent.mkdir()
+            wall = cli_sweep(code, args.family, args.seeds, args.workers, out)
+            runs = len(rows_of(out))
+            print(f"   {name:8s} run {i + 1}: {runs} runs in {wall:6.1f} s = "
+                  f"{runs / wall:6.2f} runs/s   (load {load()})")
+            if wall < best.get(name, float("inf")):
+                best[name], outs[name] = wall, out
+    same = rows_of(outs["old"]) == rows_of(outs["current"])
+    runs = len(rows_of(outs["current"]))
+    print(f"   old {runs / best['old']:.2f} runs/s, current {runs / best['current']:.2f} "
+          f"runs/s: current / old = {best['old'] / best['current']:.2f}x (target >= 10x)")
+    print(f"   rows equal (all columns but wall_time): {'yes' if same else 'NO'}")
+
+
+# ---------------------------------------------------------------------------------------
+# 2. pool vs Dask LocalCluster
+
+
+def engines(args: argparse.Namespace, tmp: Path) -> None:
+    from distributed import LocalCluster
+
+    from apf_multi.core.families import FAMILIES
+    from apf_multi.sweep import SweepSpec, run_sweep, strategy_names
+
+    assert args.family in FAMILIES
+    print(f"\n== 2. engines, current code: {args.family}, {args.seeds} seeds x all "
+          f"strategies, {args.workers} worker processes")
+
+    def spec(out: Path, **where: object) -> SweepSpec:
+        return SweepSpec((args.family,), strategy_names(), args.seeds, out,
+                         **where)  # type: ignore[arg-type]
+
+    walls: dict[str, float] = {}
+    for i in range(args.repeat):
+        out = tmp / f"engine_pool_{i}"
+        result = run_sweep(spec(out, workers=args.workers))
+        walls["pool"] = min(walls.get("pool", float("inf")), result.elapsed)
+        print(f"   pool       run {i + 1}: {result.done} runs in {result.elapsed:6.1f} s = "
+              f"{result.done / result.elapsed:6.2f} runs/s   (load {load()})")
+        began = time.perf_counter()
+        with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
+                          host="127.0.0.1", dashboard_address="127.0.0.1:0") as cluster:
+            started = time.perf_counter() - began
+            result = run_sweep(spec(tmp / f"engine_dask_{i}",
+                                    scheduler=cluster.scheduler_address))
+        walls["dask"] = min(walls.get("dask", float("inf")), result.elapsed + started)
+        print(f"   dask local run {i + 1}: {result.done} runs in {result.elapsed:6.1f} s "
+              f"+ {started:.1f} s cluster start = "
+              f"{result.done / (result.elapsed + started):6.2f} runs/s   (load {load()})")
+    faster = "pool" if walls["pool"] <= walls["dask"] else "Dask LocalCluster"
+    print(f"   pool / Dask wall time = {walls['pool'] / walls['dask']:.2f} "
+          f"(below 1: the pool is faster); faster here: {faster}")
+
+
+# ---------------------------------------------------------------------------------------
+# 3. headless core vs ir-sim on robots swapping sides on a circle
+
+
+def circle(n: int) -> tuple[float, float, float]:
+    """Circle radius (m) for ``n`` robots of radius 0.2 m about 1.5 m apart, the centre."""
+    radius = max(3.0, 1.5 * n / (2 * 3.141592653589793))
+    return radius, radius + 2.0, radius + 2.0
+
+
+CORE_TIMER = r"""
+import json, math, sys, time
+from apf_multi.core.runner import run
+from apf_multi.core.scenario import parse_scenario
+
+n, steps, step, radius, cx, cy, _ = json.loads(sys.argv[1])
+robots = []
+for i in range(n):  # as ir-sim's 'circle' distribution: start at angle i, goal opposite
+    th = 2 * math.pi * i / n
+    robots.append({"name": f"robot{i + 1}",
+                   "start": [cx + radius * math.cos(th), cy + radius * math.sin(th), th - math.pi],
+                   "goal": [cx - radius * math.cos(th), cy - radius * math.sin(th)]})
+data = {"name": f"circle{n}", "step": step, "duration": steps * step,
+        "gains": {"k_att": 1.0, "eta_obstacle": 1.0, "rho0_obstacle": 1.0, "eta_robot": 1.0,
+                  "rho0_robot": 1.0},
+        "control": {"k_v": 0.5, "k_w": 2.0, "goal_tolerance": 0.1},
+        "defaults": {"radius": 0.2, "v_max": 1.0, "w_max": 2.0, "a_max": 2.0,
+                     "alpha_max": 4.0},
+        "robots": robots, "obstacles": [], "supervisor": {"enabled": False}}
+scenario = parse_scenario(data, "<circle>")
+run(scenario, supervisor=False, max_steps=20, stop_when_arrived=False)  # warm up
+best = math.inf
+for _ in range(3):
+    began = time.perf_counter()
+    run(scenario, supervisor=False, max_steps=steps, stop_when_arrived=False)
+    best = min(best, time.perf_counter() - began)
+print(json.dumps({"steps_per_s": steps / best}))
+"""
+
+IRSIM_TIMER = r"""
+import json, math, sys, time, tempfile, os
+import irsim
+
+n, steps, step, radius, cx, cy, behavior = json.loads(sys.argv[1])
+extra = ", vxmax: 1.0, vymax: 1.0, acce: 2.0" if behavior == "rvo" else ""
+world = f'''
+world:
+  height: {2 * cy}
+  width: {2 * cx}
+  step_time: {step}
+  sample_time: {step}
+robot:
+  - number: {n}
+    distribution: {{name: 'circle', radius: {radius}, center: [{cx}, {cy}, 0]}}
+    kinematics: {{name: 'diff'}}
+    shape: {{name: 'circle', radius: 0.2}}
+    vel_max: [1.0, 2.0]
+    behavior: {{name: '{behavior}'{extra}}}
+    goal_threshold: 0.1
+'''
+with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as fh:
+    fh.write(world)
+env = irsim.make(fh.name, display=False, disable_all_plot=True, log_level="WARNING")
+for _ in range(20):  # warm up
+    env.step()
+best = math.inf
+for _ in range(3):
+    began = time.perf_counter()
+    for _ in range(steps):
+        env.step()
+    best = min(best, time.perf_counter() - began)
+os.unlink(fh.name)
+print(json.dumps({"steps_per_s": steps / best, "robots": len(env.robot_list),
+                  "version": irsim.__version__}))
+"""
+
+
+def irsim_python(venv: Path) -> Path:
+    """The python of a venv with ir-sim ``IRSIM_VERSION`` (made on first use)."""
+    python = venv / "bin" / "python"
+    probe = [str(python), "-c", "import irsim; print(irsim.__version__)"]
+    if python.exists() and subprocess.run(
+            probe, capture_output=True, text=True, env=irsim_env()
+            ).stdout.strip().splitlines()[-1:] == [IRSIM_VERSION]:
+        return python
+    print(f"   installing ir-sim {IRSIM_VERSION} into {venv} (once)", flush=True)
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    subprocess.run([str(python), "-m", "pip", "install", "-q", "--disable-pip-version-check",
+                    f"ir-sim=={IRSIM_VERSION}"], check=True)
+    return python
+
+
+def irsim_env() -> dict[str, str]:
+    """ir-sim's own venv, headless: none of this checkout's PYTHONPATH, matplotlib on Agg."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env["MPLBACKEND"] = "Agg"
+    return env
+
+
+def timed(python: str | Path, script: str, params: list, env: dict[str, str]) -> dict:
+    proc = subprocess.run([str(python), "-c", script, json.dumps(params)], env=env,
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise SystemExit(f"timing failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def core_vs_irsim(args: argparse.Namespace, old_code: Path | None) -> None:
+    python = irsim_python(args.irsim_venv)
+    print(f"\n== 3. headless core vs ir-sim {IRSIM_VERSION}: robots on a circle swap "
+          f"sides, {STEP} s step, {args.steps} steps (best of 3)")
+    print(f"   {'robots':>6}  {'core steps/s':>12}  {'x real time':>11}  "
+          + "".join(f"{'ir-sim ' + b:>11}  {'core / it':>9}  " for b in BEHAVIOURS)
+          + (f"{'old core':>9}  {'cur / old':>9}" if old_code else ""))
+    for n in args.robots:
+        params = [n, args.steps, STEP, *circle(n)]
+        ours = timed(sys.executable, CORE_TIMER, [*params, None], env_for(REPO))["steps_per_s"]
+        line = f"   {n:>6}  {ours:>12.0f}  {ours * STEP:>11.0f}  "
+        for behaviour in BEHAVIOURS:
+            theirs = timed(python, IRSIM_TIMER, [*params, behaviour], irsim_env())
+            assert theirs["robots"] == n and theirs["version"] == IRSIM_VERSION, theirs
+            line += f"{theirs['steps_per_s']:>11.0f}  {ours / theirs['steps_per_s']:>8.1f}x  "
+        if old_code is not None:
+            old = timed(sys.executable, CORE_TIMER, [*params, None],
+                        env_for(old_code))["steps_per_s"]
+            line += f"{old:>9.0f}  {ours / old:>8.2f}x"
+        print(line + f"   (load {load()})", flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--family", default="door")
-    parser.add_argument("--seeds", type=int, default=500)
-    parser.add_argument("--workers", type=int, default=None)
-    parser.add_argument("--out", type=Path, default=None, help="keep the results here")
-    parser.add_argument("--profile", type=int, default=0, metavar="RUNS")
+    parser.add_argument("--seeds", type=int, default=100)
+    parser.add_argument("--workers", type=int, default=None,
+                        help="processes (default: all cores)")
+    parser.add_argument("--old", default=OLD, help=f"commit to compare with (default {OLD})")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="runs of each sweep, alternating; the best counts")
+    parser.add_argument("--skip", default="", help="comma-separated: old, engines, irsim")
+    parser.add_argument("--irsim-venv", type=Path,
+                        default=Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+                        / "apf_multi" / f"irsim-{IRSIM_VERSION}-venv")
+    parser.add_argument("--robots", default="2,20,100")
+    parser.add_argument("--steps", type=int, default=500)
     args = parser.parse_args(argv)
-    print(f"python {platform.python_version()} on {platform.machine()}, "
-          f"{os.cpu_count()} cores", file=sys.stderr)
-    with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:
-        out = args.out or Path(tmp) / "out"
-        r = bench(args.family, args.seeds, args.workers, out)
-    print(f"\n{r['family']}: {r['seeds']} seeds x {r['strategies']} strategies = {r['runs']} runs"
-          f" on {r['workers']} workers")
-    print(f"wall time      {r['wall']:.1f} s  (target < {TARGET_S:.0f} s: "
-          f"{'met' if r['wall'] < TARGET_S else 'NOT met'})")
-    print(f"runs/s         {r['runs'] / r['wall']:.2f}")
-    print(f"sim steps/s    {r['steps'] / r['wall']:.0f} (all workers; "
-          f"{r['steps'] / max(r['cpu_in_runs'], 1e-9):.0f} per busy worker)")
-    print(f"worker time    {r['cpu_in_runs']:.1f} s in runs "
-          f"({100 * r['cpu_in_runs'] / (r['wall'] * r['workers']):.0f} % of workers x wall)")
-    print(f"load average   before {r['load_before']}, after {r['load_after']}")
-    if args.profile:
-        profile(args.family, args.profile)
-    return 0 if r["wall"] < TARGET_S else 1
+    from apf_multi.sweep import available_cores
+
+    args.workers = args.workers or available_cores()
+    args.robots = [int(x) for x in args.robots.split(",")]
+    skip = {s.strip() for s in args.skip.split(",") if s.strip()}
+    print(f"python {platform.python_version()} on {platform.machine()}, {os.cpu_count()} "
+          f"cores, load {load()}")
+    with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp_name:
+        tmp = Path(tmp_name)
+        old_code = checkout(args.old, tmp / "old") if "old" not in skip or (
+            "irsim" not in skip) else None
+        if "old" not in skip:
+            assert old_code is not None
+            old_vs_current(args, tmp, old_code)
+        if "engines" not in skip:
+            engines(args, tmp)
+        if "irsim" not in skip:
+            core_vs_irsim(args, old_code)
+    return 0
 
 
 if __name__ == "__main__":
