@@ -68,8 +68,14 @@ def checkout(commit: str, into: Path) -> Path:
     return into
 
 
+NEUTRAL = Path(tempfile.gettempdir())
+"""Where the timed processes start: ``python -c`` and ``-m`` put their working directory
+first on ``sys.path``, so started in a checkout they would import that checkout's code."""
+
+
 def env_for(code: Path) -> dict[str, str]:
-    """An environment in which ``import apf_multi`` is the package under ``code``."""
+    """An environment in which ``import apf_multi`` is the package under ``code`` (for a
+    process started in :data:`NEUTRAL`)."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(code), *filter(None, [env.get("PYTHONPATH")])])
     return env
@@ -77,7 +83,8 @@ def env_for(code: Path) -> dict[str, str]:
 
 def which_code(env: dict[str, str]) -> str:
     return subprocess.run([sys.executable, "-c", "import apf_multi; print(apf_multi.__file__)"],
-                          env=env, check=True, capture_output=True, text=True).stdout.strip()
+                          env=env, check=True, capture_output=True, text=True,
+                          cwd=NEUTRAL).stdout.strip()
 
 
 def rows_of(out: Path) -> list[tuple[str, ...]]:
@@ -106,8 +113,11 @@ def cli_sweep(code: Path, family: str, seeds: int, workers: int, out: Path) -> f
 def old_vs_current(args: argparse.Namespace, tmp: Path, old_code: Path) -> None:
     print(f"\n== 1. the same sweep, code of {args.old} vs current: {args.family}, "
           f"{args.seeds} seeds x all strategies, {args.workers} workers")
-    print(f"   old code: {which_code(env_for(old_code))}")
-    print(f"   current:  {which_code(env_for(REPO))}")
+    imported = {name: which_code(env_for(code)) for name, code in
+                (("old", old_code), ("current", REPO))}
+    print(f"   old code: {imported['old']}\n   current:  {imported['current']}")
+    if not imported["old"].startswith(str(old_code)):
+        raise SystemExit("the old code is not the one imported: " + imported["old"])
     best: dict[str, float] = {}
     outs: dict[str, Path] = {}
     for i in range(args.repeat):
@@ -198,11 +208,12 @@ data = {"name": f"circle{n}", "step": step, "duration": steps * step,
         "robots": robots, "obstacles": [], "supervisor": {"enabled": False}}
 scenario = parse_scenario(data, "<circle>")
 run(scenario, supervisor=False, max_steps=20, stop_when_arrived=False)  # warm up
-best = math.inf
-for _ in range(3):
+best, total, reps = math.inf, 0.0, 0
+while reps < 3 and (reps == 0 or total < 3.0):  # best of 3, or of what fits in ~3 s
     began = time.perf_counter()
     run(scenario, supervisor=False, max_steps=steps, stop_when_arrived=False)
-    best = min(best, time.perf_counter() - began)
+    took = time.perf_counter() - began
+    best, total, reps = min(best, took), total + took, reps + 1
 print(json.dumps({"steps_per_s": steps / best}))
 """
 
@@ -232,12 +243,15 @@ with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as fh:
 env = irsim.make(fh.name, display=False, disable_all_plot=True, log_level="WARNING")
 for _ in range(20):  # warm up
     env.step()
-best = math.inf
-for _ in range(3):
+env.reset()
+best, total, reps = math.inf, 0.0, 0
+while reps < 3 and (reps == 0 or total < 3.0):  # best of 3, or of what fits in ~3 s
+    env.reset()
     began = time.perf_counter()
     for _ in range(steps):
         env.step()
-    best = min(best, time.perf_counter() - began)
+    took = time.perf_counter() - began
+    best, total, reps = min(best, took), total + took, reps + 1
 os.unlink(fh.name)
 print(json.dumps({"steps_per_s": steps / best, "robots": len(env.robot_list),
                   "version": irsim.__version__}))
@@ -268,7 +282,7 @@ def irsim_env() -> dict[str, str]:
 
 def timed(python: str | Path, script: str, params: list, env: dict[str, str]) -> dict:
     proc = subprocess.run([str(python), "-c", script, json.dumps(params)], env=env,
-                          capture_output=True, text=True)
+                          capture_output=True, text=True, cwd=NEUTRAL)
     if proc.returncode != 0:
         raise SystemExit(f"timing failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -277,7 +291,7 @@ def timed(python: str | Path, script: str, params: list, env: dict[str, str]) ->
 def core_vs_irsim(args: argparse.Namespace, old_code: Path | None) -> None:
     python = irsim_python(args.irsim_venv)
     print(f"\n== 3. headless core vs ir-sim {IRSIM_VERSION}: robots on a circle swap "
-          f"sides, {STEP} s step, {args.steps} steps (best of 3)")
+          f"sides, {STEP} s step, {args.steps} steps from the start (best of up to 3)")
     print(f"   {'robots':>6}  {'core steps/s':>12}  {'x real time':>11}  "
           + "".join(f"{'ir-sim ' + b:>11}  {'core / it':>9}  " for b in BEHAVIOURS)
           + (f"{'old core':>9}  {'cur / old':>9}" if old_code else ""))
@@ -310,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
                         default=Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
                         / "apf_multi" / f"irsim-{IRSIM_VERSION}-venv")
     parser.add_argument("--robots", default="2,20,100")
-    parser.add_argument("--steps", type=int, default=500)
+    parser.add_argument("--steps", type=int, default=250, help="steps per timed run")
     args = parser.parse_args(argv)
     from apf_multi.sweep import available_cores
 

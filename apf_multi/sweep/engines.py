@@ -150,7 +150,8 @@ class DaskEngine:
                              "pip install 'apf_multi[dask]'") from None
         self.address = check_address(address)
         try:
-            self.client: Any = Client(address, timeout=timeout, set_as_default=False)
+            self.client: Any = Client(  # type: ignore[no-untyped-call]
+                self.address, timeout=timeout, set_as_default=False)
         except (OSError, TimeoutError, ValueError, TypeError) as exc:
             reason = " ".join(str(exc).split()) or type(exc).__name__
             raise SweepError(f"cannot reach the Dask scheduler at {address} within "
@@ -188,7 +189,8 @@ class DaskEngine:
                                       key=f"apf-sweep-{token}-{chunk.label()}")
                    for chunk in chunks]
         try:
-            for future in as_completed(futures, loop=self.client.loop):
+            for future in as_completed(  # type: ignore[no-untyped-call]
+                    futures, loop=self.client.loop):
                 try:
                     rows = future.result()
                 except FutureCancelledError as exc:

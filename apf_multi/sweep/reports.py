@@ -63,12 +63,12 @@ def summarize_rows(rows: Iterable[Row]) -> Summary:
     return out
 
 
-def _pct(entry: dict, rate: str) -> str:
+def _pct(entry: dict[str, Any], rate: str) -> str:
     return (f"{100 * entry[rate]:.1f} [{100 * entry[rate + '_lo']:.1f}, "
             f"{100 * entry[rate + '_hi']:.1f}]")
 
 
-def _mean(entry: dict, name: str, digits: int) -> str:
+def _mean(entry: dict[str, Any], name: str, digits: int) -> str:
     mean, lo, hi = entry[name], entry[name + "_lo"], entry[name + "_hi"]
     if not math.isfinite(mean):
         return "n/a"
@@ -112,10 +112,10 @@ def markdown(summary: Summary, command: str = "") -> str:
         for s in strategies:
             cells = []
             for f, n in groups:
-                e = by.get((f, n, s))
-                cell = "" if e is None else f"{100 * e['success']:.1f}"
-                if e is not None and e["collision"] > 0:
-                    cell += f" ({100 * e['collision']:.1f} coll.)"
+                found = by.get((f, n, s))
+                cell = "" if found is None else f"{100 * found['success']:.1f}"
+                if found is not None and found["collision"] > 0:
+                    cell += f" ({100 * found['collision']:.1f} coll.)"
                 cells.append(cell)
             lines.append(f"| {s} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
@@ -152,9 +152,9 @@ def plot_summary(summary: Summary, out: Path) -> list[Path]:
     width = 0.8 / max(len(strategies), 1)
     x = np.arange(len(groups))
     labels = [f"{f}\n(n={n})" for f, n in groups]
-    written = []
+    written: list[Path] = []
 
-    def bars(ax, metric: str, scale: float, interval: str) -> None:
+    def bars(ax: Any, metric: str, scale: float, interval: str) -> None:
         for k, s in enumerate(strategies):
             vals, lo, hi = [], [], []
             for f, n in groups:
@@ -171,7 +171,7 @@ def plot_summary(summary: Summary, out: Path) -> list[Path]:
         ax.grid(axis="y", alpha=0.3)
         ax.set_title(f"{metric.replace('_', ' ')} ({interval})")
 
-    def save(fig, legend_ax, anchor: float, name: str) -> None:
+    def save(fig: Any, legend_ax: Any, anchor: float, name: str) -> None:
         legend_ax.legend(ncol=min(len(strategies), 7), fontsize=8, loc="upper center",
                          bbox_to_anchor=(0.5, anchor))
         fig.tight_layout()
