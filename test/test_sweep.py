@@ -30,6 +30,12 @@ def sweep(out: Path, *args: str, timeout: float = 120) -> subprocess.CompletedPr
                           text=True, timeout=timeout)
 
 
+def ctrl_c_default() -> None:
+    """In the child: SIGINT raises KeyboardInterrupt even when this test runs in a
+    background job (whose shell made SIGINT ignored, a disposition children inherit)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def rows_of(out: Path) -> list[dict[str, str]]:
     with (out / "results.csv").open(newline="") as fh:
         return list(csv.DictReader(fh))
@@ -156,7 +162,8 @@ def test_interrupt_keeps_finished_runs_and_resume_completes(tmp_path):
     out = tmp_path / "res"
     args = ("clutter", "--strategies", "all", "--seeds", "16", "--workers", "2")
     proc = subprocess.Popen([*CLI, "sweep", *args, "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=ctrl_c_default)
     deadline = time.monotonic() + 60
     results = out / "results.csv"
     try:

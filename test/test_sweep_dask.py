@@ -22,6 +22,7 @@ from pathlib import Path
 
 import pytest
 from distributed import Client
+from test_sweep import ctrl_c_default
 
 from apf_multi.sweep import COLUMNS, SweepSpec, read_results, run_sweep
 
@@ -137,7 +138,7 @@ def sweep_args(out: Path, address: str) -> list[str]:
 
 def start_sweep(out: Path, address: str) -> subprocess.Popen:
     return subprocess.Popen(sweep_args(out, address), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=ctrl_c_default)
 
 
 def wait_for_rows(proc: subprocess.Popen, out: Path, count: int = 1) -> int:

@@ -135,7 +135,7 @@ def robot_count(family: str, n: int | None) -> int:
     return int(family_parameters(family)["n"]) if n is None else n
 
 
-def chunk_seeds(runs: int, slots: int) -> int:
+def default_chunk_seeds(runs: int, slots: int) -> int:
     """Seeds per chunk: about six chunks per worker slot (to balance uneven run times),
     at most :data:`MAX_CHUNK_SEEDS` (so an interrupted sweep loses little)."""
     return max(1, min(MAX_CHUNK_SEEDS, math.ceil(runs / max(slots * 6, 1))))

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Literal
 
 from apf_multi.core.families import FAMILIES, generate
-from apf_multi.sweep.chunks import Chunk, Row, chunk_seeds, plan_chunks, strategy_names
+from apf_multi.sweep.chunks import Chunk, Row, default_chunk_seeds, plan_chunks, strategy_names
 from apf_multi.sweep.engines import (
     ClusterError,
     DaskEngine,
@@ -171,7 +171,7 @@ def run_sweep(spec: SweepSpec, progress: Progress | None = None) -> SweepResult:
                                size)
 
         todo = sum(len(c) for c in plan(spec.seeds))
-        chunks = plan(spec.chunk_seeds or chunk_seeds(todo, engine.slots()))
+        chunks = plan(spec.chunk_seeds or default_chunk_seeds(todo, engine.slots()))
 
         def report() -> None:
             if progress is not None:

@@ -87,12 +87,12 @@ class ResultsWriter:
                 continue
             self.keys.add(key)
             new.append(row)
-        self._writer.writerows(new)
-        self._fh.flush()
-        for row in new:
+        for row in new:  # scenario files first: a kill in between leaves no row without one
             if row["success"] == "0":
                 (self.failures / f"{failure_stem(row)}.yaml").write_text(
                     failure_yaml(row), encoding="utf-8")
+        self._writer.writerows(new)
+        self._fh.flush()
         self.written += len(new)
         return len(new)
 
