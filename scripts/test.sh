@@ -12,7 +12,7 @@ echo "== ruff check ($(ruff --version))"
 ruff check .
 
 echo "== mypy --strict ($(mypy --version)): the typed packages (settings in pyproject.toml)"
-mypy apf_multi/bag apf_multi/wire
+mypy apf_multi/bag apf_multi/wire apf_multi/sweep
 
 echo "== pytest (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE)"
 run_pytest() { python -X faulthandler -m pytest -q --timeout="${APF_TEST_TIMEOUT:-120}" test/ "$@"; }
