@@ -126,15 +126,17 @@ def test_every_float_field_of_every_input_type_is_refused_or_unused(faults) -> N
         for path in paths:
             for bad in BAD:
                 tried += 1
+                faults.inject()
                 try:
                     out = decode(mutate(base, path, bad))
                 except conv.BadMessage:
                     refused += 1
+                    faults.survive()
                     continue
                 assert all(math.isfinite(v) for v in out), (kind, path, bad, out)
                 assert out == good, f"{kind} {'.'.join(map(str, path))} = {bad} changed the " \
                                     f"result without being refused: {out} vs {good}"
-    faults.fault(n=tried)
+                faults.survive()
     faults.note = f"{tried} mutated messages, {refused} refused, rest unused fields"
     assert refused > 100
 
@@ -234,8 +236,8 @@ def test_bad_messages_over_dds_never_reach_a_robot_or_a_bag(ros, tmp_path, fault
     for topic in targets["goal_pose"][1]:
         pubs[topic].publish(wrong)
         n_sent += 1
+    faults.inject(n_sent)
     ros.spin_for(2.5)
-    faults.fault(n=n_sent)
     assert not sim.finished and sim.sim_time > 5.0
     tr = sim.trace()
     assert np.all(np.isfinite(tr.pose)) and np.all(np.isfinite(tr.v))
@@ -271,6 +273,7 @@ def test_bad_messages_over_dds_never_reach_a_robot_or_a_bag(ros, tmp_path, fault
                 assert np.all(np.isfinite(values)), (topic, key)
                 total += values.size
     assert total > 0
+    faults.survive(n_sent)
     faults.note = (f"{n_sent} bad messages; warnings: {sum(len(t) for t in warned.values())} "
                    f"over {len(warned)} topics")
 
@@ -294,9 +297,10 @@ def test_empty_and_oversized_obstacle_arrays(ros, tmp_path, faults) -> None:
     assert ros.wait(lambda: pub.get_subscription_count() > 0, 10)
     known = pl.obstacles
     pub.publish(MarkerArray())
-    faults.fault()
+    faults.inject()
     assert ros.wait(lambda: pl.rejected["obstacles"] >= 1, 5)
     assert pl.obstacles is known
+    faults.survive()
     big = MarkerArray()
     template = conv.obstacles_to_markers(
         __import__("apf_multi.core.geometry", fromlist=["Obstacles"]).Obstacles.build(
@@ -311,7 +315,7 @@ def test_empty_and_oversized_obstacle_arrays(ros, tmp_path, faults) -> None:
     n0 = len(sent)
     t0 = time.monotonic()
     pub.publish(big)
-    faults.fault()
+    faults.inject()
     assert ros.wait(lambda: pl.rejected["obstacles"] >= 2, 20), "20 000 markers were taken"
     assert pl.obstacles is known
     n0, t0 = len(sent), time.monotonic()  # (decoding 20k markers in Python takes a while)
@@ -319,6 +323,7 @@ def test_empty_and_oversized_obstacle_arrays(ros, tmp_path, faults) -> None:
     rate = (len(sent) - n0) / (time.monotonic() - t0)
     assert rate > 40, f"planners stalled: {rate:.1f} commands/s (2 x 20 Hz x rtf 4 expected)"
     assert np.all(np.isfinite(sim.base.pose)) and sim.base.v.min() > 0.3
+    faults.survive()
     faults.note = f"commands kept at {rate:.0f}/s (2 planners) with 20k markers"
 
 
@@ -348,10 +353,11 @@ def test_cmd_vel_flood_at_1khz(ros, tmp_path, faults) -> None:
     wall = time.monotonic() - t0
     got = int(sim.cmd_count[1] - n0)
     rtf = (sim.k - k0) * sim.dt / wall
-    faults.fault(n=count[0])
+    faults.inject(count[0])
     faults.lost = max(0, count[0] - got)  # flood messages beyond the history depth
     assert count[0] >= 1500, count[0]
     assert rtf > 2.0, f"simulator slowed to real-time factor {rtf:.2f} (asked 4)"
     assert got > count[0] // 4, (got, count[0])
     assert np.all(np.isfinite(sim.base.pose)) and not sim.finished
+    faults.survive(count[0])
     faults.note = f"{count[0]} sent in {wall:.1f}s, sim rtf {rtf:.1f} (asked 4)"

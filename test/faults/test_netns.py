@@ -167,7 +167,7 @@ def _scenario_run(hosts: Hosts, procs, tmp_path: Path, faults) -> None:
         "the robots never drove across the namespaces"
     hosts.cut("a", up=False)
     t_cut = now()
-    faults.fault()
+    faults.inject()
     assert _wait(lambda: now() > t_cut + 4.0, 20), "simulator stalled"
     stopped = speed("na", t_cut + 1.2)
     assert stopped and all(v == 0.0 for v in stopped), f"robot na drove on blind: {stopped}"
@@ -177,5 +177,6 @@ def _scenario_run(hosts: Hosts, procs, tmp_path: Path, faults) -> None:
     assert _wait(lambda: speed("na", t_up)[-1:] > [0.5], 60), \
         "robot na did not recover after the link came back"
     recovered = next(t for t, v in _samples(log)["na"] if t >= t_up and v > 0.5)
+    faults.survive()
     faults.note = (f"stopped by the watchdog; drove again {recovered - t_up:.1f} sim s "
                    "after the link came back, no restart")

@@ -75,7 +75,7 @@ def test_killed_planner_stops_its_robot_and_a_restarted_one_takes_over(
                     timeout=40), (sim.started, sim.base.v, pa.report())
     pa.kill()
     t_kill = sim.sim_time
-    faults.fault()
+    faults.inject()
     assert ros.wait(lambda: sim.sim_time >= t_kill + SHM_STALL + 1.0, timeout=20)
     stopped = _speeds(sim, 0, t_kill + STOP_MARGIN)
     assert stopped.size and np.all(stopped == 0.0), f"robot dpa still moving: {stopped[:5]}"
@@ -88,6 +88,7 @@ def test_killed_planner_stops_its_robot_and_a_restarted_one_takes_over(
     assert summary["robots"]["dpa"]["reached"] and summary["robots"]["dpb"]["reached"], summary
     assert summary["collisions"] == 0
     assert 1.0 < x_stop < 13.0, x_stop  # it was stopped part way, not at the start or goal
+    faults.survive()
     faults.note = (f"killed at t={t_kill:.2f}s, stopped by t+{STOP_MARGIN:.2f}s, restarted; "
                    f"neighbour slow {slow:.2f} sim s")
 
@@ -118,7 +119,7 @@ def test_killed_supervisor_leaves_the_master_stopped_not_boosting(
          sup.report())
     sup.kill()
     t_kill = sim.sim_time
-    faults.fault()
+    faults.inject()
     assert ros.wait(lambda: sim.sim_time >= t_kill + SHM_STALL + 1.0, timeout=20)
     stopped = _speeds(sim, 0, t_kill + STOP_MARGIN)
     assert np.all(stopped == 0.0), f"master still moving after its supervisor died: {stopped}"
@@ -128,6 +129,7 @@ def test_killed_supervisor_leaves_the_master_stopped_not_boosting(
     t_restart = sim.sim_time
     assert ros.wait(lambda: sim.sim_time > t_restart and sim.base.v[0] > 0.6, timeout=30), \
         ("master did not resume through a restarted supervisor", status[-1:], sup2.report())
+    faults.survive()
     faults.note = (f"master stops (watchdog); resumes when the supervisor is back; "
                    f"neighbour slow {slow:.2f} sim s")
 
@@ -157,7 +159,7 @@ def test_killed_simulator_planner_publishes_zero_and_says_why(ros, procs, tmp_pa
     assert ros.wait(lambda: any(v > 0.5 for _, v in cmds[-5:]), timeout=40), sim.report()
     sim.kill()
     t_kill = time.monotonic()
-    faults.fault()
+    faults.inject()
     assert ros.wait(lambda: any(t > t_kill + 0.2 and v == 0.0 for t, v in cmds), timeout=10), \
         f"no zero command after the simulator died (last: {cmds[-3:]})"
     ros.spin_for(1.5)
@@ -166,4 +168,5 @@ def test_killed_simulator_planner_publishes_zero_and_says_why(ros, procs, tmp_pa
     said = [m for _, _, m in logs.lines if "publishing zero" in m]
     assert len(said) == 1, logs.lines
     assert math.isfinite(cmds[-1][1])
+    faults.survive()
     faults.note = "zero + one warning: " + said[0][:60]

@@ -78,10 +78,10 @@ def test_disk_full_stops_the_bag_not_the_run(ros, tmp_path, faults) -> None:
         logs = LogWatch(ros.node("df_test"), {rec.get_logger().name})
         assert ros.wait(lambda: rec.failure is not None, timeout=40), \
             f"tmpfs never filled: {rec.counts()}"
-        faults.fault()
+        faults.inject()
         t_fail = sim.sim_time
-        assert "No space" in rec.failure or "ENOSPC" in rec.failure or "28" in rec.failure, \
-            rec.failure
+        assert "No space" in rec.failure or "ENOSPC" in rec.failure \
+            or "Errno 28" in rec.failure, rec.failure
         assert ros.wait(lambda: sim.sim_time > t_fail + 4.0, timeout=10), "run stopped"
         assert sim.base.v.min() > 0.5 and not sim.finished
         errors = [m for _, _, m in logs.lines if "recording stopped" in m]
@@ -93,6 +93,7 @@ def test_disk_full_stops_the_bag_not_the_run(ros, tmp_path, faults) -> None:
     readable = _readable(tmp_path / "copy")
     faults.lost = int(sum(written.values()) - readable)
     assert readable > 0.5 * sum(written.values()), (readable, written)
+    faults.survive()
     faults.note = f"failed at t={t_fail:.1f}s; {readable}/{sum(written.values())} readable"
 
 
@@ -105,12 +106,13 @@ def test_bag_folder_removed_mid_run(ros, tmp_path, faults) -> None:
                                flush_period=0.2, context=ros.context))
     assert ros.wait(lambda: sum(rec.counts().values()) > 200, timeout=20)
     shutil.rmtree(tmp_path / "bag")
-    faults.fault()
+    faults.inject()
     t_rm = sim.sim_time
     assert ros.wait(lambda: rec.failure is not None, timeout=10), "removal never noticed"
     assert ros.wait(lambda: sim.sim_time > t_rm + 4.0, timeout=10)
     assert sim.base.v.min() > 0.5 and not sim.finished
     rec.close()
+    faults.survive()
     faults.note = rec.failure[:70]
 
 
@@ -126,18 +128,21 @@ def test_sigkilled_recorder_leaves_a_repairable_bag_and_the_run_goes_on(
                     and any(bag.glob("*.mcap")) and next(bag.glob("*.mcap")).stat().st_size
                     > 20000, timeout=40), rec.report()
     os.killpg(rec.popen.pid, signal.SIGKILL)
-    faults.fault()
+    faults.inject()
     t_kill = sim.sim_time
     assert ros.wait(lambda: sim.sim_time > t_kill + 4.0, timeout=10)
     assert sim.base.v.min() > 0.5
     readable = _readable(bag)
-    steps = int(t_kill / sim.dt)
     from apf_multi.bag.reader import BagSource, read_topics
 
     with BagSource(bag) as src:
         odom = read_topics(src, {"/ska/odom"})["/ska/odom"]
-    assert np.all(np.isfinite(odom.position))
+    assert len(odom) and np.all(np.isfinite(odom.position))
+    # what the kill lost: the steps from the first recorded one (the recorder starts after the
+    # simulator, later on a loaded machine) to the kill, less those in the bag
+    steps = int(round(t_kill / sim.dt - odom.stamp_ns[0] * 1e-9 / sim.dt)) + 1
     # at rtf 4 a 0.25 s flush period is 1 s of sim time, 20 samples: lose at most ~2 periods
     faults.lost = max(0, steps - len(odom))
     assert steps - len(odom) <= 2 * 20 + 5, (len(odom), steps)
+    faults.survive()
     faults.note = f"{readable} messages readable after repair; odom {len(odom)}/{steps}"

@@ -54,13 +54,14 @@ def test_odometry_that_stops_gives_zero_once_said(ros, faults) -> None:
         ros.spin_for(0.02)
     assert ros.wait(lambda: cmds and cmds[-1][1] > 0.1, 5)
     t_stop = time.monotonic()
-    faults.fault()
+    faults.inject()
     ros.spin_for(1.0)
     late = [v for t, v, _ in cmds if t > t_stop + 0.3 + 0.1]
     assert late and all(v == 0.0 for v in late), late[:5]
     assert len([m for _, _, m in logs.lines if "stale" in m]) == 1, logs.lines
     pub.publish(odometry(2.0, 0.0, 0.0, 2 * S))
     assert ros.wait(lambda: cmds[-1][1] > 0.1, 5), "did not resume"
+    faults.survive()
 
 
 def test_out_of_order_odometry_is_dropped(ros, faults) -> None:
@@ -71,9 +72,10 @@ def test_out_of_order_odometry_is_dropped(ros, faults) -> None:
     pub.publish(odometry(1.1, 0.0, 0.0, 10 * S + S // 10))
     assert ros.wait(lambda: pl.pose[pl.me, 0] == pytest.approx(1.1), 5)
     pub.publish(odometry(-5.0, 3.0, 1.0, 10 * S + S // 20))  # late: arrives after 10.1 s
-    faults.fault()
+    faults.inject()
     assert ros.wait(lambda: pl.rejected["odom"] >= 1, 5)
     assert pl.pose[pl.me, 0] == pytest.approx(1.1) and pl.own_stamp == 10 * S + S // 10
+    faults.survive()
 
 
 def test_future_stamp_does_not_lock_out_real_odometry(ros, faults) -> None:
@@ -84,13 +86,14 @@ def test_future_stamp_does_not_lock_out_real_odometry(ros, faults) -> None:
     pub.publish(odometry(1.0, 0.0, 0.0, 10 * S))
     assert ros.wait(lambda: pl.own_stamp == 10 * S, 5)
     pub.publish(odometry(1.0, 0.0, 0.0, 10**6 * S))
-    faults.fault()
+    faults.inject()
     assert ros.wait(lambda: pl.own_stamp == 10**6 * S, 5)
     for k in range(1, 6):
         pub.publish(odometry(1.0 + 0.1 * k, 0.0, 0.0, 10 * S + k * S // 20))
     assert ros.wait(lambda: pl.pose[pl.me, 0] == pytest.approx(1.5), 5), pl.pose
     assert pl.rejected["odom time"] == 1
     assert ros.wait(lambda: cmds and cmds[-1][1] > 0.1, 5)
+    faults.survive()
 
 
 def test_clock_jumping_back_resets_instead_of_using_a_negative_age(ros, faults) -> None:
@@ -118,13 +121,14 @@ def test_clock_jumping_back_resets_instead_of_using_a_negative_age(ros, faults) 
     n0 = len(cmds)
     for k in range(40):  # the clock restarts; odometry not yet
         tick(10 * S + k * S // 20, with_odom=False)
-    faults.fault()
+    faults.inject()
     after = [v for _, v, _ in cmds[n0 + 3:]]
     assert after and all(v == 0.0 for v in after), f"drove on a stale pose: {after[:5]}"
     for k in range(40, 50):
         tick(10 * S + k * S // 20)
     assert ros.wait(lambda: cmds[-1][1] > 0.1, 5), "did not resume after the restart"
     assert pl.rejected["odom time"] == 1
+    faults.survive()
 
 
 def test_supervisor_stuck_detector_resets_when_time_jumps_back(ros, faults) -> None:
@@ -143,10 +147,11 @@ def test_supervisor_stuck_detector_resets_when_time_jumps_back(ros, faults) -> N
     for t in np.arange(50.0, 52.0, 0.1):
         feed(t)
     assert not sup.stuck[sup.mi]
-    faults.fault()
+    faults.inject()
     for t in np.arange(1.0, 7.05, 0.1):
         feed(t)
     assert sup.stuck[sup.mi], "stuck detector computed with the old (later) start time"
     assert sup.rejected[f"/{sup.master}/odom time"] == 1
     feed(6.95)  # a late sample within the same run is dropped, not a reset
     assert sup.rejected[f"/{sup.master}/odom"] == 1
+    faults.survive()
