@@ -3,7 +3,8 @@
 * Every test session runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (no multicast off
   the machine) and its own ``ROS_DOMAIN_ID`` in 1..100, reserved with a lock file so two
   sessions on one machine never share a domain. ``APF_TEST_ROS_DOMAIN_ID`` pins it.
-* ``@pytest.mark.ros`` skips a test, with the reason, when ``rclpy`` cannot be imported.
+* ``@pytest.mark.ros`` skips a test, with the reason, when ``rclpy`` cannot be imported;
+  with ``APF_TEST_REQUIRE_ROS=1`` (scripts/test.sh, whose env.sh installs ROS) it fails.
 * ``colcon_prefix`` (session fixture) builds this package with colcon into a temp dir and
   returns where it landed, plus the environment of its ``setup.bash``, so tests can run
   ``<prefix>/lib/apf_multi/<exe>`` the way ``ros2 run apf_multi <exe>`` does.
@@ -84,7 +85,11 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
     if item.get_closest_marker('ros') is not None:
         error = _rclpy_import_error()
         if error is not None:
-            pytest.skip(f'rclpy cannot be imported ({error}); source scripts/env.sh')
+            why = f'rclpy cannot be imported ({error})'
+            if os.environ.get('APF_TEST_REQUIRE_ROS') == '1':
+                # scripts/test.sh has set ROS up (env.sh): a broken rclpy is a failure there
+                pytest.fail(f'{why}; APF_TEST_REQUIRE_ROS=1', pytrace=False)
+            pytest.skip(f'{why}; source scripts/env.sh')
 
 
 @pytest.fixture(scope='session', autouse=True)

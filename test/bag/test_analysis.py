@@ -1,9 +1,8 @@
 """``apf-multi analyze``: the summary of a bag equals ``summarize`` of the headless run.
 
 Bags are written with mcap-ros2-support's writer (a bare .mcap) and with rosbags' writer
-(a sqlite3 rosbag2 folder), never with this package's recorder; when the package's own
-headless bag writer exists, ``apf-multi run --bag`` + ``apf-multi analyze`` are checked
-end to end too.
+(a sqlite3 rosbag2 folder), never with this package's recorder; ``apf-multi run --bag``
+(the package's headless bag writer) + ``apf-multi analyze`` are checked end to end too.
 """
 
 from __future__ import annotations
@@ -183,7 +182,6 @@ def test_bad_inputs_exit_2_without_traceback(tmp_path, runs):
 
 
 def test_end_to_end_with_the_package_bag_writer(tmp_path, scenario_files):
-    pytest.importorskip("apf_multi.bag.headless")
     for name, path in scenario_files.items():
         bag_dir = tmp_path / f"{name}_bag"
         code, out, err = cli("run", path, "--bag", bag_dir, "--json")

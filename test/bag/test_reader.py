@@ -21,6 +21,7 @@ from analysis_bags import (
     write_rosbags,
 )
 
+from apf_multi.bag import headless
 from apf_multi.bag import reader as R
 from apf_multi.core.runner import run
 from apf_multi.core.scenario import parse_scenario_text
@@ -332,7 +333,6 @@ def test_progress_bar_only_when_asked_for(tmp_path, tiny, capsys, monkeypatch):
     assert capsys.readouterr().err == ""
 
 
-def test_bag_written_by_this_package_if_available(tmp_path, deadlock):
-    headless = pytest.importorskip("apf_multi.bag.headless")
+def test_bag_written_by_this_package(tmp_path, deadlock):
     bag = headless.write_run_bag(deadlock, tmp_path / "pkg_bag")
     _check_trace(R.read_run(Path(bag)), deadlock)

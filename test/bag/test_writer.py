@@ -138,21 +138,21 @@ def test_format_is_rosbag2_jazzy(tmp_path: Path) -> None:
     assert text.startswith("std_msgs/Header header\n")
 
 
+@pytest.mark.ros  # skipped, with the reason, where no ROS 2 is installed at all
 def test_type_hash_matches_the_installed_interface(tmp_path: Path) -> None:
-    """rosbags' RIHS01 is the hash the real Jazzy interface packages ship (share/*.json)."""
+    """rosbags' RIHS01 is the hash the real Jazzy interface packages ship (share/*.json):
+    wherever rclpy is, so are they (a ROS install or the venv of the ROS wheels)."""
+    import os
     import sys
 
-    found = 0
+    prefixes = [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+                if p] + [Path(sys.prefix)]
     for msgtype in (msgs.ODOMETRY, msgs.TWIST, msgs.MARKER_ARRAY, msgs.CLOCK):
         pkg, _, name = msgtype.split("/")
-        desc = Path(sys.prefix) / "share" / pkg / "msg" / f"{name}.json"
-        if not desc.exists():
-            continue
-        shipped = json.loads(desc.read_text())["type_hashes"][0]["hash_string"]
-        assert message_definition(msgtype)[1] == shipped
-        found += 1
-    if not found:
-        pytest.skip("no ros-jazzy interface wheels with share/*.json in this environment")
+        found = [d for p in prefixes if (d := p / "share" / pkg / "msg" / f"{name}.json").exists()]
+        assert found, f"no share/{pkg}/msg/{name}.json under {prefixes}"
+        shipped = json.loads(found[0].read_text())["type_hashes"][0]["hash_string"]
+        assert message_definition(msgtype)[1] == shipped, msgtype
 
 
 def test_refuses_existing_folder(tmp_path: Path) -> None:

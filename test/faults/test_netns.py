@@ -6,6 +6,7 @@ watchdog, the other drives on; restore it: the robot drives again, nothing resta
 
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -121,15 +122,36 @@ def _wait(cond, timeout: float, poll: float = 0.1) -> bool:
     return bool(cond())
 
 
-def test_cut_link_stops_the_robot_and_restoring_it_recovers(procs, tmp_path, faults) -> None:
+def _can_make_hosts(tag: str) -> str | None:
+    """Why this machine cannot make the namespaces, veth pairs and bridge (None: it can)."""
     if os.geteuid() != 0:
-        pytest.skip("network namespaces need root (CAP_SYS_ADMIN/CAP_NET_ADMIN)")
-    tag = str(os.getpid() % 10000)
+        return "network namespaces need root (CAP_SYS_ADMIN/CAP_NET_ADMIN)"
+    probe = f"apfp{tag}"
     try:
+        for step in (("netns", "add", probe), ("-n", probe, "link", "add", "br0", "type",
+                                                "bridge"),
+                     ("-n", probe, "link", "add", "va", "type", "veth", "peer", "name", "vb")):
+            r = _ip(*step)
+            if r.returncode != 0:
+                return f"ip {' '.join(step)}: {r.stderr.strip()}"
+    except (FileNotFoundError, subprocess.SubprocessError) as exc:
+        return f"cannot run ip: {exc}"
+    finally:
+        with contextlib.suppress(FileNotFoundError, subprocess.SubprocessError):
+            _ip("netns", "delete", probe)  # (its links go with it)
+    return None
+
+
+def test_cut_link_stops_the_robot_and_restoring_it_recovers(procs, tmp_path, faults) -> None:
+    tag = str(os.getpid() % 10000)
+    why = _can_make_hosts(tag)
+    if why is not None:
+        pytest.skip(f"cannot make network namespaces here: {why}")
+    try:  # the machine can: from here on a failure to build the hosts fails the test
         hosts = Hosts(tag, ["a", "b"])
-    except (PermissionError, FileNotFoundError, subprocess.SubprocessError) as exc:
+    except BaseException:
         _cleanup(tag)
-        pytest.skip(f"cannot make network namespaces here: {exc}")
+        raise
     try:
         _scenario_run(hosts, procs, tmp_path, faults)
     finally:

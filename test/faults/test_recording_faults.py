@@ -58,8 +58,12 @@ def _tmpfs(where, size: str):
     r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(where)],
                        capture_output=True, text=True)
     if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here ({r.stderr.strip() or r.returncode}); the "
-                    "disk-full case needs root or CAP_SYS_ADMIN")
+        why = r.stderr.strip() or f"exit {r.returncode}"
+        if not any(w in why.lower() for w in ("permission denied", "not permitted",
+                                              "superuser")):
+            pytest.fail(f"mount -t tmpfs failed: {why}")  # not a missing permission
+        pytest.skip(f"cannot mount a tmpfs here ({why}); the disk-full case needs root or "
+                    "CAP_SYS_ADMIN")
     try:
         yield where
     finally:
