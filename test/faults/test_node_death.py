@@ -14,7 +14,8 @@ import pytest
 from faults_util import LogWatch, child_env, fresh_participant, module_cmd, ros_args, two_robots
 from nodes_util import reliable
 
-pytestmark = [pytest.mark.ros, pytest.mark.timeout(120)]
+# isolated: this process hosts nodes whose peers get SIGKILLed (test/conftest.py)
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(120), pytest.mark.isolated]
 
 CMD_TIMEOUT = 0.5
 STOP_MARGIN = CMD_TIMEOUT + 0.5 + 0.15  # watchdog + v_max / a_max to rest + 3 steps

@@ -120,6 +120,7 @@ def test_bag_folder_removed_mid_run(ros, tmp_path, faults) -> None:
     faults.note = rec.failure[:70]
 
 
+@pytest.mark.isolated  # this process hosts the simulator the SIGKILLed recorder listens to
 def test_sigkilled_recorder_leaves_a_repairable_bag_and_the_run_goes_on(
         ros, procs, tmp_path, faults) -> None:
     """SIGKILL the recorder process mid-run: the robots keep driving; after repair the bag
