@@ -123,8 +123,9 @@ def test_bag_folder_removed_mid_run(ros, tmp_path, faults) -> None:
 @pytest.mark.isolated  # this process hosts the simulator the SIGKILLed recorder listens to
 def test_sigkilled_recorder_leaves_a_repairable_bag_and_the_run_goes_on(
         ros, procs, tmp_path, faults) -> None:
-    """SIGKILL the recorder process mid-run: the robots keep driving; after repair the bag
-    holds what was flushed (all but about the last flush_period)."""
+    """SIGKILL the recorder process mid-run: the robots keep driving, the bag is readable
+    after repair, its loss is reported. (How much a repaired bag must hold is
+    test/nodes/test_recorder.py's test: >= 99 % of what was published > 1 s before the kill.)"""
     sim, path = _run(ros, tmp_path, "sk")
     bag = tmp_path / "bag"
     rec = procs(module_cmd("recorder", *ros_args(scenario=path, bag_dir=bag,
@@ -146,8 +147,6 @@ def test_sigkilled_recorder_leaves_a_repairable_bag_and_the_run_goes_on(
     # what the kill lost: the steps from the first recorded one (the recorder starts after the
     # simulator, later on a loaded machine) to the kill, less those in the bag
     steps = int(round(t_kill / sim.dt - odom.stamp_ns[0] * 1e-9 / sim.dt)) + 1
-    # at rtf 4 a 0.25 s flush period is 1 s of sim time, 20 samples: lose at most ~2 periods
-    faults.lost = max(0, steps - len(odom))
-    assert steps - len(odom) <= 2 * 20 + 5, (len(odom), steps)
+    faults.lost = max(0, steps - len(odom))  # (at rtf 4, a 0.25 s flush period is 20 steps)
     faults.survive()
     faults.note = f"{readable} messages readable after repair; odom {len(odom)}/{steps}"

@@ -44,8 +44,8 @@ def _io(ros, ns: str):
 
 
 def test_odometry_that_stops_gives_zero_once_said(ros, faults) -> None:
-    """Odometry stops: within odom_timeout the command is zero, said once, and it comes
-    back when odometry does."""
+    """Odometry stops: within odom_timeout the command is zero (published, not silence),
+    said once, and it comes back when odometry does. (The one DDS test of this rule.)"""
     pl = _planner(ros, "/sd1")
     test, pub, cmds = _io(ros, "/sd1")
     logs = LogWatch(test, {pl.get_logger().name})
@@ -55,9 +55,10 @@ def test_odometry_that_stops_gives_zero_once_said(ros, faults) -> None:
     assert ros.wait(lambda: cmds and cmds[-1][1] > 0.1, 5)
     t_stop = time.monotonic()
     faults.inject()
-    ros.spin_for(1.0)
-    late = [v for t, v, _ in cmds if t > t_stop + 0.3 + 0.1]
-    assert late and all(v == 0.0 for v in late), late[:5]
+    ros.spin_for(1.2)
+    late = [(v, w) for t, v, w in cmds if t > t_stop + 0.3 + 0.1]
+    assert len(late) >= 20, f"stopped publishing instead of publishing zero: {len(late)}"
+    assert all(v == 0.0 and w == 0.0 for v, w in late), late[:5]
     assert len([m for _, _, m in logs.lines if "stale" in m]) == 1, logs.lines
     pub.publish(odometry(2.0, 0.0, 0.0, 2 * S))
     assert ros.wait(lambda: cmds[-1][1] > 0.1, 5), "did not resume"

@@ -8,7 +8,6 @@ test reaches another.
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -57,41 +56,7 @@ def test_watchdog_stops_a_robot_without_commands(ros, tmp_path) -> None:
     assert not sim.finished
 
 
-def test_stale_odometry_gives_zero_and_one_warning(ros) -> None:
-    """odom_timeout: commands go to zero when odometry stops, and it is said once."""
-    from geometry_msgs.msg import Twist
-    from nav_msgs.msg import Odometry
-    from rcl_interfaces.msg import Log
-
-    from apf_multi.nodes.planner import PlannerNode
-
-    planner = ros.add(PlannerNode(namespace="/st", context=ros.context, parameter_overrides=[
-        _param("goal_x", 10.0), _param("goal_y", 0.0), _param("wait_for_obstacles", False),
-        _param("control_rate", 50.0), _param("odom_timeout", 0.3)]))
-    test = ros.node("st_test")
-    odom_pub = test.create_publisher(Odometry, "/st/odom", reliable())
-    cmds: list[tuple[float, float, float]] = []
-    test.create_subscription(Twist, "/st/cmd_vel",
-                             lambda m: cmds.append((time.monotonic(), m.linear.x, m.angular.z)),
-                             reliable(100))
-    logs: list[str] = []
-    test.create_subscription(Log, "/rosout", lambda m: logs.append(m.msg)
-                             if m.name == planner.get_logger().name else None, reliable(100))
-    assert ros.wait(lambda: odom_pub.get_subscription_count() > 0, timeout=10)
-    feeding = {"on": True}
-    test.create_timer(0.02, lambda: odom_pub.publish(odometry(0.0, 0.0))
-                      if feeding["on"] else None)
-    assert ros.wait(lambda: any(v > 0 for _, v, _ in cmds), timeout=10), "never drove"
-    ros.spin_for(0.3)
-    stopped = time.monotonic()
-    feeding["on"] = False
-    ros.spin_for(1.2)
-    late = [(v, w) for t, v, w in cmds if t > stopped + 0.3 + 0.1]
-    assert len(late) >= 20, "stopped publishing instead of publishing zero"
-    assert all(v == 0.0 and w == 0.0 for v, w in late), late[:5]
-    assert any(v > 0 for t, v, _ in cmds if t < stopped)
-    stale = [m for m in logs if "stale" in m]
-    assert len(stale) == 1, f"said {len(stale)} times: {stale}"
+# the planner's stale-odometry stop over DDS: test/faults/test_stale_data.py
 
 
 def test_supervisor_stops_boosting_on_stale_master_odometry(ros) -> None:
