@@ -354,9 +354,12 @@ import json, os, sys, time
 import rclpy
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 
-rclpy.init()
+# Ctrl-C ends the loop below with KeyboardInterrupt; rclpy's own handler would shut the
+# context down under a publish() instead ("publisher's context is invalid", exit 1)
+rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
 node = rclpy.create_node("rates")
 # (topic, class, Hz): 2 robots' odometry and commands at 50 Hz, /clock at 100 Hz
 plan = [("/r1/odom", Odometry, 50), ("/r2/odom", Odometry, 50), ("/r1/cmd_vel", Twist, 50),
