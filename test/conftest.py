@@ -257,16 +257,18 @@ def _run_isolated(item: pytest.Item) -> list[pytest.TestReport]:
                                  stdin=subprocess.DEVNULL, start_new_session=True)
         ended = _wait(child, None if timeout is None else timeout + _MARGIN)
     left = _stop_left_behind(token)
-    reports = [config.hook.pytest_report_from_serializable(config=config, data=json.loads(line))
-               for line in reports_file.read_text(encoding='utf-8').splitlines()
-               if line.strip()] if reports_file.exists() else []
+    reports = [config.hook.pytest_report_from_serializable(config=config, data=data)
+               for data in _json_lines(reports_file)]
     output = output_file.read_text(encoding='utf-8', errors='replace')
     code = child.returncode
     problem = None
     if ended != 'exited':
         problem = f'the test process hung ({ended} after {time.time() - start:.0f} s)'
     elif code < 0:
-        problem = f'the test process died by {signal.Signals(-code).name}'
+        try:
+            problem = f'the test process died by {signal.Signals(-code).name}'
+        except ValueError:
+            problem = f'the test process died by signal {-code}'
     elif code not in (0, 1) or not any(r.when == 'teardown' for r in reports):
         problem = f'the test process exited {code} without reporting every phase'
     if problem is not None:
@@ -284,6 +286,17 @@ def _run_isolated(item: pytest.Item) -> list[pytest.TestReport]:
     else:
         shutil.rmtree(work, ignore_errors=True)
     return reports
+
+
+def _json_lines(path: Path) -> list[dict]:
+    """The reports the child wrote (a line cut short by its death is not one)."""
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text(encoding='utf-8').splitlines():
+        with contextlib.suppress(json.JSONDecodeError):
+            out.append(json.loads(line))
+    return out
 
 
 def _wait(child: subprocess.Popen, timeout: float | None) -> str:
@@ -347,6 +360,8 @@ def _one_per_phase(reports: list[pytest.TestReport]) -> list[pytest.TestReport]:
     for report in reports:
         kept = by_when.get(report.when)
         if kept is None or (report.failed and not kept.failed):
+            if kept is not None:  # (what the test recorded, e.g. its fault counts, stays)
+                report.user_properties = [*kept.user_properties, *report.user_properties]
             by_when[report.when] = report
         elif report.failed and kept.failed:
             kept.longrepr = f'{kept.longrepr}\n\n{report.longrepr}'
