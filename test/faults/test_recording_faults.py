@@ -9,6 +9,7 @@ import os
 import shutil
 import signal
 import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -23,7 +24,10 @@ def _p(name, value):
     return Parameter(name, value=value)
 
 
-def _run(ros, tmp_path, name: str, rtf: float = 4.0):
+RTF = 4.0
+
+
+def _run(ros, tmp_path, name: str, rtf: float = RTF):
     """Simulator + two planners in this process."""
     from apf_multi.nodes.planner import PlannerNode
     from apf_multi.nodes.simulator import SimulatorNode
@@ -37,6 +41,26 @@ def _run(ros, tmp_path, name: str, rtf: float = 4.0):
         ros.add(PlannerNode(namespace=f"/{r}", context=ros.context, parameter_overrides=common
                             + [_p("use_sim_time", False)]))
     return sim, path
+
+
+def _mark(sim) -> tuple[float, float, np.ndarray]:
+    """Where the run is now: wall time, sim time, the robots' x."""
+    return time.monotonic(), sim.sim_time, sim.base.pose[:, 0].copy()
+
+
+def _run_goes_on(ros, sim, since: tuple[float, float, np.ndarray], rtf: float = RTF,
+                 seconds: float = 4.0) -> None:
+    """From ``since`` (the fault) on, the run keeps going for ``seconds`` of sim time: at a
+    quarter of its real-time factor at least (nothing stalls it), each robot covering half
+    the distance full speed would (one reading of v fails on a loaded machine, when a late
+    command has the watchdog brake for a moment)."""
+    wall0, t0, x0 = since
+    assert ros.wait(lambda: sim.sim_time > t0 + seconds, timeout=10 + 3 * seconds), "run stopped"
+    kept = (sim.sim_time - t0) / (time.monotonic() - wall0)
+    assert kept >= rtf / 4, f"the run stalled: real-time factor {kept:.2f} (asked {rtf:g})"
+    moved = sim.base.pose[:, 0] - x0
+    assert np.all(moved > 0.5 * seconds * sim.base.limits.v_max), (moved, sim.base.v)
+    assert not sim.finished
 
 
 def _readable(bag) -> int:
@@ -80,14 +104,14 @@ def test_disk_full_stops_the_bag_not_the_run(ros, tmp_path, faults) -> None:
         rec = ros.add(RecorderNode(scenario_path=str(path), bag_dir=str(small / "bag"),
                                    flush_period=0.2, context=ros.context))
         logs = LogWatch(ros.node("df_test"), {rec.get_logger().name})
-        assert ros.wait(lambda: rec.failure is not None, timeout=40), \
-            f"tmpfs never filled: {rec.counts()}"
+        marks = []  # where the run was at each spin: the last one before the failure is seen
+        assert ros.wait(lambda: marks.append(_mark(sim)) or rec.failure is not None,
+                        timeout=40), f"tmpfs never filled: {rec.counts()}"
         faults.inject()
         t_fail = sim.sim_time
         assert "No space" in rec.failure or "ENOSPC" in rec.failure \
             or "Errno 28" in rec.failure, rec.failure
-        assert ros.wait(lambda: sim.sim_time > t_fail + 4.0, timeout=10), "run stopped"
-        assert sim.base.v.min() > 0.5 and not sim.finished
+        _run_goes_on(ros, sim, marks[-2] if len(marks) > 1 else marks[-1])
         errors = [m for _, _, m in logs.lines if "recording stopped" in m]
         assert len(errors) == 1, logs.lines
         rec.close()  # cannot finish the summary: reports, does not raise
@@ -109,12 +133,11 @@ def test_bag_folder_removed_mid_run(ros, tmp_path, faults) -> None:
     rec = ros.add(RecorderNode(scenario_path=str(path), bag_dir=str(tmp_path / "bag"),
                                flush_period=0.2, context=ros.context))
     assert ros.wait(lambda: sum(rec.counts().values()) > 200, timeout=20)
+    since = _mark(sim)
     shutil.rmtree(tmp_path / "bag")
     faults.inject()
-    t_rm = sim.sim_time
     assert ros.wait(lambda: rec.failure is not None, timeout=10), "removal never noticed"
-    assert ros.wait(lambda: sim.sim_time > t_rm + 4.0, timeout=10)
-    assert sim.base.v.min() > 0.5 and not sim.finished
+    _run_goes_on(ros, sim, since)
     rec.close()
     faults.survive()
     faults.note = rec.failure[:70]
@@ -133,11 +156,11 @@ def test_sigkilled_recorder_leaves_a_repairable_bag_and_the_run_goes_on(
     assert ros.wait(lambda: (bag / "metadata.yaml").exists() and sim.sim_time > 6.0
                     and any(bag.glob("*.mcap")) and next(bag.glob("*.mcap")).stat().st_size
                     > 20000, timeout=40), rec.report()
+    since = _mark(sim)
     os.killpg(rec.popen.pid, signal.SIGKILL)
     faults.inject()
     t_kill = sim.sim_time
-    assert ros.wait(lambda: sim.sim_time > t_kill + 4.0, timeout=10)
-    assert sim.base.v.min() > 0.5
+    _run_goes_on(ros, sim, since)
     readable = _readable(bag)
     from apf_multi.bag.reader import BagSource, read_topics
 
