@@ -207,7 +207,17 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> 
     if item.get_closest_marker('isolated') is None or os.environ.get(_CHILD_REPORTS):
         return None
     item.ihook.pytest_runtest_logstart(nodeid=item.nodeid, location=item.location)
-    for report in _run_isolated(item):
+    reports = _run_isolated(item)
+    # this process set nothing up for the item, but an earlier item of its module may have
+    # left the module's (or package's) setup for it: tear down to what ``nextitem`` needs, as
+    # the teardown phase here would
+    start = time.time()
+    try:
+        item.session._setupstate.teardown_exact(nextitem)
+    except Exception as exc:  # a fixture finalizer of an earlier item failed
+        reports = _one_per_phase([*reports, _failure(
+            item, 'teardown', f'tearing down what earlier items set up: {exc!r}', start)])
+    for report in reports:
         item.ihook.pytest_runtest_logreport(report=report)
     item.ihook.pytest_runtest_logfinish(nodeid=item.nodeid, location=item.location)
     return True
