@@ -156,6 +156,7 @@ def test_sigkilled_recorder_leaves_a_repairable_bag_and_the_run_goes_on(
     assert ros.wait(lambda: (bag / "metadata.yaml").exists() and sim.sim_time > 6.0
                     and any(bag.glob("*.mcap")) and next(bag.glob("*.mcap")).stat().st_size
                     > 20000, timeout=40), rec.report()
+    ros.spin_for(3 * 0.25)  # (the size grows at a flush: kill later, at any phase of them)
     since = _mark(sim)
     os.killpg(rec.popen.pid, signal.SIGKILL)
     faults.inject()

@@ -435,8 +435,11 @@ def test_sigkill_then_repair_recovers_99_percent(procs, scenario: Path,
     go.touch()
     wait_for(lambda: "publishing" in pub.stdout, 30.0, "the publisher", pub)
     warm = sum(on_disk(bag).values())
-    # kill once ~3 s are on disk (300 msg/s): an event, not a fixed sleep
+    # kill once ~3 s are on disk (300 msg/s): an event, not a fixed sleep ...
     wait_for(lambda: sum(on_disk(bag).values()) >= warm + 900, 30.0, "3 s on disk", rec)
+    # ... which happens just after a flush: 3 flush periods later (the recorder's default,
+    # 0.5 s) the last one is at most a period old, unless the recorder flushes too rarely
+    time.sleep(3 * 0.5)
     kill_ns = time.time_ns()
     os.kill(rec.popen.pid, signal.SIGKILL)
     assert rec.wait(10.0) == -signal.SIGKILL
