@@ -4,7 +4,8 @@
   by group at the end), reused from ``test/nodes/nodes_util.py``.
 * ``faults``: a per-test :class:`FaultLog`. A test counts what it observed:
   ``faults.inject(n)`` when it puts faults in, ``faults.survive(n)`` after the assertions that
-  show the system handled them, ``faults.lost`` for messages lost. The log travels with the
+  show the system handled them (or ``faults.fault(ok)`` once the outcome ``ok`` is known),
+  ``faults.lost`` for messages lost. The log travels with the
   test's teardown report (``user_properties``), so a test run in its own process
   (``@pytest.mark.isolated``, test/conftest.py) is counted the same way.
 * ``pytest_terminal_summary`` prints one row per fault case: the counts as the test left
@@ -50,6 +51,12 @@ class FaultLog:
             raise AssertionError(f"{self.case}: {self.survived + n} faults survived, "
                                  f"{self.injected} injected")
         self.survived += n
+
+    def fault(self, survived: bool, n: int = 1) -> None:
+        """``n`` faults put in whose outcome the test has already observed: ``survived``."""
+        self.inject(n)
+        if survived:
+            self.survive(n)
 
 
 @pytest.fixture
