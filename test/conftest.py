@@ -265,7 +265,17 @@ def _run_isolated(item: pytest.Item) -> list[pytest.TestReport]:
     with output_file.open('wb') as out:
         child = subprocess.Popen(cmd, cwd=work, env=env, stdout=out, stderr=subprocess.STDOUT,
                                  stdin=subprocess.DEVNULL, start_new_session=True)
-        ended = _wait(child, None if timeout is None else timeout + _MARGIN)
+        try:
+            ended = _wait(child, None if timeout is None else timeout + _MARGIN)
+        except KeyboardInterrupt:  # Ctrl-C here: the child (a session of its own) stops too
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(child.pid, signal.SIGINT)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                child.wait(timeout=10)
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(child.pid, signal.SIGKILL)
+            _stop_left_behind(token)
+            raise
     left = _stop_left_behind(token)
     reports = [config.hook.pytest_report_from_serializable(config=config, data=data)
                for data in _json_lines(reports_file)]
