@@ -9,6 +9,7 @@ import os
 import shutil
 import signal
 import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -23,7 +24,10 @@ def _p(name, value):
     return Parameter(name, value=value)
 
 
-def _run(ros, tmp_path, name: str, rtf: float = 4.0):
+RTF = 4.0
+
+
+def _run(ros, tmp_path, name: str, rtf: float = RTF):
     """Simulator + two planners in this process."""
     from apf_multi.nodes.planner import PlannerNode
     from apf_multi.nodes.simulator import SimulatorNode
@@ -37,6 +41,26 @@ def _run(ros, tmp_path, name: str, rtf: float = 4.0):
         ros.add(PlannerNode(namespace=f"/{r}", context=ros.context, parameter_overrides=common
                             + [_p("use_sim_time", False)]))
     return sim, path
+
+
+def _mark(sim) -> tuple[float, float, np.ndarray]:
+    """Where the run is now: wall time, sim time, the robots' x."""
+    return time.monotonic(), sim.sim_time, sim.base.pose[:, 0].copy()
+
+
+def _run_goes_on(ros, sim, since: tuple[float, float, np.ndarray], rtf: float = RTF,
+                 seconds: float = 4.0) -> None:
+    """From ``since`` (the fault) on, the run keeps going for ``seconds`` of sim time: at a
+    quarter of its real-time factor at least (nothing stalls it), each robot covering half
+    the distance full speed would (one reading of v fails on a loaded machine, when a late
+    command has the watchdog brake for a moment)."""
+    wall0, t0, x0 = since
+    assert ros.wait(lambda: sim.sim_time > t0 + seconds, timeout=10 + 3 * seconds), "run stopped"
+    kept = (sim.sim_time - t0) / (time.monotonic() - wall0)
+    assert kept >= rtf / 4, f"the run stalled: real-time factor {kept:.2f} (asked {rtf:g})"
+    moved = sim.base.pose[:, 0] - x0
+    assert np.all(moved > 0.5 * seconds * sim.base.limits.v_max), (moved, sim.base.v)
+    assert not sim.finished
 
 
 def _readable(bag) -> int:
@@ -58,8 +82,12 @@ def _tmpfs(where, size: str):
     r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(where)],
                        capture_output=True, text=True)
     if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here ({r.stderr.strip() or r.returncode}); the "
-                    "disk-full case needs root or CAP_SYS_ADMIN")
+        why = r.stderr.strip() or f"exit {r.returncode}"
+        if not any(w in why.lower() for w in ("permission denied", "not permitted",
+                                              "superuser")):
+            pytest.fail(f"mount -t tmpfs failed: {why}")  # not a missing permission
+        pytest.skip(f"cannot mount a tmpfs here ({why}); the disk-full case needs root or "
+                    "CAP_SYS_ADMIN")
     try:
         yield where
     finally:
@@ -76,14 +104,14 @@ def test_disk_full_stops_the_bag_not_the_run(ros, tmp_path, faults) -> None:
         rec = ros.add(RecorderNode(scenario_path=str(path), bag_dir=str(small / "bag"),
                                    flush_period=0.2, context=ros.context))
         logs = LogWatch(ros.node("df_test"), {rec.get_logger().name})
-        assert ros.wait(lambda: rec.failure is not None, timeout=40), \
-            f"tmpfs never filled: {rec.counts()}"
-        faults.fault()
+        marks = []  # where the run was at each spin: the last one before the failure is seen
+        assert ros.wait(lambda: marks.append(_mark(sim)) or rec.failure is not None,
+                        timeout=40), f"tmpfs never filled: {rec.counts()}"
+        faults.inject()
         t_fail = sim.sim_time
-        assert "No space" in rec.failure or "ENOSPC" in rec.failure or "28" in rec.failure, \
-            rec.failure
-        assert ros.wait(lambda: sim.sim_time > t_fail + 4.0, timeout=10), "run stopped"
-        assert sim.base.v.min() > 0.5 and not sim.finished
+        assert "No space" in rec.failure or "ENOSPC" in rec.failure \
+            or "Errno 28" in rec.failure, rec.failure
+        _run_goes_on(ros, sim, marks[-2] if len(marks) > 1 else marks[-1])
         errors = [m for _, _, m in logs.lines if "recording stopped" in m]
         assert len(errors) == 1, logs.lines
         rec.close()  # cannot finish the summary: reports, does not raise
@@ -93,6 +121,7 @@ def test_disk_full_stops_the_bag_not_the_run(ros, tmp_path, faults) -> None:
     readable = _readable(tmp_path / "copy")
     faults.lost = int(sum(written.values()) - readable)
     assert readable > 0.5 * sum(written.values()), (readable, written)
+    faults.survive()
     faults.note = f"failed at t={t_fail:.1f}s; {readable}/{sum(written.values())} readable"
 
 
@@ -104,20 +133,22 @@ def test_bag_folder_removed_mid_run(ros, tmp_path, faults) -> None:
     rec = ros.add(RecorderNode(scenario_path=str(path), bag_dir=str(tmp_path / "bag"),
                                flush_period=0.2, context=ros.context))
     assert ros.wait(lambda: sum(rec.counts().values()) > 200, timeout=20)
+    since = _mark(sim)
     shutil.rmtree(tmp_path / "bag")
-    faults.fault()
-    t_rm = sim.sim_time
+    faults.inject()
     assert ros.wait(lambda: rec.failure is not None, timeout=10), "removal never noticed"
-    assert ros.wait(lambda: sim.sim_time > t_rm + 4.0, timeout=10)
-    assert sim.base.v.min() > 0.5 and not sim.finished
+    _run_goes_on(ros, sim, since)
     rec.close()
+    faults.survive()
     faults.note = rec.failure[:70]
 
 
+@pytest.mark.isolated  # this process hosts the simulator the SIGKILLed recorder listens to
 def test_sigkilled_recorder_leaves_a_repairable_bag_and_the_run_goes_on(
         ros, procs, tmp_path, faults) -> None:
-    """SIGKILL the recorder process mid-run: the robots keep driving; after repair the bag
-    holds what was flushed (all but about the last flush_period)."""
+    """SIGKILL the recorder process mid-run: the robots keep driving, the bag is readable
+    after repair, its loss is reported. (How much a repaired bag must hold is
+    test/nodes/test_recorder.py's test: >= 99 % of what was published > 1 s before the kill.)"""
     sim, path = _run(ros, tmp_path, "sk")
     bag = tmp_path / "bag"
     rec = procs(module_cmd("recorder", *ros_args(scenario=path, bag_dir=bag,
@@ -125,19 +156,21 @@ def test_sigkilled_recorder_leaves_a_repairable_bag_and_the_run_goes_on(
     assert ros.wait(lambda: (bag / "metadata.yaml").exists() and sim.sim_time > 6.0
                     and any(bag.glob("*.mcap")) and next(bag.glob("*.mcap")).stat().st_size
                     > 20000, timeout=40), rec.report()
+    ros.spin_for(3 * 0.25)  # (the size grows at a flush: kill later, at any phase of them)
+    since = _mark(sim)
     os.killpg(rec.popen.pid, signal.SIGKILL)
-    faults.fault()
+    faults.inject()
     t_kill = sim.sim_time
-    assert ros.wait(lambda: sim.sim_time > t_kill + 4.0, timeout=10)
-    assert sim.base.v.min() > 0.5
+    _run_goes_on(ros, sim, since)
     readable = _readable(bag)
-    steps = int(t_kill / sim.dt)
     from apf_multi.bag.reader import BagSource, read_topics
 
     with BagSource(bag) as src:
         odom = read_topics(src, {"/ska/odom"})["/ska/odom"]
-    assert np.all(np.isfinite(odom.position))
-    # at rtf 4 a 0.25 s flush period is 1 s of sim time, 20 samples: lose at most ~2 periods
-    faults.lost = max(0, steps - len(odom))
-    assert steps - len(odom) <= 2 * 20 + 5, (len(odom), steps)
+    assert len(odom) and np.all(np.isfinite(odom.position))
+    # what the kill lost: the steps from the first recorded one (the recorder starts after the
+    # simulator, later on a loaded machine) to the kill, less those in the bag
+    steps = int(round(t_kill / sim.dt - odom.stamp_ns[0] * 1e-9 / sim.dt)) + 1
+    faults.lost = max(0, steps - len(odom))  # (at rtf 4, a 0.25 s flush period is 20 steps)
+    faults.survive()
     faults.note = f"{readable} messages readable after repair; odom {len(odom)}/{steps}"
