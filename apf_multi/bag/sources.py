@@ -28,6 +28,7 @@ from typing import Any, Protocol
 
 import numpy as np
 import yaml
+from numpy.typing import NDArray
 
 from apf_multi.errors import BagError
 from apf_multi.wire.cdr import I64, U8, gather
@@ -203,6 +204,7 @@ class McapIndex:
     compressed_size: I64
     uncompressed_size: I64
     chunk_channels: list[frozenset[int]]  # channel ids with messages (empty: unknown)
+    message_indexes: list[NDArray[np.void]]  # per chunk: (channel, file offset) entries
 
 
 _FOOTER_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
@@ -234,6 +236,7 @@ def read_mcap_index(path: Path) -> McapIndex | None:
             counts: dict[int, int] = {}
             metadata_at: list[Any] = []
             starts, comps, csizes, usizes, chans = [], [], [], [], []
+            maps: list[NDArray[np.void]] = []
             pos = start
             while pos + 9 <= foot:
                 op = mm[pos]
@@ -242,8 +245,9 @@ def read_mcap_index(path: Path) -> McapIndex | None:
                 if op == 0x08:  # ChunkIndex
                     starts.append(_U64.unpack_from(mm, body + 16)[0])
                     (map_len,) = _U32.unpack_from(mm, body + 32)
-                    ids = frozenset(np.frombuffer(mm, _INDEX_ENTRY, map_len // 10,
-                                                  body + 36)["channel"].tolist())
+                    entries = np.frombuffer(mm, _INDEX_ENTRY, map_len // 10, body + 36).copy()
+                    ids = frozenset(entries["channel"].tolist())
+                    maps.append(entries)
                     at = body + 36 + map_len + 8  # past message_index_length
                     (clen,) = _U32.unpack_from(mm, at)
                     comps.append(mm[at + 4:at + 4 + clen].decode())
@@ -276,7 +280,7 @@ def read_mcap_index(path: Path) -> McapIndex | None:
     if not metadata_at:  # written without a metadata index: read the records in order
         metadata = mcap_metadata(path)
     return McapIndex(schemas, channels, counts, metadata, np.array(starts, np.int64), comps,
-                     np.array(csizes, np.int64), np.array(usizes, np.int64), chans)
+                     np.array(csizes, np.int64), np.array(usizes, np.int64), chans, maps)
 
 
 def mcap_metadata(path: Path, summary: Any = None) -> dict[str, dict[str, str]]:
@@ -381,6 +385,30 @@ def walk_records(buf: U8, begins: I64, ends: I64) -> tuple[I64, I64]:
     return pos[keep], lengths[keep]
 
 
+def _indexed_messages(mm: mmap.mmap, index: McapIndex, group: list[int], begins: I64,
+                      channels: set[int]) -> I64:
+    """Positions (in the group's buffer) of the messages of ``channels``, from the chunks'
+    Message Index records (opcode, length, channel u16, records length u32, then
+    (log_time u64, offset u64) pairs), in file order."""
+    parts: list[I64] = []
+    for j, k in enumerate(group):
+        entries = index.message_indexes[k]
+        for cid, off in zip(entries["channel"].tolist(), entries["offset"].tolist(),
+                            strict=True):
+            if cid not in channels:
+                continue
+            if mm[off] != 0x07:
+                raise BagError("an MCAP message index offset points at no message index")
+            (nbytes,) = _U32.unpack_from(mm, off + 11)
+            pairs = np.frombuffer(mm, "<u8", nbytes // 8, off + 15)
+            parts.append(pairs[1::2].astype(np.int64) + int(begins[j]))
+    if not parts:
+        return np.zeros(0, np.int64)
+    pos = np.concatenate(parts)
+    pos.sort(kind="stable")  # file order (recording order within every topic)
+    return pos
+
+
 class McapSource:
     """Indexed MCAP files read with their summary and numpy (see the module doc)."""
 
@@ -444,32 +472,41 @@ class McapSource:
             size += int(index.uncompressed_size[k])
         largest = max((int(index.uncompressed_size[g].sum()) for g in groups if g), default=0)
         buf = np.empty(largest, np.uint8)
+        # how to find the messages in the decompressed chunks: walk the records of a group's
+        # chunks in lockstep (numpy steps ~ records per chunk x groups), or read the chunks'
+        # message indexes (Python steps ~ chunks x wanted channels); whichever is fewer
+        records = sum(index.counts.values()) / max(1, len(index.chunk_start))
+        lookups = sum(int(np.count_nonzero(np.isin(index.message_indexes[k]["channel"],
+                                                   list(wanted)))) for k in keep)
+        indexed = all(len(index.message_indexes[k]) for k in keep) and bool(index.counts) \
+            and lookups * 0.1 < records * len(groups)
         with path.open("rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
             for group in groups:
                 if group:
                     yield from self._group(mm, index, group, buf, names, lookup, types,
-                                           progress)
+                                           progress, wanted if indexed else None)
 
     def _group(self, mm: mmap.mmap, index: McapIndex, group: list[int], buf: U8,
                names: tuple[str, ...], lookup: I64, types: dict[int, str],
-               progress: Progress | None) -> Iterator[Batch]:
+               progress: Progress | None, indexed: set[int] | None) -> Iterator[Batch]:
         import zstandard
 
         dctx = zstandard.ZstdDecompressor()
         begins = np.empty(len(group), np.int64)
+        starts = index.chunk_start[group].tolist()
+        csizes = index.compressed_size[group].tolist()
+        usizes = index.uncompressed_size[group].tolist()
+        view = memoryview(mm)
         at = 0
-        for j, k in enumerate(group):
-            off = int(index.chunk_start[k])
+        for j, (k, off, csize, n) in enumerate(zip(group, starts, csizes, usizes,
+                                                    strict=True)):
             comp = index.chunk_compression[k]
-            records = off + 9 + 8 + 8 + 8 + 4 + 4 + len(comp) + 8
-            n = int(index.uncompressed_size[k])
-            raw = memoryview(mm)[records:records + int(index.compressed_size[k])]
+            records = off + 41 + len(comp) + 8  # past the chunk's header fields
+            raw = view[records:records + csize]
             data: bytes | memoryview
             try:
-                if comp == "zstd":
-                    data = dctx.decompress(raw, max_output_size=n)
-                else:
-                    data = _decompress(raw, comp, n)
+                data = (dctx.decompress(raw, max_output_size=n) if comp == "zstd"
+                        else _decompress(raw, comp, n))
             except BagError:
                 raise
             except Exception as exc:  # noqa: BLE001 - zstd / lz4 errors
@@ -481,9 +518,18 @@ class McapSource:
             buf[at:at + n] = np.frombuffer(data, np.uint8)
             begins[j] = at
             at += n
+        view.release()
         ends = np.append(begins[1:], at)
-        pos, length = walk_records(buf, begins, ends)
+        if indexed is not None:
+            pos = _indexed_messages(mm, index, group, begins, indexed)
+            if len(pos) and (pos.min() < 0 or pos.max() + 31 > at):
+                raise BagError(f"{self.path}: an MCAP message index points outside its chunk")
+            length = gather(buf, pos + 1, 8, "<u8")[:, 0].astype(np.int64)
+        else:
+            pos, length = walk_records(buf, begins, ends)
         is_msg = (buf[pos] == _OP_MESSAGE) & (length >= 22)
+        if not is_msg.all() and indexed is not None:
+            raise BagError(f"{self.path}: an MCAP message index points at no message")
         pos, length = pos[is_msg], length[is_msg]
         cid = gather(buf, pos + 9, 2, "<u2")[:, 0].astype(np.int64)
         known = cid < len(lookup)
