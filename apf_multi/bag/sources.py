@@ -43,6 +43,7 @@ Progress = Callable[[int], None]
 GROUP_BYTES = 32 << 20  # decompressed bytes walked at once by the MCAP fast path (one
 # buffer, reused: its pages are touched once, and it stays in the caches' reach)
 _BATCH = 8192  # generic path: messages joined per batch
+INDEX_LOOKUP_COST = 0.1  # one message index lookup against one lockstep record step
 _OP_MESSAGE = 0x05
 
 
@@ -479,7 +480,7 @@ class McapSource:
         lookups = sum(int(np.count_nonzero(np.isin(index.message_indexes[k]["channel"],
                                                    list(wanted)))) for k in keep)
         indexed = all(len(index.message_indexes[k]) for k in keep) and bool(index.counts) \
-            and lookups * 0.1 < records * len(groups)
+            and lookups * INDEX_LOOKUP_COST < records * len(groups)
         with path.open("rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
             for group in groups:
                 if group:

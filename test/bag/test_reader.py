@@ -251,3 +251,36 @@ def test_bag_written_by_this_package_if_available(tmp_path, deadlock):
     headless = pytest.importorskip("apf_multi.bag.headless")
     bag = headless.write_run_bag(deadlock, tmp_path / "pkg_bag")
     _check_trace(R.read_run(Path(bag)), deadlock)
+
+
+@pytest.mark.parametrize("chunk_size", [2048, 1 << 20])
+def test_fast_path_both_ways_of_finding_messages_agree(tmp_path, tiny, monkeypatch,
+                                                       chunk_size):
+    """Small chunks (a chunk every few messages, as a live recording) and one big chunk;
+    the lockstep record walk and the message-index lookup find the same messages as
+    rosbags."""
+    from apf_multi.bag import sources
+    from apf_multi.bag.headless import write_run_bag
+    from apf_multi.bag.writer import BagWriter
+
+    ref = write_run_bag(tiny, tmp_path / "ref")
+    bag = tmp_path / "bag"
+    with sources.RosbagsSource(ref, sources.identify(ref)) as src, \
+            BagWriter(bag, custom_data=src.custom, flush_period=None,
+                      chunk_size=chunk_size) as w:
+        ids = {c.topic: w.add_topic(c.topic, c.msgtype) for c in src.reader.connections}
+        for conn, t, raw in src.reader.messages():
+            w.write(ids[conn.topic], t, raw)
+    topics = {"/r1/odom", "/r2/odom", "/r1/cmd_vel", "/r1/cmd_vel_nav", "/r2/cmd_vel"}
+    topics = {t.replace("/r", "/robot") for t in topics}
+    with sources.RosbagsSource(bag, sources.identify(bag)) as src:
+        want = R.read_topics(src, topics)
+    for cost in (0.0, 1e12):  # always the message indexes / always the record walk
+        monkeypatch.setattr(sources, "INDEX_LOOKUP_COST", cost)
+        with sources.open_bag(bag) as src:
+            assert isinstance(src, sources.McapSource)
+            got = R.read_topics(src, topics)
+        assert set(got) == set(want) == topics
+        for topic in topics:
+            for key in ("log_time", "stamp_ns", "linear", "angular"):
+                assert np.array_equal(getattr(got[topic], key), getattr(want[topic], key))
