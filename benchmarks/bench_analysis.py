@@ -23,15 +23,16 @@ Then, in one run, per chunking:
   this package's numpy decode: what the fast path itself gains), ``rosbags raw`` (iteration
   only, bytes not looked at) and ``rosbags deserialize``.
 
-It prints a table per chunking and the ratios the issue asks for (whole processes: >= 8x on
-``live`` (aim 10x), >= 20x on ``1mib``). The decoded values of this package and of rosbags
-are compared; a mismatch fails the benchmark (exit 1). Ratios measured on a loaded machine
-are indicative only.
+It prints a table per chunking and the ratios the issue asks for (whole processes: >= 8x
+on ``live`` (aim 10x), >= 20x on ``1mib``), by wall time and by the processes' CPU
+seconds. The decoded values of this package and of rosbags are compared; a mismatch fails
+the benchmark (exit 1). Ratios measured on a loaded machine are indicative only.
 """
 
 from __future__ import annotations
 
 import argparse
+import resource
 import subprocess
 import sys
 import tempfile
@@ -144,10 +145,18 @@ def time_read_run(path: Path) -> float:
     return time.perf_counter() - began
 
 
-def process(argv: list[str]) -> float:
+CPU: dict[str, float] = {}  # CPU seconds (user + sys) of each process row
+
+
+def process(name: str, argv: list[str]) -> float:
+    """Wall seconds of a new process running ``argv``; its CPU seconds go to ``CPU``."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     began = time.perf_counter()
-    subprocess.run(argv, check=True, stdout=subprocess.DEVNULL)
-    return time.perf_counter() - began
+    subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wall = time.perf_counter() - began
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    CPU[name] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall
 
 
 def same(mine: dict, theirs: dict) -> bool:
@@ -175,9 +184,10 @@ def bench(folder: Path, chunking: str, messages: int, robots: int) -> tuple[dict
     exe = Path(sys.executable).parent / "apf-multi"
     cli = [str(exe)] if exe.exists() else [sys.executable, "-m", "apf_multi.cli"]
     rows = {
-        "apf-multi analyze (process)": process([*cli, "analyze", str(path), "--json"]),
-        "rosbags deserialize (process)": process([sys.executable, __file__, "--baseline",
-                                                  str(path), "--robots", str(robots)]),
+        "apf-multi analyze (process)": process(f"analyze {chunking}",
+                                               [*cli, "analyze", str(path), "--json"]),
+        "rosbags deserialize (process)": process(f"rosbags {chunking}", [
+            sys.executable, __file__, "--baseline", str(path), "--robots", str(robots)]),
         "read_run (fast MCAP path)": time_read_run(path),
     }
     t_fast, fast = ours(path, topics, generic=False)
@@ -226,8 +236,11 @@ def main(argv: list[str] | None = None) -> int:
         good = ratio >= target and ok
         verdicts.append(good)
         aim = f", aim {AIM[chunking]:.0f}x" if chunking in AIM else ""
+        cpu = CPU[f"rosbags {chunking}"] / CPU[f"analyze {chunking}"]
         print(f"{chunking}: apf-multi analyze {ratio:.1f}x faster than rosbags deserializing "
-              f"every message, whole processes (target >= {target:.0f}x{aim}); fast path "
+              f"every message, whole processes (target >= {target:.0f}x{aim}; CPU seconds "
+              f"{CPU[f'analyze {chunking}']:.2f} against {CPU[f'rosbags {chunking}']:.2f}: "
+              f"{cpu:.1f}x, the steadier figure on a loaded machine); fast path "
               f"{fast_gain:.1f}x the generic path; values identical: {ok}  "
               f"[{'PASS' if good else 'FAIL'}]")
     return 0 if all(verdicts) else 1
