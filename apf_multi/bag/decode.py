@@ -13,7 +13,7 @@ import numpy as np
 from apf_multi.bag.sources import Batch, Progress, Source, reason
 from apf_multi.errors import BagError
 from apf_multi.wire import odometry, twist
-from apf_multi.wire.cdr import F64, I64
+from apf_multi.wire.cdr import F64, I64, CdrError, byte_order
 from apf_multi.wire.names import ODOMETRY, TWIST, TWIST_STAMPED
 
 DECODABLE = (ODOMETRY, TWIST, TWIST_STAMPED)
@@ -60,6 +60,10 @@ def _fallback(source: Source, batch: Batch, cols: Columns, ok: np.ndarray,
             continue
         s, n = int(batch.starts[i]), int(batch.lengths[i])
         raw = batch.buf[s:s + n].tobytes()
+        try:
+            byte_order(raw, f"a {batch.msgtype} message on {batch.names[batch.topic[i]]}")
+        except CdrError as exc:  # never handed to a CDR deserializer: it would misread it
+            raise BagError(f"{source.path}: {exc}") from None
         try:
             msg = source.deserialize(raw, batch.msgtype)
         except Exception as exc:  # noqa: BLE001 - rosbags raises several error types

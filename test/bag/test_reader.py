@@ -284,3 +284,14 @@ def test_fast_path_both_ways_of_finding_messages_agree(tmp_path, tiny, monkeypat
         for topic in topics:
             for key in ("log_time", "stamp_ns", "linear", "angular"):
                 assert np.array_equal(getattr(got[topic], key), getattr(want[topic], key))
+
+
+def test_other_encapsulations_are_refused_by_name_not_misread(tmp_path, tiny):
+    """A robot base sending PL_CDR_LE (parameter lists) on /robot2/odom: the analysis names
+    the representation and stops; it never hands the bytes to a CDR deserializer."""
+    def to_pl_cdr(topic: str, raw: bytes) -> bytes:
+        return b"\x00\x03" + raw[2:] if topic == "/robot2/odom" else raw
+
+    bag = write_rosbags(tmp_path / "pl", tiny, storage="mcap", transform=to_pl_cdr)
+    with pytest.raises(BagError, match="/robot2/odom: encapsulation PL_CDR_LE is not plain"):
+        R.read_run(bag)
