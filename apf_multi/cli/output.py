@@ -45,6 +45,9 @@ def print_summary(summary: Mapping[str, Any], out: TextIO | None = None) -> None
           f"{_m(summary['min_separation'])}  local minimum "
           f"{'n/a' if lm is None else 'yes' if lm else 'no'}  boosts "
           f"{'n/a' if boosts is None else boosts}{origin('boosts')}", file=out)
+    for dead in summary.get("deadlocks") or []:
+        print(f"deadlock: {', '.join(dead['robots'])} stuck together "
+              f"{dead['start']:.1f}-{dead['end']:.1f} s", file=out)
     for name, r in summary["robots"].items():
         ttg = ("not reached" if not r["reached"] else f"reached at {r['time_to_goal']:.2f} s")
         if r["reached"] is None:

@@ -49,3 +49,38 @@ def test_the_library_never_imports_the_cli_nor_argparse(folder: str) -> None:
             if isinstance(node, ast.Call) and getattr(node.func, "id", "") == "print":
                 offenders.append(f"{path.relative_to(PACKAGE)}:{node.lineno}: print")
     assert offenders == []
+
+
+def test_run_says_each_load_time_warning_once_on_stderr(tmp_path, capsys) -> None:
+    """`apf-multi run` of a scenario that cannot succeed (two robots sharing a goal) names
+    both robots in one warning line on stderr and still runs."""
+    from apf_multi.cli import main
+
+    path = tmp_path / "shared.yaml"
+    path.write_text("defaults: {radius: 0.2, v_max: 0.5, a_max: 1.0}\nduration: 5\n"
+                    "robots:\n  - {name: a, start: [1, 1], goal: [5, 5]}\n"
+                    "  - {name: b, start: [2, 1], goal: [5.1, 5]}\n")
+    assert main(["run", str(path)]) == 0
+    out, err = capsys.readouterr()
+    lines = [line for line in err.splitlines() if line.startswith("apf-multi: warning:")]
+    assert lines and len(set(lines)) == len(lines)  # each said once
+    assert all(str(path) in line for line in lines)
+    assert any("'a' and 'b'" in line and "cannot both arrive" in line for line in lines)
+    assert "scenario shared" in out
+
+
+def test_the_text_summary_names_each_deadlock() -> None:
+    import io
+
+    from apf_multi.cli.output import print_summary
+
+    robot = {"master": False, "reached": False, "time_to_goal": None, "path_length": 1.0,
+             "final_distance_to_goal": 2.0, "min_obstacle_clearance": None,
+             "stuck_intervals": [[3.0, 9.0]]}
+    summary = {"scenario": "s", "supervisor": False, "sim_time": 9.0, "wall_time": 0.1,
+               "collisions": 0, "min_separation": 1.0, "local_minimum": True, "boosts": 0,
+               "deadlocks": [{"robots": ["a", "b"], "start": 3.0, "end": 9.0}],
+               "robots": {"a": robot, "b": robot}}
+    out = io.StringIO()
+    print_summary(summary, out)
+    assert "deadlock: a, b stuck together 3.0-9.0 s" in out.getvalue()
