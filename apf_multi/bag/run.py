@@ -593,7 +593,11 @@ def summarize_run(run: RecordedRun) -> dict[str, Any]:
         if not run.radii_known:
             robot["min_obstacle_clearance"] = None
         del name
-    summary["sources"] = run.sources
+    sources = dict(run.sources)
+    sources["wall_time"] = "this analysis (opening, reading, decoding, summarising the bag)"
+    if "deadlocks" in summary:
+        sources["deadlocks"] = "stuck intervals"
+    summary["sources"] = sources
     if run.cut_short is not None:
         summary["cut_short"] = run.cut_short
     return summary

@@ -62,6 +62,7 @@ def assert_same_summary(got: dict, want: dict, path: str = "") -> None:
     where its keys came from (``sources``), which a headless run's does not."""
     if not path:
         assert "sources" in got and "sources" not in want
+        assert set(got["sources"]) >= set(want) - {"scenario", "robots"} | {"robots"}
         got = {k: v for k, v in got.items() if k != "sources"}
     assert set(got) == set(want), f"{path}: keys {sorted(got)} != {sorted(want)}"
     for key in want:
