@@ -40,6 +40,9 @@ TEST_REQUIRES = [
     'pytest-timeout',
     'hypothesis',
     'ruff',
+    # `mypy --strict apf_multi/core` in scripts/test.sh (PyYAML's stubs for scenario.py)
+    'mypy',
+    'types-PyYAML',
     # colcon itself (colcon-core pins setuptools<80, which `setup.py install/develop` needs);
     # the common extensions bring colcon-ros (ament_python), colcon-bash (setup.bash), ...
     'colcon-common-extensions',
@@ -63,6 +66,7 @@ setup(
     maintainer_email='apf_multi@example.com',
     python_requires='>=3.10',
     packages=find_packages(exclude=['test', 'test.*']),
+    package_data={PACKAGE: ['py.typed']},  # PEP 561: the package ships its type hints
     # Relative paths on purpose: colcon requires data_files sources relative to the package.
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),

@@ -37,14 +37,13 @@ def _print_summary(summary: dict, out=None) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from apf_multi.core.metrics import summarize
     from apf_multi.core.runner import run
     from apf_multi.core.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     supervisor = None if args.supervisor is None else args.supervisor
     result = run(scenario, supervisor=supervisor)
-    summary = summarize(result.trace, scenario, result.supervisor, result.wall_time)
+    summary = result.summary().to_dict()
     if args.trace:
         result.trace.save(args.trace)
     if args.bag:

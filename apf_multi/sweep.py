@@ -145,7 +145,6 @@ def _fmt(x: float | None, digits: int = 4) -> str:
 def run_one(family: str, n: int | None, seed: int, strategy: str,
             failures: Path | None = None) -> dict[str, str]:
     """Generate, run and summarise one scenario; the CSV row (strings) it gives."""
-    from apf_multi.core.metrics import summarize
     from apf_multi.core.runner import run
     from apf_multi.core.scenario import parse_scenario
 
@@ -153,7 +152,7 @@ def run_one(family: str, n: int | None, seed: int, strategy: str,
     data = generate(family, n=n, seed=seed, strategy=strategy)
     scenario = parse_scenario(data, f"<{data['name']}>")
     result = run(scenario, stop_on_deadlock=DEADLOCK_HOLD)
-    summary = summarize(result.trace, scenario, result.supervisor, result.wall_time)
+    summary = result.summary().to_dict()
     robots = list(summary["robots"].values())
     success = all(r["reached"] for r in robots)
     ended_early = summary["sim_time"] < scenario.duration - 0.5 * scenario.step

@@ -11,6 +11,9 @@ cd "$root"
 echo "== ruff check ($(ruff --version))"
 ruff check .
 
+echo "== mypy --strict apf_multi/core ($(mypy --version))"
+mypy --strict apf_multi/core
+
 echo "== pytest (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE)"
 run_pytest() { python -X faulthandler -m pytest -q --timeout="${APF_TEST_TIMEOUT:-120}" test/ "$@"; }
 rc=0

@@ -32,7 +32,7 @@ def analyze_bag(path: str | Path, scenario: Scenario | None = None,
     began = time.perf_counter()
     run = read_run(path, scenario, progress=progress)
     summary = summarize(run.trace, run.scenario, run.supervisor, 0.0, goals=run.goals,
-                        boosts=run.boosts)
+                        boosts=run.boosts).to_dict()
     summary["wall_time"] = time.perf_counter() - began
     return run, summary
 

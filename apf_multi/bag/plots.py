@@ -29,8 +29,8 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon
 
 from apf_multi.core.fields import potential_grid
-from apf_multi.core.runner import Trace
 from apf_multi.core.scenario import Scenario
+from apf_multi.core.trace import Trace
 
 PAIR_LINES_UP_TO = 6  # robots; beyond, the separation figure shows the minimum over pairs
 GRID = 160  # potential contour grid points per side

@@ -53,8 +53,8 @@ import numpy as np
 import yaml
 
 from apf_multi.core.frames import quaternion_to_yaw
-from apf_multi.core.runner import Trace
 from apf_multi.core.scenario import Scenario, load_scenario, parse_scenario_text
+from apf_multi.core.trace import Trace
 from apf_multi.errors import BagError, UsageError
 
 ODOMETRY = "nav_msgs/msg/Odometry"

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from apf_multi.core.geometry import FloatArray
+from apf_multi.core.types import FloatArray
 
 FORCE_DEADBAND = 1e-9
 """Below this force magnitude the heading is undefined and the robot does not turn."""

@@ -33,13 +33,18 @@ Randomness comes from ``supervisor.seed`` only.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from apf_multi.core.control import wrap_angle
 from apf_multi.core.fields import Gains, field_force
-from apf_multi.core.geometry import FloatArray, Obstacles, obstacle_pairs
+from apf_multi.core.geometry import Obstacles, obstacle_pairs
 from apf_multi.core.supervisor import MasterSupervisor, StuckDetector
+
+if TYPE_CHECKING:
+    from apf_multi.core.scenario import Scenario
+from apf_multi.core.types import BoolArray, FloatArray
 
 STRATEGIES = ("none", "paper", "paper_safe", "vmin_all", "random", "virtual_obstacle", "vortex",
               "vortex_follow")
@@ -59,6 +64,9 @@ class Escape:
     k_w: float
     master: int | None
     obstacles: Obstacles
+    goals: FloatArray  # virtual obstacles are placed goal-ward
+    gains: Gains  # for the free-space direction of paper_safe
+    a_max: FloatArray  # vortex_follow: braking distance of a boost
     detector: StuckDetector | None = None
     safety_distance: float = 0.5
     horizon: float = 1.0
@@ -66,8 +74,6 @@ class Escape:
     perturbation_time: float = 2.0
     virtual_radius: float = 0.5
     seed: int = 0
-    goals: FloatArray | None = None  # virtual obstacles are placed goal-ward
-    gains: Gains | None = None  # for the free-space direction of paper_safe
     robot_vortex: float = 1.0  # vortex_follow: rotation of robot-robot repulsion
     follow_vortex: float = 3.0  # vortex_follow: rotation of obstacle repulsion when following
     follow_window: float = 3.0  # s without progress before following
@@ -75,7 +81,6 @@ class Escape:
     follow_leave: float = 0.5  # m closer than at the start of following to stop it
     follow_time: float = 30.0  # s, longest following
     goal_tolerance: float = 0.5  # robots this close to their goals are parked
-    a_max: FloatArray | None = None  # vortex_follow: braking distance of a boost
 
     def __post_init__(self) -> None:
         n = len(self.radii)
@@ -98,8 +103,9 @@ class Escape:
         self.pose: FloatArray | None = None
 
     @property
-    def following(self) -> np.ndarray:
-        return np.isfinite(self.leave_at)
+    def following(self) -> BoolArray:
+        following: BoolArray = np.isfinite(self.leave_at)
+        return following
 
     def before_plan(self, t: float, pose: FloatArray, speed: FloatArray,
                     distance: FloatArray) -> None:
@@ -155,6 +161,7 @@ class Escape:
 
     def _follow_force(self) -> np.ndarray:
         """The tangential parts of ``vortex_follow`` (complex, one per robot)."""
+        assert self.pose is not None, "before_plan comes first"
         pos = self.pose[:, :2]
         extra = np.zeros(len(pos), dtype=complex)
         moving = np.flatnonzero(~self.parked)
@@ -292,7 +299,7 @@ GOVERNOR_MARGIN = 0.1
 """vortex_follow: clearance (m) the braking governor keeps in reserve."""
 
 
-def make_escape(scenario, enabled: bool) -> Escape:
+def make_escape(scenario: Scenario, enabled: bool) -> Escape:
     """The escape state for a run of ``scenario`` (``enabled`` False means ``none``)."""
     spec = scenario.supervisor
     strategy = spec.strategy if enabled else "none"

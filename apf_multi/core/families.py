@@ -57,6 +57,9 @@ import yaml
 
 from apf_multi.errors import UsageError
 
+Layout = tuple[list[dict[str, Any]], list[dict[str, Any]]]
+"""What a family's maker returns: the robots and the obstacles, as scenario data."""
+
 FAMILIES = ("corridor", "antipodal", "door", "utrap", "clutter")
 
 
@@ -132,18 +135,19 @@ def _rng(family: str, seed: int) -> np.random.Generator:
     return np.random.default_rng([zlib.crc32(family.encode()), int(seed)])
 
 
-def _box(cx: float, cy: float, lx: float, ly: float, yaw: float = 0.0) -> dict:
+def _box(cx: float, cy: float, lx: float, ly: float, yaw: float = 0.0) -> dict[str, Any]:
     box: dict[str, Any] = {"center": [_r(cx), _r(cy)], "size": [_r(lx), _r(ly)]}
     if yaw:
         box["yaw"] = _r(yaw)
     return {"box": box}
 
 
-def _circle(cx: float, cy: float, radius: float) -> dict:
+def _circle(cx: float, cy: float, radius: float) -> dict[str, Any]:
     return {"circle": {"center": [_r(cx), _r(cy)], "radius": _r(radius)}}
 
 
-def _robot(i: int, start: tuple[float, float], theta: float, goal: tuple[float, float]) -> dict:
+def _robot(i: int, start: tuple[float, float], theta: float, goal: tuple[float, float]
+           ) -> dict[str, Any]:
     theta = math.remainder(theta, 2.0 * math.pi)
     robot: dict[str, Any] = {"name": f"robot{i + 1}",
                              "start": [_r(start[0]), _r(start[1]), _r(theta)],
@@ -161,7 +165,7 @@ def _heading(start: tuple[float, float], goal: tuple[float, float]) -> float:
 # the families: each returns (robots, obstacles) for the drawn radius ``r``
 
 
-def _corridor(rng: np.random.Generator, n: int, r: float, p: dict) -> tuple[list, list]:
+def _corridor(rng: np.random.Generator, n: int, r: float, p: dict[str, Any]) -> Layout:
     length = _draw(rng, p["length"])
     # queued robots keep a goal spacing outside each other's repulsion
     spacing = 2.0 * r + p["rho0_robot"] + p["margin"]
@@ -184,7 +188,7 @@ def _corridor(rng: np.random.Generator, n: int, r: float, p: dict) -> tuple[list
     return robots, obstacles
 
 
-def _antipodal(rng: np.random.Generator, n: int, r: float, p: dict) -> tuple[list, list]:
+def _antipodal(rng: np.random.Generator, n: int, r: float, p: dict[str, Any]) -> Layout:
     circle = _draw(rng, p["circle"])
     share = _draw(rng, p["pillar"])
     jitter = float(p["radial_jitter"])
@@ -207,7 +211,7 @@ def _antipodal(rng: np.random.Generator, n: int, r: float, p: dict) -> tuple[lis
     return robots, ([_circle(centre[0], centre[1], pillar)] if pillar > 0 else [])
 
 
-def _door(rng: np.random.Generator, n: int, r: float, p: dict) -> tuple[list, list]:
+def _door(rng: np.random.Generator, n: int, r: float, p: dict[str, Any]) -> Layout:
     door = 2.0 * (_draw(rng, p["door"]) + r)
     wall = float(p["wall"])
     seg = float(p["half_length"]) - door / 2.0
@@ -235,7 +239,7 @@ def _door(rng: np.random.Generator, n: int, r: float, p: dict) -> tuple[list, li
     return robots, obstacles
 
 
-def _utrap(rng: np.random.Generator, n: int, r: float, p: dict) -> tuple[list, list]:
+def _utrap(rng: np.random.Generator, n: int, r: float, p: dict[str, Any]) -> Layout:
     inner = max(_draw(rng, p["inner_width"]), 2.0 * r + 1.0)
     depth = _draw(rng, p["depth"])
     wall = _draw(rng, p["wall"])
@@ -265,7 +269,7 @@ def _utrap(rng: np.random.Generator, n: int, r: float, p: dict) -> tuple[list, l
     return robots, obstacles
 
 
-def _clutter(rng: np.random.Generator, n: int, r: float, p: dict) -> tuple[list, list]:
+def _clutter(rng: np.random.Generator, n: int, r: float, p: dict[str, Any]) -> Layout:
     size = _draw(rng, p["size"])
     span = p["obstacles"] if isinstance(p["obstacles"], (tuple, list)) else (p["obstacles"],) * 2
     count = int(rng.integers(int(span[0]), int(span[1]) + 1))
@@ -298,12 +302,12 @@ def _clutter(rng: np.random.Generator, n: int, r: float, p: dict) -> tuple[list,
     for _ in range(500 * n):
         if len(starts) == n:
             break
-        s, g = rng.uniform(-half, half, 2), rng.uniform(-half, half, 2)
-        if (math.hypot(*(g - s)) >= float(p["min_travel"])
-                and free(s, starts, float(p["start_clearance"]), 2.0 * r + 1.0)
-                and free(g, goals, p["rho0_obstacle"] + p["margin"], robot_gap)):
-            starts.append(s)
-            goals.append(g)
+        s_xy, g_xy = rng.uniform(-half, half, 2), rng.uniform(-half, half, 2)
+        if (math.hypot(*(g_xy - s_xy)) >= float(p["min_travel"])
+                and free(s_xy, starts, float(p["start_clearance"]), 2.0 * r + 1.0)
+                and free(g_xy, goals, p["rho0_obstacle"] + p["margin"], robot_gap)):
+            starts.append(s_xy)
+            goals.append(g_xy)
     if len(starts) < n:
         raise FamilyError(f"clutter: cannot place {n} robots in a {size:.0f} m field; "
                           "lower n or raise size")
@@ -326,7 +330,7 @@ def family_parameters(family: str) -> dict[str, Any]:
 
 
 def generate(family: str, n: int | None = None, seed: int = 0, strategy: str | None = None,
-             **params: Any) -> dict:
+             **params: Any) -> dict[str, Any]:
     """Scenario data of ``family`` with ``n`` robots (family default if None) for ``seed``.
 
     ``strategy`` goes to ``supervisor.strategy`` (``enabled`` is ``strategy != 'none'``);
@@ -375,7 +379,7 @@ def generate(family: str, n: int | None = None, seed: int = 0, strategy: str | N
     }
 
 
-def to_yaml(data: dict, header: str = "") -> str:
+def to_yaml(data: dict[str, Any], header: str = "") -> str:
     """The scenario as YAML text (key order kept) under ``header`` as ``#`` comment lines."""
     body = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
     lines = "".join("#\n" if not line.strip() else f"# {line}\n"

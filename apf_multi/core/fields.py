@@ -13,18 +13,19 @@ their own gain and influence distance.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
 from apf_multi.core.geometry import (
     DENSE_ROBOT_LIMIT,
-    FloatArray,
     Obstacles,
     as_complex,
     obstacle_pairs,
     robot_pairs,
     surface_distance,
 )
+from apf_multi.core.types import ComplexArray, FloatArray, IntArray
 
 RHO_FLOOR = 1e-3
 """Clearances are floored here so that a contact gives a large finite push, not inf or NaN."""
@@ -40,11 +41,6 @@ class Gains:
     eta_robot: float = 100.0
     rho0_robot: float = 5.0
     vortex: float = 0.0  # tangential share of every repulsion (the ``vortex`` strategy)
-
-
-def attractive_force(positions: FloatArray, goals: FloatArray, k_att: float) -> FloatArray:
-    """``-k (X - X_g)`` for every robot."""
-    return -k_att * (positions - goals)
 
 
 def attractive_potential(positions: FloatArray, goals: FloatArray, k_att: float) -> FloatArray:
@@ -78,7 +74,7 @@ class FieldResult:
     repulsive: FloatArray
 
 
-def _xy(z: np.ndarray) -> FloatArray:
+def _xy(z: ComplexArray) -> FloatArray:
     return np.column_stack([z.real, z.imag])
 
 
@@ -88,7 +84,7 @@ def forces(
     radii: FloatArray,
     obstacles: Obstacles,
     gains: Gains,
-    rows: np.ndarray | None = None,
+    rows: IntArray | None = None,
 ) -> FieldResult:
     """Forces on robots ``rows`` (default: all) from their goals, every obstacle and every
     other robot, in one vectorized pass per source. See :func:`field_force`."""
@@ -102,8 +98,8 @@ def field_force(
     radii: FloatArray,
     obstacles: Obstacles,
     gains: Gains,
-    rows: np.ndarray | None = None,
-) -> np.ndarray:
+    rows: IntArray | None = None,
+) -> ComplexArray:
     """Total force on robots ``rows`` (default: all) as complex numbers ``Fx + i Fy``.
 
     This is the planner's hot path. ``goals`` has one row per requested robot. Every robot
@@ -114,7 +110,9 @@ def field_force(
     return f_att + f_rep
 
 
-def _field_parts(positions, goals, radii, obstacles, gains, rows):
+def _field_parts(positions: FloatArray, goals: FloatArray, radii: FloatArray,
+                 obstacles: Obstacles, gains: Gains, rows: IntArray | None
+                 ) -> tuple[ComplexArray, ComplexArray]:
     """Attraction and repulsion (complex) on robots ``rows``."""
     z = as_complex(positions)
     own = z if rows is None else z[rows]
@@ -123,7 +121,8 @@ def _field_parts(positions, goals, radii, obstacles, gains, rows):
     return f_att, _repulsion(z, own, radii, own_radii, obstacles, gains, rows)
 
 
-def _repulsion(z, own, radii, own_radii, obstacles, gains, rows) -> np.ndarray:
+def _repulsion(z: ComplexArray, own: ComplexArray, radii: FloatArray, own_radii: FloatArray,
+               obstacles: Obstacles, gains: Gains, rows: IntArray | None) -> ComplexArray:
     push = _obstacle_push(own, own_radii, obstacles, gains.eta_obstacle, gains.rho0_obstacle)
     if len(z) > 1:
         push = push + _robot_push(z, radii, gains.eta_robot, gains.rho0_robot, rows)
@@ -133,8 +132,8 @@ def _repulsion(z, own, radii, own_radii, obstacles, gains, rows) -> np.ndarray:
 
 
 def _obstacle_push(
-    z: np.ndarray, radii: FloatArray, obstacles: Obstacles, eta: float, rho0: float
-) -> np.ndarray:
+    z: ComplexArray, radii: FloatArray, obstacles: Obstacles, eta: float, rho0: float
+) -> ComplexArray:
     """Sum of obstacle repulsions on each robot (complex, one per robot)."""
     n = len(z)
     if obstacles.count == 0 or n == 0:
@@ -145,12 +144,14 @@ def _obstacle_push(
         return (np.bincount(op.robot, weights=mag * op.normal[:, 0], minlength=n)
                 + 1j * np.bincount(op.robot, weights=mag * op.normal[:, 1], minlength=n))
     surface, normal = surface_distance(z[:, None, None], *obstacles.capsules.broadcast)
-    return (repulsive_magnitude(surface - radii[:, None], eta, rho0) * normal).sum(axis=1)
+    push: ComplexArray = (repulsive_magnitude(surface - radii[:, None], eta, rho0)
+                          * normal).sum(axis=1)
+    return push
 
 
 def _robot_push(
-    z: np.ndarray, radii: FloatArray, eta: float, rho0: float, rows: np.ndarray | None = None
-) -> np.ndarray:
+    z: ComplexArray, radii: FloatArray, eta: float, rho0: float, rows: IntArray | None = None
+) -> ComplexArray:
     """Sum of the repulsions of all other robots on robots ``rows`` (complex)."""
     n = len(z)
     if n <= DENSE_ROBOT_LIMIT:
@@ -159,7 +160,8 @@ def _robot_push(
         dist = np.abs(delta)
         mag = repulsive_magnitude(dist - radii[index][:, None] - radii[None, :], eta, rho0)
         mag[np.arange(len(index)), index] = 0.0
-        return (mag / np.maximum(dist, 1e-12) * delta).sum(axis=1)
+        push: ComplexArray = (mag / np.maximum(dist, 1e-12) * delta).sum(axis=1)
+        return push
     rp = robot_pairs(_xy(z), radii, rho0)
     mag = repulsive_magnitude(rp.gap, eta, rho0)  # on i, away from j
     fx, fy = mag * rp.normal[:, 0], mag * rp.normal[:, 1]
@@ -199,11 +201,11 @@ def _obstacle_potential(
     if not obstacles.count:
         return np.zeros(len(positions))
     op = obstacle_pairs(positions, radii, obstacles, gains.rho0_obstacle)
-    return np.bincount(
+    return cast(FloatArray, np.bincount(
         op.robot,
         weights=repulsive_potential(op.clearance, gains.eta_obstacle, gains.rho0_obstacle),
         minlength=len(positions),
-    )
+    ))
 
 
 def potential_grid(

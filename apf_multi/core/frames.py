@@ -7,21 +7,31 @@ scalars or numpy arrays.
 
 from __future__ import annotations
 
+from typing import TypeAlias
+
 import numpy as np
+import numpy.typing as npt
+
+from apf_multi.core.types import FloatArray
+
+Quaternion: TypeAlias = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
 
 
-def yaw_to_quaternion(yaw):
+def yaw_to_quaternion(yaw: npt.ArrayLike) -> Quaternion:
     """``(x, y, z, w)`` of a rotation by ``yaw`` about z."""
     half = 0.5 * np.asarray(yaw, dtype=float)
     zero = np.zeros_like(half)
     return zero, zero, np.sin(half), np.cos(half)
 
 
-def quaternion_to_yaw(x, y, z, w):
+def quaternion_to_yaw(x: npt.ArrayLike, y: npt.ArrayLike, z: npt.ArrayLike,
+                      w: npt.ArrayLike) -> FloatArray:
     """Heading of a quaternion (its rotation about z; roll and pitch are ignored)."""
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    x, y, z, w = (np.asarray(c, dtype=float) for c in (x, y, z, w))
+    yaw: FloatArray = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return yaw
 
 
-def observed_yaw(yaw):
+def observed_yaw(yaw: npt.ArrayLike) -> FloatArray:
     """The heading a subscriber decodes after ``yaw`` went through an Odometry message."""
     return quaternion_to_yaw(*yaw_to_quaternion(yaw))

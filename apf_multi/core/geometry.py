@@ -9,12 +9,18 @@ all N^2 pairs beyond the influence distance.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TypeAlias, TypeVar, cast
 
 import numpy as np
 
-FloatArray = np.ndarray
-IntArray = np.ndarray
+from apf_multi.core.types import ComplexArray, FloatArray, IntArray
+
+CapsuleArrays: TypeAlias = tuple[ComplexArray, ComplexArray, ComplexArray, FloatArray,
+                                 FloatArray, FloatArray]
+"""The arguments of :func:`surface_distance` after the points (see :class:`Capsules`)."""
+_T = TypeVar("_T")
 
 _EPS = 1e-12
 
@@ -35,7 +41,7 @@ class Obstacles:
     @staticmethod
     def build(
         circles: list[tuple[tuple[float, float], float]] | None = None,
-        polygons: list[np.ndarray] | None = None,
+        polygons: list[FloatArray] | None = None,
     ) -> Obstacles:
         """Make obstacles from ``[((x, y), r), ...]`` and a list of ``(K, 2)`` vertex arrays."""
         circles = circles or []
@@ -62,12 +68,12 @@ class Obstacles:
     def count(self) -> int:
         return self.n_circles + self.n_polygons
 
-    def polygons(self) -> list[np.ndarray]:
+    def polygons(self) -> list[FloatArray]:
         """The polygons without padding, for drawing and messages."""
         return [self.polygon_vertices[i, : self.polygon_sizes[i]] for i in range(self.n_polygons)]
 
-    def _cached(self, key: str, make):
-        value = self.__dict__.get(key)
+    def _cached(self, key: str, make: Callable[[], _T]) -> _T:
+        value: _T | None = self.__dict__.get(key)
         if value is None:
             value = make()
             object.__setattr__(self, key, value)
@@ -94,15 +100,15 @@ class Capsules:
     one complex product gives an edge's dot and cross product at once, which halves the
     number of numpy calls of a pass."""
 
-    start: np.ndarray  # (O, K) complex
-    vector: np.ndarray  # (O, K) complex edge vectors
-    vector_conj: np.ndarray  # (O, K) complex conjugates of the edge vectors
+    start: ComplexArray  # (O, K)
+    vector: ComplexArray  # (O, K) edge vectors
+    vector_conj: ComplexArray  # (O, K) complex conjugates of the edge vectors
     inv_length2: FloatArray  # (O, K); 0 for points and padding
     inside_pad: FloatArray  # (O, K): 0 on polygon edges, +inf on padding, -inf for circles
     radius: FloatArray  # (O,)
     centroid: FloatArray  # (O, 2) centre of a bounding circle
     bound: FloatArray  # (O,) radius of that bounding circle
-    broadcast: tuple = ()  # the arrays of :func:`surface_distance` with a leading axis
+    broadcast: CapsuleArrays  # the same arrays with a leading axis
 
     @staticmethod
     def of(obstacles: Obstacles) -> Capsules:
@@ -134,21 +140,21 @@ class Capsules:
             *arrays,
             np.concatenate([obstacles.circle_centers, poly_centroid]),
             np.concatenate([obstacles.circle_radii, poly_bound]),
-            tuple(a[None] for a in arrays),
+            cast(CapsuleArrays, tuple(a[None] for a in arrays)),
         )
 
-    def take(self, index: np.ndarray) -> tuple:
+    def take(self, index: IntArray) -> CapsuleArrays:
         """The arrays of :func:`surface_distance` for obstacles ``index``."""
         return (self.start[index], self.vector[index], self.vector_conj[index],
                 self.inv_length2[index], self.inside_pad[index], self.radius[index])
 
 
-def as_complex(points: FloatArray) -> np.ndarray:
+def as_complex(points: FloatArray) -> ComplexArray:
     """``(N, 2)`` real points as ``(N,)`` complex numbers ``x + iy`` (a view when possible)."""
     return np.ascontiguousarray(points, dtype=float).view(np.complex128)[..., 0]
 
 
-def ccw(vertices: np.ndarray) -> np.ndarray:
+def ccw(vertices: FloatArray) -> FloatArray:
     """Return the polygon's vertices in counter-clockwise order."""
     x, y = vertices[:, 0], vertices[:, 1]
     area2 = np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
@@ -157,12 +163,13 @@ def ccw(vertices: np.ndarray) -> np.ndarray:
 
 def box_polygon(
     center: tuple[float, float], size: tuple[float, float], yaw: float = 0.0
-) -> np.ndarray:
+) -> FloatArray:
     """Vertices of a ``size = (length, width)`` rectangle at ``center`` rotated by ``yaw``."""
     hx, hy = size[0] / 2.0, size[1] / 2.0
     local = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
     c, s = np.cos(yaw), np.sin(yaw)
-    return local @ np.array([[c, s], [-s, c]]) + np.asarray(center, dtype=float)
+    out: FloatArray = local @ np.array([[c, s], [-s, c]]) + np.asarray(center, dtype=float)
+    return out
 
 
 @dataclass(frozen=True)
@@ -199,14 +206,14 @@ def obstacle_pairs(
 
 
 def surface_distance(
-    p: np.ndarray,
-    start: np.ndarray,
-    vector: np.ndarray,
-    vector_conj: np.ndarray,
+    p: ComplexArray,
+    start: ComplexArray,
+    vector: ComplexArray,
+    vector_conj: ComplexArray,
     inv_length2: FloatArray,
     inside_pad: FloatArray,
     radius: FloatArray,
-) -> tuple[FloatArray, np.ndarray]:
+) -> tuple[FloatArray, ComplexArray]:
     """Signed distance from complex points to obstacle surfaces, broadcasting.
 
     ``p`` is ``(..., 1)``, the capsule arrays ``(..., K)`` or ``(...)`` (see

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from apf_multi.core.control import wrap_angle
-from apf_multi.core.geometry import FloatArray
+from apf_multi.core.types import FloatArray
 
 
 def integrate_unicycle(pose: FloatArray, v: FloatArray, w: FloatArray, dt: float) -> FloatArray:

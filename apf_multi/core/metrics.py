@@ -1,7 +1,9 @@
 """The run summary, computed from a trace, shared by the headless runner and bag analysis.
 
-Both paths build a :class:`~apf_multi.core.runner.Trace` (from the runner's buffers or from
+Both paths build a :class:`~apf_multi.core.trace.Trace` (from the runner's recorder or from
 the recorded odometry) and call :func:`summarize`, so their numbers agree by construction.
+The result is a typed :class:`RunSummary`; its :meth:`RunSummary.to_dict` is the JSON of
+``apf-multi run --json``.
 
 Definitions:
 - ``reached``/``time_to_goal``: first sample within ``control.goal_tolerance`` of the goal;
@@ -17,16 +19,127 @@ Definitions:
 from __future__ import annotations
 
 import math
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
 from apf_multi.core.geometry import obstacle_pairs, robot_pairs
-from apf_multi.core.runner import Trace
 from apf_multi.core.scenario import Scenario
 from apf_multi.core.supervisor import all_stuck_at_once, stuck_intervals
+from apf_multi.core.trace import Trace
+from apf_multi.core.types import BoolArray, FloatArray, Json
 
 _CHUNK_ELEMENTS = 2_000_000
+
+
+@dataclass(frozen=True)
+class RobotSummary:
+    """One robot's part of a :class:`RunSummary` (see the module docstring)."""
+
+    master: bool
+    reached: bool
+    time_to_goal: float | None
+    path_length: float
+    final_distance_to_goal: float
+    min_obstacle_clearance: float | None  # None: no obstacle within any influence
+    stuck_intervals: tuple[tuple[float, float], ...]
+
+    def to_dict(self) -> dict[str, Json]:
+        return {
+            "master": self.master,
+            "reached": self.reached,
+            "time_to_goal": self.time_to_goal,
+            "path_length": self.path_length,
+            "final_distance_to_goal": self.final_distance_to_goal,
+            "min_obstacle_clearance": self.min_obstacle_clearance,
+            "stuck_intervals": [[a, b] for a, b in self.stuck_intervals],
+        }
+
+    @staticmethod
+    def from_dict(data: dict[str, Json]) -> RobotSummary:
+        intervals = data["stuck_intervals"]
+        assert isinstance(intervals, list)
+        return RobotSummary(
+            master=bool(data["master"]), reached=bool(data["reached"]),
+            time_to_goal=_float_or_none(data["time_to_goal"]),
+            path_length=_float(data["path_length"]),
+            final_distance_to_goal=_float(data["final_distance_to_goal"]),
+            min_obstacle_clearance=_float_or_none(data["min_obstacle_clearance"]),
+            stuck_intervals=tuple(_interval(iv) for iv in intervals))
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """What one run did: the summary of ``apf-multi run --json`` and ``apf-multi analyze``.
+
+    ``boosts``: samples at which the strategy raised some robot's speed (``None``: not
+    known). ``robots`` in the scenario's order.
+    """
+
+    scenario: str
+    supervisor: bool
+    sim_time: float
+    wall_time: float
+    collisions: int
+    min_separation: float | None  # None: fewer than two robots
+    local_minimum: bool
+    boosts: int | None
+    robots: dict[str, RobotSummary]
+
+    @property
+    def all_reached(self) -> bool:
+        return all(r.reached for r in self.robots.values())
+
+    def to_dict(self) -> dict[str, Json]:
+        """The JSON object (key order as ``apf-multi run --json`` prints it)."""
+        return {
+            "scenario": self.scenario,
+            "supervisor": self.supervisor,
+            "sim_time": self.sim_time,
+            "wall_time": self.wall_time,
+            "collisions": self.collisions,
+            "min_separation": self.min_separation,
+            "local_minimum": self.local_minimum,
+            "boosts": self.boosts,
+            "robots": {name: r.to_dict() for name, r in self.robots.items()},
+        }
+
+    @staticmethod
+    def from_dict(data: dict[str, Json]) -> RunSummary:
+        """The inverse of :meth:`to_dict` (keys it does not know are ignored)."""
+        robots = data["robots"]
+        assert isinstance(robots, dict)
+        boosts = data["boosts"]
+        return RunSummary(
+            scenario=str(data["scenario"]), supervisor=bool(data["supervisor"]),
+            sim_time=_float(data["sim_time"]), wall_time=_float(data["wall_time"]),
+            collisions=int(_float(data["collisions"])),
+            min_separation=_float_or_none(data["min_separation"]),
+            local_minimum=bool(data["local_minimum"]),
+            boosts=None if boosts is None else int(_float(boosts)),
+            robots={str(k): RobotSummary.from_dict(_mapping(v)) for k, v in robots.items()})
+
+
+def _float(x: Json) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        raise ValueError(f"not a number: {x!r}")
+    return float(x)
+
+
+def _float_or_none(x: Json) -> float | None:
+    return None if x is None else _float(x)
+
+
+def _interval(x: Json) -> tuple[float, float]:
+    if not isinstance(x, list) or len(x) != 2:
+        raise ValueError(f"not an interval: {x!r}")
+    return _float(x[0]), _float(x[1])
+
+
+def _mapping(x: Json) -> dict[str, Json]:
+    if not isinstance(x, dict):
+        raise ValueError(f"not a mapping: {x!r}")
+    return x
 
 
 def summarize(
@@ -34,10 +147,10 @@ def summarize(
     scenario: Scenario,
     supervisor: bool,
     wall_time: float,
-    goals: np.ndarray | None = None,
+    goals: FloatArray | None = None,
     boosts: int | None = None,
-) -> dict[str, Any]:
-    """The summary dict of ``apf-multi run --json`` (``goals`` override the scenario's).
+) -> RunSummary:
+    """The summary of a run (``goals`` override the scenario's).
 
     ``boosts``: samples at which the strategy raised some robot's speed (for the paper's rule
     the master's boosted steps). Without it, the trace's per-sample flag is counted, which is
@@ -62,33 +175,33 @@ def summarize(
     robots = {}
     for i, name in enumerate(trace.names):
         hit = np.flatnonzero(dist[:, i] <= tol)
-        robots[name] = {
-            "master": master == i,
-            "reached": bool(len(hit)),
-            "time_to_goal": float(trace.t[hit[0]]) if len(hit) else None,
-            "path_length": float(step_len[:, i].sum()),
-            "final_distance_to_goal": float(dist[-1, i]),
-            "min_obstacle_clearance": _finite_or_none(clearance[i]),
-            "stuck_intervals": [[a, b] for a, b in intervals[i]],
-        }
-    return {
-        "scenario": scenario.name,
-        "supervisor": bool(supervisor),
-        "sim_time": float(trace.t[-1] - trace.t[0]) if len(trace.t) else 0.0,
-        "wall_time": float(wall_time),
-        "collisions": int(obstacle_contacts + robot_contacts),
-        "min_separation": _finite_or_none(separation),
-        "local_minimum": all_stuck_at_once(intervals),
-        "boosts": int(trace.boosted.sum()) if boosts is None else int(boosts),
-        "robots": robots,
-    }
+        robots[name] = RobotSummary(
+            master=master == i,
+            reached=bool(len(hit)),
+            time_to_goal=float(trace.t[hit[0]]) if len(hit) else None,
+            path_length=float(step_len[:, i].sum()),
+            final_distance_to_goal=float(dist[-1, i]),
+            min_obstacle_clearance=_finite_or_none(float(clearance[i])),
+            stuck_intervals=tuple(intervals[i]),
+        )
+    return RunSummary(
+        scenario=scenario.name,
+        supervisor=bool(supervisor),
+        sim_time=float(trace.t[-1] - trace.t[0]) if len(trace.t) else 0.0,
+        wall_time=float(wall_time),
+        collisions=int(obstacle_contacts + robot_contacts),
+        min_separation=_finite_or_none(separation),
+        local_minimum=all_stuck_at_once(intervals),
+        boosts=int(trace.boosted.sum()) if boosts is None else int(boosts),
+        robots=robots,
+    )
 
 
 def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-def _obstacle_stats(trace: Trace, scenario: Scenario) -> tuple[np.ndarray, int]:
+def _obstacle_stats(trace: Trace, scenario: Scenario) -> tuple[FloatArray, int]:
     """Per-robot minimum obstacle clearance and the number of contacts that begin."""
     n = len(trace.names)
     best = np.full(n, np.inf)
@@ -99,7 +212,7 @@ def _obstacle_stats(trace: Trace, scenario: Scenario) -> tuple[np.ndarray, int]:
     cutoff = scenario.gains.rho0_obstacle
     chunk = max(1, _CHUNK_ELEMENTS // max(1, n * obstacles.count))
     onsets = 0
-    previous: np.ndarray | None = None
+    previous: BoolArray | None = None
     for start in range(0, len(trace.t), chunk):
         pos = trace.pose[start : start + chunk, :, :2]
         samples = len(pos)
@@ -115,7 +228,7 @@ def _obstacle_stats(trace: Trace, scenario: Scenario) -> tuple[np.ndarray, int]:
     return best, onsets
 
 
-def _robot_stats(trace: Trace, radii: np.ndarray) -> tuple[float, int]:
+def _robot_stats(trace: Trace, radii: FloatArray) -> tuple[float, int]:
     """Minimum disc-to-disc gap over the run and the number of robot contacts that begin."""
     n = len(trace.names)
     if n < 2 or len(trace.t) == 0:
@@ -148,7 +261,7 @@ def _robot_stats(trace: Trace, radii: np.ndarray) -> tuple[float, int]:
     return best, onsets
 
 
-def _count_onsets(touching: np.ndarray, previous: np.ndarray | None) -> int:
+def _count_onsets(touching: BoolArray, previous: BoolArray | None) -> int:
     """Rising edges along axis 0 of a boolean array, continuing from ``previous``."""
     before = np.zeros_like(touching[:1]) if previous is None else previous[None]
     stacked = np.concatenate([before, touching], axis=0)

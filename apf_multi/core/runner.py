@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 
@@ -22,10 +21,13 @@ from apf_multi.core.control import ControlGains, Limits, force_to_command, limit
 from apf_multi.core.escape import Escape, make_escape
 from apf_multi.core.fields import Gains, field_force
 from apf_multi.core.frames import observed_yaw
-from apf_multi.core.geometry import FloatArray, Obstacles
+from apf_multi.core.geometry import Obstacles
 from apf_multi.core.kinematics import integrate_unicycle
+from apf_multi.core.metrics import RunSummary, summarize
 from apf_multi.core.scenario import Scenario
 from apf_multi.core.supervisor import StuckDetector
+from apf_multi.core.trace import Trace, TraceRecorder
+from apf_multi.core.types import FloatArray
 
 
 def plan(
@@ -114,49 +116,6 @@ class Base:
 
 
 @dataclass
-class Trace:
-    """Every sample of a run: time, pose (x, y, theta) and actual (v, w) of each robot."""
-
-    names: list[str]
-    t: FloatArray  # (T,)
-    pose: FloatArray  # (T, N, 3)
-    v: FloatArray  # (T, N)
-    w: FloatArray  # (T, N)
-    boosted: FloatArray  # (T,) bool: the master's command was boosted at this sample
-    v_cmd: FloatArray | None = None  # (T, N) command sent to the base (NaN at the last sample)
-    w_cmd: FloatArray | None = None
-    v_nav: FloatArray | None = None  # (T, N) planner's linear speed before the supervisor
-
-    def save(self, path: str | Path) -> None:
-        """``.npz`` keeps arrays; any other suffix writes CSV (t, robot, x, y, theta, v, w)."""
-        path = Path(path)
-        if path.suffix == ".npz":
-            extra = {k: getattr(self, k) for k in ("v_cmd", "w_cmd", "v_nav")
-                     if getattr(self, k) is not None}
-            np.savez_compressed(path, names=np.array(self.names), t=self.t, pose=self.pose,
-                                v=self.v, w=self.w, boosted=self.boosted, **extra)
-            return
-        n = len(self.names)
-        rows = np.column_stack([
-            np.repeat(self.t, n), np.tile(np.arange(n), len(self.t)),
-            self.pose[:, :, 0].ravel(), self.pose[:, :, 1].ravel(), self.pose[:, :, 2].ravel(),
-            self.v.ravel(), self.w.ravel(),
-        ])
-        with path.open("w", encoding="utf-8") as fh:
-            fh.write("t,robot,x,y,theta,v,w\n")
-            for row in rows:
-                fh.write(f"{row[0]:.6f},{self.names[int(row[1])]},{row[2]:.9g},{row[3]:.9g},"
-                         f"{row[4]:.9g},{row[5]:.9g},{row[6]:.9g}\n")
-
-    @staticmethod
-    def load(path: str | Path) -> Trace:
-        with np.load(path) as data:
-            extra = {k: data[k] for k in ("v_cmd", "w_cmd", "v_nav") if k in data}
-            return Trace([str(s) for s in data["names"]], data["t"], data["pose"], data["v"],
-                         data["w"], data["boosted"], **extra)
-
-
-@dataclass
 class RunResult:
     scenario: Scenario
     supervisor: bool
@@ -164,7 +123,11 @@ class RunResult:
     wall_time: float
     boosts: int  # boosted robot-steps (the summary's `boosts` counts boosted samples)
     strategy: str = "paper"
-    virtual_obstacles: list = field(default_factory=list)
+    virtual_obstacles: list[tuple[tuple[float, float], float]] = field(default_factory=list)
+
+    def summary(self) -> RunSummary:
+        """The run's summary (``apf-multi run --json`` is its ``to_dict()``)."""
+        return summarize(self.trace, self.scenario, self.supervisor, self.wall_time)
 
 
 def run(scenario: Scenario, supervisor: bool | None = None, max_steps: int | None = None,
@@ -188,42 +151,29 @@ def run(scenario: Scenario, supervisor: bool | None = None, max_steps: int | Non
     base = Base(scenario.starts, limits)
     tol = scenario.control.goal_tolerance
 
-    t_buf = np.empty(steps + 1)
-    pose_buf = np.empty((steps + 1, n, 3))
-    v_buf = np.empty((steps + 1, n))
-    w_buf = np.empty((steps + 1, n))
-    boost_buf = np.zeros(steps + 1, dtype=bool)
-    v_cmd_buf = np.full((steps + 1, n), np.nan)
-    w_cmd_buf = np.full((steps + 1, n), np.nan)
-    v_nav_buf = np.full((steps + 1, n), np.nan)
+    recorder = TraceRecorder(scenario.names)
     active = np.ones(n, dtype=bool)
 
     began = time.perf_counter()
     k = 0
     while True:
-        t_buf[k] = k * dt
-        pose_buf[k] = base.pose
-        v_buf[k] = base.v
-        w_buf[k] = base.w
+        t = k * dt
+        recorder.add(t, base.pose, base.v, base.w)
         distance = goal_distances(base.pose, goals)
         active &= distance > tol
         if k == steps or (stop_when_arrived and not active.any()):
             break
-        t = k * dt
-        if deadlock is not None and _deadlocked(deadlock, t, base.v, distance, active,
-                                                stop_on_deadlock):
+        if (deadlock is not None and stop_on_deadlock is not None
+                and _deadlocked(deadlock, t, base.v, distance, active, stop_on_deadlock)):
             break
-        v_nav_buf[k], v_cmd, w_cmd, boost_buf[k] = fleet_step(
+        v_nav, v_cmd, w_cmd, boosted = fleet_step(
             escape, t, base.pose, base.v, observe(base.pose), goals, radii, gains,
             scenario.control, limits, active, distance)
-        v_cmd_buf[k] = v_cmd
-        w_cmd_buf[k] = w_cmd
+        recorder.command(v_cmd, w_cmd, v_nav, boosted)
         base.step(v_cmd, w_cmd, dt)
         k += 1
     wall = time.perf_counter() - began
-    end = k + 1
-    trace = Trace(scenario.names, t_buf[:end], pose_buf[:end], v_buf[:end], w_buf[:end],
-                  boost_buf[:end], v_cmd_buf[:end], w_cmd_buf[:end], v_nav_buf[:end])
+    trace = recorder.trace()
     return RunResult(scenario, use_supervisor, trace, wall, escape.boosts,
                      escape.strategy, escape.virtual)
 

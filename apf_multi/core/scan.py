@@ -23,10 +23,12 @@ Two halves:
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 
-from apf_multi.core.geometry import FloatArray, Obstacles
+from apf_multi.core.geometry import Obstacles
+from apf_multi.core.types import BoolArray, FloatArray, IntArray
 
 _EPS = 1e-12
 MAX_PAIRWISE = 1024
@@ -44,7 +46,8 @@ def beam_angles(n_beams: int, angle_min: float = -math.pi,
         raise ValueError(f"n_beams must be >= 1, got {n_beams}")
     full = abs(fov - 2.0 * math.pi) < 1e-9
     inc = fov / n_beams if full or n_beams == 1 else fov / (n_beams - 1)
-    return angle_min + inc * np.arange(n_beams), inc
+    angles = cast(FloatArray, angle_min + inc * np.arange(n_beams))
+    return angles, inc
 
 
 def _edges(obstacles: Obstacles) -> tuple[FloatArray, FloatArray]:
@@ -59,7 +62,7 @@ def _edges(obstacles: Obstacles) -> tuple[FloatArray, FloatArray]:
     return poly[real], vector[real]
 
 
-def _inside_polygon(origins: FloatArray, obstacles: Obstacles) -> np.ndarray:
+def _inside_polygon(origins: FloatArray, obstacles: Obstacles) -> BoolArray:
     """``(R,)`` True where an origin lies inside (or on) a convex polygon."""
     if obstacles.n_polygons == 0:
         return np.zeros(len(origins), dtype=bool)
@@ -71,7 +74,8 @@ def _inside_polygon(origins: FloatArray, obstacles: Obstacles) -> np.ndarray:
     real = (np.arange(k)[None, :] < obstacles.polygon_sizes[:, None]) & (
         (vector[..., 0] ** 2 + vector[..., 1] ** 2) > _EPS)
     cross = np.where(real[None], cross, np.inf)
-    return (cross.min(axis=2) >= 0.0).any(axis=1)
+    inside: BoolArray = (cross.min(axis=2) >= 0.0).any(axis=1)
+    return inside
 
 
 def cast_rays(origins: FloatArray, angles: FloatArray, obstacles: Obstacles,
@@ -129,45 +133,6 @@ def cast_rays(origins: FloatArray, angles: FloatArray, obstacles: Obstacles,
     return best
 
 
-def cast_rays_reference(origin, angle: float, obstacles: Obstacles, discs=(), disc_radii=(),
-                        range_max: float = math.inf) -> float:
-    """One ray, one target at a time (plain Python): the test oracle of :func:`cast_rays`."""
-    ox, oy = float(origin[0]), float(origin[1])
-    dx, dy = math.cos(angle), math.sin(angle)
-    best = math.inf
-    circles = [(tuple(c), float(r)) for c, r in zip(obstacles.circle_centers,
-                                                    obstacles.circle_radii, strict=True)]
-    circles += [(tuple(c), float(r)) for c, r in zip(discs, disc_radii, strict=True)]
-    for (cx, cy), r in circles:
-        px, py = ox - cx, oy - cy
-        c0 = px * px + py * py - r * r
-        if c0 <= 0:
-            return 0.0
-        b = dx * px + dy * py
-        disc = b * b - c0
-        if disc >= 0:
-            t = -b - math.sqrt(disc)
-            if t >= 0:
-                best = min(best, t)
-    for poly in obstacles.polygons():
-        inside = True
-        for i in range(len(poly)):
-            a, e = poly[i], poly[(i + 1) % len(poly)] - poly[i]
-            if e[0] * (oy - a[1]) - e[1] * (ox - a[0]) < 0:
-                inside = False
-            den = dx * e[1] - dy * e[0]
-            if abs(den) <= _EPS:
-                continue
-            ax, ay = a[0] - ox, a[1] - oy
-            t = (ax * e[1] - ay * e[0]) / den
-            s = (ax * dy - ay * dx) / den
-            if t >= 0 and 0 <= s <= 1:
-                best = min(best, t)
-        if inside:
-            return 0.0
-    return best if best <= range_max else math.inf
-
-
 def simulate_scans(pose: FloatArray, radii: FloatArray, obstacles: Obstacles,
                    angles: FloatArray, range_max: float = math.inf) -> FloatArray:
     """``(N, B)`` scans of every robot at ``pose`` (N, 3): beams at ``angles`` (B,) relative
@@ -206,7 +171,7 @@ def simulate_scans(pose: FloatArray, radii: FloatArray, obstacles: Obstacles,
     return best
 
 
-def _beam_runs(lo: np.ndarray, count: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray]:
+def _beam_runs(lo: IntArray, count: IntArray, b: int) -> tuple[IntArray, IntArray]:
     """``(pair, beam)`` for ``count`` consecutive beams from ``lo`` per pair (mod ``b``)."""
     count = np.maximum(count, 0)
     pair = np.repeat(np.arange(len(lo)), count)
@@ -214,8 +179,9 @@ def _beam_runs(lo: np.ndarray, count: np.ndarray, b: int) -> tuple[np.ndarray, n
     return pair, (np.repeat(lo, count) + offset) % b
 
 
-def _sparse_circles(best, origin, first, inc, angles, yaw, centers, radii, skip,
-                    range_max) -> None:
+def _sparse_circles(best: FloatArray, origin: FloatArray, first: FloatArray, inc: float,
+                    angles: FloatArray, yaw: FloatArray, centers: FloatArray,
+                    radii: FloatArray, skip: BoolArray, range_max: float) -> None:
     rel = centers[None, :, :] - origin[:, None, :]  # (N, C, 2)
     d = np.hypot(rel[..., 0], rel[..., 1])
     inside = (d <= radii[None, :]) & ~skip
@@ -238,7 +204,9 @@ def _sparse_circles(best, origin, first, inc, angles, yaw, centers, radii, skip,
     np.minimum.at(best, (r_p, beam), t)
 
 
-def _sparse_edges(best, origin, first, inc, angles, yaw, start, vector, range_max) -> None:
+def _sparse_edges(best: FloatArray, origin: FloatArray, first: FloatArray, inc: float,
+                  angles: FloatArray, yaw: FloatArray, start: FloatArray, vector: FloatArray,
+                  range_max: float) -> None:
     a_rel = start[None, :, :] - origin[:, None, :]  # (N, E, 2)
     b_rel = a_rel + vector[None, :, :]
     # nearest point of each edge: beyond range_max -> no beam can hit it within range
@@ -269,16 +237,18 @@ def _sparse_edges(best, origin, first, inc, angles, yaw, start, vector, range_ma
     np.minimum.at(best, (r_p, beam), t)
 
 
-def valid_returns(ranges: FloatArray, range_min: float, range_max: float) -> np.ndarray:
+def valid_returns(ranges: FloatArray, range_min: float, range_max: float) -> BoolArray:
     """Beams with a return: finite and within [range_min, range_max] (REP 117: +-inf and
     NaN are "no return")."""
     r = np.asarray(ranges, dtype=float)
     with np.errstate(invalid="ignore"):
-        return np.isfinite(r) & (r >= range_min) & (r <= range_max) & (r > 0.0)
+        valid: BoolArray = np.isfinite(r) & (r >= range_min) & (r <= range_max) & (r > 0.0)
+    return valid
 
 
-def scan_obstacle_points(pose, angles: FloatArray, ranges: FloatArray, *, range_min: float,
-                         range_max: float, exclude_centers: FloatArray | None = None,
+def scan_obstacle_points(pose: FloatArray, angles: FloatArray, ranges: FloatArray, *,
+                         range_min: float, range_max: float,
+                         exclude_centers: FloatArray | None = None,
                          exclude_radii: FloatArray | None = None, mode: str = "minima",
                          merge_distance: float = 1.0, sectors: int = 90,
                          max_points: int = 64) -> FloatArray:
@@ -320,10 +290,12 @@ def scan_obstacle_points(pose, angles: FloatArray, ranges: FloatArray, *, range_
         raise ValueError(f"mode must be 'minima' or 'sectors', got {mode!r}")
     if len(keep_idx) > max_points:
         keep_idx = keep_idx[np.argsort(r[keep_idx], kind="stable")[:max_points]]
-    return pts[np.sort(keep_idx)]
+    kept: FloatArray = pts[np.sort(keep_idx)]
+    return kept
 
 
-def _nearest_in_neighbourhood(r, pts, valid, merge_distance: float) -> np.ndarray:
+def _nearest_in_neighbourhood(r: FloatArray, pts: FloatArray, valid: BoolArray,
+                              merge_distance: float) -> IntArray:
     """Indices of valid beams with no nearer valid return within ``merge_distance`` (m) of
     their hit point: one return per surface patch, the one nearest the sensor."""
     idx = np.flatnonzero(valid)
@@ -340,4 +312,5 @@ def _nearest_in_neighbourhood(r, pts, valid, merge_distance: float) -> np.ndarra
     order = np.arange(len(idx))
     beats = (rr[None, :] < rr[:, None]) | ((rr[None, :] == rr[:, None])
                                            & (order[None, :] < order[:, None]))
-    return idx[~np.any(near & beats, axis=1)]
+    kept: IntArray = idx[~np.any(near & beats, axis=1)]
+    return kept

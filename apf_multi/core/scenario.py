@@ -11,7 +11,7 @@ import math
 import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import yaml
@@ -26,7 +26,10 @@ from apf_multi.core.geometry import (
     robot_pairs,
 )
 from apf_multi.core.supervisor import StuckParams
+from apf_multi.core.types import FloatArray
 from apf_multi.errors import UsageError
+
+_T = TypeVar("_T")
 
 
 class ScenarioError(UsageError, ValueError):
@@ -84,7 +87,7 @@ class Scenario:
     name: str
     robots: tuple[RobotSpec, ...]
     obstacles: Obstacles
-    obstacle_specs: tuple[dict, ...] = ()
+    obstacle_specs: tuple[dict[str, Any], ...] = ()  # as validated (JSON-like)
     gains: Gains = Gains()
     control: ControlGains = ControlGains()
     supervisor: SupervisorSpec = SupervisorSpec()
@@ -93,7 +96,7 @@ class Scenario:
     duration: float = 300.0
     source: str = "<scenario>"
     text: str = ""
-    extras: dict = field(default_factory=dict)
+    extras: dict[str, Any] = field(default_factory=dict)  # seed, family
 
     @property
     def names(self) -> list[str]:
@@ -153,7 +156,7 @@ class _Checker:
     def fail(self, where: str, reason: str) -> ScenarioError:
         return ScenarioError(self.source, where, reason)
 
-    def mapping(self, value: Any, where: str, allowed: set[str]) -> dict:
+    def mapping(self, value: Any, where: str, allowed: set[str]) -> dict[str, Any]:
         if not isinstance(value, dict):
             raise self.fail(where, f"must be a mapping, got {type(value).__name__}")
         for key in value:
@@ -188,7 +191,8 @@ class _Checker:
                                    f"got {value!r}")
         return tuple(self.number(v, f"{where}[{i}]") for i, v in enumerate(value))
 
-    def section(self, data: dict, key: str, cls: type, numbers: dict[str, dict]) -> Any:
+    def section(self, data: dict[str, Any], key: str, cls: type[_T],
+                numbers: dict[str, dict[str, bool]]) -> _T:
         raw = self.mapping(data.get(key, {}) or {}, key, set(numbers))
         values = {k: self.number(v, f"{key}.{k}", **numbers[k]) for k, v in raw.items()}
         return cls(**values)
@@ -211,8 +215,8 @@ class _StrictLoader(yaml.SafeLoader):
     """``yaml.safe_load`` (no object-constructing tags) that also refuses duplicate keys and
     reads ``1e5`` / ``1.0e308`` as numbers (YAML 1.1 wants a sign in the exponent)."""
 
-    def construct_mapping(self, node, deep=False):
-        seen = set()
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
         for key_node, _ in node.value:
             key = self.construct_object(key_node, deep=deep)
             if key in seen:
@@ -339,17 +343,16 @@ def _robot(c: _Checker, raw: Any, i: int, defaults: dict[str, float]) -> RobotSp
     name = raw["name"]
     if not isinstance(name, str) or not _NAME.match(name):
         raise c.fail(f"{where}.name", f"must be a ROS name ([A-Za-z][A-Za-z0-9_]*), got {name!r}")
-    start = c.vector(raw["start"], f"{where}.start", (2, 3))
-    if len(start) == 2:
-        start = (*start, 0.0)
-    goal = c.vector(raw["goal"], f"{where}.goal", (2,))
+    xy_yaw = c.vector(raw["start"], f"{where}.start", (2, 3))
+    start = (xy_yaw[0], xy_yaw[1], xy_yaw[2] if len(xy_yaw) == 3 else 0.0)
+    goal = _pair(c.vector(raw["goal"], f"{where}.goal", (2,)))
     limits = {k: c.number(raw[k], f"{where}.{k}", positive=True) if k in raw
               else defaults.get(k, getattr(RobotSpec, k)) for k in _LIMIT_KEYS}
     master = c.boolean(raw.get("master", False), f"{where}.master")
     return RobotSpec(name=name, start=start, goal=goal, master=master, **limits)
 
 
-def _obstacle(c: _Checker, raw: Any, where: str) -> dict:
+def _obstacle(c: _Checker, raw: Any, where: str) -> dict[str, Any]:
     raw = c.mapping(raw, where, {"circle", "polygon", "box", "wall"})
     if len(raw) != 1:
         raise c.fail(where, "must have exactly one of circle, polygon, box, wall")
@@ -365,8 +368,8 @@ def _obstacle(c: _Checker, raw: Any, where: str) -> dict:
         body = c.mapping(body, f"{where}.box", {"center", "size", "yaw"})
         if "center" not in body or "size" not in body:
             raise c.fail(f"{where}.box", "needs center and size")
-        center = c.vector(body["center"], f"{where}.box.center", (2,))
-        size = c.vector(body["size"], f"{where}.box.size", (2,))
+        center = _pair(c.vector(body["center"], f"{where}.box.center", (2,)))
+        size = _pair(c.vector(body["size"], f"{where}.box.size", (2,)))
         if min(size) <= 0:
             raise c.fail(f"{where}.box.size", f"must be positive, got {list(size)}")
         yaw = c.number(body.get("yaw", 0.0), f"{where}.box.yaw")
@@ -383,7 +386,7 @@ def _obstacle(c: _Checker, raw: Any, where: str) -> dict:
         if length <= 0:
             raise c.fail(f"{where}.wall", "from and to must differ")
         yaw = float(np.arctan2(b[1] - a[1], b[0] - a[0]))
-        center = tuple((a + b) / 2.0)
+        center = _pair(tuple((a + b) / 2.0))
         return {"polygon": box_polygon(center, (length, thickness), yaw).tolist(),
                 "wall": {"from": a.tolist(), "to": b.tolist(), "thickness": thickness}}
     if not isinstance(body, list) or len(body) < 3:
@@ -394,11 +397,16 @@ def _obstacle(c: _Checker, raw: Any, where: str) -> dict:
     return {"polygon": verts.tolist()}
 
 
-def _is_convex(verts: np.ndarray) -> bool:
+def _pair(values: tuple[float, ...]) -> tuple[float, float]:
+    """A validated 2-vector as a pair."""
+    return values[0], values[1]
+
+
+def _is_convex(verts: FloatArray) -> bool:
     edges = np.roll(verts, -1, axis=0) - verts
     cross = edges[:, 0] * np.roll(edges[:, 1], -1) - edges[:, 1] * np.roll(edges[:, 0], -1)
     nonzero = cross[np.abs(cross) > 1e-12]
-    return len(nonzero) >= 3 and (np.all(nonzero > 0) or np.all(nonzero < 0))
+    return len(nonzero) >= 3 and bool(np.all(nonzero > 0) or np.all(nonzero < 0))
 
 
 def _check_consistency(c: _Checker, s: Scenario) -> None:

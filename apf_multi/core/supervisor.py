@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from apf_multi.core.geometry import FloatArray
+from apf_multi.core.types import BoolArray, FloatArray
 
 
 def non_minimum_speed(v_m: float, d: float, v_min: float, d_min: float) -> tuple[float, bool]:
@@ -73,16 +73,19 @@ class StuckDetector:
     def reset(self) -> None:
         self.slow_since[:] = np.nan
 
-    def update(self, t: float, speed: FloatArray, distance: FloatArray) -> FloatArray:
+    def update(self, t: float, speed: FloatArray, distance: FloatArray) -> BoolArray:
         """Feed one sample; return the boolean stuck mask."""
         slow = _slow(speed, distance, self.v_max, self.params, self.d_min)
         self.slow_since = np.where(slow, np.where(np.isnan(self.slow_since), t, self.slow_since),
                                    np.nan)
-        return slow & (t - self.slow_since >= self.params.window - 1e-9)
+        stuck: BoolArray = slow & (t - self.slow_since >= self.params.window - 1e-9)
+        return stuck
 
 
-def _slow(speed, distance, v_max, params: StuckParams, d_min: float):
-    return (np.abs(speed) < params.speed_fraction * v_max) & (distance > d_min)
+def _slow(speed: FloatArray, distance: FloatArray, v_max: FloatArray | float,
+          params: StuckParams, d_min: float) -> BoolArray:
+    slow: BoolArray = (np.abs(speed) < params.speed_fraction * v_max) & (distance > d_min)
+    return slow
 
 
 def stuck_intervals(

@@ -262,7 +262,7 @@ def _report(bring, nodes: dict[str, Any], sim, wall: float,
         print("sim: no sample was simulated", file=sys.stderr)
         return
     boosts, supervised = final if final is not None else _escape_state(nodes, sim)
-    summary = sim.summary(supervised, boosts=boosts)
+    summary = sim.summary(supervised, boosts=boosts).to_dict()
     summary["ros"] = {
         "lockstep": sim.lockstep, "real_time_factor": sim.measured_rtf(),
         "steps": sim.k, "lockstep_timeouts": sim.lockstep_timeouts,

@@ -43,10 +43,11 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from apf_multi.core.frames import yaw_to_quaternion
-from apf_multi.core.metrics import summarize
-from apf_multi.core.runner import Base, Trace, goal_distances
+from apf_multi.core.metrics import RunSummary, summarize
+from apf_multi.core.runner import Base, goal_distances
 from apf_multi.core.scan import beam_angles, simulate_scans
 from apf_multi.core.scenario import Scenario
+from apf_multi.core.trace import Trace
 from apf_multi.nodes import Rejections
 from apf_multi.nodes import conversions as conv
 from apf_multi.nodes.params import Param, declare, load_scenario_param
@@ -410,7 +411,7 @@ class SimulatorNode(Rejections, Node):
                      np.array(self._w_rec).reshape(n_t, n), np.zeros(n_t, dtype=bool),
                      v_cmd, w_cmd, None)
 
-    def summary(self, supervisor: bool, boosts: int | None = None) -> dict:
+    def summary(self, supervisor: bool, boosts: int | None = None) -> RunSummary:
         """:func:`apf_multi.core.metrics.summarize` of the run (goals: the current ones)."""
         return summarize(self.trace(), self.scenario, supervisor, self.wall_time,
                          goals=self.goals, boosts=boosts)

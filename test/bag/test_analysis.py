@@ -21,7 +21,6 @@ import pytest
 from analysis_bags import DEADLOCK_SCENARIO, TINY_SCENARIO, write_mcap_ros2, write_rosbags
 
 from apf_multi.cli import _print_summary, main
-from apf_multi.core.metrics import summarize
 from apf_multi.core.runner import run
 from apf_multi.core.scenario import load_scenario
 
@@ -44,8 +43,7 @@ def runs(scenario_files):
     for name, path in scenario_files.items():
         scenario = load_scenario(path)
         result = run(scenario)
-        out[name] = (result, summarize(result.trace, scenario, result.supervisor,
-                                       result.wall_time))
+        out[name] = (result, result.summary().to_dict())
     return out
 
 

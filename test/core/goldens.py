@@ -81,12 +81,10 @@ def _hash(arrays: list[np.ndarray | None]) -> str:
 def record(scenario: Any, **kwargs: Any) -> dict[str, Any]:
     """The golden record of one run of the current code."""
     from apf_multi.bag.headless import _status_rows
-    from apf_multi.core.metrics import summarize
     from apf_multi.core.runner import run
 
     result = run(scenario, **kwargs)
-    summary = summarize(result.trace, scenario, result.supervisor, result.wall_time)
-    summary = summary.to_dict() if hasattr(summary, "to_dict") else summary
+    summary = result.summary().to_dict()
     summary.pop("wall_time")
     tr = result.trace
     out: dict[str, Any] = {

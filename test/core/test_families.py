@@ -20,7 +20,6 @@ from apf_multi.core.families import (
     to_yaml,
 )
 from apf_multi.core.geometry import obstacle_clearance_matrix
-from apf_multi.core.metrics import summarize
 from apf_multi.core.runner import run
 from apf_multi.core.scenario import parse_scenario, parse_scenario_text
 from apf_multi.errors import UsageError
@@ -144,7 +143,7 @@ def test_scenario_command_writes_a_commented_valid_file():
 def _outcome(family: str, seed: int, n: int | None = None) -> tuple[bool, dict]:
     s = parse_scenario(generate(family, n=n, seed=seed, strategy="none"))
     result = run(s, stop_on_deadlock=10.0)
-    summary = summarize(result.trace, s, result.supervisor, result.wall_time)
+    summary = result.summary().to_dict()
     return all(r["reached"] for r in summary["robots"].values()), summary
 
 

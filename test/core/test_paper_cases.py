@@ -42,7 +42,7 @@ def test_case2_local_minimum_without_supervisor(tmp_path):
         assert longest >= 20.0, name
         assert robot["final_distance_to_goal"] > 10 * scenario.supervisor.d_min
     # speeds near zero over the common stuck period (the paper's figures 9-10)
-    from apf_multi.core.runner import Trace
+    from apf_multi.core.trace import Trace
 
     trace = Trace.load(trace_file)
     start = max(r["stuck_intervals"][0][0] for r in out["robots"].values())
@@ -57,7 +57,7 @@ def test_case2_supervisor_frees_both_and_holds_master_speed(tmp_path):
     assert out["supervisor"] is True
     assert all(r["reached"] for r in out["robots"].values())
     assert out["collisions"] == 0 and out["boosts"] > 0
-    from apf_multi.core.runner import Trace
+    from apf_multi.core.trace import Trace
 
     scenario = load_scenario(REPO / "config/case2.yaml")
     trace = Trace.load(trace_file)

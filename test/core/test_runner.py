@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 
 from apf_multi.core.metrics import summarize
-from apf_multi.core.runner import Trace, run
+from apf_multi.core.runner import run
 from apf_multi.core.scenario import load_scenario
+from apf_multi.core.trace import Trace
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -34,7 +35,7 @@ def test_trace_files_round_trip(tmp_path):
 def test_stops_when_everyone_arrived_and_reports_time_to_goal():
     s = load_scenario(REPO / "config/case1.yaml")
     result = run(s)
-    summary = summarize(result.trace, s, result.supervisor, result.wall_time)
+    summary = result.summary().to_dict()
     last = max(r["time_to_goal"] for r in summary["robots"].values())
     assert summary["sim_time"] == last
     assert np.isnan(result.trace.v_cmd[-1]).all() and not np.isnan(result.trace.v_cmd[0]).any()
@@ -45,5 +46,5 @@ def test_collisions_are_counted_once_per_contact():
     result = run(s, max_steps=10)
     trace = result.trace
     trace.pose[3:6, 1, :2] = trace.pose[3:6, 0, :2] + [0.5, 0.0]  # robots overlap 3 samples
-    summary = summarize(trace, s, False, 0.0)
+    summary = summarize(trace, s, False, 0.0).to_dict()
     assert summary["collisions"] == 1 and summary["min_separation"] < 0

@@ -11,11 +11,49 @@ from apf_multi.core.geometry import Obstacles, box_polygon
 from apf_multi.core.scan import (
     beam_angles,
     cast_rays,
-    cast_rays_reference,
     scan_obstacle_points,
     simulate_scans,
     valid_returns,
 )
+
+
+def cast_rays_reference(origin, angle: float, obstacles: Obstacles, discs=(), disc_radii=(),
+                        range_max: float = math.inf) -> float:
+    """One ray, one target at a time (plain Python): the test oracle of :func:`cast_rays`."""
+    ox, oy = float(origin[0]), float(origin[1])
+    dx, dy = math.cos(angle), math.sin(angle)
+    best = math.inf
+    circles = [(tuple(c), float(r)) for c, r in zip(obstacles.circle_centers,
+                                                    obstacles.circle_radii, strict=True)]
+    circles += [(tuple(c), float(r)) for c, r in zip(discs, disc_radii, strict=True)]
+    for (cx, cy), r in circles:
+        px, py = ox - cx, oy - cy
+        c0 = px * px + py * py - r * r
+        if c0 <= 0:
+            return 0.0
+        b = dx * px + dy * py
+        disc = b * b - c0
+        if disc >= 0:
+            t = -b - math.sqrt(disc)
+            if t >= 0:
+                best = min(best, t)
+    for poly in obstacles.polygons():
+        inside = True
+        for i in range(len(poly)):
+            a, e = poly[i], poly[(i + 1) % len(poly)] - poly[i]
+            if e[0] * (oy - a[1]) - e[1] * (ox - a[0]) < 0:
+                inside = False
+            den = dx * e[1] - dy * e[0]
+            if abs(den) <= 1e-12:
+                continue
+            ax, ay = a[0] - ox, a[1] - oy
+            t = (ax * e[1] - ay * e[0]) / den
+            s = (ax * dy - ay * dx) / den
+            if t >= 0 and 0 <= s <= 1:
+                best = min(best, t)
+        if inside:
+            return 0.0
+    return best if best <= range_max else math.inf
 
 
 def test_beam_angles_full_circle_has_no_duplicate_beam() -> None:

@@ -7,7 +7,6 @@ import pytest
 
 from apf_multi.core.escape import GOVERNOR_MARGIN, make_escape
 from apf_multi.core.families import generate
-from apf_multi.core.metrics import summarize
 from apf_multi.core.runner import run
 from apf_multi.core.scenario import parse_scenario
 
@@ -15,7 +14,7 @@ from apf_multi.core.scenario import parse_scenario
 def outcome(family: str, seed: int, strategy: str) -> dict:
     s = parse_scenario(generate(family, seed=seed, strategy=strategy))
     r = run(s, stop_on_deadlock=10.0)
-    return summarize(r.trace, s, r.supervisor, r.wall_time)
+    return r.summary().to_dict()
 
 
 def reached(summary: dict) -> bool:

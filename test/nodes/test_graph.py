@@ -59,7 +59,7 @@ def _headless(path: Path) -> dict:
     scenario = load_scenario(path)
     result = run(scenario)
     return summarize(result.trace, scenario, result.supervisor, result.wall_time,
-                     boosts=result.boosts)
+                     boosts=result.boosts).to_dict()
 
 
 def _ros_args(**params) -> list[str]:

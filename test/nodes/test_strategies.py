@@ -23,13 +23,12 @@ def _scenario(tmp_path, strategy: str):
 
 
 def _headless(path) -> dict:
-    from apf_multi.core.metrics import summarize
     from apf_multi.core.runner import run
     from apf_multi.core.scenario import load_scenario
 
     scenario = load_scenario(path)
     result = run(scenario)  # `boosts` as `apf-multi run --json` counts them
-    return summarize(result.trace, scenario, result.supervisor, result.wall_time)
+    return result.summary().to_dict()
 
 
 @pytest.mark.timeout(240)
