@@ -1,7 +1,7 @@
 """``apf-multi sweep``: every family x strategy x seed, headless, in parallel, resumable.
 
 One run is one scenario of :mod:`apf_multi.core.families` (family, n, seed) with one escape
-strategy (:mod:`apf_multi.core.escape`), run by :func:`apf_multi.core.runner.run` with
+strategy (:mod:`apf_multi.core.strategies`), run by :func:`apf_multi.core.runner.run` with
 ``stop_on_deadlock=DEADLOCK_HOLD`` and summarised by :func:`apf_multi.core.metrics.summarize`.
 Each run becomes one row of ``DIR/results.csv``; rows are appended as chunks of runs finish,
 so an interrupted sweep keeps what finished and the same command resumes it (rows already
@@ -287,10 +287,10 @@ def _chunks(units: list[Unit], workers: int) -> Iterator[list[Unit]]:
 
 def sweep_command(args: argparse.Namespace) -> int:
     """``apf-multi sweep FAMILY[,FAMILY|all] --strategies a,b|all --seeds N --out DIR``."""
-    from apf_multi.core.escape import STRATEGIES
+    from apf_multi.core.strategies import names as strategy_names
 
     families = _parse_list(args.family, FAMILIES, "family")
-    strategies = _parse_list(args.strategies, STRATEGIES, "strategy")
+    strategies = _parse_list(args.strategies, strategy_names(), "strategy")
     if args.seeds < 1:
         raise SweepError(f"--seeds must be at least 1, got {args.seeds}")
     workers = args.workers if args.workers is not None else available_cores()
@@ -395,13 +395,13 @@ def summarize_rows(rows: Iterable[dict[str, str]]) -> list[dict[str, float | int
 
     Time to goal and path efficiency are averaged over the successful runs only.
     """
-    from apf_multi.core.escape import STRATEGIES
+    from apf_multi.core.strategies import names as strategy_names
 
     groups: dict[tuple[str, int, str], list[dict[str, str]]] = defaultdict(list)
     for row in rows:
         groups[(row["family"], int(row["n"]), row["strategy"])].append(row)
     fam_order = {f: i for i, f in enumerate(FAMILIES)}
-    strat_order = {s: i for i, s in enumerate(STRATEGIES)}
+    strat_order = {s: i for i, s in enumerate(strategy_names())}
     out = []
     for (family, n, strategy), group in sorted(
             groups.items(), key=lambda kv: (fam_order.get(kv[0][0], 99), kv[0][1],

@@ -38,7 +38,7 @@ def _load() -> str:
 
 
 def bench(family: str, seeds: int, workers: int | None, out: Path) -> dict:
-    from apf_multi.core.escape import STRATEGIES
+    from apf_multi.core.strategies import names
     from apf_multi.sweep import available_cores, sweep_command
 
     args = argparse.Namespace(family=family, strategies="all", seeds=seeds, n=None,
@@ -52,17 +52,17 @@ def bench(family: str, seeds: int, workers: int | None, out: Path) -> dict:
     with (out / "results.csv").open(newline="") as fh:
         rows = list(csv.DictReader(fh))
     steps = sum(float(r["sim_time"]) for r in rows) / 0.05
-    return {"family": family, "seeds": seeds, "strategies": len(STRATEGIES),
+    return {"family": family, "seeds": seeds, "strategies": len(names()),
             "runs": len(rows), "wall": wall, "workers": workers or available_cores(),
             "steps": steps, "cpu_in_runs": sum(float(r["wall_time"]) for r in rows),
             "load_before": load_before, "load_after": _load()}
 
 
 def profile(family: str, runs: int) -> None:
-    from apf_multi.core.escape import STRATEGIES
+    from apf_multi.core.strategies import names
     from apf_multi.sweep import run_one
 
-    jobs = [(seed, s) for seed in range(runs) for s in STRATEGIES][:runs]
+    jobs = [(seed, s) for seed in range(runs) for s in names()][:runs]
     prof = cProfile.Profile()
     prof.enable()
     for seed, strategy in jobs:

@@ -56,9 +56,9 @@ def _status_rows(result: RunResult, dist: np.ndarray) -> list[dict[str, str]]:
     for k in range(len(trace.t)):
         reached_mask |= dist[k] <= tol
         boosted = False
-        if (result.supervisor and k < last and not reached_mask[m]
-                and trace.v_nav is not None):
-            _, boosted = sup.apply(float(trace.v_nav[k, m]), float(dist[k, m]))
+        if k < last and trace.v_nav is not None:  # the last sample has no command
+            _, boosted = sup.command(float(trace.v_nav[k, m]), float(dist[k, m]),
+                                     enabled=result.supervisor, driving=not reached_mask[m])
         stuck = stuck_det.update(float(trace.t[k]), np.abs(trace.v[k]), dist[k])
         rows.append(msgs.status_values(
             master=names[m], enabled=result.supervisor, boosting=bool(boosted),

@@ -28,6 +28,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon
 
+from apf_multi.core import strategies
 from apf_multi.core.fields import potential_grid
 from apf_multi.core.scenario import Scenario
 from apf_multi.core.trace import Trace
@@ -198,14 +199,15 @@ def _speeds(runs: list[RunView]) -> Figure:
 
 
 def _boosted_robots(scenario: Scenario, supervisor: bool) -> set[int]:
-    """Robots whose speed the supervisor keeps at v_min or above (v_min line drawn)."""
+    """Robots whose speed the strategy keeps at v_min or above (v_min line drawn): whom the
+    registry says it boosts."""
     if not supervisor:
         return set()
-    strategy = getattr(scenario.supervisor, "strategy", "paper")
-    if strategy == "vmin_all":
+    boosts = strategies.get(scenario.supervisor.strategy).boosts
+    if boosts == "all":
         return set(range(len(scenario.robots)))
     master = scenario.master_index
-    return {master} if strategy in ("paper", "paper_safe") and master is not None else set()
+    return {master} if boosts == "master" and master is not None else set()
 
 
 def pair_gaps(trace: Trace, radii: np.ndarray) -> tuple[list[str], np.ndarray]:

@@ -82,7 +82,7 @@ COMMON: dict[str, Any] = {
     "margin": 0.5,  # m beyond an influence distance for goals
     "v_min": 0.6,  # m/s, the paper's non-minimum speed (0.4 v_max, as case 2)
     "d_min": 1.0,  # m
-    # the other strategies' knobs (see apf_multi.core.escape)
+    # the other strategies' knobs (see apf_multi.core.strategies)
     "safety_distance": 0.5,  # m, paper_safe
     "horizon": 1.0,  # s, paper_safe
     "perturbation_gain": 1.0,  # random
@@ -400,12 +400,13 @@ def header_for(family: str, n: int, seed: int, strategy: str | None) -> str:
 
 def scenario_command(args: argparse.Namespace) -> int:
     """``apf-multi scenario FAMILY --n N --seed S [--strategy X]``: YAML on stdout."""
-    from apf_multi.core.escape import STRATEGIES
     from apf_multi.core.scenario import parse_scenario
+    from apf_multi.core.strategies import names as strategy_names
 
     strategy = getattr(args, "strategy", None)
-    if strategy is not None and strategy not in STRATEGIES:
-        raise FamilyError(f"unknown strategy {strategy!r} (one of {', '.join(STRATEGIES)})")
+    if strategy is not None and strategy not in strategy_names():
+        raise FamilyError(f"unknown strategy {strategy!r} "
+                          f"(one of {', '.join(strategy_names())})")
     data = generate(args.family, n=args.n, seed=args.seed, strategy=strategy)
     text = to_yaml(data, header_for(args.family, len(data["robots"]), args.seed, strategy))
     parse_scenario(yaml.safe_load(text), f"<{data['name']}>", text=text)  # never write a bad file

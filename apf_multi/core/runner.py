@@ -13,87 +13,18 @@ this runner produce the same trajectories.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from apf_multi.core.control import ControlGains, Limits, force_to_command, limit_command
-from apf_multi.core.escape import Escape, make_escape
-from apf_multi.core.fields import Gains, field_force
-from apf_multi.core.frames import observed_yaw
-from apf_multi.core.geometry import Obstacles
+from apf_multi.core.control import Limits, limit_command
+from apf_multi.core.fleet import FleetController, goal_distances, observe
 from apf_multi.core.kinematics import integrate_unicycle
 from apf_multi.core.metrics import RunSummary, summarize
 from apf_multi.core.scenario import Scenario
 from apf_multi.core.supervisor import StuckDetector
 from apf_multi.core.trace import Trace, TraceRecorder
-from apf_multi.core.types import FloatArray
-
-
-def plan(
-    pose: FloatArray,
-    goals: FloatArray,
-    radii: FloatArray,
-    obstacles: Obstacles,
-    gains: Gains,
-    control: ControlGains,
-    limits: Limits,
-    active: FloatArray,
-    extra_force: np.ndarray | None = None,
-) -> tuple[FloatArray, FloatArray]:
-    """APF command ``(v, w)`` for every robot; inactive robots (at their goal) get zero.
-
-    ``extra_force`` (complex, one per robot) is added to the field force first.
-    """
-    force = field_force(pose[:, :2], goals, radii, obstacles, gains)
-    if extra_force is not None:
-        force = force + extra_force
-    v, w = force_to_command(force, pose[:, 2], control, limits)
-    return v * active, w * active
-
-
-PLANNER_STRATEGIES = ("vmin_all", "vortex", "vortex_follow")
-"""Strategies a ROS planner node runs itself, from the fleet's poses, with the same results
-as this runner (each robot's command depends on the robots' poses and goals only). ``paper``
-runs in the supervisor node; ``paper_safe``, ``random`` and ``virtual_obstacle`` need state
-(obstacle knowledge at the master's relay, every robot's speed, shared virtual obstacles)
-that the nodes do not have, and stay headless."""
-
-
-def strategy_gains(gains: Gains, strategy: str, vortex: float) -> Gains:
-    """The field gains a strategy plans with (``vortex`` adds its tangential field)."""
-    return replace(gains, vortex=vortex) if strategy == "vortex" else gains
-
-
-def fleet_step(escape: Escape, t: float, pose: FloatArray, speed: FloatArray,
-               seen: FloatArray, goals: FloatArray, radii: FloatArray, gains: Gains,
-               control: ControlGains, limits: Limits, active: FloatArray,
-               distance: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, bool]:
-    """One control step of every robot under ``escape``: ``(v_nav, v, w, boosted)``.
-
-    ``pose``/``speed`` are the true state (the strategy's bookkeeping), ``seen`` the poses
-    as planners receive them; ``v_nav`` is the field's command before the strategy's speed
-    rules, ``v``/``w`` after them. A planner node calls this with its view of the fleet and
-    keeps its own row.
-    """
-    escape.before_plan(t, pose, speed, distance)
-    v, w = plan(seen, goals, radii, escape.obstacles, gains, control, limits, active,
-                escape.extra_force(t, distance, gains.k_att))
-    v_nav = v.copy()
-    boosted = escape.command(v, w, seen, distance, active)
-    return v_nav, v, w, boosted
-
-
-def observe(pose: FloatArray) -> FloatArray:
-    """Poses as planners receive them: headings round-tripped through a quaternion."""
-    seen = pose.copy()
-    seen[:, 2] = observed_yaw(pose[:, 2])
-    return seen
-
-
-def goal_distances(pose: FloatArray, goals: FloatArray) -> FloatArray:
-    d = pose[:, :2] - goals
-    return np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
+from apf_multi.core.types import BoolArray, FloatArray
 
 
 @dataclass
@@ -142,10 +73,8 @@ def run(scenario: Scenario, supervisor: bool | None = None, max_steps: int | Non
     dt = scenario.step
     steps = int(round(scenario.duration / dt)) if max_steps is None else max_steps
     goals = scenario.goals
-    radii = scenario.radii
     limits = scenario.limits
-    escape = make_escape(scenario, use_supervisor)
-    gains = strategy_gains(scenario.gains, escape.strategy, scenario.supervisor.vortex)
+    fleet = FleetController.for_scenario(scenario, use_supervisor)
     deadlock = (StuckDetector(scenario.stuck, limits.v_max, scenario.supervisor.d_min)
                 if stop_on_deadlock else None)
     base = Base(scenario.starts, limits)
@@ -166,20 +95,19 @@ def run(scenario: Scenario, supervisor: bool | None = None, max_steps: int | Non
         if (deadlock is not None and stop_on_deadlock is not None
                 and _deadlocked(deadlock, t, base.v, distance, active, stop_on_deadlock)):
             break
-        v_nav, v_cmd, w_cmd, boosted = fleet_step(
-            escape, t, base.pose, base.v, observe(base.pose), goals, radii, gains,
-            scenario.control, limits, active, distance)
-        recorder.command(v_cmd, w_cmd, v_nav, boosted)
-        base.step(v_cmd, w_cmd, dt)
+        cmd = fleet.step(t, base.pose, goals, active, seen=observe(base.pose), speed=base.v,
+                         distance=distance)
+        recorder.command(cmd.v, cmd.w, cmd.v_nav, cmd.any_boosted)
+        base.step(cmd.v, cmd.w, dt)
         k += 1
     wall = time.perf_counter() - began
     trace = recorder.trace()
-    return RunResult(scenario, use_supervisor, trace, wall, escape.boosts,
-                     escape.strategy, escape.virtual)
+    return RunResult(scenario, use_supervisor, trace, wall, fleet.boosts, fleet.name,
+                     fleet.strategy.added_obstacles)
 
 
 def _deadlocked(detector: StuckDetector, t: float, speed: FloatArray, distance: FloatArray,
-                active: np.ndarray, hold: float) -> bool:
+                active: BoolArray, hold: float) -> bool:
     """Every robot still under way has been stuck for ``hold`` seconds (sweeps stop here)."""
     stuck = detector.update(t, speed, distance)
     since = detector.slow_since[active]

@@ -16,8 +16,8 @@ from typing import Any, TypeVar
 import numpy as np
 import yaml
 
+from apf_multi.core import strategies
 from apf_multi.core.control import ControlGains, Limits
-from apf_multi.core.escape import STRATEGIES
 from apf_multi.core.fields import Gains
 from apf_multi.core.geometry import (
     Obstacles,
@@ -25,6 +25,7 @@ from apf_multi.core.geometry import (
     obstacle_clearance_matrix,
     robot_pairs,
 )
+from apf_multi.core.strategies import Knob, StrategyParams
 from apf_multi.core.supervisor import StuckParams
 from apf_multi.core.types import FloatArray
 from apf_multi.errors import UsageError
@@ -57,29 +58,35 @@ class RobotSpec:
 
 @dataclass(frozen=True)
 class SupervisorSpec:
-    """How robots get out of local minima (see :mod:`apf_multi.core.escape`).
+    """How robots get out of local minima: the ``supervisor:`` block.
 
-    ``paper``: non-minimum speed on the master, boost by ``v_min`` while ``d >= d_min``.
-    The other fields parameterise the other strategies.
+    ``strategy`` names one of :func:`apf_multi.core.strategies.names`; ``values`` are the
+    block's other keys as given (every strategy's parameters, :func:`strategies.knobs`);
+    :meth:`params` builds a strategy's frozen parameters from them, defaults for the rest.
     """
 
     enabled: bool = False
     strategy: str = "paper"
-    v_min: float = 0.3
-    d_min: float = 2.0
-    safety_distance: float = 0.5  # paper_safe: clearance a boost must keep, m
-    horizon: float = 1.0  # paper_safe: look-ahead of that check, s
-    perturbation_gain: float = 1.0  # random: kick size relative to the attraction
-    perturbation_time: float = 2.0  # random: kick duration, s
-    virtual_radius: float = 0.5  # virtual_obstacle: radius of each dropped obstacle, m
-    vortex: float = 1.0  # vortex: tangential over radial share of repulsion
-    robot_vortex: float = 1.0  # vortex_follow: tangential share between moving robots
-    follow_vortex: float = 3.0  # vortex_follow: tangential share of walls when following
-    follow_window: float = 3.0  # vortex_follow: s without progress before following
-    follow_progress: float = 0.25  # vortex_follow: m of goal distance that is progress
-    follow_leave: float = 0.5  # vortex_follow: m closer than where following began
-    follow_time: float = 30.0  # vortex_follow: s, longest following
-    seed: int = 0  # random: seed of the kicks
+    values: dict[str, float] = field(default_factory=dict)
+
+    def params(self, strategy: str | None = None) -> StrategyParams:
+        """The parameters of ``strategy`` (default: this block's) from these values."""
+        info = strategies.get(self.strategy if strategy is None else strategy)
+        return info.params.from_values(self.values)
+
+    def value(self, key: str) -> float:
+        """A ``supervisor:`` key's value, given or its default."""
+        return self.values.get(key, strategies.knob_default(key))
+
+    @property
+    def v_min(self) -> float:
+        """The paper's minimum speed (m/s)."""
+        return self.value("v_min")
+
+    @property
+    def d_min(self) -> float:
+        """Within this distance of its goal (m) the rule ends and stuck is not counted."""
+        return self.value("d_min")
 
 
 @dataclass(frozen=True)
@@ -312,26 +319,25 @@ def parse_scenario(data: Any, source: str = "<scenario>", text: str = "",
 
 
 def _supervisor(c: _Checker, raw: Any) -> SupervisorSpec:
-    numbers = ("v_min", "d_min", "safety_distance", "horizon", "perturbation_gain",
-               "perturbation_time", "virtual_radius", "vortex", "robot_vortex",
-               "follow_vortex", "follow_window", "follow_progress", "follow_leave",
-               "follow_time")
-    raw = c.mapping(raw, "supervisor", {"enabled", "strategy", "seed", *numbers})
-    values: dict[str, Any] = {
-        k: c.number(raw[k], f"supervisor.{k}", positive=True) for k in numbers if k in raw}
-    if "enabled" in raw:
-        values["enabled"] = c.boolean(raw["enabled"], "supervisor.enabled")
-    if "strategy" in raw:
-        if raw["strategy"] not in STRATEGIES:
-            raise c.fail("supervisor.strategy",
-                         f"unknown strategy {raw['strategy']!r} (one of {', '.join(STRATEGIES)})")
-        values["strategy"] = raw["strategy"]
-    if "seed" in raw:
-        seed = raw["seed"]
-        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
-            raise c.fail("supervisor.seed", f"must be a non-negative integer, got {seed!r}")
-        values["seed"] = seed
-    return SupervisorSpec(**values)
+    """The ``supervisor:`` block: its keys and their ranges are the strategies' knobs."""
+    knobs = strategies.knobs()
+    raw = c.mapping(raw, "supervisor", {"enabled", "strategy", *knobs})
+    values = {key: _knob(c, raw[key], f"supervisor.{key}", spec)
+              for key, (_, spec) in knobs.items() if key in raw}
+    enabled = c.boolean(raw["enabled"], "supervisor.enabled") if "enabled" in raw else False
+    strategy = raw.get("strategy", "paper")
+    if strategy not in strategies.names():
+        raise c.fail("supervisor.strategy", f"unknown strategy {strategy!r} "
+                                            f"(one of {', '.join(strategies.names())})")
+    return SupervisorSpec(enabled=enabled, strategy=strategy, values=values)
+
+
+def _knob(c: _Checker, value: Any, where: str, spec: Knob) -> float:
+    if spec.kind == "count":
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < 2**63:
+            raise c.fail(where, f"must be a non-negative integer, got {value!r}")
+        return value
+    return c.number(value, where, positive=True)
 
 
 def _robot(c: _Checker, raw: Any, i: int, defaults: dict[str, float]) -> RobotSpec:
@@ -418,8 +424,9 @@ def _check_consistency(c: _Checker, s: Scenario) -> None:
     if len(masters) > 1:
         raise c.fail(f"robots[{masters[1]}].master",
                      f"only one master allowed, {names[masters[0]]!r} already is")
-    on_master = s.supervisor.strategy in ("paper", "paper_safe", "vortex_follow")
-    needs_master = s.supervisor.strategy in ("paper", "paper_safe")
+    info = strategies.get(s.supervisor.strategy)
+    on_master = info.boosts == "master"
+    needs_master = info.needs_master
     if s.supervisor.enabled and needs_master and not masters:
         raise c.fail("supervisor.enabled", "the supervisor needs one robot with master: true")
     boosted = ([s.robots[i] for i in masters] if on_master and masters

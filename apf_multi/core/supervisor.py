@@ -48,6 +48,17 @@ class MasterSupervisor:
         self.boosts += int(boosted)
         return speed, boosted
 
+    def command(self, v_m: float, d: float, *, enabled: bool = True,
+                driving: bool = True) -> tuple[float, bool]:
+        """The master's command through the rule, gated the one way every caller gates it
+        (the headless strategies, the supervisor node, a headless bag's status): the rule
+        acts only while ``enabled`` and the master is ``driving`` (short of its goal
+        tolerance, with fresh odometry); otherwise the command passes unchanged and the
+        rule's state is untouched."""
+        if not (enabled and driving):
+            return v_m, False
+        return self.apply(v_m, d)
+
 
 @dataclass(frozen=True)
 class StuckParams:

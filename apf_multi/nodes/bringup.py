@@ -46,7 +46,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from apf_multi.core.runner import PLANNER_STRATEGIES
+from apf_multi.core import strategies
 from apf_multi.nodes import EXECUTORS
 from apf_multi.nodes.params import Param, declare, load_scenario_param
 
@@ -87,15 +87,16 @@ def neighbour_radius(scenario) -> float:
 def escape_roles(scenario, supervisor: bool) -> tuple[str, bool]:
     """Who runs the scenario's escape strategy on the graph: ``(strategy, supervisor_node)``.
 
-    ``strategy`` is what every planner runs (``none`` or one of ``PLANNER_STRATEGIES``);
-    ``supervisor_node`` whether the master's supervisor node sits in its command chain
-    (``paper``; also the pass-through relay of a disabled supervisor).
+    ``strategy`` is what every planner runs (``none`` or a strategy the registry runs in
+    planners, :func:`apf_multi.core.strategies.planner_names`); ``supervisor_node`` whether
+    the master's supervisor node sits in its command chain (``paper``; also the
+    pass-through relay of a disabled supervisor).
     """
     strategy = scenario.supervisor.strategy if supervisor and scenario.supervisor.enabled \
-        else "none"
-    if strategy in PLANNER_STRATEGIES:
+        else strategies.NONE
+    if strategies.get(strategy).in_planners:
         return strategy, False
-    return "none", bool(supervisor) and scenario.master_index is not None
+    return strategies.NONE, bool(supervisor) and scenario.master_index is not None
 
 
 def build(bring) -> dict[str, Any]:
@@ -116,12 +117,14 @@ def build(bring) -> dict[str, Any]:
     if p["supervisor"] and master is None and not in_planners:
         bring.get_logger().info(f"scenario {scenario.name!r} has no master: no supervisor")
     strategy = scenario.supervisor.strategy
-    if p["supervisor"] and scenario.supervisor.enabled and strategy not in (
-            "none", "paper", *PLANNER_STRATEGIES):
+    if (p["supervisor"] and scenario.supervisor.enabled
+            and strategies.get(strategy).runs_in == "headless"):
+        on_graph = [n for n in strategies.names() if strategies.get(n).runs_in != "headless"
+                    and n != strategies.NONE]
         bring.get_logger().warning(
             f"scenario {scenario.name!r} asks for supervisor.strategy {strategy!r}, which "
             f"runs headless only; the ROS graph runs 'paper' (the supervisor node) instead "
-            f"(in the nodes: paper, {', '.join(PLANNER_STRATEGIES)})")
+            f"(in the nodes: {', '.join(on_graph)})")
     common = [Parameter("scenario", value=path),
               Parameter("cmd_vel_stamped", value=bool(p["cmd_vel_stamped"]))]
     sim_time = [Parameter("use_sim_time", value=True)]

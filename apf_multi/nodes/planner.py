@@ -13,13 +13,13 @@ fixed ``robots`` order with its own row active, so it equals the headless runner
 robot within ``goal_tolerance`` of its goal stops (latched until a new goal).
 
 Escape strategies (``strategy``, default: the scenario's ``supervisor.strategy`` when the
-supervisor is enabled and the strategy is one of
-:data:`apf_multi.core.runner.PLANNER_STRATEGIES`): ``vmin_all``, ``vortex`` and
-``vortex_follow`` run here, in every robot's planner, as
-:func:`apf_multi.core.runner.fleet_step` over the whole fleet (the poses it receives, the
-scenario's goals for the other robots, its own goal) keeping its own row, so a lockstep run
-equals the headless one; ``neighbour_radius`` is not used then. ``paper`` belongs to the
-supervisor node; ``none`` is plain APF.
+supervisor is enabled and the registry runs it in planners,
+:func:`apf_multi.core.strategies.planner_names`: ``vmin_all``, ``vortex`` and
+``vortex_follow``) run here, in every robot's planner, as
+:meth:`apf_multi.core.fleet.FleetController.step` over the whole fleet (the poses it
+receives, the scenario's goals for the other robots, its own goal) keeping its own row, so a
+lockstep run equals the headless one; ``neighbour_radius`` is not used then. ``paper``
+belongs to the supervisor node; ``none`` is plain APF.
 
 Timing: at ``control_rate`` Hz from the latest inputs; with ``lockstep``, exactly one
 command per own odometry message instead, computed once the neighbour poses of that same
@@ -57,21 +57,17 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from apf_multi.core import strategies
 from apf_multi.core.control import ControlGains, Limits
 from apf_multi.core.fields import Gains
+from apf_multi.core.fleet import FleetController, goal_distances, plan, scenario_fleet
 from apf_multi.core.geometry import Obstacles
-from apf_multi.core.runner import (
-    PLANNER_STRATEGIES,
-    fleet_step,
-    goal_distances,
-    plan,
-    strategy_gains,
-)
 from apf_multi.nodes import Rejections
 from apf_multi.nodes import conversions as conv
 from apf_multi.nodes.params import Param, declare, load_scenario_param, names_check, ros_name
@@ -91,9 +87,9 @@ def _format_check(value: str) -> str | None:
 def _default_strategy(scenario) -> str:
     """The scenario's strategy when it is enabled and runs in planners, else ``none``."""
     if scenario is None or not scenario.supervisor.enabled:
-        return "none"
+        return strategies.NONE
     strategy = scenario.supervisor.strategy
-    return strategy if strategy in PLANNER_STRATEGIES else "none"
+    return strategy if strategies.get(strategy).in_planners else strategies.NONE
 
 
 def planner_params(node: Node, scenario, robot: str) -> list[Param]:
@@ -149,9 +145,9 @@ def planner_params(node: Node, scenario, robot: str) -> list[Param]:
         Param("lockstep", False, "one command per own odometry (for a lockstep simulator)",
               read_only=True),
         Param("strategy", _default_strategy(scenario), "escape strategy run in this "
-              "planner: none, or one of " + ", ".join(PLANNER_STRATEGIES) + " (paper runs "
-              "in the supervisor node)", read_only=True,
-              choices=("none", *PLANNER_STRATEGIES)),
+              "planner: none, or one of " + ", ".join(strategies.planner_names()) + " (paper "
+              "runs in the supervisor node)", read_only=True,
+              choices=(strategies.NONE, *strategies.planner_names())),
         Param("wait_for_obstacles", True, "publish zero until the obstacles are known (from "
               "the scenario or the obstacles topic)", read_only=True),
         *SCAN_PARAMS,
@@ -230,7 +226,8 @@ class PlannerNode(Rejections, Node):
         if math.isfinite(p["goal_x"]) and math.isfinite(p["goal_y"]):
             self.goal = np.array([p["goal_x"], p["goal_y"]])
         self.active = True
-        self.escape = None  # a planner-side strategy's fleet state (see _new_escape)
+        # a planner-side strategy's fleet state (see _new_controller)
+        self.controller: FleetController | None = None
         self.strategy = p["strategy"]
         self.boosted_stamps: set[int] = set()  # samples at which the strategy boosted it
         if self.strategy != "none":
@@ -239,7 +236,7 @@ class PlannerNode(Rejections, Node):
                 raise ParameterError(f"{self.get_fully_qualified_name()}: strategy "
                                      f"{self.strategy!r} needs the scenario of the fleet "
                                      f"(its robots, goals and limits)")
-            self._new_escape()
+            self._new_controller()
         self.obstacles: Obstacles | None = scenario.obstacles if scenario is not None else None
         self.wait_for_obstacles = bool(p["wait_for_obstacles"])
         self.scan_source = p["obstacle_source"] == "scan"
@@ -325,11 +322,8 @@ class PlannerNode(Rejections, Node):
     def _rebuild_gains(self) -> None:
         p = self.p
         self.gains = Gains(**{g: p[g] for g in GAIN_NAMES})
-        # what a planner-side strategy plans with (vortex adds its tangential field)
-        vortex = self.scenario.supervisor.vortex if self.scenario is not None else 0.0
-        self.strategy_gains = strategy_gains(self.gains, p["strategy"], vortex)
-        if getattr(self, "escape", None) is not None:
-            self.escape.gains = self.gains
+        if getattr(self, "controller", None) is not None:
+            self.controller.gains = self.gains
         self.control = ControlGains(**{g: p[g] for g in CONTROL_NAMES})
         n = self.n
         inf = np.full(n, np.inf)
@@ -425,8 +419,8 @@ class PlannerNode(Rejections, Node):
         same = self.goal is not None and self.goal[0] == x and self.goal[1] == y
         self.goal = np.array([x, y], dtype=float)
         self.active = True
-        if self.escape is not None and not same:
-            self._new_escape()  # a new goal is a new run of the strategy
+        if self.controller is not None and not same:
+            self._new_controller()  # a new goal is a new run of the strategy
         self.get_logger().info(f"new goal ({x:g}, {y:g})")
 
     def _on_obstacles(self, msg) -> None:
@@ -555,7 +549,7 @@ class PlannerNode(Rejections, Node):
             self.get_logger().info(f"reached goal ({self.goal[0]:g}, {self.goal[1]:g})")
         if not self.active:
             return 0.0, 0.0
-        if self.escape is not None:
+        if self.controller is not None:
             return self._fleet_command()
         use = self.seen.copy()
         use[self.me] = True
@@ -577,39 +571,36 @@ class PlannerNode(Rejections, Node):
         return float(v[me]), float(w[me])
 
 
-    def _new_escape(self) -> None:
+    def _new_controller(self) -> None:
         """Fresh strategy state for the fleet (also on a new goal)."""
-        from apf_multi.core.escape import make_escape
-
-        self.escape = make_escape(self.scenario, True)
-        self.escape.strategy = self.strategy
-        self.escape.gains = self.gains
+        assert self.scenario is not None
+        fleet = replace(scenario_fleet(self.scenario), radii=self.radii)
+        self.controller = FleetController(fleet, self.strategy,
+                                          self.scenario.supervisor.params(self.strategy))
+        self.controller.gains = self.gains
         self.fleet_goals = self.scenario.goals.copy()
         self.fleet_active = np.ones(self.n, dtype=bool)
 
     def _fleet_command(self) -> tuple[float, float]:
-        """The strategy's command: :func:`fleet_step` over every robot, own row kept."""
-        me, esc = self.me, self.escape
+        """The strategy's command: one fleet step over every robot, own row kept."""
+        me, ctl = self.me, self.controller
+        assert ctl is not None
         goals = self.fleet_goals
         goals[me] = self.goal
         distance = goal_distances(self.pose, goals)
         self.fleet_active &= distance > self.control.goal_tolerance
-        obstacles = (self.scan_obstacles() if self.scan_source else self.obstacles) \
-            or Obstacles()
-        if esc.base_obstacles is not obstacles:
-            esc.obstacles = esc.base_obstacles = obstacles
+        ctl.set_obstacles((self.scan_obstacles() if self.scan_source else self.obstacles)
+                          or Obstacles())
         t = self.own_stamp * 1e-9
         if self.lockstep:  # sample k of the simulator: the runner's time is k * step
             step = self.scenario.step
             t = round(self.own_stamp / round(step * 1e9)) * step
-        before = int(esc.row_boosts[me])
+        ctl.control, ctl.limits = self.control, self.limits
         # speeds: unused by the planner strategies (their rules read poses and goals only)
-        _, v, w, _ = fleet_step(esc, t, self.pose, np.zeros(self.n), self.pose, goals,
-                                self.radii, self.strategy_gains, self.control, self.limits,
-                                self.fleet_active, distance)
-        if esc.row_boosts[me] > before:
+        out = ctl.step(t, self.pose, goals, self.fleet_active, distance=distance)
+        if out.boosted[me]:
             self.boosted_stamps.add(self.own_stamp)
-        return float(v[me]), float(w[me])
+        return float(out.v[me]), float(out.w[me])
 
 
 def _namespace_basename(namespace: str) -> str:

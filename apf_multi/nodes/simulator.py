@@ -42,9 +42,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from apf_multi.core.fleet import goal_distances
 from apf_multi.core.frames import yaw_to_quaternion
 from apf_multi.core.metrics import RunSummary, summarize
-from apf_multi.core.runner import Base, goal_distances
+from apf_multi.core.runner import Base
 from apf_multi.core.scan import beam_angles, simulate_scans
 from apf_multi.core.scenario import Scenario
 from apf_multi.core.trace import Trace

@@ -34,7 +34,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from apf_multi.core.runner import PLANNER_STRATEGIES
+from apf_multi.core import strategies
 from apf_multi.core.scenario import SupervisorSpec
 from apf_multi.core.supervisor import MasterSupervisor, StuckDetector, StuckParams
 from apf_multi.nodes import Rejections
@@ -74,7 +74,7 @@ class SupervisorNode(Rejections, Node):
             Param("robots", list(s.names) if s is not None else [], "every robot's name, for "
                   "the status ('' = the master only)", read_only=True, check=names_check,
                   type_="string_array"),
-            Param("enabled", bool(sup.enabled and sup.strategy not in PLANNER_STRATEGIES)
+            Param("enabled", bool(sup.enabled and not strategies.get(sup.strategy).in_planners)
                   if s is not None else True,
                   "apply the non-minimum speed rule, else pass the command through "
                   "(default: the scenario's supervisor.enabled, false when its strategy "
@@ -284,17 +284,16 @@ class SupervisorNode(Rejections, Node):
         except conv.BadMessage as exc:
             self._reject(f"/{self.master}/{self.p['input_topic']}", str(exc))
             return
-        boosted = False
-        if self.p["enabled"] and self.master_active and math.isfinite(self.goals[self.mi, 0]):
-            if self.master_stale():
-                if not self.stale_said and self.master_received is not None:
-                    self.stale_said = True
-                    self.get_logger().warning("master odometry is stale: not boosting, "
-                                              "passing the planner's command through")
-            else:
-                d = self.distance_at.get(stamp, self.master_distance) if stamp is not None \
-                    else self.master_distance
-                v, boosted = self.rule.apply(v, d)
+        enabled = bool(self.p["enabled"])
+        driving = self.master_active and math.isfinite(self.goals[self.mi, 0])
+        stale = enabled and driving and self.master_stale()
+        if stale and not self.stale_said and self.master_received is not None:
+            self.stale_said = True
+            self.get_logger().warning("master odometry is stale: not boosting, "
+                                      "passing the planner's command through")
+        d = self.distance_at.get(stamp, self.master_distance) if stamp is not None \
+            else self.master_distance
+        v, boosted = self.rule.command(v, d, enabled=enabled, driving=driving and not stale)
         # the planner's message itself, its linear speed replaced when boosted
         out = conv.set_command_cdr(data, self.stamped, v) if boosted else data
         self._open_output()

@@ -106,7 +106,7 @@ def test_strategy_and_parameters_go_into_the_file():
     d = generate("corridor", seed=2, strategy="none", width=(3.0, 3.0), vortex=2.5)
     s = parse_scenario(d)
     assert s.supervisor.strategy == "none" and not s.supervisor.enabled
-    assert s.supervisor.vortex == 2.5
+    assert s.supervisor.value("vortex") == 2.5
     walls = s.obstacles.polygons()  # one each side: inner faces at y = +-width / 2
     assert sorted(np.sign(p[:, 1].mean()) for p in walls) == [-1.0, 1.0]
     width = 2 * min(np.abs(p[:, 1]).min() for p in walls)

@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from apf_multi.core.escape import GOVERNOR_MARGIN, make_escape
 from apf_multi.core.families import generate
+from apf_multi.core.fleet import FleetController
 from apf_multi.core.runner import run
 from apf_multi.core.scenario import parse_scenario
+from apf_multi.core.strategies.governor import GOVERNOR_MARGIN
 
 
 def outcome(family: str, seed: int, strategy: str) -> dict:
@@ -36,7 +37,7 @@ def test_frees_what_the_plain_field_and_the_paper_leave_stuck(family):
 
 def test_a_robot_without_progress_follows_and_leaves_when_closer():
     s = parse_scenario(generate("utrap", seed=1, strategy="vortex_follow"))
-    esc = make_escape(s, True)
+    esc = FleetController.for_scenario(s).strategy
     pose = np.array([[0.0, 0.0, 0.0]])
     for k in range(80):  # 4 s at the same place: no progress for follow_window (3 s)
         esc.before_plan(k * 0.05, pose, np.zeros(1), np.array([10.0]))
@@ -48,7 +49,7 @@ def test_a_robot_without_progress_follows_and_leaves_when_closer():
 def test_governor_brakes_in_time_for_a_wall_ahead():
     data = generate("utrap", seed=1, strategy="vortex_follow")
     s = parse_scenario(data)
-    esc = make_escape(s, True)
+    esc = FleetController.for_scenario(s).strategy
     # robot 0 faces the cup's bottom from inside at 0.4 m clearance, commanded v_max
     wall = s.obstacles.polygons()[0]
     x = wall[:, 0].min() - s.radii[0] - 0.4

@@ -94,7 +94,7 @@ def test_robot_poses_cdr_is_a_real_pose_array() -> None:
     from geometry_msgs.msg import PoseArray
     from rclpy.serialization import deserialize_message, serialize_message
 
-    from apf_multi.core.runner import observe
+    from apf_multi.core.fleet import observe
     from apf_multi.nodes import conversions as conv
 
     rng = np.random.default_rng(1)
@@ -119,7 +119,7 @@ def test_robot_poses_cdr_is_a_real_pose_array() -> None:
 def test_odometry_and_commands_are_checked() -> None:
     from geometry_msgs.msg import Twist, TwistStamped
 
-    from apf_multi.core.runner import observe
+    from apf_multi.core.fleet import observe
     from apf_multi.nodes import conversions as conv
 
     msg = conv.make_odometry("r1", "odom")

@@ -1,7 +1,7 @@
 """Escape strategies on the ROS graph: the planner-side ones give the headless results.
 
 ``vmin_all``, ``vortex`` and ``vortex_follow`` run inside every robot's planner node
-(:func:`apf_multi.core.runner.fleet_step` over the fleet it sees, own row kept). Through
+(:meth:`apf_multi.core.fleet.FleetController.step` over the fleet it sees, own row kept). Through
 ``sim`` in lockstep, a corridor swap (where the paper's rule fails and ``vortex_follow``
 brings both robots through) must give the headless summary on every key but wall time.
 """
@@ -66,11 +66,11 @@ def test_planner_takes_the_strategy_from_the_scenario_and_needs_one(ros, tmp_pat
             Parameter(k, value=str(v) if k == "scenario" else v) for k, v in params.items()]))
 
     follow = planner("/robot1", scenario=_scenario(tmp_path, "vortex_follow"))
-    assert follow.strategy == "vortex_follow" and follow.escape is not None
+    assert follow.strategy == "vortex_follow" and follow.controller is not None
     paper = planner("/robot1", scenario=_scenario(tmp_path, "paper"))
-    assert paper.strategy == "none" and paper.escape is None  # paper: the supervisor's
+    assert paper.strategy == "none" and paper.controller is None  # paper: the supervisor's
     chosen = planner("/robot2", scenario=_scenario(tmp_path, "paper"), strategy="vortex")
-    assert chosen.escape is not None and chosen.escape.strategy == "vortex"
+    assert chosen.controller is not None and chosen.controller.name == "vortex"
     with pytest.raises(ParameterError, match="strategy 'vortex_follow' needs the scenario"):
         planner("/lone", strategy="vortex_follow")
 

@@ -1,0 +1,167 @@
+"""One control step of the fleet: the field's command for every robot, then the strategy's.
+
+:class:`FleetController` is the one place that composes the APF planner
+(:func:`plan`) with an escape strategy (:mod:`apf_multi.core.strategies`). The headless
+runner calls :meth:`FleetController.step` every step for the whole fleet; a ROS planner
+node that runs a planner-side strategy calls it with its view of the fleet and keeps its
+own row, so a lockstep ROS run equals the headless one.
+
+Per step, in this order: the strategy's bookkeeping on the true state; the field force at
+the observed poses plus the strategy's extra force, turned into ``(v, w)`` (inactive robots
+get zero); ``v_nav`` is that linear command; then the strategy's speed rules change
+``(v, w)`` and say which robots they boosted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from apf_multi.core import strategies
+from apf_multi.core.control import ControlGains, Limits, force_to_command
+from apf_multi.core.fields import Gains, field_force
+from apf_multi.core.frames import observed_yaw
+from apf_multi.core.geometry import Obstacles
+from apf_multi.core.scenario import Scenario
+from apf_multi.core.strategies import Fleet, Strategy, StrategyInfo, StrategyParams
+from apf_multi.core.types import BoolArray, ComplexArray, FloatArray, IntArray
+
+
+def plan(
+    pose: FloatArray,
+    goals: FloatArray,
+    radii: FloatArray,
+    obstacles: Obstacles,
+    gains: Gains,
+    control: ControlGains,
+    limits: Limits,
+    active: BoolArray,
+    extra_force: ComplexArray | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """APF command ``(v, w)`` for every robot; inactive robots (at their goal) get zero.
+
+    ``extra_force`` (complex, one per robot) is added to the field force first.
+    """
+    force = field_force(pose[:, :2], goals, radii, obstacles, gains)
+    if extra_force is not None:
+        force = force + extra_force
+    v, w = force_to_command(force, pose[:, 2], control, limits)
+    return v * active, w * active
+
+
+def observe(pose: FloatArray) -> FloatArray:
+    """Poses as planners receive them: headings round-tripped through a quaternion."""
+    seen = pose.copy()
+    seen[:, 2] = observed_yaw(pose[:, 2])
+    return seen
+
+
+def goal_distances(pose: FloatArray, goals: FloatArray) -> FloatArray:
+    """Each robot's distance to its goal (``sqrt`` of the squares: hypot rounds apart)."""
+    d = pose[:, :2] - goals
+    out: FloatArray = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
+    return out
+
+
+def scenario_fleet(scenario: Scenario) -> Fleet:
+    """The :class:`~apf_multi.core.strategies.Fleet` of a scenario's robots."""
+    return Fleet(radii=scenario.radii, limits=scenario.limits, control=scenario.control,
+                 gains=scenario.gains, goals=scenario.goals, master=scenario.master_index,
+                 obstacles=scenario.obstacles, stuck=scenario.stuck)
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """One control step: ``v_nav`` the field's linear command before the strategy's rules,
+    ``(v, w)`` the commands after them, ``boosted`` the robots whose speed a rule raised
+    (arrays over robots)."""
+
+    v_nav: FloatArray
+    v: FloatArray
+    w: FloatArray
+    boosted: BoolArray
+
+    @property
+    def any_boosted(self) -> bool:
+        return bool(self.boosted.any())
+
+
+class FleetController:
+    """The fleet's control step under one strategy, with that strategy's run state.
+
+    ``gains``, ``control``, ``limits`` (what the field plans with) start as the fleet's and
+    may be replaced at run time (a planner's parameters); :meth:`set_obstacles` gives new
+    known obstacles. A new run (e.g. a new goal) is a new controller.
+    """
+
+    def __init__(self, fleet: Fleet, strategy: str = strategies.NONE,
+                 params: StrategyParams | None = None) -> None:
+        self.fleet = fleet
+        self.info: StrategyInfo = strategies.get(strategy)
+        self.strategy: Strategy = self.info.create(fleet, params)
+        self.control = fleet.control
+        self.limits = fleet.limits
+        self.boosts = 0  # boosted robot-steps
+        self.row_boosts: IntArray = np.zeros(fleet.n, dtype=np.int64)  # ... per robot
+
+    @classmethod
+    def for_scenario(cls, scenario: Scenario, enabled: bool = True,
+                     strategy: str | None = None) -> FleetController:
+        """The scenario's robots under its ``supervisor`` strategy (or ``strategy``), with
+        its parameters; ``enabled`` False means ``none``."""
+        name = (strategy or scenario.supervisor.strategy) if enabled else strategies.NONE
+        return cls(scenario_fleet(scenario), name, scenario.supervisor.params(name))
+
+    @property
+    def name(self) -> str:
+        return self.info.name
+
+    @property
+    def gains(self) -> Gains:
+        """The field gains (before the strategy's own change, see :meth:`field_gains`)."""
+        return self.strategy.gains
+
+    @gains.setter
+    def gains(self, gains: Gains) -> None:
+        self.strategy.gains = gains
+
+    @property
+    def field_gains(self) -> Gains:
+        """The gains the field plans with under the strategy (``vortex`` rotates them)."""
+        return self.strategy.field_gains(self.strategy.gains)
+
+    @property
+    def obstacles(self) -> Obstacles:
+        """What the field plans with (the known obstacles and any the strategy added)."""
+        return self.strategy.obstacles
+
+    def set_obstacles(self, obstacles: Obstacles) -> None:
+        """New known obstacles (no-op when they are the same object)."""
+        if obstacles is not self.strategy.base_obstacles:
+            self.strategy.set_obstacles(obstacles)
+
+    def step(self, t: float, pose: FloatArray, goals: FloatArray, active: BoolArray, *,
+             seen: FloatArray | None = None, speed: FloatArray | None = None,
+             distance: FloatArray | None = None) -> StepResult:
+        """One control step of every robot at time ``t`` (s).
+
+        ``pose`` ``(N, 3)`` and ``speed`` ``(N,)`` are the true state (the strategy's
+        bookkeeping; speed defaults to zero: the planner-side strategies do not read it),
+        ``seen`` the poses as the planners receive them (default ``pose``), ``distance``
+        each robot's distance to its goal (default: from ``pose``), ``active`` the robots
+        still under way.
+        """
+        seen = pose if seen is None else seen
+        speed = np.zeros(len(pose)) if speed is None else speed
+        distance = goal_distances(pose, goals) if distance is None else distance
+        s = self.strategy
+        s.before_plan(t, pose, speed, distance)
+        gains = s.field_gains(s.gains)
+        v, w = plan(seen, goals, self.fleet.radii, s.obstacles, gains, self.control,
+                    self.limits, active, s.extra_force(t, distance, gains.k_att))
+        v_nav = v.copy()
+        boosted = s.command(v, w, seen, distance, active)
+        self.boosts += int(boosted.sum())
+        self.row_boosts += boosted
+        return StepResult(v_nav, v, w, boosted)

@@ -1,0 +1,149 @@
+"""What every escape strategy is made of: its parameters, the fleet it steers, its hooks.
+
+A strategy is a class with a frozen parameters dataclass and three hooks the fleet's control
+step calls in this order (see :class:`apf_multi.core.fleet.FleetController`):
+
+1. :meth:`Strategy.before_plan` with the true state (bookkeeping: stuck, progress);
+2. :meth:`Strategy.extra_force` adds a force to the field's (complex, one per robot);
+3. :meth:`Strategy.command` changes the field's command ``(v, w)`` in place and returns
+   which robots it boosted.
+
+Its state is arrays over robots, never per-robot objects, so a batch axis can be added.
+
+Parameters are the keys of a scenario's ``supervisor:`` block: each field of a parameters
+dataclass is a :func:`knob` that carries its range, and scenario validation reads them from
+there (:mod:`apf_multi.core.strategies`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+
+from apf_multi.core.control import ControlGains, Limits
+from apf_multi.core.fields import Gains
+from apf_multi.core.geometry import Obstacles
+from apf_multi.core.supervisor import StuckDetector, StuckParams
+from apf_multi.core.types import BoolArray, ComplexArray, FloatArray
+
+KnobKind = Literal["positive", "count"]
+"""``positive``: a finite number > 0 (at most 1e6 in magnitude); ``count``: an integer in
+``[0, 2**63)`` (seeds)."""
+
+
+@dataclass(frozen=True)
+class Knob:
+    """The range and meaning of one strategy parameter (a ``supervisor:`` key)."""
+
+    kind: KnobKind
+    doc: str
+
+
+def knob(default: float, doc: str, kind: KnobKind = "positive") -> Any:
+    """A parameters-dataclass field with its :class:`Knob` (``field(default=...)``)."""
+    return dataclasses.field(default=default, metadata={"knob": Knob(kind, doc)})
+
+
+@dataclass(frozen=True)
+class StrategyParams:
+    """Base of every strategy's parameters (frozen dataclasses of :func:`knob` fields)."""
+
+    @classmethod
+    def knobs(cls) -> dict[str, tuple[float, Knob]]:
+        """``{key: (default, Knob)}`` of this strategy's ``supervisor:`` keys."""
+        out: dict[str, tuple[float, Knob]] = {}
+        for f in dataclasses.fields(cls):
+            spec = f.metadata.get("knob")
+            if not isinstance(spec, Knob):
+                raise TypeError(f"{cls.__name__}.{f.name} is not a knob()")
+            out[f.name] = (f.default, spec)  # type: ignore[assignment]
+        return out
+
+    @classmethod
+    def from_values(cls, values: dict[str, float]) -> StrategyParams:
+        """The parameters from a ``supervisor:`` block's values (defaults for the rest;
+        keys of other strategies are ignored)."""
+        mine = {k: v for k, v in values.items() if k in cls.knobs()}
+        return cls(**mine)
+
+
+@dataclass(frozen=True)
+class Fleet:
+    """What a strategy knows of the robots it steers; fixed for a run (arrays over robots).
+
+    ``gains`` are the field's (before the strategy's own changes); ``obstacles`` the known
+    static ones; ``master`` the robot the paper's rule boosts (None: no master).
+    """
+
+    radii: FloatArray
+    limits: Limits
+    control: ControlGains
+    gains: Gains
+    goals: FloatArray
+    master: int | None
+    obstacles: Obstacles
+    stuck: StuckParams
+
+    @property
+    def n(self) -> int:
+        return len(self.radii)
+
+
+class Strategy:
+    """Base strategy: plain APF (every hook does nothing). One instance is one run's state.
+
+    ``obstacles`` is what the field plans with (a strategy may add to the known ones);
+    ``gains`` the field gains the strategy computes its own forces with.
+    """
+
+    params_type: ClassVar[type[StrategyParams]] = StrategyParams
+
+    def __init__(self, fleet: Fleet, params: StrategyParams) -> None:
+        self.fleet = fleet
+        self.params = params
+        self.gains = fleet.gains
+        self.base_obstacles = fleet.obstacles
+        self.obstacles = fleet.obstacles
+
+    def field_gains(self, gains: Gains) -> Gains:
+        """The gains the field plans with under this strategy (default: ``gains``)."""
+        return gains
+
+    def set_obstacles(self, obstacles: Obstacles) -> None:
+        """New known obstacles (e.g. a planner's latest obstacle message)."""
+        self.base_obstacles = self.obstacles = obstacles
+
+    @property
+    def added_obstacles(self) -> list[tuple[tuple[float, float], float]]:
+        """Circles ``((x, y), r)`` the strategy added to the known obstacles."""
+        return []
+
+    def before_plan(self, t: float, pose: FloatArray, speed: FloatArray,
+                    distance: FloatArray) -> None:
+        """Bookkeeping from the true state: poses ``(N, 3)``, speeds and goal distances."""
+
+    def extra_force(self, t: float, distance: FloatArray, k_att: float) -> ComplexArray | None:
+        """A force added to the field's (complex, one per robot), or None."""
+        return None
+
+    def command(self, v: FloatArray, w: FloatArray, pose: FloatArray, distance: FloatArray,
+                active: BoolArray) -> BoolArray:
+        """Change the field's command in place; return the robots boosted (raised speed)."""
+        return np.zeros(len(v), dtype=bool)
+
+
+class NewlyStuck:
+    """Which robots became stuck at this sample (:class:`StuckDetector` edges)."""
+
+    def __init__(self, fleet: Fleet, d_min: float) -> None:
+        self.detector = StuckDetector(fleet.stuck, fleet.limits.v_max, d_min)
+        self.was_stuck = np.zeros(fleet.n, dtype=bool)
+
+    def update(self, t: float, speed: FloatArray, distance: FloatArray) -> BoolArray:
+        stuck = self.detector.update(t, speed, distance)
+        new: BoolArray = stuck & ~self.was_stuck
+        self.was_stuck = stuck
+        return new

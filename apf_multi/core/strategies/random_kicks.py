@@ -1,0 +1,60 @@
+"""``random``: a robot stuck for ``stuck.window`` gets a random extra force of
+``perturbation_gain`` times its attraction, in a random direction, for
+``perturbation_time`` seconds (the "random movement" escape cited by the paper, sec. III).
+Randomness comes from ``supervisor.seed`` only."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import cast
+
+import numpy as np
+
+from apf_multi.core.strategies.base import Fleet, NewlyStuck, Strategy, StrategyParams, knob
+from apf_multi.core.strategies.registry import register
+from apf_multi.core.types import ComplexArray, FloatArray
+
+
+@dataclass(frozen=True)
+class RandomParams(StrategyParams):
+    """Kicks for stuck robots."""
+
+    d_min: float = knob(2.0, "the rule ends within this distance of the goal (m); also "
+                             "where stuck detection stops counting")
+    perturbation_gain: float = knob(1.0, "kick size relative to the attraction")
+    perturbation_time: float = knob(2.0, "kick duration (s)")
+    seed: int = knob(0, "seed of the kicks", kind="count")
+
+
+class RandomKicks(Strategy):
+    """Random kicks, one per robot that becomes stuck."""
+
+    params_type = RandomParams
+
+    def __init__(self, fleet: Fleet, params: StrategyParams) -> None:
+        super().__init__(fleet, params)
+        assert isinstance(params, RandomParams)
+        self.p = params
+        self.stuck = NewlyStuck(fleet, params.d_min)
+        self.rng = np.random.default_rng(params.seed)
+        self.kick = np.zeros(fleet.n, dtype=complex)
+        self.kick_until = np.full(fleet.n, -np.inf)
+
+    def before_plan(self, t: float, pose: FloatArray, speed: FloatArray,
+                    distance: FloatArray) -> None:
+        new = self.stuck.update(t, speed, distance)
+        if new.any():
+            angle = self.rng.uniform(-np.pi, np.pi, int(new.sum()))
+            self.kick[new] = np.exp(1j * angle)
+            self.kick_until[new] = t + self.p.perturbation_time
+
+    def extra_force(self, t: float, distance: FloatArray, k_att: float) -> ComplexArray | None:
+        kicking = t < self.kick_until
+        if not kicking.any():
+            return None
+        force = kicking * (self.p.perturbation_gain * k_att) * distance * self.kick
+        return cast(ComplexArray, force)
+
+
+INFO = register("random", RandomKicks, runs_in="headless", boosts="nobody",
+                summary="random kicks for stuck robots")

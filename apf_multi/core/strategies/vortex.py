@@ -1,0 +1,33 @@
+"""``vortex``: a tangential field: every repulsion is rotated, ``F_rep (1 + i vortex)`` in
+complex form, so robots circulate around obstacles and each other instead of stopping
+head-on (De Luca and Oriolo's vortex fields; with the same sign for all, a "keep right"
+rule for robots meeting head-on)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from apf_multi.core.fields import Gains
+from apf_multi.core.strategies.base import Strategy, StrategyParams, knob
+from apf_multi.core.strategies.registry import register
+
+
+@dataclass(frozen=True)
+class VortexParams(StrategyParams):
+    """How far every repulsion turns."""
+
+    vortex: float = knob(1.0, "tangential over radial share of every repulsion")
+
+
+class Vortex(Strategy):
+    """The field with its repulsions rotated."""
+
+    params_type = VortexParams
+
+    def field_gains(self, gains: Gains) -> Gains:
+        assert isinstance(self.params, VortexParams)
+        return replace(gains, vortex=self.params.vortex)
+
+
+INFO = register("vortex", Vortex, runs_in="planner", boosts="nobody",
+                summary="rotated repulsion (keep right)")

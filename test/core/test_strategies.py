@@ -1,0 +1,161 @@
+"""Escape strategies: the registry, and each strategy does what its docstring says."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from apf_multi.core import strategies
+from apf_multi.core.fields import Gains, forces
+from apf_multi.core.fleet import FleetController
+from apf_multi.core.geometry import Obstacles
+from apf_multi.core.runner import run
+from apf_multi.core.scenario import load_scenario, parse_scenario
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def case2(strategy: str):
+    s = load_scenario(REPO / "config/case2.yaml")
+    return replace(s, supervisor=replace(s.supervisor, strategy=strategy,
+                                         enabled=strategy != "none"))
+
+
+@pytest.mark.parametrize("strategy", strategies.names())
+def test_every_strategy_runs_and_is_reproducible(strategy):
+    s = case2(strategy)
+    a, b = run(s, stop_on_deadlock=20.0), run(s, stop_on_deadlock=20.0)
+    assert a.strategy == strategy
+    assert np.array_equal(a.trace.pose, b.trace.pose)
+
+
+def test_none_deadlocks_and_stops_early_when_asked():
+    result = run(case2("none"), stop_on_deadlock=10.0)
+    assert result.trace.t[-1] < 60.0  # stuck from ~36 s: ended 10 s later, not at 200 s
+
+
+def test_vortex_turns_repulsion_by_its_share():
+    obstacles = Obstacles.build([((0.0, 0.0), 1.0)])
+    pos, goals, radii = np.array([[2.0, 0.0]]), np.array([[2.0, 0.0]]), np.array([0.5])
+    plain = forces(pos, goals, radii, obstacles, Gains(rho0_obstacle=3.0)).repulsive[0]
+    turned = forces(pos, goals, radii, obstacles, Gains(rho0_obstacle=3.0, vortex=1.0)).total[0]
+    assert plain[0] > 0 and plain[1] == 0
+    assert turned == pytest.approx([plain[0], plain[0]])  # (1 + i) * F: 45 degrees, left
+
+
+def test_vmin_all_boosts_every_robot_far_from_goal():
+    esc = FleetController.for_scenario(case2("vmin_all")).strategy
+    v, w = np.array([0.0, 0.1]), np.zeros(2)
+    boosted = esc.command(v, w, np.zeros((2, 3)), np.array([5.0, 5.0]), np.ones(2, bool))
+    assert boosted.all() and v == pytest.approx([0.8, 0.9])
+
+
+def paper_safe_world(wall_x: float) -> dict:
+    return {"step": 0.05, "duration": 5.0,
+            "robots": [{"name": "m", "start": [0.0, 0.0, 0.0], "goal": [30.0, 0.0],
+                        "master": True}],
+            "obstacles": [{"circle": {"center": [wall_x, 0.0], "radius": 1.0}}],
+            "supervisor": {"enabled": True, "strategy": "paper_safe", "v_min": 0.8,
+                           "d_min": 1.0, "safety_distance": 0.5, "horizon": 1.0}}
+
+
+def test_paper_safe_refuses_a_boost_into_an_obstacle_and_turns_away():
+    s = parse_scenario(paper_safe_world(2.6))
+    esc = FleetController.for_scenario(s).strategy
+    v, w = np.array([0.0]), np.array([0.0])
+    pose = np.array([[0.0, 0.0, 0.0]])
+    assert not esc.command(v, w, pose, np.array([30.0]), np.ones(1, bool)).any()
+    assert v[0] == 0.0 and w[0] != 0.0
+    s = parse_scenario(paper_safe_world(8.0))
+    esc = FleetController.for_scenario(s).strategy
+    v, w = np.array([0.0]), np.array([0.0])
+    assert esc.command(v, w, pose, np.array([30.0]), np.ones(1, bool)).all() and v[0] == 0.8
+
+
+def test_virtual_obstacle_is_dropped_where_a_robot_is_stuck():
+    result = run(case2("virtual_obstacle"))
+    assert result.virtual_obstacles, "no virtual obstacle was placed"
+    (x, y), r = result.virtual_obstacles[0]
+    assert 50 < x < 70 and 28 < y < 36 and r == 0.5  # at the door of case 2
+
+
+def test_random_kicks_depend_on_the_seed():
+    a = run(case2("random"))
+    s = case2("random")
+    b = run(replace(s, supervisor=replace(s.supervisor, values={**s.supervisor.values,
+                                                                "seed": 7})))
+    assert not np.array_equal(a.trace.pose, b.trace.pose)
+
+
+# -- the registry -------------------------------------------------------------------------
+
+def test_registry_states_where_each_strategy_runs_and_whom_it_boosts():
+    table = {n: (strategies.get(n).runs_in, strategies.get(n).boosts) for n in strategies.names()}
+    assert table == {
+        "none": ("planner", "nobody"), "paper": ("supervisor", "master"),
+        "paper_safe": ("headless", "master"), "vmin_all": ("planner", "all"),
+        "random": ("headless", "nobody"), "virtual_obstacle": ("headless", "nobody"),
+        "vortex": ("planner", "nobody"), "vortex_follow": ("planner", "master")}
+    assert strategies.planner_names() == ("vmin_all", "vortex", "vortex_follow")
+    with pytest.raises(KeyError, match="unknown strategy 'nope'.*one of none, paper"):
+        strategies.get("nope")
+
+
+def test_supervisor_keys_and_ranges_come_from_the_parameters_dataclasses():
+    knobs = strategies.knobs()
+    params = {f for n in strategies.names() for f in strategies.get(n).params.knobs()}
+    assert set(knobs) == params and "follow_time" in knobs and knobs["seed"][1].kind == "count"
+    world = paper_safe_world(8.0)
+    world["supervisor"]["horizon"] = -1.0
+    with pytest.raises(ValueError, match="supervisor.horizon: must be positive"):
+        parse_scenario(world)
+    world["supervisor"]["horizon"] = 2.0
+    world["supervisor"]["warp"] = 1.0
+    with pytest.raises(ValueError, match="supervisor.warp: unknown key"):
+        parse_scenario(world)
+    del world["supervisor"]["warp"]
+    p = parse_scenario(world).supervisor.params()
+    assert type(p).__name__ == "PaperSafeParams" and p.horizon == 2.0 and p.v_min == 0.8
+
+
+def test_a_strategy_is_one_registration_and_shared_keys_must_agree(monkeypatch):
+    """A new strategy: a Strategy subclass with a params dataclass and one register()
+    call; its key is then a scenario key, and a shared key with another default is
+    refused at registration."""
+    from dataclasses import dataclass
+
+    from apf_multi.core.strategies import Strategy, StrategyParams, knob, registry
+
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
+    monkeypatch.setattr(registry, "_KNOBS", dict(registry._KNOBS))
+
+    @dataclass(frozen=True)
+    class BrakeParams(StrategyParams):
+        factor: float = knob(0.5, "speed factor")
+
+    class Brake(Strategy):
+        params_type = BrakeParams
+
+        def command(self, v, w, pose, distance, active):
+            v *= self.params.factor
+            return np.zeros(len(v), dtype=bool)
+
+    strategies.register("brake", Brake, runs_in="headless", boosts="nobody")
+    world = paper_safe_world(8.0)
+    world["supervisor"].update(strategy="brake", factor=0.25)
+    s = parse_scenario(world)
+    result = run(s)
+    assert result.strategy == "brake" and 0 < result.trace.v_cmd[5, 0] <= 0.25 * 2.0
+
+    @dataclass(frozen=True)
+    class BadParams(StrategyParams):
+        v_min: float = knob(9.0, "another default for a shared key")
+
+    class Bad(Strategy):
+        params_type = BadParams
+
+    with pytest.raises(ValueError, match="supervisor.v_min"):
+        strategies.register("bad", Bad, runs_in="headless", boosts="nobody")
