@@ -1,13 +1,16 @@
-"""The headless runner: planner, supervisor and base composed exactly as the ROS graph does.
+"""The stepping loop: :class:`Simulation` (the bases, who is under way, the recording, the
+end) and :func:`run`, the headless runner that drives it with a :class:`FleetController`.
 
 One step, for every robot at once:
 
-1. the planner turns the field force at the current poses into a command (:func:`plan`);
-2. the supervisor applies the non-minimum speed rule to the master's linear speed;
-3. the base limits the command (speeds, accelerations) and integrates the unicycle.
+1. the planner turns the field force at the current poses into a command and the strategy
+   (the supervisor's rule, ...) changes it (:meth:`FleetController.step`);
+2. the base limits the command (speeds, accelerations) and integrates the unicycle
+   (:meth:`Simulation.step`), and the new sample is recorded.
 
-The ROS nodes call the same three functions in the same order, so a lockstep ROS run and
-this runner produce the same trajectories.
+The ROS simulator node drives the same :class:`Simulation` with the commands it receives,
+and the planner nodes call the same :class:`FleetController`, so a lockstep ROS run and this
+runner produce the same trajectories.
 """
 
 from __future__ import annotations
@@ -22,9 +25,9 @@ from apf_multi.core.fleet import FleetController, goal_distances, observe
 from apf_multi.core.kinematics import integrate_unicycle
 from apf_multi.core.metrics import RunSummary, summarize
 from apf_multi.core.scenario import Scenario
-from apf_multi.core.supervisor import StuckDetector
+from apf_multi.core.supervisor import DeadlockWatch
 from apf_multi.core.trace import Trace, TraceRecorder
-from apf_multi.core.types import BoolArray, FloatArray
+from apf_multi.core.types import FloatArray
 
 
 @dataclass
@@ -61,6 +64,91 @@ class RunResult:
         return summarize(self.trace, self.scenario, self.supervisor, self.wall_time)
 
 
+class Simulation:
+    """One run's stepping loop over a scenario's robots (all at once).
+
+    At construction and after every :meth:`step` the new sample is taken: recorded (up to
+    ``steps`` steps), each robot's goal distance measured, robots within goal tolerance
+    marked done (latched until :meth:`set_goal`), and the end checked: :attr:`end` names
+    why the run is over (every robot arrived, the duration, a deadlock) or is None. The
+    driver decides whether to stop there (:attr:`done`).
+
+    ``stop_when_arrived`` False: arriving is not an end. ``stop_on_deadlock`` (s): also end
+    once every robot under way has been stuck that long. ``record_nav``: the trace keeps the
+    planners' ``v_nav`` (a headless run knows it; a simulator that only sees commands not).
+    """
+
+    def __init__(self, scenario: Scenario, *, steps: int | None = None,
+                 stop_when_arrived: bool = True, stop_on_deadlock: float | None = None,
+                 record_nav: bool = True) -> None:
+        self.scenario = scenario
+        self.dt = scenario.step
+        self.steps = int(round(scenario.duration / self.dt)) if steps is None else steps
+        self.goals = scenario.goals.copy()
+        self.tol = scenario.control.goal_tolerance
+        self.base = Base(scenario.starts, scenario.limits)
+        self.active = np.ones(len(scenario.robots), dtype=bool)
+        self.stop_when_arrived = stop_when_arrived
+        self.deadlock = (DeadlockWatch(scenario.stuck, scenario.limits.v_max,
+                                       scenario.supervisor.d_min, stop_on_deadlock)
+                         if stop_on_deadlock else None)
+        self.recorder = TraceRecorder(scenario.names, v_nav=record_nav)
+        self.k = 0
+        self.end: str | None = None
+        self.distance = goal_distances(self.base.pose, self.goals)
+        self._sample()
+
+    @property
+    def t(self) -> float:
+        """Time of the current sample (s)."""
+        return self.k * self.dt
+
+    @property
+    def done(self) -> bool:
+        return self.end is not None
+
+    @property
+    def recording(self) -> bool:
+        """Is the current sample within the run's ``steps`` (and so recorded)?"""
+        return self.k <= self.steps
+
+    def set_goal(self, i: int, goal: tuple[float, float]) -> None:
+        """A new goal for robot ``i``: it is under way again."""
+        self.goals[i] = goal
+        self.active[i] = True
+
+    def step(self, v: FloatArray, w: FloatArray, v_nav: FloatArray | None = None,
+             boosted: bool = False) -> None:
+        """Apply the commands answering the current sample for one step, take the next."""
+        if self.recording:
+            self.recorder.command(v, w, v_nav, boosted)
+        self.base.step(v, w, self.dt)
+        self.k += 1
+        self._sample()
+
+    def _sample(self) -> None:
+        base = self.base
+        if self.recording:
+            self.recorder.add(self.t, base.pose, base.v, base.w)
+        self.distance = goal_distances(base.pose, self.goals)
+        self.active &= self.distance > self.tol
+        self.end = self._end()
+
+    def _end(self) -> str | None:
+        if self.stop_when_arrived and not self.active.any():
+            return "every robot is at its goal"
+        if self.k >= self.steps:
+            return f"duration {self.steps * self.dt:g} s reached"
+        if self.deadlock is not None and self.deadlock.update(self.t, self.base.v,
+                                                              self.distance, self.active):
+            return f"deadlock: every robot under way stuck for {self.deadlock.hold:g} s"
+        return None
+
+    def trace(self) -> Trace:
+        """The samples recorded so far."""
+        return self.recorder.trace()
+
+
 def run(scenario: Scenario, supervisor: bool | None = None, max_steps: int | None = None,
         stop_when_arrived: bool = True, stop_on_deadlock: float | None = None) -> RunResult:
     """Run a scenario to its end: all robots at their goals, or its duration.
@@ -69,46 +157,15 @@ def run(scenario: Scenario, supervisor: bool | None = None, max_steps: int | Non
     (seconds) also ends the run once every robot under way has been stuck that long.
     """
     use_supervisor = scenario.supervisor.enabled if supervisor is None else supervisor
-    n = len(scenario.robots)
-    dt = scenario.step
-    steps = int(round(scenario.duration / dt)) if max_steps is None else max_steps
-    goals = scenario.goals
-    limits = scenario.limits
     fleet = FleetController.for_scenario(scenario, use_supervisor)
-    deadlock = (StuckDetector(scenario.stuck, limits.v_max, scenario.supervisor.d_min)
-                if stop_on_deadlock else None)
-    base = Base(scenario.starts, limits)
-    tol = scenario.control.goal_tolerance
-
-    recorder = TraceRecorder(scenario.names)
-    active = np.ones(n, dtype=bool)
-
     began = time.perf_counter()
-    k = 0
-    while True:
-        t = k * dt
-        recorder.add(t, base.pose, base.v, base.w)
-        distance = goal_distances(base.pose, goals)
-        active &= distance > tol
-        if k == steps or (stop_when_arrived and not active.any()):
-            break
-        if (deadlock is not None and stop_on_deadlock is not None
-                and _deadlocked(deadlock, t, base.v, distance, active, stop_on_deadlock)):
-            break
-        cmd = fleet.step(t, base.pose, goals, active, seen=observe(base.pose), speed=base.v,
-                         distance=distance)
-        recorder.command(cmd.v, cmd.w, cmd.v_nav, cmd.any_boosted)
-        base.step(cmd.v, cmd.w, dt)
-        k += 1
+    sim = Simulation(scenario, steps=max_steps, stop_when_arrived=stop_when_arrived,
+                     stop_on_deadlock=stop_on_deadlock)
+    while not sim.done:
+        pose = sim.base.pose
+        cmd = fleet.step(sim.t, pose, sim.goals, sim.active, seen=observe(pose),
+                         speed=sim.base.v, distance=sim.distance)
+        sim.step(cmd.v, cmd.w, cmd.v_nav, cmd.any_boosted)
     wall = time.perf_counter() - began
-    trace = recorder.trace()
-    return RunResult(scenario, use_supervisor, trace, wall, fleet.boosts, fleet.name,
+    return RunResult(scenario, use_supervisor, sim.trace(), wall, fleet.boosts, fleet.name,
                      fleet.strategy.added_obstacles)
-
-
-def _deadlocked(detector: StuckDetector, t: float, speed: FloatArray, distance: FloatArray,
-                active: BoolArray, hold: float) -> bool:
-    """Every robot still under way has been stuck for ``hold`` seconds (sweeps stop here)."""
-    stuck = detector.update(t, speed, distance)
-    since = detector.slow_since[active]
-    return bool(active.any() and stuck[active].all() and np.all(t - since >= hold))

@@ -93,6 +93,23 @@ class StuckDetector:
         return stuck
 
 
+class DeadlockWatch:
+    """A deadlock: every robot still under way has been stuck for ``hold`` seconds (runs and
+    sweeps stop there)."""
+
+    def __init__(self, params: StuckParams, v_max: FloatArray, d_min: float,
+                 hold: float) -> None:
+        self.detector = StuckDetector(params, v_max, d_min)
+        self.hold = hold
+
+    def update(self, t: float, speed: FloatArray, distance: FloatArray,
+               active: BoolArray) -> bool:
+        """Feed one sample; is the fleet deadlocked now?"""
+        stuck = self.detector.update(t, speed, distance)
+        since = self.detector.slow_since[active]
+        return bool(active.any() and stuck[active].all() and np.all(t - since >= self.hold))
+
+
 def _slow(speed: FloatArray, distance: FloatArray, v_max: FloatArray | float,
           params: StuckParams, d_min: float) -> BoolArray:
     slow: BoolArray = (np.abs(speed) < params.speed_fraction * v_max) & (distance > d_min)

@@ -261,7 +261,7 @@ def _escape_state(nodes: dict[str, Any], sim) -> tuple[int, bool]:
 def _report(bring, nodes: dict[str, Any], sim, wall: float,
             final: tuple[int, bool] | None = None) -> None:
     """Print the summary JSON (stdout) and a one-line human report (stderr)."""
-    if not sim.started or not sim._t_rec:
+    if not sim.started:
         print("sim: no sample was simulated", file=sys.stderr)
         return
     boosts, supervised = final if final is not None else _escape_state(nodes, sim)

@@ -7,9 +7,10 @@ Per robot NAME (scenario order) it subscribes ``NAME/cmd_vel`` (Twist, or TwistS
 ``/robot_poses`` PoseArray per step, so a planner needs one subscription for all its
 neighbours instead of N-1.
 
-Physics is :class:`apf_multi.core.runner.Base` (speed and acceleration limits, unicycle),
-and the samples go into the same :class:`~apf_multi.core.runner.Trace` the headless runner
-fills, so :func:`apf_multi.core.metrics.summarize` gives comparable numbers.
+Stepping, recording and the end are :class:`apf_multi.core.runner.Simulation`, the loop the
+headless runner drives (speed and acceleration limits, unicycle, who is under way, the
+:class:`~apf_multi.core.trace.Trace`), so :func:`apf_multi.core.metrics.summarize` gives
+comparable numbers.
 
 Stepping:
 
@@ -42,10 +43,9 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from apf_multi.core.fleet import goal_distances
 from apf_multi.core.frames import yaw_to_quaternion
 from apf_multi.core.metrics import RunSummary, summarize
-from apf_multi.core.runner import Base
+from apf_multi.core.runner import Base, Simulation
 from apf_multi.core.scan import beam_angles, simulate_scans
 from apf_multi.core.scenario import Scenario
 from apf_multi.core.trace import Trace
@@ -115,28 +115,20 @@ class SimulatorNode(Rejections, Node):
         self.dt_ns = int(round(s.step * 1e9))
         duration = p["duration"] or s.duration
         self.steps = int(round(duration / self.dt))
-        self.goals = s.goals.copy()
-        self.tol = s.control.goal_tolerance
-        self.base = Base(s.starts, s.limits)
-        self.active = np.ones(n, dtype=bool)
+        # the stepping loop of the headless runner; its trace has no v_nav (the planners'
+        # commands before the supervisor are not seen here)
+        self.sim = Simulation(s, steps=self.steps, record_nav=False)
         self.cmd_v = np.zeros(n)
         self.cmd_w = np.zeros(n)
         self.cmd_time = np.zeros(n)  # sim time each robot's last command arrived
         self.stale = np.zeros(n, dtype=bool)  # watchdog has stopped this robot
         self.answered = np.zeros(n, dtype=bool)
         self.cmd_count = np.zeros(n, dtype=np.int64)  # valid commands received per robot
-        self.k = 0
         self.started = False
         self.finished = False
         self.finish_reason = ""
         self._init_rejections()
         self.lockstep_timeouts = 0
-        self._t_rec: list[float] = []
-        self._pose_rec: list[np.ndarray] = []
-        self._v_rec: list[np.ndarray] = []
-        self._w_rec: list[np.ndarray] = []
-        self._vc_rec: list[np.ndarray] = []
-        self._wc_rec: list[np.ndarray] = []
         self._wall_start = 0.0
         self._wall_end: float | None = None
         self._sample_wall = 0.0
@@ -288,8 +280,7 @@ class SimulatorNode(Rejections, Node):
         except conv.BadMessage as exc:
             self._reject(f"{self.names[i]}/goal_pose", str(exc))
             return
-        self.goals[i] = (x, y)
-        self.active[i] = True
+        self.sim.set_goal(i, (x, y))
         self.get_logger().info(f"{self.names[i]}: new goal ({x:g}, {y:g})")
 
     def _on_status(self, msg) -> None:
@@ -326,15 +317,12 @@ class SimulatorNode(Rejections, Node):
             self.stale |= late
             v[self.stale] = 0.0
             w[self.stale] = 0.0
-        if self.k <= self.steps:
-            self._vc_rec.append(v)
-            self._wc_rec.append(w)
-        self.base.step(v, w, self.dt)
-        self.k += 1
+        self.sim.step(v, w)
         self._publish_sample()
 
     def _publish_sample(self) -> None:
-        """Sample k: /clock, /robot_poses, every odometry; record it; check for the end."""
+        """Sample k (recorded by the Simulation): /clock, /robot_poses, every odometry;
+        check for the end."""
         k = self.k
         t_ns = k * self.dt_ns
         self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
@@ -352,21 +340,13 @@ class SimulatorNode(Rejections, Node):
             pub.publish(enc.encode(t_ns, x, y, z_, w_, vv, ww))
         self._sample_wall = time.monotonic()
         self.answered[:] = False
-        if k <= self.steps:
-            self._t_rec.append(k * self.dt)
-            self._pose_rec.append(pose.copy())
-            self._v_rec.append(v.copy())
-            self._w_rec.append(w.copy())
-        self.active &= goal_distances(pose, self.goals) > self.tol
         self._check_end()
 
     def _check_end(self) -> None:
         if self.finished or not self.exit_when_done:
             return
-        if not self.active.any():
-            self._finish("every robot is at its goal")
-        elif self.k >= self.steps:
-            self._finish(f"duration {self.steps * self.dt:g} s reached")
+        if self.sim.end is not None:
+            self._finish(self.sim.end)
 
     def _finish(self, reason: str) -> None:
         self.finished = True
@@ -376,6 +356,26 @@ class SimulatorNode(Rejections, Node):
             if timer is not None:
                 timer.cancel()
         self.get_logger().info(f"finished at t = {self.k * self.dt:.2f} s: {reason}")
+
+    # -- the run's state (the Simulation's) ------------------------------------------------
+
+    @property
+    def k(self) -> int:
+        """The current sample."""
+        return self.sim.k
+
+    @property
+    def base(self) -> Base:
+        return self.sim.base
+
+    @property
+    def active(self) -> np.ndarray:
+        """The robots still under way."""
+        return self.sim.active
+
+    @property
+    def goals(self) -> np.ndarray:
+        return self.sim.goals
 
     # -- results --------------------------------------------------------------------------
 
@@ -398,19 +398,7 @@ class SimulatorNode(Rejections, Node):
     def trace(self) -> Trace:
         """The samples so far, as the headless runner's Trace (boosted: all False; the
         supervisor's count comes separately)."""
-        t = np.array(self._t_rec)
-        n_t = len(t)
-        n = self.n
-        pose = np.array(self._pose_rec).reshape(n_t, n, 3)
-        v_cmd = np.full((n_t, n), np.nan)
-        w_cmd = np.full((n_t, n), np.nan)
-        m = min(len(self._vc_rec), n_t)
-        if m:
-            v_cmd[:m] = np.array(self._vc_rec[:m])
-            w_cmd[:m] = np.array(self._wc_rec[:m])
-        return Trace(list(self.names), t, pose, np.array(self._v_rec).reshape(n_t, n),
-                     np.array(self._w_rec).reshape(n_t, n), np.zeros(n_t, dtype=bool),
-                     v_cmd, w_cmd, None)
+        return self.sim.trace()
 
     def summary(self, supervisor: bool, boosts: int | None = None) -> RunSummary:
         """:func:`apf_multi.core.metrics.summarize` of the run (goals: the current ones)."""
