@@ -95,6 +95,7 @@ class Simulation:
         self.recorder = TraceRecorder(scenario.names, v_nav=record_nav)
         self.k = 0
         self.end: str | None = None
+        self._deadlocked = False
         self.distance = goal_distances(self.base.pose, self.goals)
         self._sample()
 
@@ -116,6 +117,7 @@ class Simulation:
         """A new goal for robot ``i``: it is under way again."""
         self.goals[i] = goal
         self.active[i] = True
+        self.end = self._end(feed=False)
 
     def step(self, v: FloatArray, w: FloatArray, v_nav: FloatArray | None = None,
              boosted: bool = False) -> None:
@@ -134,14 +136,19 @@ class Simulation:
         self.active &= self.distance > self.tol
         self.end = self._end()
 
-    def _end(self) -> str | None:
+    def _end(self, feed: bool = True) -> str | None:
+        """Why the run is over at this sample (``feed``: a new sample for the deadlock
+        watch; without one its last verdict stands)."""
         if self.stop_when_arrived and not self.active.any():
             return "every robot is at its goal"
         if self.k >= self.steps:
             return f"duration {self.steps * self.dt:g} s reached"
-        if self.deadlock is not None and self.deadlock.update(self.t, self.base.v,
-                                                              self.distance, self.active):
-            return f"deadlock: every robot under way stuck for {self.deadlock.hold:g} s"
+        if self.deadlock is not None:
+            if feed:
+                self._deadlocked = self.deadlock.update(self.t, self.base.v, self.distance,
+                                                        self.active)
+            if self._deadlocked:
+                return f"deadlock: every robot under way stuck for {self.deadlock.hold:g} s"
         return None
 
     def trace(self) -> Trace:

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from apf_multi.core.types import BoolArray, FloatArray
+from apf_multi.core.types import BoolArray, FloatArray, IntArray
 
 
 def non_minimum_speed(v_m: float, d: float, v_min: float, d_min: float) -> tuple[float, bool]:
@@ -91,6 +91,38 @@ class StuckDetector:
                                    np.nan)
         stuck: BoolArray = slow & (t - self.slow_since >= self.params.window - 1e-9)
         return stuck
+
+
+class ProgressTracker:
+    """When each robot last came ``step`` m closer to its goal than its best so far (arrays
+    over robots). A time before the last progress (a restarted clock) counts as progress."""
+
+    def __init__(self, n: int, step: float) -> None:
+        self.step = step
+        self.best = np.full(n, np.inf)  # closest each robot came to its goal ...
+        self.since = np.full(n, np.nan)  # ... and when (s)
+
+    def update(self, t: float, distance: FloatArray, rows: IntArray | int | None = None
+               ) -> None:
+        """Feed the goal distances of robots ``rows`` (default: all) at time ``t``."""
+        at = slice(None) if rows is None else rows
+        better = (distance < self.best[at] - self.step) | ~(t >= self.since[at])
+        self.best[at] = np.where(better, distance, self.best[at])
+        self.since[at] = np.where(better, t, self.since[at])
+
+    def restart(self, rows: BoolArray, t: float, distance: FloatArray) -> None:
+        """Measure progress of ``rows`` afresh from here."""
+        self.best[rows] = distance[rows]
+        self.since[rows] = t
+
+    def forget(self, rows: IntArray | int) -> None:
+        """No progress known for ``rows`` (a new goal)."""
+        self.best[rows], self.since[rows] = np.inf, np.nan
+
+    def stalled(self, t: float) -> FloatArray:
+        """Seconds since each robot's last progress (NaN: never fed)."""
+        out: FloatArray = t - self.since
+        return out
 
 
 class DeadlockWatch:

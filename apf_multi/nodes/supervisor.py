@@ -36,7 +36,12 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from apf_multi.core import strategies
 from apf_multi.core.scenario import SupervisorSpec
-from apf_multi.core.supervisor import MasterSupervisor, StuckDetector, StuckParams
+from apf_multi.core.supervisor import (
+    MasterSupervisor,
+    ProgressTracker,
+    StuckDetector,
+    StuckParams,
+)
 from apf_multi.nodes import Rejections
 from apf_multi.nodes import conversions as conv
 from apf_multi.nodes.params import (
@@ -134,8 +139,7 @@ class SupervisorNode(Rejections, Node):
         self.position = np.full((n, 2), np.nan)
         self.reached = np.zeros(n, dtype=bool)
         self.stuck = np.zeros(n, dtype=bool)
-        self.best = np.full(n, np.inf)  # closest each robot came to its goal ...
-        self.progress_at = np.full(n, np.nan)  # ... and when (odometry stamp, s)
+        self.progress = ProgressTracker(n, PROGRESS_STEP)  # odometry stamps, s
         self.no_progress = np.zeros(n, dtype=bool)
         self.master_active = True
         self.master_received: float | None = None
@@ -221,11 +225,10 @@ class SupervisorNode(Rejections, Node):
         if d <= tol:
             self.reached[i] = True
         t = o.stamp_ns * 1e-9
-        if d < self.best[i] - PROGRESS_STEP or not t >= self.progress_at[i]:  # (or time reset)
-            self.best[i], self.progress_at[i] = d, t
+        self.progress.update(t, np.float64(d), rows=i)
         window = self.p["progress_window"]
         self.no_progress[i] = bool(window > 0 and not self.reached[i]
-                                   and t - self.progress_at[i] > window)
+                                   and self.progress.stalled(t)[i] > window)
         if i != self.mi:
             return
         last = next(reversed(self.distance_at), None)
@@ -264,7 +267,8 @@ class SupervisorNode(Rejections, Node):
     def _set_goal(self, i: int, x: float, y: float) -> None:
         self.goals[i] = (x, y)
         self.reached[i] = False
-        self.best[i], self.progress_at[i], self.no_progress[i] = np.inf, np.nan, False
+        self.progress.forget(i)
+        self.no_progress[i] = False
         if i == self.mi:  # a new goal is a new run of the algorithm
             self.master_active = True
             self.rule.done = False

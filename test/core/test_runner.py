@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from apf_multi.core.metrics import summarize
 from apf_multi.core.runner import run
@@ -48,3 +49,33 @@ def test_collisions_are_counted_once_per_contact():
     trace.pose[3:6, 1, :2] = trace.pose[3:6, 0, :2] + [0.5, 0.0]  # robots overlap 3 samples
     summary = summarize(trace, s, False, 0.0).to_dict()
     assert summary["collisions"] == 1 and summary["min_separation"] < 0
+
+
+def test_simulation_ends_on_arrival_duration_or_deadlock_and_a_new_goal_resumes():
+    from apf_multi.core.runner import Simulation
+
+    s = load_scenario(REPO / "config/case1.yaml")
+    sim = Simulation(s, steps=3)
+    assert sim.end is None and len(sim.trace().t) == 1
+    for _ in range(3):
+        sim.step(np.full(2, 1.0), np.zeros(2))
+    assert sim.end == "duration 0.15 s reached" and len(sim.trace().t) == 4
+    sim.step(np.full(2, 0.5), np.zeros(2))  # past the duration: stepped, not recorded
+    tr = sim.trace()
+    assert sim.k == 4 and len(tr.t) == 4 and tr.v_cmd[-1].tolist() == [0.5, 0.5]
+
+    sim = Simulation(s)
+    sim.set_goal(0, tuple(sim.base.pose[0, :2]))
+    sim.set_goal(1, tuple(sim.base.pose[1, :2]))
+    sim.step(np.zeros(2), np.zeros(2))
+    assert sim.end == "every robot is at its goal"
+    sim.set_goal(1, (50.0, 50.0))
+    assert sim.end is None and sim.active.tolist() == [False, True]
+
+    # standing still far from the goals: every robot under way slow (stuck after the
+    # stuck window) for the hold time
+    sim = Simulation(s, stop_on_deadlock=8.0)
+    while not sim.done:
+        sim.step(np.zeros(2), np.zeros(2))
+    assert s.stuck.window < 8.0
+    assert sim.end.startswith("deadlock") and sim.t == pytest.approx(8.0)

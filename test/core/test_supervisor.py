@@ -68,3 +68,17 @@ def test_local_minimum_needs_everyone_stuck_at_the_same_time():
     assert all_stuck_at_once([[(1.0, 5.0)], [(4.0, 9.0)]])
     assert not all_stuck_at_once([[(1.0, 3.0)], [(4.0, 9.0)]])
     assert not all_stuck_at_once([[(1.0, 3.0)], []])
+
+
+def test_progress_tracker_counts_from_the_last_real_progress_and_a_clock_reset():
+    from apf_multi.core.supervisor import ProgressTracker
+
+    p = ProgressTracker(2, step=0.5)
+    p.update(0.0, np.array([10.0, 10.0]))
+    p.update(3.0, np.array([9.7, 9.4]))  # 0.3 m is no progress, 0.6 m is
+    assert p.stalled(4.0).tolist() == [4.0, 1.0]
+    p.update(1.0, np.array([9.7, 9.4]))  # back before robot 2's progress: counted afresh
+    assert p.stalled(2.0).tolist() == [2.0, 1.0]
+    p.update(5.0, np.float64(9.0), rows=0)
+    p.forget(1)
+    assert p.stalled(6.0)[0] == 1.0 and np.isnan(p.stalled(6.0)[1])

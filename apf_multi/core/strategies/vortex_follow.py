@@ -28,6 +28,7 @@ from apf_multi.core.strategies.paper import MasterBoost
 from apf_multi.core.strategies.paper_safe import PaperSafeParams
 from apf_multi.core.strategies.registry import register
 from apf_multi.core.strategies.safety import boost_unsafe, cornered
+from apf_multi.core.supervisor import ProgressTracker
 from apf_multi.core.types import BoolArray, ComplexArray, FloatArray
 
 _NO_OBSTACLES = Obstacles.build()
@@ -56,8 +57,7 @@ class VortexFollow(Strategy):
         self.p = params
         self.boost = MasterBoost(fleet, params)
         n = fleet.n
-        self.best = np.full(n, np.inf)  # closest goal distance so far ...
-        self.best_t = np.zeros(n)  # ... and when it was reached
+        self.progress = ProgressTracker(n, params.follow_progress)
         self.leave_at = np.full(n, np.inf)  # finite while following
         self.follow_until = np.full(n, -np.inf)
         self.parked = np.zeros(n, dtype=bool)
@@ -75,17 +75,14 @@ class VortexFollow(Strategy):
         p = self.p
         self.pose = pose
         self.parked |= distance <= self.fleet.control.goal_tolerance
-        better = distance < self.best - p.follow_progress
-        self.best = np.where(better, distance, self.best)
-        self.best_t = np.where(better, t, self.best_t)
+        self.progress.update(t, distance)
         done = self.following & ((distance < self.leave_at) | (t >= self.follow_until))
         if done.any():  # progress is measured afresh from here
             self.leave_at[done] = np.inf
             self.follow_until[done] = -np.inf
-            self.best[done] = distance[done]
-            self.best_t[done] = t
+            self.progress.restart(done, t, distance)
         start = (~self.following & ~self.parked & (distance > p.d_min)
-                 & (t - self.best_t >= p.follow_window - 1e-9))
+                 & (self.progress.stalled(t) >= p.follow_window - 1e-9))
         if start.any():
             self.leave_at[start] = distance[start] - p.follow_leave
             self.follow_until[start] = t + p.follow_time
