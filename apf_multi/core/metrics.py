@@ -55,18 +55,6 @@ class RobotSummary:
             "stuck_intervals": [[a, b] for a, b in self.stuck_intervals],
         }
 
-    @staticmethod
-    def from_dict(data: dict[str, Json]) -> RobotSummary:
-        intervals = data["stuck_intervals"]
-        assert isinstance(intervals, list)
-        return RobotSummary(
-            master=bool(data["master"]), reached=bool(data["reached"]),
-            time_to_goal=_float_or_none(data["time_to_goal"]),
-            path_length=_float(data["path_length"]),
-            final_distance_to_goal=_float(data["final_distance_to_goal"]),
-            min_obstacle_clearance=_float_or_none(data["min_obstacle_clearance"]),
-            stuck_intervals=tuple(_interval(iv) for iv in intervals))
-
 
 @dataclass(frozen=True)
 class RunSummary:
@@ -103,43 +91,6 @@ class RunSummary:
             "boosts": self.boosts,
             "robots": {name: r.to_dict() for name, r in self.robots.items()},
         }
-
-    @staticmethod
-    def from_dict(data: dict[str, Json]) -> RunSummary:
-        """The inverse of :meth:`to_dict` (keys it does not know are ignored)."""
-        robots = data["robots"]
-        assert isinstance(robots, dict)
-        boosts = data["boosts"]
-        return RunSummary(
-            scenario=str(data["scenario"]), supervisor=bool(data["supervisor"]),
-            sim_time=_float(data["sim_time"]), wall_time=_float(data["wall_time"]),
-            collisions=int(_float(data["collisions"])),
-            min_separation=_float_or_none(data["min_separation"]),
-            local_minimum=bool(data["local_minimum"]),
-            boosts=None if boosts is None else int(_float(boosts)),
-            robots={str(k): RobotSummary.from_dict(_mapping(v)) for k, v in robots.items()})
-
-
-def _float(x: Json) -> float:
-    if isinstance(x, bool) or not isinstance(x, (int, float)):
-        raise ValueError(f"not a number: {x!r}")
-    return float(x)
-
-
-def _float_or_none(x: Json) -> float | None:
-    return None if x is None else _float(x)
-
-
-def _interval(x: Json) -> tuple[float, float]:
-    if not isinstance(x, list) or len(x) != 2:
-        raise ValueError(f"not an interval: {x!r}")
-    return _float(x[0]), _float(x[1])
-
-
-def _mapping(x: Json) -> dict[str, Json]:
-    if not isinstance(x, dict):
-        raise ValueError(f"not a mapping: {x!r}")
-    return x
 
 
 def summarize(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -79,3 +80,14 @@ def test_simulation_ends_on_arrival_duration_or_deadlock_and_a_new_goal_resumes(
         sim.step(np.zeros(2), np.zeros(2))
     assert s.stuck.window < 8.0
     assert sim.end.startswith("deadlock") and sim.t == pytest.approx(8.0)
+
+
+def test_summary_json_keeps_the_keys_and_their_order():
+    s = load_scenario(REPO / "config/case1.yaml")
+    d = run(s, max_steps=20).summary().to_dict()
+    assert list(d) == ["scenario", "supervisor", "sim_time", "wall_time", "collisions",
+                       "min_separation", "local_minimum", "boosts", "robots"]
+    assert list(d["robots"]["robot1"]) == [
+        "master", "reached", "time_to_goal", "path_length", "final_distance_to_goal",
+        "min_obstacle_clearance", "stuck_intervals"]
+    assert json.loads(json.dumps(d)) == d
