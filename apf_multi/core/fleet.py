@@ -99,7 +99,7 @@ class FleetController:
                  params: StrategyParams | None = None) -> None:
         self.fleet = fleet
         self.info: StrategyInfo = strategies.get(strategy)
-        self.strategy: Strategy = self.info.create(fleet, params)
+        self.strategy: Strategy[StrategyParams] = self.info.create(fleet, params)
         self.control = fleet.control
         self.limits = fleet.limits
         self.boosts = 0  # boosted robot-steps

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar, Generic, Literal, TypeVar
 
 import numpy as np
 
@@ -92,8 +92,13 @@ class Fleet:
         return len(self.radii)
 
 
-class Strategy:
-    """Base strategy: plain APF (every hook does nothing). One instance is one run's state.
+P = TypeVar("P", bound=StrategyParams, covariant=True)
+"""A strategy's parameters type."""
+
+
+class Strategy(Generic[P]):
+    """Base strategy: plain APF (every hook does nothing). One instance is one run's state
+    with its parameters ``params`` (of ``params_type``).
 
     ``obstacles`` is what the field plans with (a strategy may add to the known ones);
     ``gains`` the field gains the strategy computes its own forces with.
@@ -101,9 +106,9 @@ class Strategy:
 
     params_type: ClassVar[type[StrategyParams]] = StrategyParams
 
-    def __init__(self, fleet: Fleet, params: StrategyParams) -> None:
+    def __init__(self, fleet: Fleet, params: P) -> None:
         self.fleet = fleet
-        self.params = params
+        self.params: P = params
         self.gains = fleet.gains
         self.base_obstacles = fleet.obstacles
         self.obstacles = fleet.obstacles

@@ -13,7 +13,7 @@ class NoneParams(StrategyParams):
     """No parameters."""
 
 
-class Plain(Strategy):
+class Plain(Strategy[NoneParams]):
     """Every hook of :class:`Strategy` does nothing."""
 
     params_type = NoneParams

@@ -46,14 +46,13 @@ class MasterBoost:
         return boosted
 
 
-class Paper(Strategy):
+class Paper(Strategy[PaperParams]):
     """The non-minimum speed algorithm on the master."""
 
     params_type = PaperParams
 
-    def __init__(self, fleet: Fleet, params: StrategyParams) -> None:
+    def __init__(self, fleet: Fleet, params: PaperParams) -> None:
         super().__init__(fleet, params)
-        assert isinstance(params, PaperParams)
         self.boost = MasterBoost(fleet, params)
 
     def command(self, v: FloatArray, w: FloatArray, pose: FloatArray, distance: FloatArray,

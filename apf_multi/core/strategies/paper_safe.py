@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from apf_multi.core.control import wrap_angle
-from apf_multi.core.strategies.base import Fleet, Strategy, StrategyParams, knob
+from apf_multi.core.strategies.base import Fleet, Strategy, knob
 from apf_multi.core.strategies.paper import MasterBoost, PaperParams
 from apf_multi.core.strategies.registry import register
 from apf_multi.core.strategies.safety import boost_unsafe, net_repulsion
@@ -24,19 +24,17 @@ class PaperSafeParams(PaperParams):
     horizon: float = knob(1.0, "look-ahead of that check (s)")
 
 
-class PaperSafe(Strategy):
+class PaperSafe(Strategy[PaperSafeParams]):
     """The paper's rule with a look-ahead safety check."""
 
     params_type = PaperSafeParams
 
-    def __init__(self, fleet: Fleet, params: StrategyParams) -> None:
+    def __init__(self, fleet: Fleet, params: PaperSafeParams) -> None:
         super().__init__(fleet, params)
-        assert isinstance(params, PaperSafeParams)
-        self.p = params
         self.boost = MasterBoost(fleet, params)
 
     def unsafe(self, m: int, v: FloatArray, pose: FloatArray, distance: FloatArray) -> bool:
-        p = self.p
+        p = self.params
         return boost_unsafe(m, v, pose, distance, self.fleet.radii, self.obstacles,
                             v_min=p.v_min, d_min=p.d_min, safety_distance=p.safety_distance,
                             horizon=p.horizon, rule_done=self.boost.rule.done)

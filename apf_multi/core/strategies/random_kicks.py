@@ -26,15 +26,13 @@ class RandomParams(StrategyParams):
     seed: int = knob(0, "seed of the kicks", kind="count")
 
 
-class RandomKicks(Strategy):
+class RandomKicks(Strategy[RandomParams]):
     """Random kicks, one per robot that becomes stuck."""
 
     params_type = RandomParams
 
-    def __init__(self, fleet: Fleet, params: StrategyParams) -> None:
+    def __init__(self, fleet: Fleet, params: RandomParams) -> None:
         super().__init__(fleet, params)
-        assert isinstance(params, RandomParams)
-        self.p = params
         self.stuck = NewlyStuck(fleet, params.d_min)
         self.rng = np.random.default_rng(params.seed)
         self.kick = np.zeros(fleet.n, dtype=complex)
@@ -46,13 +44,13 @@ class RandomKicks(Strategy):
         if new.any():
             angle = self.rng.uniform(-np.pi, np.pi, int(new.sum()))
             self.kick[new] = np.exp(1j * angle)
-            self.kick_until[new] = t + self.p.perturbation_time
+            self.kick_until[new] = t + self.params.perturbation_time
 
     def extra_force(self, t: float, distance: FloatArray, k_att: float) -> ComplexArray | None:
         kicking = t < self.kick_until
         if not kicking.any():
             return None
-        force = kicking * (self.p.perturbation_gain * k_att) * distance * self.kick
+        force = kicking * (self.params.perturbation_gain * k_att) * distance * self.kick
         return cast(ComplexArray, force)
 
 

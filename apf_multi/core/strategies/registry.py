@@ -30,7 +30,7 @@ class StrategyInfo:
     """One registered strategy."""
 
     name: str
-    strategy: type[Strategy]
+    strategy: type[Strategy[StrategyParams]]
     runs_in: RunsIn
     boosts: Boosts
     needs_master: bool  # a scenario enabling it must name a master robot
@@ -40,7 +40,8 @@ class StrategyInfo:
     def params(self) -> type[StrategyParams]:
         return self.strategy.params_type
 
-    def create(self, fleet: Fleet, params: StrategyParams | None = None) -> Strategy:
+    def create(self, fleet: Fleet, params: StrategyParams | None = None
+               ) -> Strategy[StrategyParams]:
         """A fresh run's state on ``fleet`` (default parameters when None)."""
         params = self.params() if params is None else params
         if not isinstance(params, self.params):
@@ -58,8 +59,8 @@ _REGISTRY: dict[str, StrategyInfo] = {}
 _KNOBS: dict[str, tuple[float, Knob]] = {}
 
 
-def register(name: str, strategy: type[Strategy], *, runs_in: RunsIn, boosts: Boosts,
-             needs_master: bool = False, summary: str = "") -> StrategyInfo:
+def register(name: str, strategy: type[Strategy[StrategyParams]], *, runs_in: RunsIn,
+             boosts: Boosts, needs_master: bool = False, summary: str = "") -> StrategyInfo:
     """Add a strategy (its module calls this at import). A ``supervisor:`` key shared with
     another strategy must have the same default and range there."""
     if name in _REGISTRY:

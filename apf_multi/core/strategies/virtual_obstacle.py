@@ -23,15 +23,13 @@ class VirtualObstacleParams(StrategyParams):
     virtual_radius: float = knob(0.5, "radius of each dropped obstacle (m)")
 
 
-class VirtualObstacle(Strategy):
+class VirtualObstacle(Strategy[VirtualObstacleParams]):
     """Drops circles where robots get stuck; they stay for the run."""
 
     params_type = VirtualObstacleParams
 
-    def __init__(self, fleet: Fleet, params: StrategyParams) -> None:
+    def __init__(self, fleet: Fleet, params: VirtualObstacleParams) -> None:
         super().__init__(fleet, params)
-        assert isinstance(params, VirtualObstacleParams)
-        self.p = params
         self.stuck = NewlyStuck(fleet, params.d_min)
         self.virtual: list[tuple[tuple[float, float], float]] = []
 
@@ -54,7 +52,7 @@ class VirtualObstacle(Strategy):
         pos = pose[new, :2]
         ahead = goals - pos
         ahead /= np.maximum(np.linalg.norm(ahead, axis=1, keepdims=True), 1e-9)
-        r = self.p.virtual_radius
+        r = self.params.virtual_radius
         centers = pos + ahead * (self.fleet.radii[new] + r + 0.05)[:, None]
         self.virtual += [((float(x), float(y)), r) for x, y in centers]
         self._rebuild()

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from apf_multi.core.strategies.base import Fleet, Strategy, StrategyParams
+from apf_multi.core.strategies.base import Fleet, Strategy
 from apf_multi.core.strategies.paper import PaperParams
 from apf_multi.core.strategies.registry import register
 from apf_multi.core.types import BoolArray, FloatArray
@@ -18,22 +18,20 @@ class VminAllParams(PaperParams):
     """The paper's rule, for every robot."""
 
 
-class VminAll(Strategy):
+class VminAll(Strategy[VminAllParams]):
     """Boost every robot under way that is slower than ``v_min``."""
 
     params_type = VminAllParams
 
-    def __init__(self, fleet: Fleet, params: StrategyParams) -> None:
+    def __init__(self, fleet: Fleet, params: VminAllParams) -> None:
         super().__init__(fleet, params)
-        assert isinstance(params, VminAllParams)
-        self.p = params
         self.done = np.zeros(fleet.n, dtype=bool)
 
     def command(self, v: FloatArray, w: FloatArray, pose: FloatArray, distance: FloatArray,
                 active: BoolArray) -> BoolArray:
-        self.done |= distance < self.p.d_min
-        boost: BoolArray = active & ~self.done & (v < self.p.v_min)
-        v += boost * self.p.v_min
+        self.done |= distance < self.params.d_min
+        boost: BoolArray = active & ~self.done & (v < self.params.v_min)
+        v += boost * self.params.v_min
         return boost
 
 

@@ -19,13 +19,12 @@ class VortexParams(StrategyParams):
     vortex: float = knob(1.0, "tangential over radial share of every repulsion")
 
 
-class Vortex(Strategy):
+class Vortex(Strategy[VortexParams]):
     """The field with its repulsions rotated."""
 
     params_type = VortexParams
 
     def field_gains(self, gains: Gains) -> Gains:
-        assert isinstance(self.params, VortexParams)
         return replace(gains, vortex=self.params.vortex)
 
 

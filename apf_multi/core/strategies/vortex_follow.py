@@ -22,7 +22,7 @@ import numpy as np
 
 from apf_multi.core.fields import field_force
 from apf_multi.core.geometry import Obstacles
-from apf_multi.core.strategies.base import Fleet, Strategy, StrategyParams, knob
+from apf_multi.core.strategies.base import Fleet, Strategy, knob
 from apf_multi.core.strategies.governor import govern
 from apf_multi.core.strategies.paper import MasterBoost
 from apf_multi.core.strategies.paper_safe import PaperSafeParams
@@ -46,15 +46,13 @@ class VortexFollowParams(PaperSafeParams):
     follow_time: float = knob(30.0, "s, longest following")
 
 
-class VortexFollow(Strategy):
+class VortexFollow(Strategy[VortexFollowParams]):
     """Progress bookkeeping, tangential forces, the master's boost and the governor."""
 
     params_type = VortexFollowParams
 
-    def __init__(self, fleet: Fleet, params: StrategyParams) -> None:
+    def __init__(self, fleet: Fleet, params: VortexFollowParams) -> None:
         super().__init__(fleet, params)
-        assert isinstance(params, VortexFollowParams)
-        self.p = params
         self.boost = MasterBoost(fleet, params)
         n = fleet.n
         self.progress = ProgressTracker(n, params.follow_progress)
@@ -72,7 +70,7 @@ class VortexFollow(Strategy):
     def before_plan(self, t: float, pose: FloatArray, speed: FloatArray,
                     distance: FloatArray) -> None:
         """Start and stop boundary following from each robot's progress."""
-        p = self.p
+        p = self.params
         self.pose = pose
         self.parked |= distance <= self.fleet.control.goal_tolerance
         self.progress.update(t, distance)
@@ -94,22 +92,22 @@ class VortexFollow(Strategy):
         radii = self.fleet.radii
         extra = np.zeros(len(pos), dtype=complex)
         moving = np.flatnonzero(~self.parked)
-        if len(moving) > 1 and self.p.robot_vortex:
+        if len(moving) > 1 and self.params.robot_vortex:
             robots_only = replace(self.gains, k_att=0.0, vortex=0.0)
             push = field_force(pos[moving], pos[moving], radii[moving], _NO_OBSTACLES,
                                robots_only)
-            extra[moving] += 1j * self.p.robot_vortex * push
+            extra[moving] += 1j * self.params.robot_vortex * push
         rows = np.flatnonzero(self.following)
-        if len(rows) and self.p.follow_vortex and self.obstacles.count:
+        if len(rows) and self.params.follow_vortex and self.obstacles.count:
             walls_only = replace(self.gains, k_att=0.0, eta_robot=0.0, vortex=0.0)
             push = field_force(pos[rows], pos[rows], radii[rows], self.obstacles, walls_only)
-            extra[rows] += 1j * self.p.follow_vortex * push
+            extra[rows] += 1j * self.params.follow_vortex * push
         return extra
 
     def _may_boost(self, v: FloatArray, pose: FloatArray, distance: FloatArray,
                    active: BoolArray) -> bool:
         """No boost while the master follows a boundary, nor into something."""
-        m, p, f = self.fleet.master, self.p, self.fleet
+        m, p, f = self.fleet.master, self.params, self.fleet
         if m is None or not active[m]:
             return True  # the rule itself does nothing then
         if self.following[m]:
