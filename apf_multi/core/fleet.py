@@ -14,7 +14,7 @@ get zero); ``v_nav`` is that linear command; then the strategy's speed rules cha
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -71,8 +71,7 @@ def scenario_fleet(scenario: Scenario) -> Fleet:
                  obstacles=scenario.obstacles, stuck=scenario.stuck)
 
 
-@dataclass(frozen=True)
-class StepResult:
+class StepResult(NamedTuple):
     """One control step: ``v_nav`` the field's linear command before the strategy's rules,
     ``(v, w)`` the commands after them, ``boosted`` the robots whose speed a rule raised
     (arrays over robots)."""
@@ -162,6 +161,7 @@ class FleetController:
                     self.limits, active, s.extra_force(t, distance, gains.k_att))
         v_nav = v.copy()
         boosted = s.command(v, w, seen, distance, active)
-        self.boosts += int(boosted.sum())
-        self.row_boosts += boosted
+        if boosted.any():
+            self.boosts += int(boosted.sum())
+            self.row_boosts += boosted
         return StepResult(v_nav, v, w, boosted)

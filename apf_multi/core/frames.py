@@ -7,7 +7,7 @@ scalars or numpy arrays.
 
 from __future__ import annotations
 
-from typing import TypeAlias
+from typing import TypeAlias, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -27,9 +27,8 @@ def yaw_to_quaternion(yaw: npt.ArrayLike) -> Quaternion:
 def quaternion_to_yaw(x: npt.ArrayLike, y: npt.ArrayLike, z: npt.ArrayLike,
                       w: npt.ArrayLike) -> FloatArray:
     """Heading of a quaternion (its rotation about z; roll and pitch are ignored)."""
-    x, y, z, w = (np.asarray(c, dtype=float) for c in (x, y, z, w))
-    yaw: FloatArray = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return yaw
+    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))  # type: ignore[operator]
+    return cast(FloatArray, yaw)
 
 
 def observed_yaw(yaw: npt.ArrayLike) -> FloatArray:

@@ -122,16 +122,16 @@ class Simulation:
     def step(self, v: FloatArray, w: FloatArray, v_nav: FloatArray | None = None,
              boosted: bool = False) -> None:
         """Apply the commands answering the current sample for one step, take the next."""
-        if self.recording:
+        if self.k <= self.steps:  # recording
             self.recorder.command(v, w, v_nav, boosted)
         self.base.step(v, w, self.dt)
         self.k += 1
         self._sample()
 
     def _sample(self) -> None:
-        base = self.base
-        if self.recording:
-            self.recorder.add(self.t, base.pose, base.v, base.w)
+        base, k = self.base, self.k
+        if k <= self.steps:  # recording
+            self.recorder.add(k * self.dt, base.pose, base.v, base.w)
         self.distance = goal_distances(base.pose, self.goals)
         self.active &= self.distance > self.tol
         self.end = self._end()
