@@ -1,4 +1,7 @@
-"""The paper's non-minimum speed algorithm and the stuck / local-minimum detector.
+"""The paper's non-minimum speed algorithm (:class:`MasterSupervisor`, with the one gate
+every caller applies it through), and the fleet's stall bookkeeping, each written once:
+stuck (:class:`StuckDetector` online, :func:`stuck_intervals` over a trace), progress
+(:class:`ProgressTracker`), deadlock (:class:`DeadlockWatch`) and local minima.
 
 Non-minimum speed (paper, section VI), for the master robot with speed ``v_m`` at distance
 ``d`` from its goal:
