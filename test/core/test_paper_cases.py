@@ -82,7 +82,11 @@ def test_outcomes_are_not_a_knife_edge(change):
     for case, sup in (("case1", False), ("case2", False), ("case2", True)):
         s = load_scenario(REPO / f"config/{case}.yaml")
         part = getattr(s, section)
-        s = replace(s, **{section: replace(part, **{name: getattr(part, name) * factor})})
+        if section == "supervisor":  # its keys are the strategies' knobs
+            part = replace(part, values={**part.values, name: part.value(name) * factor})
+        else:
+            part = replace(part, **{name: getattr(part, name) * factor})
+        s = replace(s, **{section: part})
         result = run(s, supervisor=sup)
         dist = np.linalg.norm(result.trace.pose[-1, :, :2] - s.goals, axis=1)
         outcomes.append(bool(np.all(dist <= s.control.goal_tolerance)))

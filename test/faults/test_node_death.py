@@ -84,7 +84,7 @@ def test_killed_planner_stops_its_robot_and_a_restarted_one_takes_over(
     x_stop = sim.base.pose[0, 0]
     pa2 = _planner(procs, path, "/dpa", "planner_a2", env=fresh_participant(tmp_path, 90))
     assert ros.wait(lambda: sim.finished, timeout=60), (sim.sim_time, pa2.report())
-    summary = sim.summary(False)
+    summary = sim.summary(False).to_dict()
     assert summary["robots"]["dpa"]["reached"] and summary["robots"]["dpb"]["reached"], summary
     assert summary["collisions"] == 0
     assert 1.0 < x_stop < 13.0, x_stop  # it was stopped part way, not at the start or goal

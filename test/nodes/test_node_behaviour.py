@@ -263,7 +263,7 @@ def test_goal_changed_at_run_time(ros, tmp_path) -> None:
     final = sim.base.pose[0, :2]
     assert np.hypot(*(final - [0.0, -6.0])) <= 0.5 + 1e-9, final
     assert planner.goal.tolist() == [0.0, -6.0]
-    summary = sim.summary(False)
+    summary = sim.summary(False).to_dict()
     assert summary["robots"]["gc"]["reached"]
 
 
@@ -296,9 +296,9 @@ def test_twist_stamped_lockstep(ros, tmp_path) -> None:
     ros.spin_for(0.2)
     types = dict(test.get_topic_names_and_types())
     assert types["/ts/cmd_vel"] == ["geometry_msgs/msg/TwistStamped"]
-    assert sim.summary(False)["robots"]["ts"]["reached"]
+    assert sim.summary(False).to_dict()["robots"]["ts"]["reached"]
     assert sim.lockstep_timeouts == 0
     # samples 0..k, the last one answered too (the planner cannot know it is the last)
     assert len(odom_stamps) == sim.k + 1
     assert cmd_stamps == odom_stamps, "one command per sample, stamped with it"
-    assert sim.summary(False)["sim_time"] == pytest.approx(sim.k * 0.05)
+    assert sim.summary(False).to_dict()["sim_time"] == pytest.approx(sim.k * 0.05)

@@ -149,7 +149,7 @@ def test_planner_avoids_an_obstacle_it_sees_only_in_the_scan(ros, tmp_path) -> N
     from apf_multi.core.geometry import obstacle_clearance_matrix
 
     sim, planner = _drive(ros, tmp_path, "sp", publish_scan=True)
-    summary = sim.summary(False)
+    summary = sim.summary(False).to_dict()
     robot = summary["robots"]["sp"]
     assert robot["reached"], summary
     assert robot["min_obstacle_clearance"] > 0.1, summary  # went around, not through
@@ -166,7 +166,7 @@ def test_without_scans_the_same_planner_drives_into_the_obstacle(ros, tmp_path) 
     avoidance above comes from the scan."""
     sim, planner = _drive(ros, tmp_path, "sn", publish_scan=False)
     assert planner.scan is None
-    assert sim.summary(False)["robots"]["sn"]["min_obstacle_clearance"] < 0.0
+    assert sim.summary(False).to_dict()["robots"]["sn"]["min_obstacle_clearance"] < 0.0
 
 
 def test_planner_rejects_bad_scans_and_keeps_the_last(ros) -> None:
