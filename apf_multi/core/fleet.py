@@ -83,7 +83,7 @@ class StepResult(NamedTuple):
 
     @property
     def any_boosted(self) -> bool:
-        return bool(self.boosted.any())
+        return bool(np.count_nonzero(self.boosted))
 
 
 class FleetController:
@@ -161,7 +161,8 @@ class FleetController:
                     self.limits, active, s.extra_force(t, distance, gains.k_att))
         v_nav = v.copy()
         boosted = s.command(v, w, seen, distance, active)
-        if boosted.any():
-            self.boosts += int(boosted.sum())
+        count = int(np.count_nonzero(boosted))
+        if count:
+            self.boosts += count
             self.row_boosts += boosted
         return StepResult(v_nav, v, w, boosted)
