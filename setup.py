@@ -40,8 +40,7 @@ TEST_REQUIRES = [
     'pytest-timeout',
     'hypothesis',
     'ruff',
-    # `mypy --strict apf_multi/core` in scripts/test.sh (PyYAML's stubs for scenario.py)
-    'mypy',
+    'mypy',  # --strict on apf_multi/core, bag and wire (scripts/test.sh)
     'types-PyYAML',
     # colcon itself (colcon-core pins setuptools<80, which `setup.py install/develop` needs);
     # the common extensions bring colcon-ros (ament_python), colcon-bash (setup.bash), ...

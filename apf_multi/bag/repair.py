@@ -5,8 +5,10 @@ nor ``mcap``'s seeking reader opens. Its finished chunks are intact, though: thi
 reads the file front to back with ``mcap``'s non-seeking :class:`~mcap.stream_reader.
 StreamReader`, keeps every chunk whose CRC checks out (the one being written when the
 process died is dropped), and writes a new, complete ``.mcap`` plus a ``metadata.yaml``
-with the true counts. The original file is kept beside it as ``<name>.mcap.broken`` (and
-the old metadata as ``metadata.yaml.broken``). Schemas, channel metadata
+with the true counts. The original files are kept OUTSIDE the bag folder, in a sibling
+folder ``<bag>.broken/`` (``ros2 bag info`` counts everything inside a bag folder), and the
+repaired bag's ``custom_data`` says it was cut short (``apf_multi.repaired``: why, and the
+time of its last message), which ``apf-multi analyze`` reports. Schemas, channel metadata
 (``offered_qos_profiles``, ``topic_type_hash``), message times and sequence numbers are kept;
 ``custom_data`` comes from the old metadata.yaml or, failing that, from the ``apf_multi``
 MCAP metadata record, which the writer puts right after the header.
@@ -14,15 +16,13 @@ MCAP metadata record, which the writer puts right after the header.
 
 from __future__ import annotations
 
-import argparse
 import os
 import shutil
 import struct
-import sys
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import yaml
 from mcap.exceptions import McapError
@@ -30,16 +30,16 @@ from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from apf_multi.bag.writer import (
-    MCAP_METADATA_NAME,
     METADATA_FILE,
     BagWriter,
     message_definition,
     write_metadata_file,
 )
 from apf_multi.errors import BagError
+from apf_multi.wire.names import MCAP_MAGIC as _MAGIC
+from apf_multi.wire.names import MCAP_METADATA_NAME, REPAIRED_KEY
 
 BROKEN_SUFFIX = ".broken"
-_MAGIC = b"\x89MCAP0\r\n"
 
 
 @dataclass
@@ -49,7 +49,7 @@ class RepairReport:
     bag: Path
     mcap: Path
     repaired: bool  # False: the bag was complete and consistent, nothing was touched
-    broken: Path | None = None  # where the original .mcap was kept
+    broken: Path | None = None  # the folder (outside the bag) where the originals were kept
     messages: int = 0
     topics: dict[str, int] = field(default_factory=dict)
     chunks: int = 0
@@ -88,12 +88,12 @@ class ScanState:
 class _CountingFile:
     """A read-only file wrapper that tracks the position (StreamReader does not expose it)."""
 
-    def __init__(self, fh) -> None:
+    def __init__(self, fh: BinaryIO) -> None:
         self._fh = fh
         self.pos = 0
 
     def read(self, n: int = -1) -> bytes:
-        data = self._fh.read(n)
+        data: bytes = self._fh.read(n)
         self.pos += len(data)
         return data
 
@@ -108,7 +108,8 @@ def iter_recoverable(path: Path, state: ScanState) -> Iterator[tuple[Channel, Me
         fh.seek(0)
         counting = _CountingFile(fh)
         state.bytes_read = len(_MAGIC)
-        reader = StreamReader(counting, emit_chunks=True, validate_crcs=False,
+        reader = StreamReader(counting,  # type: ignore[arg-type]  # a duck-typed read()
+                              emit_chunks=True, validate_crcs=False,
                               record_size_limit=max(size, 1024))
         records = reader.records
         while True:
@@ -177,9 +178,7 @@ def _find_mcap(path: Path) -> tuple[Path, Path]:
             return path, mcaps[0]
     mcaps = sorted(path.glob("*.mcap"))
     if not mcaps:
-        broken = sorted(path.glob(f"*.mcap{BROKEN_SUFFIX}"))
-        extra = f" (only {broken[0].name}: already repaired?)" if broken else ""
-        raise BagError(f"{path}: no .mcap file in this folder{extra}")
+        raise BagError(f"{path}: no .mcap file in this folder")
     if len(mcaps) > 1:
         raise BagError(f"{path}: several .mcap files ({', '.join(m.name for m in mcaps)}); "
                        "give the one to repair")
@@ -190,7 +189,8 @@ def _read_metadata(folder: Path) -> dict[str, Any] | None:
     try:
         text = (folder / METADATA_FILE).read_text(encoding="utf-8")
         data = yaml.safe_load(text)
-        return data["rosbag2_bagfile_information"]
+        info = data["rosbag2_bagfile_information"]
+        return info if isinstance(info, dict) else None
     except (OSError, yaml.YAMLError, KeyError, TypeError):
         return None
 
@@ -247,7 +247,10 @@ def _type_hash(channel: Channel, msgtype: str) -> str:
         return ""
 
 
-def repair_bag(path: str | os.PathLike) -> RepairReport:
+_REPAIRED = "recording cut short (its MCAP had no summary); repaired by apf-multi bag repair"
+
+
+def repair_bag(path: str | os.PathLike[str]) -> RepairReport:
     """Repair the bag at ``path`` (folder, or its .mcap) in place; see the module doc."""
     folder, mcap = _find_mcap(Path(path))
     meta = _read_metadata(folder)
@@ -260,7 +263,7 @@ def repair_bag(path: str | os.PathLike) -> RepairReport:
         if _metadata_counts(meta) == complete_counts:
             report.stop_reason = "complete file"
             return report
-    broken = mcap.with_name(mcap.name + BROKEN_SUFFIX)
+    broken = folder.parent / (folder.name + BROKEN_SUFFIX)
     if broken.exists():
         raise BagError(f"{broken}: exists (left by an earlier repair); move it away first")
 
@@ -276,6 +279,7 @@ def repair_bag(path: str | os.PathLike) -> RepairReport:
             if writer is None:
                 # the apf_multi record is right after the header: known by the first message
                 custom = custom or dict(state.metadata.get(MCAP_METADATA_NAME, {}))
+                custom[REPAIRED_KEY] = _REPAIRED
                 writer = BagWriter(tmp, custom_data=custom, flush_period=None,
                                    auto_flush=False, mcap_name=mcap.name,
                                    library="apf_multi bag repair")
@@ -293,6 +297,7 @@ def repair_bag(path: str | os.PathLike) -> RepairReport:
             writer.write(new_id, message.log_time, message.data, message.publish_time)
         if writer is None:  # not a single message survived: still a valid, empty bag
             custom = custom or dict(state.metadata.get(MCAP_METADATA_NAME, {}))
+            custom[REPAIRED_KEY] = _REPAIRED
             writer = BagWriter(tmp, custom_data=custom, flush_period=None, auto_flush=False,
                                mcap_name=mcap.name, library="apf_multi bag repair")
         info = writer.close()["rosbag2_bagfile_information"]
@@ -302,9 +307,10 @@ def repair_bag(path: str | os.PathLike) -> RepairReport:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
 
-    os.replace(mcap, broken)
+    broken.mkdir()
+    os.replace(mcap, broken / mcap.name)
     if (folder / METADATA_FILE).exists():
-        os.replace(folder / METADATA_FILE, folder / (METADATA_FILE + BROKEN_SUFFIX))
+        os.replace(folder / METADATA_FILE, broken / METADATA_FILE)
     os.replace(tmp / mcap.name, mcap)
     write_metadata_file(folder, {"rosbag2_bagfile_information": info})
     shutil.rmtree(tmp, ignore_errors=True)
@@ -324,7 +330,7 @@ def repair_bag(path: str | os.PathLike) -> RepairReport:
     return report
 
 
-def scan_bag(path: str | os.PathLike) -> tuple[dict[str, int], ScanState]:
+def scan_bag(path: str | os.PathLike[str]) -> tuple[dict[str, int], ScanState]:
     """Count the recoverable messages per topic without writing anything (also works on a
     bag that is still being recorded: everything up to the last finished chunk)."""
     _, mcap = _find_mcap(Path(path))
@@ -335,12 +341,4 @@ def scan_bag(path: str | os.PathLike) -> tuple[dict[str, int], ScanState]:
     return counts, state
 
 
-def repair_command(args: argparse.Namespace) -> int:
-    """``apf-multi bag repair BAG``: repair and print what was recovered."""
-    report = repair_bag(args.bag)
-    print(report.describe(), file=sys.stdout)
-    return 0
-
-
-__all__ = ["RepairReport", "ScanState", "iter_recoverable", "repair_bag", "repair_command",
-           "scan_bag"]
+__all__ = ["RepairReport", "ScanState", "iter_recoverable", "repair_bag", "scan_bag"]

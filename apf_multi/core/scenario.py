@@ -9,15 +9,17 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field, replace
+import warnings
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
 import yaml
 
-from apf_multi.core import strategies
+from apf_multi.core import feasibility, strategies
 from apf_multi.core.control import ControlGains, Limits
+from apf_multi.core.feasibility import ScenarioWarning
 from apf_multi.core.fields import Gains
 from apf_multi.core.geometry import (
     Obstacles,
@@ -25,10 +27,12 @@ from apf_multi.core.geometry import (
     obstacle_clearance_matrix,
     robot_pairs,
 )
+from apf_multi.core.scale import default_duration, fleet_parameters
 from apf_multi.core.strategies import Knob, StrategyParams
 from apf_multi.core.supervisor import StuckParams
 from apf_multi.core.types import FloatArray
 from apf_multi.errors import UsageError
+from apf_multi.wire.names import MAX_ROBOT_NAME_LENGTH
 
 _T = TypeVar("_T")
 
@@ -61,8 +65,9 @@ class SupervisorSpec:
     """How robots get out of local minima: the ``supervisor:`` block.
 
     ``strategy`` names one of :func:`apf_multi.core.strategies.names`; ``values`` are the
-    block's other keys as given (every strategy's parameters, :func:`strategies.knobs`);
-    :meth:`params` builds a strategy's frozen parameters from them, defaults for the rest.
+    block's other keys (every strategy's parameters, :func:`strategies.knobs`) as given,
+    else the scale-free defaults (:mod:`apf_multi.core.scale`); :meth:`params` builds a
+    strategy's frozen parameters from them, the knobs' own defaults for the rest.
     """
 
     enabled: bool = False
@@ -104,6 +109,7 @@ class Scenario:
     source: str = "<scenario>"
     text: str = ""
     extras: dict[str, Any] = field(default_factory=dict)  # seed, family
+    warnings: tuple[str, ...] = ()  # why it cannot succeed (load_scenario; see feasibility)
 
     @property
     def names(self) -> list[str]:
@@ -147,7 +153,8 @@ _TOP_KEYS = {
 }
 _ROBOT_KEYS = {"name", "start", "goal", "radius", "v_max", "w_max", "a_max", "alpha_max", "master"}
 _LIMIT_KEYS = {"radius", "v_max", "w_max", "a_max", "alpha_max"}
-_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*\Z")
+
 MAX_STEPS = 10**8
 MAX_ROBOTS = 10000
 MAX_OBSTACLES = 100000
@@ -199,10 +206,13 @@ class _Checker:
         return tuple(self.number(v, f"{where}[{i}]") for i, v in enumerate(value))
 
     def section(self, data: dict[str, Any], key: str, cls: type[_T],
-                numbers: dict[str, dict[str, bool]]) -> _T:
+                numbers: dict[str, dict[str, bool]],
+                defaults: dict[str, Any] | None = None) -> _T:
+        """``cls`` from section ``key``; keys the file leaves out come from ``defaults``
+        (the scale-free ones, see :func:`_scaled_defaults`), else from ``cls``."""
         raw = self.mapping(data.get(key, {}) or {}, key, set(numbers))
         values = {k: self.number(v, f"{key}.{k}", **numbers[k]) for k, v in raw.items()}
-        return cls(**values)
+        return cls(**{**(defaults or {}), **values})
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -215,7 +225,23 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(source, "file", "does not exist") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(source, "file", f"cannot be read ({exc})") from None
-    return parse_scenario_text(text, source, default_name=path.stem)
+    scenario = parse_scenario_text(text, source, default_name=path.stem)
+    found = feasibility_warnings(scenario)
+    for message in found:
+        warnings.warn(f"{source}: {message}", ScenarioWarning, stacklevel=2)
+    return replace(scenario, warnings=found)
+
+
+def feasibility_warnings(s: Scenario) -> tuple[str, ...]:
+    """Why this scenario cannot succeed as written, one sentence per problem, naming the
+    robots (:mod:`apf_multi.core.feasibility`): shared goals, goals the field holds short,
+    goals a robot cannot get to. Empty when none is found."""
+    names, goals, radii = s.names, s.goals, s.radii
+    return tuple(
+        feasibility.shared_goals(names, goals, radii)
+        + feasibility.held_short(names, goals, radii, s.obstacles, s.gains,
+                                 s.control.goal_tolerance)
+        + feasibility.unreachable(names, s.starts, goals, radii, s.obstacles))
 
 
 class _StrictLoader(yaml.SafeLoader):
@@ -240,15 +266,58 @@ _StrictLoader.add_implicit_resolver(
 )
 
 
+MAX_NESTING = 32
+"""Deepest list / mapping nesting a scenario may have (the deepest real field is 4)."""
+
+
+def _nesting_depth(text: str) -> tuple[int, int]:
+    """Deepest flow-collection nesting (``[`` / ``{``) of ``text`` and the line where it is
+    first reached, ignoring quoted strings and comments (checked before YAML parses it:
+    PyYAML's parser recurses once per level and dies of RecursionError)."""
+    depth = deepest = 0
+    line = at = 1
+    quote = ""
+    comment = False
+    for ch in text:
+        if ch == "\n":
+            line += 1
+            comment = False
+            continue
+        if comment:
+            continue
+        if quote:
+            quote = "" if ch == quote else quote
+        elif ch in "'\"":
+            quote = ch
+        elif ch == "#":
+            comment = True
+        elif ch in "[{":
+            depth += 1
+            if depth > deepest:
+                deepest, at = depth, line
+        elif ch in "]}":
+            depth = max(0, depth - 1)
+    return deepest, at
+
+
 def parse_scenario_text(text: str, source: str = "<scenario>", default_name: str = "scenario"
                         ) -> Scenario:
+    if "\0" in text:
+        raise ScenarioError(source, f"line {text[:text.index(chr(0))].count(chr(10)) + 1}",
+                            "not valid YAML (a NUL byte)")
+    deepest, line = _nesting_depth(text)
+    if deepest > MAX_NESTING:
+        raise ScenarioError(source, f"line {line}", f"nested more than {MAX_NESTING} levels "
+                            "deep (no scenario field is)")
     try:
         data = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else "yaml"
-        raise ScenarioError(source, where, f"not valid YAML ({getattr(exc, 'problem', exc)})"
-                            ) from None
+        problem = " ".join(str(getattr(exc, "problem", exc)).split())
+        raise ScenarioError(source, where, f"not valid YAML ({problem})") from None
+    except RecursionError:  # block-style nesting deep enough to exhaust the stack
+        raise ScenarioError(source, "yaml", "nested too deeply") from None
     return parse_scenario(data, source, text=text, default_name=default_name)
 
 
@@ -262,25 +331,8 @@ def parse_scenario(data: Any, source: str = "<scenario>", text: str = "",
     name = data.get("name", default_name)
     if not isinstance(name, str) or not name:
         raise c.fail("name", f"must be a non-empty string, got {name!r}")
-
-    step = c.number(data.get("step", 0.05), "step", positive=True, limit=10.0)
-    duration = c.number(data.get("duration", 300.0), "duration", positive=True, limit=1e7)
-    if duration < step:
-        raise c.fail("duration", f"must be at least one step ({step}), got {duration}")
-    if duration / step > MAX_STEPS:
-        raise c.fail("step", f"duration / step must be at most {MAX_STEPS:.0e} steps, got "
-                             f"{duration / step:.3g}")
-    pos = {"positive": True}
-    gains = c.section(data, "gains", Gains, {
-        "k_att": pos, "eta_obstacle": pos, "rho0_obstacle": pos, "eta_robot": pos,
-        "rho0_robot": pos})
-    control = c.section(data, "control", ControlGains, {
-        "k_v": pos, "k_w": pos, "goal_tolerance": pos})
-    stuck = c.section(data, "stuck", StuckParams, {"speed_fraction": pos, "window": pos})
-    if stuck.speed_fraction >= 1:
-        raise c.fail("stuck.speed_fraction", f"must be below 1, got {stuck.speed_fraction}")
-
-    supervisor = _supervisor(c, data.get("supervisor", {}) or {})
+    if not name.isprintable():
+        raise c.fail("name", f"must be one line of printable characters, got {name!r}")
 
     defaults_raw = c.mapping(data.get("defaults", {}) or {}, "defaults", _LIMIT_KEYS)
     defaults = {k: c.number(v, f"defaults.{k}", positive=True) for k, v in defaults_raw.items()}
@@ -308,6 +360,28 @@ def parse_scenario(data: Any, source: str = "<scenario>", text: str = "",
         if "polygon" in spec:
             polygons.append(np.array(spec["polygon"], dtype=float))
     obstacles = Obstacles.build(circles, polygons)
+
+    scaled = _scaled_defaults(robots, obstacles)
+    step = c.number(data.get("step", scaled["step"]), "step", positive=True, limit=10.0)
+    duration = c.number(data.get("duration", scaled["duration"]), "duration", positive=True,
+                        limit=1e7)
+    if duration < step:
+        raise c.fail("duration", f"must be at least one step ({step}), got {duration}")
+    if duration / step > MAX_STEPS:
+        raise c.fail("step", f"duration / step must be at most {MAX_STEPS:.0e} steps, got "
+                             f"{duration / step:.3g}")
+    pos = {"positive": True}
+    gains = c.section(data, "gains", Gains, {
+        "k_att": pos, "eta_obstacle": pos, "rho0_obstacle": pos, "eta_robot": pos,
+        "rho0_robot": pos}, scaled["gains"])
+    control = c.section(data, "control", ControlGains, {
+        "k_v": pos, "k_w": pos, "goal_tolerance": pos}, scaled["control"])
+    stuck = c.section(data, "stuck", StuckParams, {"speed_fraction": pos, "window": pos},
+                      scaled["stuck"])
+    if stuck.speed_fraction >= 1:
+        raise c.fail("stuck.speed_fraction", f"must be below 1, got {stuck.speed_fraction}")
+
+    supervisor = _supervisor(c, data.get("supervisor", {}) or {}, scaled["supervisor"])
     scenario = Scenario(
         name=name, robots=robots, obstacles=obstacles, obstacle_specs=tuple(specs), gains=gains,
         control=control, supervisor=supervisor, stuck=stuck, step=step, duration=duration,
@@ -318,18 +392,47 @@ def parse_scenario(data: Any, source: str = "<scenario>", text: str = "",
     return scenario
 
 
-def _supervisor(c: _Checker, raw: Any) -> SupervisorSpec:
-    """The ``supervisor:`` block: its keys and their ranges are the strategies' knobs."""
+def _scaled_defaults(robots: tuple[RobotSpec, ...], obstacles: Obstacles) -> dict[str, Any]:
+    """What a file leaves out, derived from its robots and goals by
+    :func:`apf_multi.core.scale.fleet_parameters` (never a fixed number of metres or
+    seconds): the values of the sections ``gains``, ``control``, ``stuck``, ``supervisor``
+    and the ``step`` and ``duration``."""
+    radii = np.array([r.radius for r in robots])
+    goals = np.array([r.goal for r in robots], dtype=float).reshape(-1, 2)
+    clearance = None
+    if obstacles.count:
+        clearance = float(obstacle_clearance_matrix(goals, radii, obstacles).min())
+    gap = None
+    if len(robots) > 1:
+        delta = np.linalg.norm(goals[:, None, :] - goals[None, :, :], axis=2)
+        gaps = delta - radii[:, None] - radii[None, :]
+        gaps[np.diag_indices(len(robots))] = np.inf
+        gap = float(gaps.min())
+    p = fleet_parameters(radii, [r.v_max for r in robots], [r.a_max for r in robots],
+                         [r.w_max for r in robots], goal_clearance=clearance, goal_gap=gap)
+    travel = max(math.dist(r.start[:2], r.goal) / r.v_max for r in robots)
+    return {
+        "gains": asdict(p.gains), "control": asdict(p.control), "stuck": asdict(p.stuck),
+        "supervisor": p.strategy.supervisor_fields(), "step": p.step,
+        "duration": default_duration(travel, p.scale),
+    }
+
+
+def _supervisor(c: _Checker, raw: Any, defaults: dict[str, float] | None = None
+                ) -> SupervisorSpec:
+    """The ``supervisor:`` block: its keys and their ranges are the strategies' knobs; keys
+    it leaves out take ``defaults`` (the scale-free ones), else the knob's default."""
     knobs = strategies.knobs()
     raw = c.mapping(raw, "supervisor", {"enabled", "strategy", *knobs})
-    values = {key: _knob(c, raw[key], f"supervisor.{key}", spec)
-              for key, (_, spec) in knobs.items() if key in raw}
+    given = {key: _knob(c, raw[key], f"supervisor.{key}", spec)
+             for key, (_, spec) in knobs.items() if key in raw}
     enabled = c.boolean(raw["enabled"], "supervisor.enabled") if "enabled" in raw else False
     strategy = raw.get("strategy", "paper")
     if strategy not in strategies.names():
         raise c.fail("supervisor.strategy", f"unknown strategy {strategy!r} "
                                             f"(one of {', '.join(strategies.names())})")
-    return SupervisorSpec(enabled=enabled, strategy=strategy, values=values)
+    return SupervisorSpec(enabled=enabled, strategy=strategy,
+                          values={**(defaults or {}), **given})
 
 
 def _knob(c: _Checker, value: Any, where: str, spec: Knob) -> float:
@@ -349,6 +452,10 @@ def _robot(c: _Checker, raw: Any, i: int, defaults: dict[str, float]) -> RobotSp
     name = raw["name"]
     if not isinstance(name, str) or not _NAME.match(name):
         raise c.fail(f"{where}.name", f"must be a ROS name ([A-Za-z][A-Za-z0-9_]*), got {name!r}")
+    if len(name) > MAX_ROBOT_NAME_LENGTH:
+        raise c.fail(f"{where}.name", f"{len(name)} characters, at most "
+                     f"{MAX_ROBOT_NAME_LENGTH} (its longest topic, /NAME/cmd_vel_nav, must "
+                     "fit ROS 2's topic name limit)")
     xy_yaw = c.vector(raw["start"], f"{where}.start", (2, 3))
     start = (xy_yaw[0], xy_yaw[1], xy_yaw[2] if len(xy_yaw) == 3 else 0.0)
     goal = _pair(c.vector(raw["goal"], f"{where}.goal", (2,)))
@@ -398,7 +505,7 @@ def _obstacle(c: _Checker, raw: Any, where: str) -> dict[str, Any]:
     if not isinstance(body, list) or len(body) < 3:
         raise c.fail(f"{where}.polygon", "must be a list of at least 3 [x, y] vertices")
     verts = np.array([c.vector(v, f"{where}.polygon[{k}]", (2,)) for k, v in enumerate(body)])
-    if not _is_convex(verts):
+    if not is_convex_polygon(verts):
         raise c.fail(f"{where}.polygon", "must be convex with non-zero area")
     return {"polygon": verts.tolist()}
 
@@ -408,11 +515,25 @@ def _pair(values: tuple[float, ...]) -> tuple[float, float]:
     return values[0], values[1]
 
 
-def _is_convex(verts: FloatArray) -> bool:
+def is_convex_polygon(verts: FloatArray) -> bool:
+    """True for a simple convex polygon of non-zero area (either orientation).
+
+    Every turn must go the same way AND the turns must add up to one full turn: a
+    pentagram turns the same way at every vertex but winds twice, so it is refused.
+    """
     edges = np.roll(verts, -1, axis=0) - verts
-    cross = edges[:, 0] * np.roll(edges[:, 1], -1) - edges[:, 1] * np.roll(edges[:, 0], -1)
-    nonzero = cross[np.abs(cross) > 1e-12]
-    return len(nonzero) >= 3 and bool(np.all(nonzero > 0) or np.all(nonzero < 0))
+    nxt = np.roll(edges, -1, axis=0)
+    cross = edges[:, 0] * nxt[:, 1] - edges[:, 1] * nxt[:, 0]
+    dot = edges[:, 0] * nxt[:, 0] + edges[:, 1] * nxt[:, 1]
+    turning = np.abs(cross) > 1e-12
+    if np.count_nonzero(turning) < 3:
+        return False
+    if not (np.all(cross[turning] > 0) or np.all(cross[turning] < 0)):
+        return False
+    if np.any(~turning & (dot < 0)):  # a vertex where the outline doubles back
+        return False
+    total = float(np.sum(np.arctan2(cross, dot)))
+    return abs(abs(total) - 2 * np.pi) < 1e-6
 
 
 def _check_consistency(c: _Checker, s: Scenario) -> None:

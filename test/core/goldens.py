@@ -1,4 +1,8 @@
-"""Golden runs: what the headless core computed at commit fd64105, float for float.
+"""Golden runs: what the headless core computed before its redesign, float for float.
+
+Recorded from commit fd64105, then (research's intended changes: stuck relative to the goal
+tolerance, deadlocks, scale-free defaults) from main at 8ff55ec, the last commit before the
+redesign merged, with this same file.
 
 The redesign of the core (strategies as plug-ins, one stepping loop, typed summaries) must not
 change a single number. Each golden is one headless run, stored as
@@ -81,10 +85,13 @@ def _hash(arrays: list[np.ndarray | None]) -> str:
 def record(scenario: Any, **kwargs: Any) -> dict[str, Any]:
     """The golden record of one run of the current code."""
     from apf_multi.bag.headless import _status_rows
+    from apf_multi.core.metrics import summarize
     from apf_multi.core.runner import run
 
     result = run(scenario, **kwargs)
-    summary = result.summary().to_dict()
+    # summarize's own call, so that the code before the redesign records goldens too
+    summary = summarize(result.trace, scenario, result.supervisor, result.wall_time)
+    summary = summary.to_dict() if hasattr(summary, "to_dict") else summary
     summary.pop("wall_time")
     tr = result.trace
     out: dict[str, Any] = {

@@ -86,7 +86,7 @@ def test_summary_json_keeps_the_keys_and_their_order():
     s = load_scenario(REPO / "config/case1.yaml")
     d = run(s, max_steps=20).summary().to_dict()
     assert list(d) == ["scenario", "supervisor", "sim_time", "wall_time", "collisions",
-                       "min_separation", "local_minimum", "boosts", "robots"]
+                       "min_separation", "local_minimum", "deadlocks", "boosts", "robots"]
     assert list(d["robots"]["robot1"]) == [
         "master", "reached", "time_to_goal", "path_length", "final_distance_to_goal",
         "min_obstacle_clearance", "stuck_intervals"]
