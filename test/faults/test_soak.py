@@ -144,7 +144,7 @@ def test_soak_20_robots_30_sim_minutes(ros, tmp_path, faults) -> None:
     t_rss = np.array(rss)
     half = t_rss[t_rss[:, 0] >= SIM_SECONDS / 2]
     slope = (np.polyfit(half[:, 0] / 60.0, half[:, 1], 1)[0] if len(half) >= 3 else 0.0)
-    trace_mb = len(sim._t_rec) * (N * 8 * 7 + 5 * 112) / 2**20  # what the sim keeps by design
+    trace_mb = len(sim.trace().t) * (N * 8 * 7 + 5 * 112) / 2**20  # what the sim keeps by design
     faults.lost = int(drift.max())
     faults.note = (f"{steps} steps in {wall:.0f}s wall; goals given {given.sum()}, reached "
                    f"{reached.sum()}, stuck-reported {stuck_reported.sum()}, blocked within d_min "
