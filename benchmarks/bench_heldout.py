@@ -37,14 +37,9 @@ def scene_paths(pattern: str = "*") -> list[Path]:
 
 
 def strategy_names() -> list[str]:
-    try:
-        from apf_multi.core import strategies  # the registry, once core has landed it
+    from apf_multi.core import strategies
 
-        return list(strategies.names())
-    except ImportError:
-        from apf_multi.core.escape import STRATEGIES
-
-        return list(STRATEGIES)
+    return list(strategies.names())
 
 
 def run_scene(job: tuple[str, str]) -> dict:
@@ -61,7 +56,7 @@ def run_scene(job: tuple[str, str]) -> dict:
                                       enabled=strategy != "none"))
     began = time.perf_counter()
     r = run(s)
-    m = summarize(r.trace, s, r.supervisor, r.wall_time)
+    m = summarize(r.trace, s, r.supervisor, r.wall_time).to_dict()
     robots = m["robots"].values()
     reached = sum(x["reached"] for x in robots)
     return {

@@ -54,8 +54,8 @@ from apf_multi.core.control import ControlGains
 from apf_multi.core.frames import quaternion_to_yaw
 from apf_multi.core.geometry import Obstacles
 from apf_multi.core.metrics import summarize
-from apf_multi.core.runner import Trace
 from apf_multi.core.scenario import RobotSpec, Scenario, load_scenario, parse_scenario_text
+from apf_multi.core.trace import Trace
 from apf_multi.errors import BagError, UsageError
 from apf_multi.wire import markers as wire_markers
 from apf_multi.wire.checks import BadMessage
@@ -578,21 +578,23 @@ def summarize_run(run: RecordedRun) -> dict[str, Any]:
     each key came from) and, for a cut-short bag, ``cut_short``. Keys whose inputs the bag
     lacks are null (``sources`` says why)."""
     goals = np.where(np.isfinite(run.goals), run.goals, 1e100)  # far: never reached
-    summary = summarize(run.trace, run.scenario, bool(run.supervisor), 0.0, goals=goals,
-                        boosts=run.boosts if run.boosts is not None else 0)
+    result = summarize(run.trace, run.scenario, bool(run.supervisor), 0.0, goals=goals,
+                       boosts=run.boosts if run.boosts is not None else 0)
+    summary: dict[str, Any] = result.to_dict()
     summary["supervisor"] = run.supervisor
     summary["boosts"] = run.boosts
     if not run.radii_known:
         summary["collisions"] = None
     known = run.goals_known
-    for i, (name, robot) in enumerate(summary["robots"].items()):
+    robots = {name: r.to_dict() for name, r in result.robots.items()}
+    for i, robot in enumerate(robots.values()):
         if not known[i]:
             robot["reached"] = None
             robot["time_to_goal"] = None
             robot["final_distance_to_goal"] = None
         if not run.radii_known:
             robot["min_obstacle_clearance"] = None
-        del name
+    summary["robots"] = robots
     sources = dict(run.sources)
     sources["wall_time"] = "this analysis (opening, reading, decoding, summarising the bag)"
     if "deadlocks" in summary:

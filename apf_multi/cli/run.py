@@ -49,11 +49,10 @@ def load_with_warnings(path: str) -> Scenario:
 
 
 def run(args: argparse.Namespace) -> int:
-    from apf_multi.core.metrics import summarize
     from apf_multi.core.runner import run as run_scenario
     scenario = load_with_warnings(args.scenario)
     result = run_scenario(scenario, supervisor=args.supervisor)
-    summary = summarize(result.trace, scenario, result.supervisor, result.wall_time)
+    summary = result.summary().to_dict()
     if args.json:
         json.dump(summary, sys.stdout)
         sys.stdout.write("\n")

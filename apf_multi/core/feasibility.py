@@ -20,7 +20,8 @@ from __future__ import annotations
 import numpy as np
 
 from apf_multi.core.fields import Gains, repulsive_magnitude
-from apf_multi.core.geometry import FloatArray, Obstacles, obstacle_pairs
+from apf_multi.core.geometry import Obstacles, obstacle_pairs
+from apf_multi.core.types import FloatArray
 
 
 class ScenarioWarning(UserWarning):
@@ -156,17 +157,17 @@ def _free_components(starts: FloatArray, goals: FloatArray, radius: float,
     if slack > 0:
         op = obstacle_pairs(points, np.full(len(points), slack), obstacles, 0.0)
         free[op.robot[op.clearance < 0]] = False
-    free = free.reshape(ny, nx)
+    grid = free.reshape(ny, nx)
     big = nx * ny
-    labels = np.where(free, np.arange(big).reshape(ny, nx), big)
+    labels = np.where(grid, np.arange(big).reshape(ny, nx), big)
     while True:  # propagate the smallest label through each free component
         new = labels.copy()
         new[1:] = np.minimum(new[1:], labels[:-1])
         new[:-1] = np.minimum(new[:-1], labels[1:])
         new[:, 1:] = np.minimum(new[:, 1:], labels[:, :-1])
         new[:, :-1] = np.minimum(new[:, :-1], labels[:, 1:])
-        new = np.where(free, new, big)
+        new = np.where(grid, new, big)
         if np.array_equal(new, labels):
             break
         labels = new
-    return np.where(free, labels, -1), lo, h
+    return np.where(grid, labels, -1), lo, h

@@ -1,97 +1,33 @@
-"""The headless runner: planner, supervisor and base composed exactly as the ROS graph does.
+"""The stepping loop: :class:`Simulation` (the bases, who is under way, the recording, the
+end) and :func:`run`, the headless runner that drives it with a :class:`FleetController`.
 
 One step, for every robot at once:
 
-1. the planner turns the field force at the current poses into a command (:func:`plan`);
-2. the supervisor applies the non-minimum speed rule to the master's linear speed;
-3. the base limits the command (speeds, accelerations) and integrates the unicycle.
+1. the planner turns the field force at the current poses into a command and the strategy
+   (the supervisor's rule, ...) changes it (:meth:`FleetController.step`);
+2. the base limits the command (speeds, accelerations) and integrates the unicycle
+   (:meth:`Simulation.step`), and the new sample is recorded.
 
-The ROS nodes call the same three functions in the same order, so a lockstep ROS run and
-this runner produce the same trajectories.
+The ROS simulator node drives the same :class:`Simulation` with the commands it receives,
+and the planner nodes call the same :class:`FleetController`, so a lockstep ROS run and this
+runner produce the same trajectories.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
-from pathlib import Path
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from apf_multi.core.control import ControlGains, Limits, force_to_command, limit_command
-from apf_multi.core.escape import Escape, make_escape
-from apf_multi.core.fields import Gains, field_force
-from apf_multi.core.frames import observed_yaw
-from apf_multi.core.geometry import FloatArray, Obstacles
+from apf_multi.core.control import Limits, limit_command
+from apf_multi.core.fleet import FleetController, goal_distances, observe
 from apf_multi.core.kinematics import integrate_unicycle
+from apf_multi.core.metrics import RunSummary, summarize
 from apf_multi.core.scenario import Scenario
-from apf_multi.core.supervisor import StuckDetector
-
-
-def plan(
-    pose: FloatArray,
-    goals: FloatArray,
-    radii: FloatArray,
-    obstacles: Obstacles,
-    gains: Gains,
-    control: ControlGains,
-    limits: Limits,
-    active: FloatArray,
-    extra_force: np.ndarray | None = None,
-) -> tuple[FloatArray, FloatArray]:
-    """APF command ``(v, w)`` for every robot; inactive robots (at their goal) get zero.
-
-    ``extra_force`` (complex, one per robot) is added to the field force first.
-    """
-    force = field_force(pose[:, :2], goals, radii, obstacles, gains)
-    if extra_force is not None:
-        force = force + extra_force
-    v, w = force_to_command(force, pose[:, 2], control, limits)
-    return v * active, w * active
-
-
-PLANNER_STRATEGIES = ("vmin_all", "vortex", "vortex_follow")
-"""Strategies a ROS planner node runs itself, from the fleet's poses, with the same results
-as this runner (each robot's command depends on the robots' poses and goals only). ``paper``
-runs in the supervisor node; ``paper_safe``, ``random`` and ``virtual_obstacle`` need state
-(obstacle knowledge at the master's relay, every robot's speed, shared virtual obstacles)
-that the nodes do not have, and stay headless."""
-
-
-def strategy_gains(gains: Gains, strategy: str, vortex: float) -> Gains:
-    """The field gains a strategy plans with (``vortex`` adds its tangential field)."""
-    return replace(gains, vortex=vortex) if strategy == "vortex" else gains
-
-
-def fleet_step(escape: Escape, t: float, pose: FloatArray, speed: FloatArray,
-               seen: FloatArray, goals: FloatArray, radii: FloatArray, gains: Gains,
-               control: ControlGains, limits: Limits, active: FloatArray,
-               distance: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, bool]:
-    """One control step of every robot under ``escape``: ``(v_nav, v, w, boosted)``.
-
-    ``pose``/``speed`` are the true state (the strategy's bookkeeping), ``seen`` the poses
-    as planners receive them; ``v_nav`` is the field's command before the strategy's speed
-    rules, ``v``/``w`` after them. A planner node calls this with its view of the fleet and
-    keeps its own row.
-    """
-    escape.before_plan(t, pose, speed, distance)
-    v, w = plan(seen, goals, radii, escape.obstacles, gains, control, limits, active,
-                escape.extra_force(t, distance, gains.k_att))
-    v_nav = v.copy()
-    boosted = escape.command(v, w, seen, distance, active)
-    return v_nav, v, w, boosted
-
-
-def observe(pose: FloatArray) -> FloatArray:
-    """Poses as planners receive them: headings round-tripped through a quaternion."""
-    seen = pose.copy()
-    seen[:, 2] = observed_yaw(pose[:, 2])
-    return seen
-
-
-def goal_distances(pose: FloatArray, goals: FloatArray) -> FloatArray:
-    d = pose[:, :2] - goals
-    return np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
+from apf_multi.core.supervisor import DeadlockWatch
+from apf_multi.core.trace import Trace, TraceRecorder
+from apf_multi.core.types import FloatArray
 
 
 @dataclass
@@ -114,49 +50,6 @@ class Base:
 
 
 @dataclass
-class Trace:
-    """Every sample of a run: time, pose (x, y, theta) and actual (v, w) of each robot."""
-
-    names: list[str]
-    t: FloatArray  # (T,)
-    pose: FloatArray  # (T, N, 3)
-    v: FloatArray  # (T, N)
-    w: FloatArray  # (T, N)
-    boosted: FloatArray  # (T,) bool: the master's command was boosted at this sample
-    v_cmd: FloatArray | None = None  # (T, N) command sent to the base (NaN at the last sample)
-    w_cmd: FloatArray | None = None
-    v_nav: FloatArray | None = None  # (T, N) planner's linear speed before the supervisor
-
-    def save(self, path: str | Path) -> None:
-        """``.npz`` keeps arrays; any other suffix writes CSV (t, robot, x, y, theta, v, w)."""
-        path = Path(path)
-        if path.suffix == ".npz":
-            extra = {k: getattr(self, k) for k in ("v_cmd", "w_cmd", "v_nav")
-                     if getattr(self, k) is not None}
-            np.savez_compressed(path, names=np.array(self.names), t=self.t, pose=self.pose,
-                                v=self.v, w=self.w, boosted=self.boosted, **extra)
-            return
-        n = len(self.names)
-        rows = np.column_stack([
-            np.repeat(self.t, n), np.tile(np.arange(n), len(self.t)),
-            self.pose[:, :, 0].ravel(), self.pose[:, :, 1].ravel(), self.pose[:, :, 2].ravel(),
-            self.v.ravel(), self.w.ravel(),
-        ])
-        with path.open("w", encoding="utf-8") as fh:
-            fh.write("t,robot,x,y,theta,v,w\n")
-            for row in rows:
-                fh.write(f"{row[0]:.6f},{self.names[int(row[1])]},{row[2]:.9g},{row[3]:.9g},"
-                         f"{row[4]:.9g},{row[5]:.9g},{row[6]:.9g}\n")
-
-    @staticmethod
-    def load(path: str | Path) -> Trace:
-        with np.load(path) as data:
-            extra = {k: data[k] for k in ("v_cmd", "w_cmd", "v_nav") if k in data}
-            return Trace([str(s) for s in data["names"]], data["t"], data["pose"], data["v"],
-                         data["w"], data["boosted"], **extra)
-
-
-@dataclass
 class RunResult:
     scenario: Scenario
     supervisor: bool
@@ -164,7 +57,103 @@ class RunResult:
     wall_time: float
     boosts: int  # boosted robot-steps (the summary's `boosts` counts boosted samples)
     strategy: str = "paper"
-    virtual_obstacles: list = field(default_factory=list)
+    virtual_obstacles: list[tuple[tuple[float, float], float]] = field(default_factory=list)
+
+    def summary(self) -> RunSummary:
+        """The run's summary (``apf-multi run --json`` is its ``to_dict()``)."""
+        return summarize(self.trace, self.scenario, self.supervisor, self.wall_time)
+
+
+class Simulation:
+    """One run's stepping loop over a scenario's robots (all at once).
+
+    At construction and after every :meth:`step` the new sample is taken: recorded (up to
+    ``steps`` steps), each robot's goal distance measured, robots within goal tolerance
+    marked done (latched until :meth:`set_goal`), and the end checked: :attr:`end` names
+    why the run is over (every robot arrived, the duration, a deadlock) or is None. The
+    driver decides whether to stop there (:attr:`done`).
+
+    ``stop_when_arrived`` False: arriving is not an end. ``stop_on_deadlock`` (s): also end
+    once every robot under way has been stuck that long. ``record_nav``: the trace keeps the
+    planners' ``v_nav`` (a headless run knows it; a simulator that only sees commands not).
+    """
+
+    def __init__(self, scenario: Scenario, *, steps: int | None = None,
+                 stop_when_arrived: bool = True, stop_on_deadlock: float | None = None,
+                 record_nav: bool = True) -> None:
+        self.scenario = scenario
+        self.dt = scenario.step
+        self.steps = int(round(scenario.duration / self.dt)) if steps is None else steps
+        self.goals = scenario.goals.copy()
+        self.tol = scenario.control.goal_tolerance
+        self.base = Base(scenario.starts, scenario.limits)
+        self.active = np.ones(len(scenario.robots), dtype=bool)
+        self.stop_when_arrived = stop_when_arrived
+        self.deadlock = (DeadlockWatch(scenario.stuck, scenario.limits.v_max,
+                                       scenario.supervisor.d_min, stop_on_deadlock)
+                         if stop_on_deadlock else None)
+        self.recorder = TraceRecorder(scenario.names, v_nav=record_nav)
+        self.k = 0
+        self.end: str | None = None
+        self._deadlocked = False
+        self.distance = goal_distances(self.base.pose, self.goals)
+        self._sample()
+
+    @property
+    def t(self) -> float:
+        """Time of the current sample (s)."""
+        return self.k * self.dt
+
+    @property
+    def done(self) -> bool:
+        return self.end is not None
+
+    @property
+    def recording(self) -> bool:
+        """Is the current sample within the run's ``steps`` (and so recorded)?"""
+        return self.k <= self.steps
+
+    def set_goal(self, i: int, goal: tuple[float, float]) -> None:
+        """A new goal for robot ``i``: it is under way again."""
+        self.goals[i] = goal
+        self.active[i] = True
+        self.end = self._end(feed=False)
+
+    def step(self, v: FloatArray, w: FloatArray, v_nav: FloatArray | None = None,
+             boosted: bool = False) -> None:
+        """Apply the commands answering the current sample for one step, take the next."""
+        if self.k <= self.steps:  # recording
+            self.recorder.command(v, w, v_nav, boosted)
+        self.base.step(v, w, self.dt)
+        self.k += 1
+        self._sample()
+
+    def _sample(self) -> None:
+        base, k = self.base, self.k
+        if k <= self.steps:  # recording
+            self.recorder.add(k * self.dt, base.pose, base.v, base.w)
+        self.distance = goal_distances(base.pose, self.goals)
+        self.active &= self.distance > self.tol
+        self.end = self._end()
+
+    def _end(self, feed: bool = True) -> str | None:
+        """Why the run is over at this sample (``feed``: a new sample for the deadlock
+        watch; without one its last verdict stands)."""
+        if self.stop_when_arrived and not self.active.any():
+            return "every robot is at its goal"
+        if self.k >= self.steps:
+            return f"duration {self.steps * self.dt:g} s reached"
+        if self.deadlock is not None:
+            if feed:
+                self._deadlocked = self.deadlock.update(self.t, self.base.v, self.distance,
+                                                        self.active)
+            if self._deadlocked:
+                return f"deadlock: every robot under way stuck for {self.deadlock.hold:g} s"
+        return None
+
+    def trace(self) -> Trace:
+        """The samples recorded so far."""
+        return self.recorder.trace()
 
 
 def run(scenario: Scenario, supervisor: bool | None = None, max_steps: int | None = None,
@@ -175,62 +164,15 @@ def run(scenario: Scenario, supervisor: bool | None = None, max_steps: int | Non
     (seconds) also ends the run once every robot under way has been stuck that long.
     """
     use_supervisor = scenario.supervisor.enabled if supervisor is None else supervisor
-    n = len(scenario.robots)
-    dt = scenario.step
-    steps = int(round(scenario.duration / dt)) if max_steps is None else max_steps
-    goals = scenario.goals
-    radii = scenario.radii
-    limits = scenario.limits
-    escape = make_escape(scenario, use_supervisor)
-    gains = strategy_gains(scenario.gains, escape.strategy, scenario.supervisor.vortex)
-    deadlock = (StuckDetector(scenario.stuck, limits.v_max, scenario.supervisor.d_min)
-                if stop_on_deadlock else None)
-    base = Base(scenario.starts, limits)
-    tol = scenario.control.goal_tolerance
-
-    t_buf = np.empty(steps + 1)
-    pose_buf = np.empty((steps + 1, n, 3))
-    v_buf = np.empty((steps + 1, n))
-    w_buf = np.empty((steps + 1, n))
-    boost_buf = np.zeros(steps + 1, dtype=bool)
-    v_cmd_buf = np.full((steps + 1, n), np.nan)
-    w_cmd_buf = np.full((steps + 1, n), np.nan)
-    v_nav_buf = np.full((steps + 1, n), np.nan)
-    active = np.ones(n, dtype=bool)
-
+    fleet = FleetController.for_scenario(scenario, use_supervisor)
     began = time.perf_counter()
-    k = 0
-    while True:
-        t_buf[k] = k * dt
-        pose_buf[k] = base.pose
-        v_buf[k] = base.v
-        w_buf[k] = base.w
-        distance = goal_distances(base.pose, goals)
-        active &= distance > tol
-        if k == steps or (stop_when_arrived and not active.any()):
-            break
-        t = k * dt
-        if deadlock is not None and _deadlocked(deadlock, t, base.v, distance, active,
-                                                stop_on_deadlock):
-            break
-        v_nav_buf[k], v_cmd, w_cmd, boost_buf[k] = fleet_step(
-            escape, t, base.pose, base.v, observe(base.pose), goals, radii, gains,
-            scenario.control, limits, active, distance)
-        v_cmd_buf[k] = v_cmd
-        w_cmd_buf[k] = w_cmd
-        base.step(v_cmd, w_cmd, dt)
-        k += 1
+    sim = Simulation(scenario, steps=max_steps, stop_when_arrived=stop_when_arrived,
+                     stop_on_deadlock=stop_on_deadlock)
+    while not sim.done:
+        pose = sim.base.pose
+        cmd = fleet.step(sim.t, pose, sim.goals, sim.active, seen=observe(pose),
+                         speed=sim.base.v, distance=sim.distance)
+        sim.step(cmd.v, cmd.w, cmd.v_nav, cmd.any_boosted)
     wall = time.perf_counter() - began
-    end = k + 1
-    trace = Trace(scenario.names, t_buf[:end], pose_buf[:end], v_buf[:end], w_buf[:end],
-                  boost_buf[:end], v_cmd_buf[:end], w_cmd_buf[:end], v_nav_buf[:end])
-    return RunResult(scenario, use_supervisor, trace, wall, escape.boosts,
-                     escape.strategy, escape.virtual)
-
-
-def _deadlocked(detector: StuckDetector, t: float, speed: FloatArray, distance: FloatArray,
-                active: np.ndarray, hold: float) -> bool:
-    """Every robot still under way has been stuck for ``hold`` seconds (sweeps stop here)."""
-    stuck = detector.update(t, speed, distance)
-    since = detector.slow_since[active]
-    return bool(active.any() and stuck[active].all() and np.all(t - since >= hold))
+    return RunResult(scenario, use_supervisor, sim.trace(), wall, fleet.boosts, fleet.name,
+                     fleet.strategy.added_obstacles)

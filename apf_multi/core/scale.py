@@ -60,6 +60,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -313,7 +314,8 @@ _SPEED_KEYS = {"v_max", "v_min"}
 _RATE_KEYS = {"w_max", "k_w", "k_v"}
 
 
-def scale_scenario_data(data: dict, length: float, time: float | None = None) -> dict:
+def scale_scenario_data(data: dict[str, Any], length: float, time: float | None = None
+                        ) -> dict[str, Any]:
     """Scenario data (as :func:`apf_multi.core.scenario.parse_scenario` takes it) mapped by
     the similarity of the module docstring: lengths x ``length``, times x ``time`` (default
     ``length``: equal speeds). Keys it does not know are copied as they are."""
@@ -341,10 +343,10 @@ def scale_scenario_data(data: dict, length: float, time: float | None = None) ->
             return x * s ** 4
         return x
 
-    def section(body: object) -> object:
+    def section(body: Any) -> Any:
         return {k: value(k, v) for k, v in body.items()} if isinstance(body, dict) else body
 
-    def point(p: list) -> list:
+    def point(p: list[float]) -> list[float]:
         return [p[0] * s, p[1] * s, *p[2:]]  # a heading (start's third entry) is an angle
 
     out = dict(data)

@@ -12,14 +12,13 @@ import re
 import warnings
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import yaml
 
-from apf_multi.core import feasibility
+from apf_multi.core import feasibility, strategies
 from apf_multi.core.control import ControlGains, Limits
-from apf_multi.core.escape import STRATEGIES
 from apf_multi.core.feasibility import ScenarioWarning
 from apf_multi.core.fields import Gains
 from apf_multi.core.geometry import (
@@ -29,9 +28,13 @@ from apf_multi.core.geometry import (
     robot_pairs,
 )
 from apf_multi.core.scale import default_duration, fleet_parameters
+from apf_multi.core.strategies import Knob, StrategyParams
 from apf_multi.core.supervisor import StuckParams
+from apf_multi.core.types import FloatArray
 from apf_multi.errors import UsageError
 from apf_multi.wire.names import MAX_ROBOT_NAME_LENGTH
+
+_T = TypeVar("_T")
 
 
 class ScenarioError(UsageError, ValueError):
@@ -59,29 +62,36 @@ class RobotSpec:
 
 @dataclass(frozen=True)
 class SupervisorSpec:
-    """How robots get out of local minima (see :mod:`apf_multi.core.escape`).
+    """How robots get out of local minima: the ``supervisor:`` block.
 
-    ``paper``: non-minimum speed on the master, boost by ``v_min`` while ``d >= d_min``.
-    The other fields parameterise the other strategies.
+    ``strategy`` names one of :func:`apf_multi.core.strategies.names`; ``values`` are the
+    block's other keys (every strategy's parameters, :func:`strategies.knobs`) as given,
+    else the scale-free defaults (:mod:`apf_multi.core.scale`); :meth:`params` builds a
+    strategy's frozen parameters from them, the knobs' own defaults for the rest.
     """
 
     enabled: bool = False
     strategy: str = "paper"
-    v_min: float = 0.3
-    d_min: float = 2.0
-    safety_distance: float = 0.5  # paper_safe: clearance a boost must keep, m
-    horizon: float = 1.0  # paper_safe: look-ahead of that check, s
-    perturbation_gain: float = 1.0  # random: kick size relative to the attraction
-    perturbation_time: float = 2.0  # random: kick duration, s
-    virtual_radius: float = 0.5  # virtual_obstacle: radius of each dropped obstacle, m
-    vortex: float = 1.0  # vortex: tangential over radial share of repulsion
-    robot_vortex: float = 1.0  # vortex_follow: tangential share between moving robots
-    follow_vortex: float = 3.0  # vortex_follow: tangential share of walls when following
-    follow_window: float = 3.0  # vortex_follow: s without progress before following
-    follow_progress: float = 0.25  # vortex_follow: m of goal distance that is progress
-    follow_leave: float = 0.5  # vortex_follow: m closer than where following began
-    follow_time: float = 30.0  # vortex_follow: s, longest following
-    seed: int = 0  # random: seed of the kicks
+    values: dict[str, float] = field(default_factory=dict)
+
+    def params(self, strategy: str | None = None) -> StrategyParams:
+        """The parameters of ``strategy`` (default: this block's) from these values."""
+        info = strategies.get(self.strategy if strategy is None else strategy)
+        return info.params.from_values(self.values)
+
+    def value(self, key: str) -> float:
+        """A ``supervisor:`` key's value, given or its default."""
+        return self.values.get(key, strategies.knob_default(key))
+
+    @property
+    def v_min(self) -> float:
+        """The paper's minimum speed (m/s)."""
+        return self.value("v_min")
+
+    @property
+    def d_min(self) -> float:
+        """Within this distance of its goal (m) the rule ends and stuck is not counted."""
+        return self.value("d_min")
 
 
 @dataclass(frozen=True)
@@ -89,7 +99,7 @@ class Scenario:
     name: str
     robots: tuple[RobotSpec, ...]
     obstacles: Obstacles
-    obstacle_specs: tuple[dict, ...] = ()
+    obstacle_specs: tuple[dict[str, Any], ...] = ()  # as validated (JSON-like)
     gains: Gains = Gains()
     control: ControlGains = ControlGains()
     supervisor: SupervisorSpec = SupervisorSpec()
@@ -98,7 +108,7 @@ class Scenario:
     duration: float = 300.0
     source: str = "<scenario>"
     text: str = ""
-    extras: dict = field(default_factory=dict)
+    extras: dict[str, Any] = field(default_factory=dict)  # seed, family
     warnings: tuple[str, ...] = ()  # why it cannot succeed (load_scenario; see feasibility)
 
     @property
@@ -160,7 +170,7 @@ class _Checker:
     def fail(self, where: str, reason: str) -> ScenarioError:
         return ScenarioError(self.source, where, reason)
 
-    def mapping(self, value: Any, where: str, allowed: set[str]) -> dict:
+    def mapping(self, value: Any, where: str, allowed: set[str]) -> dict[str, Any]:
         if not isinstance(value, dict):
             raise self.fail(where, f"must be a mapping, got {type(value).__name__}")
         for key in value:
@@ -195,8 +205,9 @@ class _Checker:
                                    f"got {value!r}")
         return tuple(self.number(v, f"{where}[{i}]") for i, v in enumerate(value))
 
-    def section(self, data: dict, key: str, cls: type, numbers: dict[str, dict],
-                defaults: dict[str, Any] | None = None) -> Any:
+    def section(self, data: dict[str, Any], key: str, cls: type[_T],
+                numbers: dict[str, dict[str, bool]],
+                defaults: dict[str, Any] | None = None) -> _T:
         """``cls`` from section ``key``; keys the file leaves out come from ``defaults``
         (the scale-free ones, see :func:`_scaled_defaults`), else from ``cls``."""
         raw = self.mapping(data.get(key, {}) or {}, key, set(numbers))
@@ -237,8 +248,8 @@ class _StrictLoader(yaml.SafeLoader):
     """``yaml.safe_load`` (no object-constructing tags) that also refuses duplicate keys and
     reads ``1e5`` / ``1.0e308`` as numbers (YAML 1.1 wants a sign in the exponent)."""
 
-    def construct_mapping(self, node, deep=False):
-        seen = set()
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
         for key_node, _ in node.value:
             key = self.construct_object(key_node, deep=deep)
             if key in seen:
@@ -407,28 +418,29 @@ def _scaled_defaults(robots: tuple[RobotSpec, ...], obstacles: Obstacles) -> dic
     }
 
 
-def _supervisor(c: _Checker, raw: Any, defaults: dict[str, Any] | None = None
+def _supervisor(c: _Checker, raw: Any, defaults: dict[str, float] | None = None
                 ) -> SupervisorSpec:
-    numbers = ("v_min", "d_min", "safety_distance", "horizon", "perturbation_gain",
-               "perturbation_time", "virtual_radius", "vortex", "robot_vortex",
-               "follow_vortex", "follow_window", "follow_progress", "follow_leave",
-               "follow_time")
-    raw = c.mapping(raw, "supervisor", {"enabled", "strategy", "seed", *numbers})
-    values: dict[str, Any] = {
-        k: c.number(raw[k], f"supervisor.{k}", positive=True) for k in numbers if k in raw}
-    if "enabled" in raw:
-        values["enabled"] = c.boolean(raw["enabled"], "supervisor.enabled")
-    if "strategy" in raw:
-        if raw["strategy"] not in STRATEGIES:
-            raise c.fail("supervisor.strategy",
-                         f"unknown strategy {raw['strategy']!r} (one of {', '.join(STRATEGIES)})")
-        values["strategy"] = raw["strategy"]
-    if "seed" in raw:
-        seed = raw["seed"]
-        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
-            raise c.fail("supervisor.seed", f"must be a non-negative integer, got {seed!r}")
-        values["seed"] = seed
-    return SupervisorSpec(**{**(defaults or {}), **values})
+    """The ``supervisor:`` block: its keys and their ranges are the strategies' knobs; keys
+    it leaves out take ``defaults`` (the scale-free ones), else the knob's default."""
+    knobs = strategies.knobs()
+    raw = c.mapping(raw, "supervisor", {"enabled", "strategy", *knobs})
+    given = {key: _knob(c, raw[key], f"supervisor.{key}", spec)
+             for key, (_, spec) in knobs.items() if key in raw}
+    enabled = c.boolean(raw["enabled"], "supervisor.enabled") if "enabled" in raw else False
+    strategy = raw.get("strategy", "paper")
+    if strategy not in strategies.names():
+        raise c.fail("supervisor.strategy", f"unknown strategy {strategy!r} "
+                                            f"(one of {', '.join(strategies.names())})")
+    return SupervisorSpec(enabled=enabled, strategy=strategy,
+                          values={**(defaults or {}), **given})
+
+
+def _knob(c: _Checker, value: Any, where: str, spec: Knob) -> float:
+    if spec.kind == "count":
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < 2**63:
+            raise c.fail(where, f"must be a non-negative integer, got {value!r}")
+        return value
+    return c.number(value, where, positive=True)
 
 
 def _robot(c: _Checker, raw: Any, i: int, defaults: dict[str, float]) -> RobotSpec:
@@ -444,17 +456,16 @@ def _robot(c: _Checker, raw: Any, i: int, defaults: dict[str, float]) -> RobotSp
         raise c.fail(f"{where}.name", f"{len(name)} characters, at most "
                      f"{MAX_ROBOT_NAME_LENGTH} (its longest topic, /NAME/cmd_vel_nav, must "
                      "fit ROS 2's topic name limit)")
-    start = c.vector(raw["start"], f"{where}.start", (2, 3))
-    if len(start) == 2:
-        start = (*start, 0.0)
-    goal = c.vector(raw["goal"], f"{where}.goal", (2,))
+    xy_yaw = c.vector(raw["start"], f"{where}.start", (2, 3))
+    start = (xy_yaw[0], xy_yaw[1], xy_yaw[2] if len(xy_yaw) == 3 else 0.0)
+    goal = _pair(c.vector(raw["goal"], f"{where}.goal", (2,)))
     limits = {k: c.number(raw[k], f"{where}.{k}", positive=True) if k in raw
               else defaults.get(k, getattr(RobotSpec, k)) for k in _LIMIT_KEYS}
     master = c.boolean(raw.get("master", False), f"{where}.master")
     return RobotSpec(name=name, start=start, goal=goal, master=master, **limits)
 
 
-def _obstacle(c: _Checker, raw: Any, where: str) -> dict:
+def _obstacle(c: _Checker, raw: Any, where: str) -> dict[str, Any]:
     raw = c.mapping(raw, where, {"circle", "polygon", "box", "wall"})
     if len(raw) != 1:
         raise c.fail(where, "must have exactly one of circle, polygon, box, wall")
@@ -470,8 +481,8 @@ def _obstacle(c: _Checker, raw: Any, where: str) -> dict:
         body = c.mapping(body, f"{where}.box", {"center", "size", "yaw"})
         if "center" not in body or "size" not in body:
             raise c.fail(f"{where}.box", "needs center and size")
-        center = c.vector(body["center"], f"{where}.box.center", (2,))
-        size = c.vector(body["size"], f"{where}.box.size", (2,))
+        center = _pair(c.vector(body["center"], f"{where}.box.center", (2,)))
+        size = _pair(c.vector(body["size"], f"{where}.box.size", (2,)))
         if min(size) <= 0:
             raise c.fail(f"{where}.box.size", f"must be positive, got {list(size)}")
         yaw = c.number(body.get("yaw", 0.0), f"{where}.box.yaw")
@@ -488,7 +499,7 @@ def _obstacle(c: _Checker, raw: Any, where: str) -> dict:
         if length <= 0:
             raise c.fail(f"{where}.wall", "from and to must differ")
         yaw = float(np.arctan2(b[1] - a[1], b[0] - a[0]))
-        center = tuple((a + b) / 2.0)
+        center = _pair(tuple((a + b) / 2.0))
         return {"polygon": box_polygon(center, (length, thickness), yaw).tolist(),
                 "wall": {"from": a.tolist(), "to": b.tolist(), "thickness": thickness}}
     if not isinstance(body, list) or len(body) < 3:
@@ -499,7 +510,12 @@ def _obstacle(c: _Checker, raw: Any, where: str) -> dict:
     return {"polygon": verts.tolist()}
 
 
-def is_convex_polygon(verts: np.ndarray) -> bool:
+def _pair(values: tuple[float, ...]) -> tuple[float, float]:
+    """A validated 2-vector as a pair."""
+    return values[0], values[1]
+
+
+def is_convex_polygon(verts: FloatArray) -> bool:
     """True for a simple convex polygon of non-zero area (either orientation).
 
     Every turn must go the same way AND the turns must add up to one full turn: a
@@ -529,8 +545,9 @@ def _check_consistency(c: _Checker, s: Scenario) -> None:
     if len(masters) > 1:
         raise c.fail(f"robots[{masters[1]}].master",
                      f"only one master allowed, {names[masters[0]]!r} already is")
-    on_master = s.supervisor.strategy in ("paper", "paper_safe", "vortex_follow")
-    needs_master = s.supervisor.strategy in ("paper", "paper_safe")
+    info = strategies.get(s.supervisor.strategy)
+    on_master = info.boosts == "master"
+    needs_master = info.needs_master
     if s.supervisor.enabled and needs_master and not masters:
         raise c.fail("supervisor.enabled", "the supervisor needs one robot with master: true")
     boosted = ([s.robots[i] for i in masters] if on_master and masters

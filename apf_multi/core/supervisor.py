@@ -1,4 +1,7 @@
-"""The paper's non-minimum speed algorithm and the stuck / local-minimum detector.
+"""The paper's non-minimum speed algorithm (:class:`MasterSupervisor`, with the one gate
+every caller applies it through), and the fleet's stall bookkeeping, each written once:
+stuck (:class:`StuckDetector` online, :func:`stuck_intervals` over a trace), progress
+(:class:`ProgressTracker`), deadlock (:class:`DeadlockWatch`) and local minima.
 
 Non-minimum speed (paper, section VI), for the master robot with speed ``v_m`` at distance
 ``d`` from its goal:
@@ -18,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from apf_multi.core.geometry import FloatArray
+from apf_multi.core.types import BoolArray, FloatArray, IntArray
 
 
 def non_minimum_speed(v_m: float, d: float, v_min: float, d_min: float) -> tuple[float, bool]:
@@ -48,6 +51,17 @@ class MasterSupervisor:
         self.boosts += int(boosted)
         return speed, boosted
 
+    def command(self, v_m: float, d: float, *, enabled: bool = True,
+                driving: bool = True) -> tuple[float, bool]:
+        """The master's command through the rule, gated the one way every caller gates it
+        (the headless strategies, the supervisor node, a headless bag's status): the rule
+        acts only while ``enabled`` and the master is ``driving`` (short of its goal
+        tolerance, with fresh odometry); otherwise the command passes unchanged and the
+        rule's state is untouched."""
+        if not (enabled and driving):
+            return v_m, False
+        return self.apply(v_m, d)
+
 
 @dataclass(frozen=True)
 class StuckParams:
@@ -73,16 +87,68 @@ class StuckDetector:
     def reset(self) -> None:
         self.slow_since[:] = np.nan
 
-    def update(self, t: float, speed: FloatArray, distance: FloatArray) -> FloatArray:
+    def update(self, t: float, speed: FloatArray, distance: FloatArray) -> BoolArray:
         """Feed one sample; return the boolean stuck mask."""
         slow = _slow(speed, distance, self.v_max, self.params, self.d_min)
         self.slow_since = np.where(slow, np.where(np.isnan(self.slow_since), t, self.slow_since),
                                    np.nan)
-        return slow & (t - self.slow_since >= self.params.window - 1e-9)
+        stuck: BoolArray = slow & (t - self.slow_since >= self.params.window - 1e-9)
+        return stuck
 
 
-def _slow(speed, distance, v_max, params: StuckParams, d_min: float):
-    return (np.abs(speed) < params.speed_fraction * v_max) & (distance > d_min)
+class ProgressTracker:
+    """When each robot last came ``step`` m closer to its goal than its best so far (arrays
+    over robots). A time before the last progress (a restarted clock) counts as progress."""
+
+    def __init__(self, n: int, step: float) -> None:
+        self.step = step
+        self.best = np.full(n, np.inf)  # closest each robot came to its goal ...
+        self.since = np.full(n, np.nan)  # ... and when (s)
+
+    def update(self, t: float, distance: FloatArray, rows: IntArray | int | None = None
+               ) -> None:
+        """Feed the goal distances of robots ``rows`` (default: all) at time ``t``."""
+        at = slice(None) if rows is None else rows
+        better = (distance < self.best[at] - self.step) | ~(t >= self.since[at])
+        self.best[at] = np.where(better, distance, self.best[at])
+        self.since[at] = np.where(better, t, self.since[at])
+
+    def restart(self, rows: BoolArray, t: float, distance: FloatArray) -> None:
+        """Measure progress of ``rows`` afresh from here."""
+        self.best[rows] = distance[rows]
+        self.since[rows] = t
+
+    def forget(self, rows: IntArray | int) -> None:
+        """No progress known for ``rows`` (a new goal)."""
+        self.best[rows], self.since[rows] = np.inf, np.nan
+
+    def stalled(self, t: float) -> FloatArray:
+        """Seconds since each robot's last progress (NaN: never fed)."""
+        out: FloatArray = t - self.since
+        return out
+
+
+class DeadlockWatch:
+    """A deadlock: every robot still under way has been stuck for ``hold`` seconds (runs and
+    sweeps stop there)."""
+
+    def __init__(self, params: StuckParams, v_max: FloatArray, d_min: float,
+                 hold: float) -> None:
+        self.detector = StuckDetector(params, v_max, d_min)
+        self.hold = hold
+
+    def update(self, t: float, speed: FloatArray, distance: FloatArray,
+               active: BoolArray) -> bool:
+        """Feed one sample; is the fleet deadlocked now?"""
+        stuck = self.detector.update(t, speed, distance)
+        since = self.detector.slow_since[active]
+        return bool(active.any() and stuck[active].all() and np.all(t - since >= self.hold))
+
+
+def _slow(speed: FloatArray, distance: FloatArray, v_max: FloatArray | float,
+          params: StuckParams, d_min: float) -> BoolArray:
+    slow: BoolArray = (np.abs(speed) < params.speed_fraction * v_max) & (distance > d_min)
+    return slow
 
 
 def stuck_intervals(

@@ -8,7 +8,7 @@ callback. Modules: :mod:`~apf_multi.sweep.chunks` (the unit of work and its one 
 (summary, table, plots), :mod:`~apf_multi.sweep.stats` (intervals).
 
 One run is one scenario of :mod:`apf_multi.core.families` (family, n, seed) with one escape
-strategy (:mod:`apf_multi.core.escape`), run by :func:`apf_multi.core.runner.run` with
+strategy (:mod:`apf_multi.core.strategies`), run by :func:`apf_multi.core.runner.run` with
 ``stop_on_deadlock=DEADLOCK_HOLD`` and summarised by :func:`apf_multi.core.metrics.summarize`.
 Each run becomes one row of ``DIR/results.csv``; rows are appended as chunks of runs finish,
 so an interrupted sweep (Ctrl-C, a lost cluster) keeps what finished and the same command

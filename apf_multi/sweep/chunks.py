@@ -46,9 +46,9 @@ MAX_CHUNK_SEEDS = 16
 
 def strategy_names() -> tuple[str, ...]:
     """Every escape strategy a sweep can run, in report order."""
-    from apf_multi.core.escape import STRATEGIES
+    from apf_multi.core.strategies import names
 
-    return tuple(STRATEGIES)
+    return tuple(names())
 
 
 def run_key(row: Row) -> RunKey:
@@ -82,7 +82,6 @@ class Chunk:
 
 def run_one(family: str, n: int | None, seed: int, strategy: str) -> Row:
     """Generate, run and summarise one scenario; its row of ``results.csv``."""
-    from apf_multi.core.metrics import summarize
     from apf_multi.core.runner import run
     from apf_multi.core.scenario import parse_scenario
 
@@ -90,28 +89,29 @@ def run_one(family: str, n: int | None, seed: int, strategy: str) -> Row:
     data = generate(family, n=n, seed=seed, strategy=strategy)
     scenario = parse_scenario(data, f"<{data['name']}>")
     result = run(scenario, stop_on_deadlock=DEADLOCK_HOLD)
-    summary = summarize(result.trace, scenario, result.supervisor, result.wall_time)
-    robots = list(summary["robots"].values())
-    success = all(r["reached"] for r in robots)
-    ended_early = summary["sim_time"] < scenario.duration - 0.5 * scenario.step
-    deadlock = not success and (ended_early or summary["local_minimum"])
+    summary = result.summary()
+    robots = list(summary.robots.values())
+    success = all(r.reached for r in robots)
+    ended_early = summary.sim_time < scenario.duration - 0.5 * scenario.step
+    deadlock = not success and (ended_early or summary.local_minimum)
     straight = [math.dist(r.start[:2], r.goal) for r in scenario.robots]
-    ratios = [s / max(r["path_length"], s, 1e-9)
-              for s, r in zip(straight, robots, strict=True) if r["reached"]]
-    clearances = [r["min_obstacle_clearance"] for r in robots
-                  if r["min_obstacle_clearance"] is not None]
+    ratios = [s / max(r.path_length, s, 1e-9)
+              for s, r in zip(straight, robots, strict=True) if r.reached]
+    clearances = [r.min_obstacle_clearance for r in robots
+                  if r.min_obstacle_clearance is not None]
+    times = [r.time_to_goal for r in robots if r.time_to_goal is not None]
     row: dict[str, object] = {
         "family": family, "n": len(scenario.robots), "strategy": strategy, "seed": seed,
         "success": int(success), "deadlock": int(deadlock),
         "timeout": int(not success and not deadlock),
-        "local_minimum": int(summary["local_minimum"]),
-        "collision": int(summary["collisions"] > 0), "collisions": summary["collisions"],
-        "reached": sum(r["reached"] for r in robots),
-        "time_to_goal": max(r["time_to_goal"] for r in robots) if success else None,
+        "local_minimum": int(summary.local_minimum),
+        "collision": int(summary.collisions > 0), "collisions": summary.collisions,
+        "reached": sum(r.reached for r in robots),
+        "time_to_goal": max(times) if success else None,
         "path_efficiency": math.fsum(ratios) / len(ratios) if ratios else None,
-        "min_separation": summary["min_separation"],
+        "min_separation": summary.min_separation,
         "min_clearance": min(clearances) if clearances else None,
-        "boosts": summary["boosts"], "sim_time": summary["sim_time"],
+        "boosts": summary.boosts, "sim_time": summary.sim_time,
     }
     row["wall_time"] = time.perf_counter() - began
     return {k: format_value(row[k]) for k in COLUMNS}

@@ -21,7 +21,6 @@ from analysis_bags import DEADLOCK_SCENARIO, TINY_SCENARIO, write_mcap_ros2, wri
 
 from apf_multi.cli import main
 from apf_multi.cli.output import print_summary as _print_summary
-from apf_multi.core.metrics import summarize
 from apf_multi.core.runner import run
 from apf_multi.core.scenario import load_scenario, parse_scenario_text
 
@@ -44,8 +43,7 @@ def runs(scenario_files):
     for name, path in scenario_files.items():
         scenario = load_scenario(path)
         result = run(scenario)
-        out[name] = (result, summarize(result.trace, scenario, result.supervisor,
-                                       result.wall_time))
+        out[name] = (result, result.summary().to_dict())
     return out
 
 
@@ -168,7 +166,7 @@ def test_without_any_scenario_every_metric_that_needs_none(tmp_path, runs):
     scenario = parse_scenario_text(DEADLOCK_SCENARIO.replace("duration: 12.0",
                                                              "duration: 20.0"), "long.yaml")
     result = run(scenario)
-    want = summarize(result.trace, scenario, result.supervisor, result.wall_time)
+    want = result.summary().to_dict()
     bare = write_mcap_ros2(tmp_path / "bare.mcap", result, metadata={})
     code, out, err = cli("analyze", bare, "--json")
     assert code == 0, err

@@ -31,7 +31,7 @@ def tiny():
 
 @pytest.fixture(scope="module")
 def want(tiny):
-    return summarize(tiny.trace, tiny.scenario, tiny.supervisor, tiny.wall_time)
+    return tiny.summary().to_dict()
 
 
 def analyze(*argv: object) -> tuple[int, dict, str]:
@@ -108,7 +108,7 @@ def test_obstacles_come_from_the_bag_when_it_has_them(tmp_path, tiny, want):
 
     there = replace(tiny.scenario, obstacles=specs_to_obstacles(moved),
                     obstacle_specs=tuple(moved))
-    expected = summarize(tiny.trace, there, tiny.supervisor, 0.0)
+    expected = summarize(tiny.trace, there, tiny.supervisor, 0.0).to_dict()
     for name, robot in want["robots"].items():
         clearance = got["robots"][name]["min_obstacle_clearance"]
         assert clearance == expected["robots"][name]["min_obstacle_clearance"], name

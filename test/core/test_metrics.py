@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from apf_multi.core.metrics import summarize
-from apf_multi.core.runner import Trace
 from apf_multi.core.scenario import parse_scenario_text
+from apf_multi.core.trace import Trace
 
 STEP = 0.1
 
@@ -46,7 +46,7 @@ def test_a_robot_at_rest_short_of_its_goal_is_stuck_whatever_d_min():
     """The issue's case: 1.49 m short for 100 s with d_min 2 m was 'stuck never'."""
     s = scenario([(0.0, 0.0)], d_min=2.0)
     path = np.vstack([drive((-10, 0), (-1.49, 0), 100), hold((-1.49, 0), 1000)])
-    m = summarize(trace_of([path]), s, False, 0.0)
+    m = summarize(trace_of([path]), s, False, 0.0).to_dict()
     (interval,) = m["robots"]["r0"]["stuck_intervals"]
     assert interval[0] == pytest.approx(9.9) and interval[1] == pytest.approx(109.9)
     assert m["local_minimum"]  # a single trapped robot is a local minimum of its field
@@ -55,7 +55,7 @@ def test_a_robot_at_rest_short_of_its_goal_is_stuck_whatever_d_min():
 def test_a_robot_at_its_goal_is_not_stuck():
     s = scenario([(0.0, 0.0)])
     path = np.vstack([drive((-10, 0), (-0.4, 0), 100), hold((-0.4, 0), 500)])
-    m = summarize(trace_of([path]), s, False, 0.0)
+    m = summarize(trace_of([path]), s, False, 0.0).to_dict()
     assert m["robots"]["r0"]["stuck_intervals"] == [] and not m["local_minimum"]
 
 
@@ -66,7 +66,7 @@ def test_a_parked_robot_does_not_hide_the_deadlock_of_the_others():
     r0 = np.vstack([drive((-10, 0), (0, 0), 100), hold((0, 0), n - 100)])
     r1 = np.vstack([drive((20, 5), (5, 5), 200), hold((5, 5), n - 200)])
     r2 = np.vstack([drive((-10, 5), (3.6, 5), 200), hold((3.6, 5), n - 200)])
-    m = summarize(trace_of([r0, r1, r2]), s, False, 0.0)
+    m = summarize(trace_of([r0, r1, r2]), s, False, 0.0).to_dict()
     assert m["robots"]["r0"]["reached"] and m["local_minimum"]
     (dead,) = m["deadlocks"]
     assert dead["robots"] == ["r1", "r2"]
@@ -83,7 +83,7 @@ def test_a_deadlock_of_some_robots_while_others_drive_on():
     angle = np.linspace(0, 12, n)
     r2 = np.column_stack([20 + 5 * np.cos(angle), 20 + 5 * np.sin(angle)])
     r3 = hold((-30.0, 0.0), n)
-    m = summarize(trace_of([r0, r1, r2, r3]), s, False, 0.0)
+    m = summarize(trace_of([r0, r1, r2, r3]), s, False, 0.0).to_dict()
     assert not m["local_minimum"]
     assert [d["robots"] for d in m["deadlocks"]] == [["r0", "r1"]]
     assert m["robots"]["r3"]["stuck_intervals"]
@@ -93,6 +93,6 @@ def test_robots_stuck_at_different_times_are_no_deadlock():
     s = scenario([(10.0, 0.0), (0.0, 0.0)])
     r0 = np.vstack([hold((4.0, 0.0), 100), drive((4.0, 0.0), (4.0, 9.0), 500)])
     r1 = np.vstack([drive((5.6, -9.0), (5.6, 0.3), 300), hold((5.6, 0.3), 300)])
-    m = summarize(trace_of([r0, r1]), s, False, 0.0)
+    m = summarize(trace_of([r0, r1]), s, False, 0.0).to_dict()
     assert m["deadlocks"] == []
     assert all(r["stuck_intervals"] for r in m["robots"].values())

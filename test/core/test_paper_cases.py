@@ -42,7 +42,7 @@ def test_case2_local_minimum_without_supervisor(tmp_path):
         assert longest >= 20.0, name
         assert robot["final_distance_to_goal"] > 10 * scenario.supervisor.d_min
     # speeds near zero over the common stuck period (the paper's figures 9-10)
-    from apf_multi.core.runner import Trace
+    from apf_multi.core.trace import Trace
 
     trace = Trace.load(trace_file)
     start = max(r["stuck_intervals"][0][0] for r in out["robots"].values())
@@ -57,7 +57,7 @@ def test_case2_supervisor_frees_both_and_holds_master_speed(tmp_path):
     assert out["supervisor"] is True
     assert all(r["reached"] for r in out["robots"].values())
     assert out["collisions"] == 0 and out["boosts"] > 0
-    from apf_multi.core.runner import Trace
+    from apf_multi.core.trace import Trace
 
     scenario = load_scenario(REPO / "config/case2.yaml")
     trace = Trace.load(trace_file)
@@ -82,7 +82,11 @@ def test_outcomes_are_not_a_knife_edge(change):
     for case, sup in (("case1", False), ("case2", False), ("case2", True)):
         s = load_scenario(REPO / f"config/{case}.yaml")
         part = getattr(s, section)
-        s = replace(s, **{section: replace(part, **{name: getattr(part, name) * factor})})
+        if section == "supervisor":  # its keys are the strategies' knobs
+            part = replace(part, values={**part.values, name: part.value(name) * factor})
+        else:
+            part = replace(part, **{name: getattr(part, name) * factor})
+        s = replace(s, **{section: part})
         result = run(s, supervisor=sup)
         dist = np.linalg.norm(result.trace.pose[-1, :, :2] - s.goals, axis=1)
         outcomes.append(bool(np.all(dist <= s.control.goal_tolerance)))

@@ -36,7 +36,7 @@ def outcome(data: dict, supervisor: bool) -> tuple[bool, bool, int]:
     """(every robot arrived, local minimum, collisions) of one headless run."""
     s = parse_scenario(data)
     r = run(s, supervisor=supervisor)
-    m = summarize(r.trace, s, r.supervisor, r.wall_time)
+    m = summarize(r.trace, s, r.supervisor, r.wall_time).to_dict()
     return all(x["reached"] for x in m["robots"].values()), m["local_minimum"], m["collisions"]
 
 
@@ -166,5 +166,5 @@ def test_small_robots_in_a_furnished_room_arrive_with_the_defaults():
 
     s = replace(s, supervisor=replace(s.supervisor, strategy="vortex_follow"))
     r = run(s)
-    m = summarize(r.trace, s, r.supervisor, r.wall_time)
+    m = summarize(r.trace, s, r.supervisor, r.wall_time).to_dict()
     assert all(x["reached"] for x in m["robots"].values()) and m["collisions"] == 0

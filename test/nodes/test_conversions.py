@@ -94,7 +94,7 @@ def test_robot_poses_cdr_is_a_real_pose_array() -> None:
     from geometry_msgs.msg import PoseArray
     from rclpy.serialization import deserialize_message, serialize_message
 
-    from apf_multi.core.runner import observe
+    from apf_multi.core.fleet import observe
     from apf_multi.nodes import conversions as conv
 
     rng = np.random.default_rng(1)
@@ -120,8 +120,8 @@ def test_odometry_and_commands_are_checked() -> None:
     from geometry_msgs.msg import Twist, TwistStamped
     from rclpy.serialization import serialize_message
 
+    from apf_multi.core.fleet import observe
     from apf_multi.core.frames import yaw_to_quaternion
-    from apf_multi.core.runner import observe
     from apf_multi.nodes import conversions as conv
 
     def odom(msg):
