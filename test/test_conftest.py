@@ -4,7 +4,6 @@ output, while the run goes on; passing and failing isolated tests report as if r
 
 from __future__ import annotations
 
-import os
 import textwrap
 from pathlib import Path
 
@@ -58,6 +57,16 @@ CASES = textwrap.dedent("""\
     """)
 
 
+def _alive(pid: int) -> bool:
+    """Is ``pid`` a live process? A killed orphan can stay a zombie for a moment, until
+    init reaps it: dead, not running (``kill -0`` still finds a zombie)."""
+    try:
+        state = Path(f"/proc/{pid}/status").read_text()
+    except FileNotFoundError:
+        return False
+    return "\nState:\tZ" not in state
+
+
 def test_isolated_crash_hang_and_orphan_fail_one_test_each(pytester: pytest.Pytester,
                                                            monkeypatch, tmp_path) -> None:
     pytester.makeconftest(Path(__file__).with_name("conftest.py").read_text())
@@ -78,5 +87,4 @@ def test_isolated_crash_hang_and_orphan_fail_one_test_each(pytester: pytest.Pyte
     assert "Fatal Python error: Segmentation fault" in text  # faulthandler's dump is kept
     assert "the test process hung (killed after" in text
     assert "left 1 process(es) running, stopped now" in text and "time.sleep(600)" in text
-    with pytest.raises(ProcessLookupError):  # the orphan was stopped, not left running
-        os.kill(int(orphan.read_text()), 0)
+    assert not _alive(int(orphan.read_text()))  # the orphan was stopped, not left running
