@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -24,6 +25,7 @@ import pytest
 from distributed import Client
 from test_sweep import ctrl_c_default
 
+import apf_multi
 from apf_multi.sweep import COLUMNS, SweepSpec, read_results, run_sweep
 
 CLI = [sys.executable, "-m", "apf_multi.cli", "sweep"]
@@ -63,11 +65,11 @@ class Cluster:
         self.address = json.loads(info.read_text())["address"]
         assert self.address.startswith("tcp://127.0.0.1:")
 
-    def start_worker(self, name: str) -> None:
+    def start_worker(self, name: str, env: dict[str, str] | None = None) -> None:
         self.workers[name] = _spawn(
             [*WORKER, self.address, *LOOPBACK, "--nthreads", "1", "--nworkers", "1",
              "--name", name, "--local-directory", str(self.folder / name),
-             "--death-timeout", "20"], self.folder / f"{name}.log")
+             "--death-timeout", "20"], self.folder / f"{name}.log", env)
 
     def client(self) -> Client:
         return Client(self.address, timeout=30, set_as_default=False)
@@ -88,10 +90,10 @@ class Cluster:
                 self.kill(proc)
 
 
-def _spawn(cmd: list[str], log: Path) -> subprocess.Popen:
+def _spawn(cmd: list[str], log: Path, env: dict[str, str] | None = None) -> subprocess.Popen:
     with log.open("w") as fh:
         return subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                start_new_session=True)
+                                start_new_session=True, env=env)
 
 
 @pytest.fixture
@@ -290,6 +292,33 @@ def test_ctrl_c_on_a_cluster_keeps_what_finished(cluster, tmp_path):
             time.sleep(0.1)
 
 
+def test_a_worker_with_other_code_is_refused_by_address(tmp_path):
+    """A host with another apf_multi (here a copy with one file edited) could give other
+    rows: the sweep refuses to start, naming the worker."""
+    copy = tmp_path / "other" / "apf_multi"
+    shutil.copytree(Path(apf_multi.__file__).parent, copy,
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    with (copy / "core" / "fields.py").open("a") as fh:
+        fh.write("# another version\n")
+    cluster = Cluster(tmp_path / "cluster")
+    cluster.folder.mkdir()
+    try:
+        cluster.start_scheduler()
+        cluster.start_worker("other", env={**os.environ, "PYTHONPATH": str(copy.parent)})
+        cluster.wait_for_workers(1)
+        with cluster.client() as client:
+            (address,) = client.scheduler_info()["workers"]
+        proc = subprocess.run(sweep_args(tmp_path / "res", cluster.address),
+                              capture_output=True, text=True, timeout=120)
+    finally:
+        cluster.stop()
+    assert proc.returncode == 2
+    assert proc.stderr.splitlines() == [
+        f"apf-multi: error: Dask worker(s) {address} run other apf_multi code or numpy than "
+        "this machine: install the same version on every host"]
+    assert not read_results(tmp_path / "res" / "results.csv")
+
+
 def free_port() -> int:
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
@@ -303,9 +332,9 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2(tmp_path):
                            "--scheduler", address], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 2
-    assert proc.stderr.splitlines() == [
-        f"apf-multi: error: cannot reach the Dask scheduler at {address} within 10 s "
-        f"(Timed out trying to connect to {address} after 10 s)"]
+    (line,) = proc.stderr.splitlines()  # one line; distributed's own reason in brackets
+    assert line.startswith(
+        f"apf-multi: error: cannot reach the Dask scheduler at {address} within 10 s (")
     assert time.monotonic() - began < 60
     assert not (tmp_path / "res" / "results.csv").exists() or not read_results(
         tmp_path / "res" / "results.csv")

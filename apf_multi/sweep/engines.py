@@ -164,7 +164,8 @@ class DaskEngine:
                                  f"{timeout:g} s: start one with `dask worker {address}`"
                                  ) from None
             self.fingerprint = code_fingerprint()
-            theirs = self.client.run(code_fingerprint)
+            # a worker whose apf_multi lacks this function answers with the exception
+            theirs = self.client.run(code_fingerprint, on_error="return")
             other = sorted(w for w, f in theirs.items() if f != self.fingerprint)
             if other:
                 raise SweepError(f"Dask worker(s) {', '.join(other)} run other apf_multi "
