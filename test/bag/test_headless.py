@@ -22,6 +22,10 @@ from apf_multi.errors import BagError
 
 SCENARIO = """\
 name: twobots
+# explicit gains: these runs were designed with fixed gains, not the scale-free
+# defaults a scenario without gains gets (apf_multi.core.scale)
+gains: {k_att: 1.0, eta_obstacle: 100.0, rho0_obstacle: 5.0, eta_robot: 100.0, rho0_robot: 5.0}
+control: {k_v: 0.5, k_w: 2.0, goal_tolerance: 0.5}
 step: 0.05
 duration: 15.0
 robots:
@@ -91,7 +95,7 @@ def test_status_replays_the_supervisor(result: RunResult, tmp_path: Path) -> Non
     bag = write_run_bag(result, tmp_path / "bag")
     status = [s for _, s in read_all(bag)["/supervisor/status"]]
     values = [{kv.key: kv.value for kv in s.status[0].values} for s in status]
-    assert set(values[0]) == set(msgs.STATUS_KEYS)
+    assert list(values[0]) == _supervisor_node_keys(result)
     assert {(v["master"], v["enabled"]) for v in values} == {("r1", "true")}
     assert status[0].status[0].name == "apf_multi: supervisor"
     boosted = np.array([v["boosting"] == "true" for v in values])
@@ -166,3 +170,41 @@ def test_cli_run_writes_a_bag(tmp_path: Path, capsys: pytest.CaptureFixture) -> 
     made = list((tmp_path / "bags").iterdir())
     assert len(made) == 1 and (made[0] / "metadata.yaml").exists()
     assert "bag written to" in capsys.readouterr().err
+
+
+def _supervisor_node_keys(result: RunResult) -> list[str]:
+    """The keys the supervisor NODE publishes (its own status(), not a shared constant)."""
+    import rclpy
+    from rclpy.context import Context
+
+    from apf_multi.nodes.supervisor import SupervisorNode
+
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        node = SupervisorNode(context=context, scenario=result.scenario)
+        try:
+            return list(node.status())
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_status_no_progress_as_the_supervisor_node_reports_it(tmp_path: Path) -> None:
+    """Head-on without the supervisor: both stall; no_progress names them once they have
+    come no PROGRESS_STEP closer for PROGRESS_WINDOW, and never before."""
+    from analysis_bags import DEADLOCK_SCENARIO
+
+    from apf_multi.bag.headless import PROGRESS_WINDOW
+
+    text = DEADLOCK_SCENARIO.replace("duration: 12.0", "duration: 45.0")
+    result = run(parse_scenario_text(text, "headon.yaml"))
+    bag = write_run_bag(result, tmp_path / "bag")
+    status = read_all(bag)["/supervisor/status"]
+    rows = [(t / 1e9, {kv.key: kv.value for kv in s.status[0].values}["no_progress"])
+            for t, s in status]
+    flagged = [t for t, v in rows if v == "robot1,robot2"]
+    assert flagged
+    assert all(v == "" for t, v in rows if t <= PROGRESS_WINDOW)
+    assert flagged[0] > PROGRESS_WINDOW
