@@ -93,6 +93,22 @@ def rows_of(out: Path) -> list[tuple[str, ...]]:
                       for r in csv.DictReader(fh))
 
 
+def differing_columns(a: Path, b: Path) -> dict[str, int]:
+    """Per column (wall_time aside), how many runs of ``a`` and ``b`` differ in it."""
+    def by_key(out: Path) -> dict[tuple[str, ...], dict[str, str]]:
+        with (out / "results.csv").open(newline="") as fh:
+            return {(r["family"], r["n"], r["strategy"], r["seed"]): r
+                    for r in csv.DictReader(fh)}
+
+    rows_a, rows_b = by_key(a), by_key(b)
+    counts: dict[str, int] = {}
+    for key in rows_a.keys() & rows_b.keys():
+        for column, value in rows_a[key].items():
+            if column != "wall_time" and rows_b[key][column] != value:
+                counts[column] = counts.get(column, 0) + 1
+    return dict(sorted(counts.items(), key=lambda kv: -kv[1]))
+
+
 def cli_sweep(code: Path, family: str, seeds: int, workers: int, out: Path) -> float:
     """Wall time of ``apf-multi sweep`` with the code under ``code`` (a fresh process)."""
     cmd = [sys.executable, "-m", "apf_multi.cli", "sweep", family, "--strategies", "all",
@@ -131,10 +147,13 @@ def old_vs_current(args: argparse.Namespace, tmp: Path, old_code: Path) -> None:
             if wall < best.get(name, float("inf")):
                 best[name], outs[name] = wall, out
     same = rows_of(outs["old"]) == rows_of(outs["current"])
+    differ = differing_columns(outs["old"], outs["current"])
     runs = len(rows_of(outs["current"]))
     print(f"   old {runs / best['old']:.2f} runs/s, current {runs / best['current']:.2f} "
           f"runs/s: current / old = {best['old'] / best['current']:.2f}x (target >= 10x)")
-    print(f"   rows equal (all columns but wall_time): {'yes' if same else 'NO'}")
+    print(f"   rows equal (all columns but wall_time): {'yes' if same else 'NO'}"
+          + ("" if same else " (rows differing per column: "
+             + ", ".join(f"{c} {k}" for c, k in differ.items()) + ")"))
 
 
 # ---------------------------------------------------------------------------------------
