@@ -1,17 +1,22 @@
-"""``apf-multi sweep FAMILY|all --strategies a,b|all --seeds N [--n N] [--workers N |
---scheduler tcp://HOST:PORT] --out DIR``: :func:`apf_multi.sweep.run_sweep` with a progress
-bar.
+"""``apf-multi sweep FAMILY|all --strategies a,b|all --seeds N [--n N] [--workers N]
+[--scheduler tcp://HOST:PORT] --out DIR``: the typed :func:`apf_multi.sweep.run_sweep` with a
+progress bar.
 
-Exit status: 0 complete, 130 Ctrl-C, 1 cluster lost mid-sweep (what finished is kept; the
-same command resumes), 2 what cannot start (one line, no traceback).
+Exit status: 0 complete, 130 Ctrl-C, 1 cluster lost mid-sweep (what finished is kept; the same
+command resumes), 2 what cannot start (one line, no traceback).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import logging
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from apf_multi.sweep import SweepProgress
 
 
 def add_parser(sub: Any) -> None:
@@ -29,13 +34,11 @@ def add_parser(sub: Any) -> None:
 
 
 def _quiet_distributed() -> None:
-    """distributed logs every lost connection and retry (with tracebacks) itself; this
-    command says it once. Its import sets its loggers' levels, so quiet them after it."""
-    import contextlib
-    import logging
-
+    """distributed logs every lost connection and retry (with tracebacks) itself; this command
+    says it once. Its import sets its loggers' levels, so quiet them after."""
     with contextlib.suppress(ImportError):
         import distributed  # noqa: F401
+
     for name in ["distributed", *logging.root.manager.loggerDict]:
         if name.split(".")[0] == "distributed":  # some have levels of their own
             logging.getLogger(name).setLevel(logging.CRITICAL)
@@ -45,13 +48,13 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from apf_multi.core.families import FAMILIES
-    from apf_multi.sweep import SweepProgress, SweepSpec, parse_names, run_sweep, strategy_names
+    from apf_multi.sweep import SweepSpec, parse_names, run_sweep, strategy_names
 
     spec = SweepSpec(parse_names(args.family, FAMILIES, "family"),
                      parse_names(args.strategies, strategy_names(), "strategy"),
                      args.seeds, Path(args.out), n=args.n, workers=args.workers,
                      scheduler=args.scheduler)
-    if spec.scheduler is not None:
+    if args.scheduler is not None:
         _quiet_distributed()
     bar: tqdm[Any] | None = None
 
