@@ -17,7 +17,7 @@ echo "== ruff check ($(ruff --version))"
 ruff check .
 
 echo "== mypy --strict ($(mypy --version)): the typed packages (settings in pyproject.toml)"
-mypy apf_multi/core apf_multi/bag apf_multi/wire apf_multi/sweep
+mypy apf_multi/core apf_multi/bag apf_multi/wire apf_multi/sweep apf_multi/fleet
 
 echo "== pytest (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE)"
 rc=0

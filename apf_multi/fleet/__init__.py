@@ -1,0 +1,7 @@
+"""A real fleet, without ROS: the fleet file (:mod:`.fleetfile`), planar frames
+(:mod:`.se2`) and health statuses (:mod:`.health`). The nodes in :mod:`apf_multi.nodes`
+subscribe, call these, and publish."""
+
+from apf_multi.fleet.fleetfile import FleetConfig, RobotWiring, load_fleet, parse_fleet
+
+__all__ = ["FleetConfig", "RobotWiring", "load_fleet", "parse_fleet"]
