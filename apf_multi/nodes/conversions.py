@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from apf_multi.core.frames import quaternion_to_yaw, yaw_to_quaternion
 from apf_multi.core.geometry import Obstacles
 from apf_multi.errors import UsageError
 from apf_multi.wire import markers as wire_markers
@@ -35,6 +36,7 @@ from apf_multi.wire.checks import (
     BadMessage,
     check_finite,
     check_frame,
+    check_quaternion,
 )
 from apf_multi.wire.markers import (
     CIRCLES_NS,
@@ -52,9 +54,10 @@ __all__ = [
     "POLYGONS_NS", "BadMessage", "CommandEncoder", "OdometryEncoder", "OdometryValues",
     "ScanValues", "check_finite", "check_frame", "command_from_cdr",
     "fill_odometry", "fill_scan", "goal_values", "make_command", "make_goal", "make_odometry",
-    "make_scan", "markers_to_obstacles", "markers_to_specs", "message_class",
+    "make_pose_with_covariance", "make_scan", "markers_to_obstacles", "markers_to_specs",
+    "message_class",
     "obstacles_to_markers", "odometry_from_cdr", "pose_array_cdr",
-    "pose_array_from_cdr", "scan_to_obstacles", "scan_values",
+    "pose_array_from_cdr", "pose_with_covariance_values", "scan_to_obstacles", "scan_values",
     "set_command_cdr", "set_stamp", "specs_to_obstacles", "stamp_to_ns", "status_type",
     "status_values", "twist_type",
 ]
@@ -155,6 +158,33 @@ def goal_values(msg: Any, frame: str) -> tuple[float, float]:
     check_finite((p.x, p.y, p.z), "goal position", MAX_COORDINATE)
     check_finite((q.x, q.y, q.z, q.w), "goal orientation", MAX_QUATERNION)
     return float(p.x), float(p.y)
+
+
+def pose_with_covariance_values(msg: Any, frame: str) -> tuple[int, float, float, float]:
+    """Checked ``(stamp_ns, x, y, yaw)`` of an rclpy PoseWithCovarianceStamped in ``frame``
+    (a localization estimate such as AMCL's ``amcl_pose``; the covariance is not used)."""
+    check_frame(msg.header.frame_id, frame, "pose")
+    p = msg.pose.pose.position
+    q = msg.pose.pose.orientation
+    check_finite((p.x, p.y, p.z), "pose position", MAX_COORDINATE)
+    quaternion = (float(q.x), float(q.y), float(q.z), float(q.w))
+    check_quaternion(quaternion, "pose orientation")
+    return (stamp_to_ns(msg.header.stamp), float(p.x), float(p.y),
+            float(quaternion_to_yaw(*quaternion)))
+
+
+def make_pose_with_covariance(x: float, y: float, yaw: float, frame: str,
+                              stamp_ns: int = 0) -> Any:
+    """An rclpy PoseWithCovarianceStamped (what AMCL publishes on ``amcl_pose``)."""
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+
+    msg = PoseWithCovarianceStamped()
+    msg.header.frame_id = frame
+    set_stamp(msg.header.stamp, stamp_ns)
+    msg.pose.pose.position.x, msg.pose.pose.position.y = float(x), float(y)
+    _, _, qz, qw = yaw_to_quaternion(yaw)
+    msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = float(qz), float(qw)
+    return msg
 
 
 def make_goal(x: float, y: float, frame: str, stamp_ns: int = 0) -> Any:
