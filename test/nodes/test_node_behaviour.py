@@ -267,3 +267,96 @@ def test_twist_stamped_lockstep(ros, tmp_path) -> None:
     assert len(odom_stamps) == sim.k + 1
     assert cmd_stamps == odom_stamps, "one command per sample, stamped with it"
     assert sim.summary(False).to_dict()["sim_time"] == pytest.approx(sim.k * 0.05)
+
+
+# -- the planner on a fleet file (issue 9): wiring over DDS; the decisions are unit tests in
+# test/fleet/test_planner_logic.py
+
+
+def _fleet_copy(tmp_path, tag: str):
+    """config/fleets/diff_drive.yaml with robots renamed TAG1..TAG3 (no cross-talk)."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "config/fleets/diff_drive.yaml").read_text()
+    path = tmp_path / f"{tag}.yaml"
+    path.write_text(re.sub(r"robot(\d)", tag + r"\1", text), encoding="utf-8")
+    return path
+
+
+def _rosout(node, name: str) -> list[str]:
+    """The /rosout messages of logger ``name``, as they come."""
+    from rcl_interfaces.msg import Log
+
+    lines: list[str] = []
+    node.create_subscription(Log, "/rosout", lambda m: lines.append(m.msg) if m.name == name
+                             else None, reliable(1000))
+    return lines
+
+
+def test_fleet_planner_wiring_frames_stamps_and_rate(ros, tmp_path) -> None:
+    """`-p fleet:=FILE` only: the diff_drive topics, `NAME/odom` frames accepted, a frame
+    not configured refused loudly (and the robot stops), TwistStamped stamped with the
+    node's current time, one command per control tick (20 Hz) whether driving or stopped."""
+    import time
+
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+
+    from apf_multi.nodes.planner import PlannerNode
+
+    tag = "fw"
+    path = _fleet_copy(tmp_path, tag)
+    pl = ros.add(PlannerNode(namespace=f"/{tag}2", context=ros.context,
+                             parameter_overrides=[_param("fleet", str(path))]))
+    test = ros.node("fw_test")
+    logs = _rosout(test, pl.get_logger().name)
+    pubs = {i: test.create_publisher(Odometry, f"/{tag}{i}/diff_drive_controller/odom",
+                                     reliable()) for i in (1, 2, 3)}
+    cmds: list[tuple[float, float, float, float]] = []  # wall, stamp, v, w
+
+    def on_cmd(m) -> None:
+        cmds.append((time.time(), m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
+                     m.twist.linear.x, m.twist.angular.z))
+
+    test.create_subscription(TwistStamped, f"/{tag}2/diff_drive_controller/cmd_vel", on_cmd,
+                             reliable(100))
+    assert ros.wait(lambda: all(p.get_subscription_count() for p in pubs.values()), 10)
+    frames = {1: f"{tag}1/odom", 2: f"{tag}2/odom", 3: f"{tag}3/odom"}
+
+    def feed(seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            stamp = time.time_ns() - 2 * 10**9  # another machine's clock, 2 s behind
+            for i, pub in pubs.items():  # each base at its odom origin
+                pub.publish(odometry(0.0, 0.0, 0.0, stamp, frame=frames[i]))
+            ros.spin_for(0.05)
+
+    feed(1.0)
+    assert cmds and cmds[-1][2] > 0.05, cmds[-3:]  # robot2 heads -y in map, its goal
+    assert abs(cmds[-1][1] - cmds[-1][0]) < 0.5, "TwistStamped not stamped with now"
+    frames[3] = "odom"  # robot3's controller without tf_frame_prefix: not the configured one
+    n0 = len(cmds)
+    t0 = time.time()
+    feed(1.0)
+    late = [c for c in cmds[n0:] if c[0] > t0 + 0.3]
+    assert late and all(c[2] == 0.0 and c[3] == 0.0 for c in late), late[:3]
+    assert pl.rejected[f"/{tag}3/diff_drive_controller/odom"] > 0
+    assert [m for m in logs if "expected 'fw3/odom'" in m], logs
+    assert len([m for m in logs if "unknown neighbours" in m and "fw3" in m]) == 1, logs
+    rate = len([c for c in cmds if c[0] > t0]) / (time.time() - t0)
+    assert 14 < rate < 26, f"{rate:.1f} commands/s, not one per 20 Hz tick"
+    frames[3] = f"{tag}3/odom"
+    feed(1.0)
+    assert cmds[-1][2] > 0.05, "did not resume with the configured frame"
+
+
+def test_fleet_master_planner_publishes_for_the_supervisor(ros, tmp_path) -> None:
+    """The master's planner (supervisor strategy paper) publishes on /MASTER/cmd_vel_nav."""
+    from apf_multi.nodes.planner import PlannerNode
+
+    path = _fleet_copy(tmp_path, "fm")
+    pl = ros.add(PlannerNode(namespace="/fm1", context=ros.context,
+                             parameter_overrides=[_param("fleet", str(path))]))
+    assert pl.cmd_pub.topic_name == "/fm1/cmd_vel_nav"
+    assert pl.names == ["fm1", "fm2", "fm3"] and pl.goal.tolist() == [6.0, 0.0]
