@@ -201,6 +201,9 @@ class PlannerLogic:
         self.history: list[deque[tuple[int, float, float, float]]] = [
             deque(maxlen=HISTORY) for _ in range(n)]
         self.pose = np.zeros((n, 3))  # every robot in the fleet frame (valid where known)
+        # what lockstep waits for besides the PoseArray: the others' odometry (and fixes)
+        self._lockstep_streams = [s for i, s in enumerate(self.odom) if i != me] + (
+            self.fixes if c.pose_source == "localization" else [])
         self.pending: int | None = None  # lockstep: stamp of the own odometry to answer
         self.stale_said = False
         self.unknown_said: tuple[str, ...] | None = None  # the unknown set last said
@@ -245,14 +248,13 @@ class PlannerLogic:
         stream = self.odom[i]
         verdict = stream.offer(odom.stamp_ns, now, self.wall())
         own = i == self.me
-        key = self._topic("odom", i)
         if verdict is Offer.LATE:
-            self.notes.reject(key, f"out of order (stamp {odom.stamp_ns} ns after "
-                                   f"{stream.stamp} ns)")
+            self.notes.reject(self._topic("odom", i), f"out of order (stamp "
+                              f"{odom.stamp_ns} ns after {stream.stamp} ns)")
             return None
         if verdict is Offer.RESTART and own:
-            self.notes.reject(f"{key} time", "time jumped back (a restarted simulation?): "
-                                             "resetting the stamps")
+            self.notes.reject(f"{self._topic('odom', i)} time", "time jumped back (a "
+                              "restarted simulation?): resetting the stamps")
             for s in (*self.odom, *self.fixes, self.snapshot, self.scan_stream):
                 if s is not stream:
                     s.forget()
@@ -393,10 +395,8 @@ class PlannerLogic:
         if c.pose_source in ("poses", "mocap"):
             snap = self.snapshot.stamp
             return snap >= stamp or (prev >= 0 and snap < prev)
-        streams = [s for i, s in enumerate(self.odom) if i != self.me]
-        if c.pose_source == "localization":
-            streams += self.fixes
-        return all(s.stamp >= stamp or (prev >= 0 and s.stamp < prev) for s in streams)
+        return all(s.stamp >= stamp or (prev >= 0 and s.stamp < prev)
+                   for s in self._lockstep_streams)
 
     def _scan_ready(self, stamp: int) -> bool:
         """Lockstep: is the scan of ``stamp`` in, when one is due? The next scan is expected
@@ -546,51 +546,59 @@ class PlannerLogic:
         return heard and self.fixes[j].heard if c.pose_source == "localization" else heard
 
     def _neighbour_problem(self, j: int, now: float) -> str:
-        """Why neighbour ``j`` is unknown ('' when it is known)."""
+        """Why neighbour ``j`` is unknown ('' when it is known). A localization fix needs
+        no freshness (a localizer may publish only when the robot moves; odometry carries
+        the pose on), only to have come and not been refused since."""
+        c = self.config
+        stream = self.snapshot if c.pose_source in ("poses", "mocap") else self.odom[j]
+        why = stream.why_not_fresh(now, c.neighbour_timeout)
+        if why:
+            return f"{stream.name}: {why}"
+        fix = self.fixes[j]
+        if c.pose_source == "localization" and (not fix.heard or fix.rejected is not None):
+            return f"{fix.name}: " + ("never heard" if not fix.heard
+                                      else f"last message rejected: {fix.rejected}")
+        return ""
+
+    def _unknown(self, now: float) -> list[int]:
+        """The neighbours that are unknown now (the fast check; reasons on demand)."""
         c, timeout = self.config, self.config.neighbour_timeout
         if c.pose_source in ("poses", "mocap"):
-            streams = [self.snapshot]
-        elif c.pose_source == "localization":
-            streams = [self.odom[j], self.fixes[j]]
-        else:
-            streams = [self.odom[j]]
-        for s in streams:
-            why = s.why_not_fresh(now, timeout)
-            if why:
-                return f"{s.name}: {why}"
-        return ""
+            if self.snapshot.fresh(now, timeout):
+                return []
+            return [j for j in range(c.n) if j != self.me]
+        bad = [j for j, s in enumerate(self.odom) if j != self.me and not s.fresh(now, timeout)]
+        if c.pose_source == "localization":
+            bad += [j for j, f in enumerate(self.fixes) if j != self.me and j not in bad
+                    and (not f.heard or f.rejected is not None)]
+        return bad
 
     def _neighbour_state(self, say: bool = True) -> tuple[BoolArray, float, str]:
         """``(known, cap, why)``: which robots' poses may enter the field, the speed cap
         (inf: none; 0: stop) and why it is not inf."""
         c = self.config
         now = self.clock()
-        known = np.zeros(c.n, dtype=bool)
-        problems: list[tuple[int, str]] = []
-        for j in range(c.n):
-            if j == self.me:
-                continue
-            why = self._neighbour_problem(j, now)
-            if why:
-                problems.append((j, why))
-            else:
-                known[j] = True
-        cap = math.inf
-        if problems:
-            if c.unknown_neighbour == "stop":
-                cap = 0.0
-            else:
-                for j, _ in problems:
-                    if self.neighbour_heard(j):
-                        known[j] = True  # its last pose still repels
-                    cap = min(cap, self._cap(j, now))
-        why = ""
-        if problems:
-            action = ("stopping" if cap <= 0.0 else f"speed capped at {cap:.3g} m/s"
-                      if cap < math.inf else "going on (far enough)")
-            why = "unknown neighbours: " + "; ".join(w for _, w in problems) + f" -> {action}"
+        known = np.ones(c.n, dtype=bool)
+        known[self.me] = False
+        unknown = self._unknown(now)
+        if not unknown:
+            if say and self.unknown_said:
+                self._say_unknown((), "")
+            return known, math.inf, ""
+        known[unknown] = False
+        cap = 0.0
+        if c.unknown_neighbour == "cap":
+            cap = math.inf
+            for j in unknown:
+                if self.neighbour_heard(j):
+                    known[j] = True  # its last pose still repels
+                cap = min(cap, self._cap(j, now))
+        action = ("stopping" if cap <= 0.0 else f"speed capped at {cap:.3g} m/s"
+                  if cap < math.inf else "going on (far enough)")
+        problems = [self._neighbour_problem(j, now) for j in unknown]
+        why = "unknown neighbours: " + "; ".join(problems) + f" -> {action}"
         if say:
-            self._say_unknown(tuple(w.split(":")[0] for _, w in problems), why)
+            self._say_unknown(tuple(c.names[j] for j in unknown), why)
         return known, cap, why
 
     def _cap(self, j: int, now: float) -> float:

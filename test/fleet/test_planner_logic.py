@@ -304,3 +304,19 @@ def test_lockstep_answer_is_stamped_with_its_sample_timer_answer_is_not():
     free.on_odometry(0, odom(7 * S, 0.0))
     assert free.tick().stamp_ns is None  # the node stamps it with its current time
     assert replace(free.tick(), stamp_ns=1).stamp_ns == 1
+
+
+def test_localization_fixes_need_no_freshness_odometry_carries_the_pose():
+    """AMCL publishes only when the robot moves: an old fix with fresh odometry is known."""
+    logic, clock, _ = make(pose_source="localization", frame="map", neighbour_timeout=0.5)
+    for i, (x, y) in enumerate([(0.0, 0.0), (5.0, 3.0)]):
+        logic.on_odometry(i, odom(S, 0.0))
+        logic.on_fix(i, Pose(S, "map", x, y, 0.0))
+    for k in range(1, 40):  # 2 s: odometry keeps coming, no new fix
+        clock.advance(0.05)
+        for i in range(2):
+            logic.on_odometry(i, odom(S + k * S // 20, 0.0))
+    cmd = logic.tick()
+    assert cmd.v > 0 and cmd.reason == ""
+    logic.reject("pose", 1, "pose: frame 'odom', expected 'map'")
+    assert "b pose: last message rejected" in logic.tick().reason
