@@ -360,3 +360,46 @@ def test_fleet_master_planner_publishes_for_the_supervisor(ros, tmp_path) -> Non
                              parameter_overrides=[_param("fleet", str(path))]))
     assert pl.cmd_pub.topic_name == "/fm1/cmd_vel_nav"
     assert pl.names == ["fm1", "fm2", "fm3"] and pl.goal.tolist() == [6.0, 0.0]
+
+
+def test_managed_planner_through_its_lifecycle_services(ros, tmp_path) -> None:
+    """-p managed:=true: unconfigured (no command topic) until configure; inactive = zero;
+    active drives; deactivate stops at once; cleanup removes the topics (as Nav2's
+    lifecycle_manager drives it)."""
+    import time
+
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from test_managed import Manager
+
+    from apf_multi.nodes.planner import PlannerNode
+
+    tag = "lm"
+    path = _fleet_copy(tmp_path, tag)
+    pl = ros.add(PlannerNode(namespace=f"/{tag}2", context=ros.context, parameter_overrides=[
+        _param("fleet", str(path)), _param("managed", True)]))
+    manager = Manager(ros, f"{tag}2/planner")
+    test = ros.node("lm_test")
+    got: list[float] = []
+    test.create_subscription(TwistStamped, f"/{tag}2/diff_drive_controller/cmd_vel",
+                             lambda m: got.append(m.twist.linear.x), reliable(100))
+    pubs = [test.create_publisher(Odometry, f"/{tag}{i}/diff_drive_controller/odom",
+                                  reliable()) for i in (1, 2, 3)]
+    timer = test.create_timer(0.05, lambda: [p.publish(odometry(
+        0.0, 0.0, 0.0, time.time_ns(), frame=f"{tag}{i}/odom")) for i, p in
+        zip((1, 2, 3), pubs, strict=True)])
+    assert manager.state() == "unconfigured"
+    ros.spin_for(0.3)
+    assert got == [] and pl.count_publishers(f"/{tag}2/diff_drive_controller/cmd_vel") == 0
+    assert manager.transition("configure") and manager.state() == "inactive"
+    assert ros.wait(lambda: len(got) >= 5, timeout=5)
+    assert set(got) == {0.0}
+    assert manager.transition("activate")
+    assert ros.wait(lambda: got[-1] > 0.05, timeout=5), got[-5:]
+    n = len(got)
+    assert manager.transition("deactivate")
+    assert ros.wait(lambda: len(got) >= n + 3, timeout=5)
+    assert set(got[n:]) == {0.0}, got[n:]
+    assert manager.transition("cleanup") and manager.state() == "unconfigured"
+    assert pl.cmd_pub is None
+    test.destroy_timer(timer)
