@@ -1,49 +1,62 @@
 """Master supervisor node: the paper's non-minimum speed algorithm between the master's
-planner and its base, Nav2-style (``/MASTER/cmd_vel_nav`` -> supervisor -> ``/MASTER/cmd_vel``).
+planner and its base, Nav2-style (``/MASTER/cmd_vel_nav`` -> supervisor -> the base's
+``cmd_vel``). A thin node: it subscribes, calls :class:`apf_multi.fleet.supervisor.
+SupervisorLogic` (every decision: the rule and its gate, freshness, out-of-order and rewound
+stamps, inputs that never came, status) and publishes.
 
-Every command from the master's planner goes out at once; its linear speed passes through
-:class:`apf_multi.core.supervisor.MasterSupervisor` with the master's distance to its goal
-from ``/MASTER/odom`` (the odometry with the command's stamp when TwistStamped and still
-held, else the latest). The rule is applied only while the master is driving (not yet
-within ``goal_tolerance``: the headless runner's order) and ``enabled``; with stale master
-odometry (older than ``odom_timeout``, receipt time) it stops boosting and passes the
-planner's command through, saying so once. Odometry older than the last master sample
-(by < 1 s) is dropped; a bigger step back (a restarted simulation) resets the stuck detector.
-It runs ``paper`` only: for a scenario whose strategy runs in the planners (``vmin_all``,
-``vortex``, ``vortex_follow``) ``enabled`` defaults to false, a pass-through relay.
+Wiring, one of:
 
-If this node dies, nothing reaches ``/MASTER/cmd_vel`` any more and the base's watchdog (the
-simulator's ``cmd_timeout``) stops the master: it stops, it does not fall back to the plain
-planner command (test/faults/test_node_death.py).
+* ``fleet:=FILE`` (a fleet file, :mod:`apf_multi.fleet.fleetfile`): the master, the robots,
+  goals, gains and strategy, and for each robot its odometry topic, QoS, frame and where
+  that frame sits in the fleet frame (``odom_origin``); the master's planner output
+  (``FleetConfig.planner_output``) is read and the master's ``cmd_vel`` topic (Twist or
+  TwistStamped, its QoS) written. Poses go into the fleet frame by the file's pose source:
+  odometry composed with ``odom_origin``, localization (``PoseWithCovarianceStamped`` in the
+  fleet frame, speed from odometry) or motion capture (one ``PoseArray``). When the fleet's
+  strategy runs in the planners (or the supervisor is disabled) the master's planner drives
+  its base itself and this node only watches and reports.
+* ``scenario:=FILE`` or parameters: ``/NAME/odom`` in ``odom_frame``,
+  ``/MASTER/{input_topic}`` -> ``/MASTER/{output_topic}``, reliable QoS (the simulator's).
 
-It also follows every robot's odometry and goal to report, on ``/supervisor/status``
-(diagnostic_msgs/DiagnosticArray, or std_msgs/String with JSON where that package is
-missing), the keys master, enabled, boosting, boosts, done, stuck (names, by
-:class:`apf_multi.core.supervisor.StuckDetector`) and reached (names).
+Every command from the master's planner goes out at once (one out per one in, never a
+burst); TwistStamped goes out stamped with this node's clock now. If this node dies, nothing
+reaches the master's base any more and its watchdog stops it (test/faults/test_node_death.py).
+
+Reports: ``/supervisor/status`` (diagnostic_msgs/DiagnosticArray, the keys of
+:data:`apf_multi.wire.names.STATUS_KEYS`; level WARN and a message saying so when master
+odometry or commands are missing or stale, or a robot is stuck), ``/diagnostics`` at 1 Hz
+(master odometry, commands, the rule, the fleet, QoS), and the log: no master odometry or no
+commands within ``silence`` s (wall), and every incompatible-QoS event naming topic and
+policy (:mod:`apf_multi.nodes.qos`).
+
+Lifecycle: ``managed:=true`` makes it a lifecycle node as Nav2's (:mod:`apf_multi.nodes.managed`):
+configure creates the topics, activate relays; inactive, it sends zero for every command;
+deactivate sends one zero.
 """
 
 from __future__ import annotations
 
-import json
 import math
-from collections import OrderedDict
+import struct
 from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from apf_multi.core import strategies
 from apf_multi.core.scenario import SupervisorSpec
-from apf_multi.core.supervisor import (
-    MasterSupervisor,
-    ProgressTracker,
-    StuckDetector,
-    StuckParams,
-)
+from apf_multi.core.supervisor import StuckParams
+from apf_multi.fleet.fleetfile import FleetConfig, load_fleet
+from apf_multi.fleet.health import HealthStatus, Level, status
+from apf_multi.fleet.se2 import compose
+from apf_multi.fleet.supervisor import SupervisorConfig, SupervisorLogic, output_stamp
 from apf_multi.nodes import Rejections
 from apf_multi.nodes import conversions as conv
+from apf_multi.nodes.diagnostics import DiagnosticsPublisher
+from apf_multi.nodes.managed import MANAGED_DESCRIPTION, MANAGED_PARAM, Managed
 from apf_multi.nodes.params import (
     Param,
     ParameterError,
@@ -52,35 +65,68 @@ from apf_multi.nodes.params import (
     names_check,
     ros_name,
 )
+from apf_multi.nodes.qos import QosWatch
+from apf_multi.wire.cdr import HEADER_SIZE, byte_order, split_stamp
+from apf_multi.wire.names import STATUS_NAME, base_frame
+from apf_multi.wire.poses import decode_pose_array, decode_pose_stamped
+from apf_multi.wire.twist import CommandEncoder
 
-STAMP_HISTORY = 16  # master odometry samples kept to match stamped commands
-PROGRESS_STEP = 0.5  # m closer to the goal that counts as progress (status no_progress)
+CHECK_PERIOD = 0.1  # s, wall: how often the inputs' silence is looked at
 
 
-class SupervisorNode(Rejections, Node):
-    """The master's supervisor (``scenario``: an already loaded one, as for the planner)."""
+@dataclass(frozen=True)
+class Wire:
+    """Where one robot's pose and speed come from."""
+
+    odom_topic: str
+    odom_qos: str
+    odom_frame: str
+    origin: tuple[float, float, float]  # the odometry frame's pose in the fleet frame
+    pose_topic: str = ""  # localization (PoseWithCovarianceStamped in the fleet frame)
+    pose_qos: str = "reliable"
+
+
+class SupervisorNode(Managed, Rejections, Node):
+    """The master's supervisor (``scenario`` / ``fleet``: already loaded ones, for tests and
+    the bring-up)."""
 
     def __init__(self, *, node_name: str = "supervisor", namespace: str | None = None,
-                 parameter_overrides=None, context=None, scenario=None) -> None:
-        super().__init__(node_name, namespace=namespace, context=context,
-                         parameter_overrides=parameter_overrides or [])
-        head = declare(self, [Param("scenario", "", "scenario YAML for defaults ('' = none)",
-                                    read_only=True)])
-        s = scenario if scenario is not None else load_scenario_param(head["scenario"])
+                 parameter_overrides: Any = None, context: Any = None, scenario: Any = None,
+                 fleet: FleetConfig | None = None) -> None:
+        Node.__init__(self, node_name, namespace=namespace, context=context,
+                      parameter_overrides=parameter_overrides or [])
+        head = declare(self, [
+            Param("scenario", "", "scenario YAML for defaults ('' = none)", read_only=True),
+            Param("fleet", "", "fleet file: robots, topics, QoS, frames, goals, strategy "
+                  "('' = none; then scenario and the topic parameters)", read_only=True),
+            Param(MANAGED_PARAM, False, MANAGED_DESCRIPTION, read_only=True),
+        ])
+        if fleet is None and head["fleet"]:
+            if head["scenario"] or scenario is not None:
+                raise ParameterError(f"{self.get_fully_qualified_name()}: give fleet or "
+                                     "scenario, not both")
+            fleet = load_fleet(head["fleet"])
+        self.fleet = fleet
+        s = fleet.scenario if fleet is not None else (
+            scenario if scenario is not None else load_scenario_param(head["scenario"]))
         self.scenario = s
+        if fleet is not None and fleet.master is None:
+            raise ParameterError(f"{fleet.source}: robots: no robot is the master "
+                                 "(master: true): nothing to supervise")
         m = s.master_index if s is not None else None
         master_default = s.names[m] if m is not None else "robot1"
         sup = s.supervisor if s is not None else SupervisorSpec()
         stuck = s.stuck if s is not None else StuckParams()
         pos = {"lo": 0.0, "hi": 1e9, "positive": True}
+        enabled_default = (bool(sup.enabled and not strategies.get(sup.strategy).in_planners)
+                           if s is not None else True)
         p = declare(self, [
             Param("master", master_default, "the master robot's name", read_only=True,
                   check=ros_name),
             Param("robots", list(s.names) if s is not None else [], "every robot's name, for "
                   "the status ('' = the master only)", read_only=True, check=names_check,
                   type_="string_array"),
-            Param("enabled", bool(sup.enabled and not strategies.get(sup.strategy).in_planners)
-                  if s is not None else True,
+            Param("enabled", enabled_default,
                   "apply the non-minimum speed rule, else pass the command through "
                   "(default: the scenario's supervisor.enabled, false when its strategy "
                   "runs in the planners)"),
@@ -92,21 +138,26 @@ class SupervisorNode(Rejections, Node):
                   lo=-conv.MAX_COORDINATE, hi=conv.MAX_COORDINATE, optional=True),
             Param("goal_tolerance", float(s.control.goal_tolerance) if s else 0.5,
                   "a robot this close to its goal has reached it (m)", **pos),
-            Param("odom_timeout", 0.5, "stale master odometry (s, node clock) -> stop "
-                  "boosting; 0 = never", lo=0.0, hi=3600.0),
+            Param("odom_timeout", float(fleet.timeout) if fleet is not None else 0.5,
+                  "stale master odometry (s, node clock) -> stop boosting; 0 = never "
+                  "(default: the fleet's timeout, else 0.5)", lo=0.0, hi=3600.0),
+            Param("silence", 1.0, "no master odometry or no command for this long (s, wall) "
+                  "is reported on the status and in the log", lo=0.05, hi=3600.0,
+                  read_only=True),
             Param("stuck_speed_fraction", float(stuck.speed_fraction), "stuck: |v| below this "
                   "fraction of v_max ...", lo=0.0, hi=1.0, positive=True),
             Param("stuck_window", float(stuck.window), "... for this long (s)", **pos),
             Param("progress_window", 30.0, "status key no_progress: robots that came no "
                   "PROGRESS_STEP closer to their goal for this long (sim s; e.g. jostled in a "
                   "crowd, never slow enough to count as stuck); 0 = off", lo=0.0, hi=1e6),
-            Param("cmd_vel_stamped", False, "commands are TwistStamped (else Twist)",
-                  read_only=True),
-            Param("odom_frame", "odom", "frame of odometry and goals", read_only=True),
-            Param("input_topic", "cmd_vel_nav", "the master planner's command, under /MASTER",
-                  read_only=True),
-            Param("output_topic", "cmd_vel", "the master base's command, under /MASTER",
-                  read_only=True),
+            Param("cmd_vel_stamped", False, "commands are TwistStamped (else Twist; with "
+                  "fleet: the master's command type)", read_only=True),
+            Param("odom_frame", "odom", "frame of odometry and goals (with fleet: the "
+                  "fleet's frames)", read_only=True),
+            Param("input_topic", "cmd_vel_nav", "the master planner's command, under /MASTER "
+                  "(with fleet: the fleet's planner output)", read_only=True),
+            Param("output_topic", "cmd_vel", "the master base's command, under /MASTER "
+                  "(with fleet: the master's cmd_vel topic)", read_only=True),
             Param("status_topic", "/supervisor/status", "status topic", read_only=True),
             Param("status_rate", 5.0, "status messages per second (node clock)", lo=0.0,
                   hi=1000.0, positive=True, read_only=True),
@@ -117,231 +168,427 @@ class SupervisorNode(Rejections, Node):
         if self.master not in names:
             raise ParameterError(f"{self.get_fully_qualified_name()}: master {self.master!r} "
                                  f"is not in robots {names}")
+        if fleet is not None:
+            unknown = [n for n in [*names, self.master] if n not in fleet.names]
+            if unknown:
+                raise ParameterError(f"{self.get_fully_qualified_name()}: {unknown} not in "
+                                     f"the fleet {fleet.source} ({', '.join(fleet.names)})")
         self.names = names
-        self.n = n = len(names)
+        self.n = len(names)
         self.mi = names.index(self.master)
-        self.frame = p["odom_frame"]
-        self.stamped = bool(p["cmd_vel_stamped"])
-        self.goals = np.full((n, 2), np.nan)
-        v_max = np.full(n, 2.0)
+        self._wire_up()
+        self.logic: SupervisorLogic | None = None
+        self._entities: list[Any] = []
+        self._init_rejections()
+        self._init_managed(bool(head[MANAGED_PARAM]))
+
+    # -- wiring from the fleet file or the parameters -----------------------------------
+
+    def _wire_up(self) -> None:
+        p, fleet, master = self.p, self.fleet, self.master
+        if fleet is None:
+            self.frame = p["odom_frame"]
+            self.stamped = bool(p["cmd_vel_stamped"])
+            self.pose_source = "odom"
+            self.wires = [Wire(f"/{name}/odom", "reliable", self.frame, (0.0, 0.0, 0.0))
+                          for name in self.names]
+            self.input_topic = f"/{master}/{p['input_topic']}"
+            self.output_topic = f"/{master}/{p['output_topic']}"
+            self.cmd_qos = "reliable"
+            self.cmd_frame = base_frame(master)
+            self.poses_topic, self.poses_qos = "", "reliable"
+            return
+        self.frame = fleet.frame
+        mw = fleet.robot(master)
+        self.stamped = mw.stamped
+        self.pose_source = fleet.pose_source
+        self.wires = [Wire(w.odom_topic, w.qos("odom"), w.odom_frame, tuple(w.odom_origin),
+                           w.pose_topic, w.qos("pose"))
+                      for w in (fleet.robot(name) for name in self.names)]
+        self.input_topic = fleet.planner_output(master)
+        self.output_topic = mw.cmd_vel_topic
+        self.cmd_qos = mw.qos("cmd_vel")
+        self.cmd_frame = mw.base_frame
+        self.poses_topic, self.poses_qos = fleet.poses_topic, fleet.poses_qos
+        # the order of PoseArray poses is the fleet's robots' order
+        self.pose_rows = [fleet.names.index(name) for name in self.names]
+
+    @property
+    def relay(self) -> bool:
+        """False when the master's planner publishes on the base's topic itself."""
+        return self.input_topic != self.output_topic
+
+    def _config(self) -> SupervisorConfig:
+        p, s = self.p, self.scenario
+        goals = np.full((self.n, 2), np.nan)
+        v_max = np.full(self.n, 2.0)
         if s is not None:
-            for i, name in enumerate(names):
+            for i, name in enumerate(self.names):
                 if name in s.names:
                     j = s.names.index(name)
-                    self.goals[i] = s.goals[j]
+                    goals[i] = s.goals[j]
                     v_max[i] = s.robots[j].v_max
         if math.isfinite(p["goal_x"]) and math.isfinite(p["goal_y"]):
-            self.goals[self.mi] = (p["goal_x"], p["goal_y"])
-        self.rule = MasterSupervisor(p["v_min"], p["d_min"])
-        self.detector = StuckDetector(StuckParams(p["stuck_speed_fraction"], p["stuck_window"]),
-                                      v_max, p["d_min"])
-        self.speed = np.zeros(n)
-        self.position = np.full((n, 2), np.nan)
-        self.reached = np.zeros(n, dtype=bool)
-        self.stuck = np.zeros(n, dtype=bool)
-        self.progress = ProgressTracker(n, PROGRESS_STEP)  # odometry stamps, s
-        self.no_progress = np.zeros(n, dtype=bool)
-        self.master_active = True
-        self.master_received: float | None = None
-        self.master_distance = math.nan
-        self.distance_at: OrderedDict[int, float] = OrderedDict()
-        self.boosting = False
-        self.stale_said = False
-        self._init_rejections()
+            goals[self.mi] = (p["goal_x"], p["goal_y"])
+        pose_topic = {"odom": self.wires[self.mi].odom_topic,
+                      "localization": self.wires[self.mi].pose_topic,
+                      "mocap": self.poses_topic}.get(self.pose_source, "")
+        return SupervisorConfig(
+            tuple(self.names), self.master, goals, v_max, enabled=bool(p["enabled"]),
+            v_min=p["v_min"], d_min=p["d_min"], goal_tolerance=p["goal_tolerance"],
+            odom_timeout=p["odom_timeout"],
+            stuck=StuckParams(p["stuck_speed_fraction"], p["stuck_window"]),
+            progress_window=p["progress_window"], silence=p["silence"],
+            pose_topic=pose_topic,
+            pose_kind="odometry" if self.pose_source == "odom" else "pose",
+            input_topic=self.input_topic, output_topic=self.output_topic, relay=self.relay)
 
-        from geometry_msgs.msg import PoseStamped
+    # -- lifecycle ------------------------------------------------------------------------
+
+    def on_configure_node(self) -> None:
+        from geometry_msgs.msg import PoseArray, PoseStamped, PoseWithCovarianceStamped
         from nav_msgs.msg import Odometry
 
-        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.logic = SupervisorLogic(self._config(), self._now)
+        self.qos = QosWatch(self, f"{self.get_name()}: qos")
+        self.sim_time = bool(self.get_parameter("use_sim_time").value)
         cmd_type = conv.twist_type(self.stamped)
-        base = f"/{self.master}"
-        # The output appears once the input has a publisher: a lockstep simulator waits for
-        # a publisher on every cmd_vel, so it then waits for the whole chain, not just us.
-        self._out_args = (cmd_type, f"{base}/{p['output_topic']}", reliable)
-        self.out_pub = None
-        self.in_sub = self.create_subscription(cmd_type, f"{base}/{p['input_topic']}",
-                                               self._on_cmd, reliable, raw=True)
-        self._chain_timer = self.create_timer(0.02, self._chain, clock=Clock(
-            clock_type=ClockType.STEADY_TIME))
-        for i, name in enumerate(names):
-            self.create_subscription(Odometry, f"/{name}/odom",
-                                     lambda data, i=i: self._on_odom(i, data), reliable,
-                                     raw=True)
-            self.create_subscription(PoseStamped, f"/{name}/goal_pose",
-                                     lambda msg, i=i: self._on_goal(i, msg), reliable)
+        self.zero = CommandEncoder(self.stamped, self.cmd_frame)
+        self.out_pub: Any = None
+        self._chain_timer: Any = None
+        add = self._entities.append
+        if self.relay:
+            self.in_sub = self.qos.create_subscription(cmd_type, self.input_topic, self._on_cmd,
+                                                       self.cmd_qos, raw=True)
+            add(self.in_sub)
+            # The output appears once the input has a publisher: a lockstep simulator waits
+            # for a publisher on every cmd_vel, so it then waits for the whole chain.
+            self._chain_timer = self.create_timer(0.02, self._chain, clock=steady)
+            add(self._chain_timer)
+        for i, w in enumerate(self.wires):
+            add(self.qos.create_subscription(
+                Odometry, w.odom_topic, lambda data, i=i: self._on_odom(i, data), w.odom_qos,
+                raw=True))
+            if self.pose_source == "localization":
+                add(self.qos.create_subscription(
+                    PoseWithCovarianceStamped, w.pose_topic,
+                    lambda data, i=i: self._on_pose(i, data), w.pose_qos, raw=True))
+            add(self.create_subscription(PoseStamped, f"/{self.names[i]}/goal_pose",
+                                         lambda msg, i=i: self._on_goal(i, msg),
+                                         conv_reliable()))
+        if self.pose_source == "mocap":
+            add(self.qos.create_subscription(PoseArray, self.poses_topic, self._on_poses,
+                                             self.poses_qos, raw=True))
         self.status_msg_type = conv.status_type()
-        self.status_pub = self.create_publisher(self.status_msg_type, p["status_topic"],
-                                                reliable)
-        self.create_timer(1.0 / p["status_rate"], self.publish_status)
+        self.status_pub = self.create_publisher(self.status_msg_type, self.p["status_topic"],
+                                                conv_reliable())
+        add(self.status_pub)
+        add(self.create_timer(1.0 / self.p["status_rate"], self.publish_status))
+        add(self.create_timer(CHECK_PERIOD, self._check, clock=steady))
+        self.diagnostics = DiagnosticsPublisher(self, self.health)
+        add(self.diagnostics.timer)
+        add(self.diagnostics.pub)
+        chain = (f"{self.input_topic} -> {self.output_topic}" if self.relay else
+                 f"watching only ({self.input_topic} is the base's topic: the planners run "
+                 f"the strategy {self.scenario.supervisor.strategy if self.scenario else '?'})")
+        pose = {"odom": f"odometry {self.wires[self.mi].odom_topic} "
+                        f"({self.wires[self.mi].odom_qos}, frame {self.wires[self.mi].odom_frame})",
+                "localization": f"pose {self.wires[self.mi].pose_topic} "
+                                f"({self.wires[self.mi].pose_qos}, frame {self.frame})",
+                "mocap": f"poses {self.poses_topic} ({self.poses_qos}, frame {self.frame})"
+                }[self.pose_source]
         self.get_logger().info(
-            f"master {self.master}: {base}/{p['input_topic']} -> {base}/{p['output_topic']}, "
-            f"v_min {p['v_min']:g} m/s until within d_min {p['d_min']:g} m")
+            f"master {self.master}: {chain} ({conv.twist_type(self.stamped).__name__}, "
+            f"{self.cmd_qos}); master {pose}; v_min {self.p['v_min']:g} m/s until within "
+            f"d_min {self.p['d_min']:g} m" + ("" if self.p["enabled"] else " (rule disabled)"))
+
+    def on_activate_node(self) -> None:
+        pass
+
+    def on_deactivate_node(self) -> None:
+        if self.relay:
+            self._send_zero()
+
+    def on_cleanup_node(self) -> None:
+        for entity in reversed(self._entities):
+            self._destroy(entity)
+        self._entities.clear()
+        if getattr(self, "out_pub", None) is not None:
+            self.destroy_publisher(self.out_pub)
+        self.out_pub = None
+        self._chain_timer = None
+        self.logic = None
+
+    def _destroy(self, entity: Any) -> None:
+        from rclpy.publisher import Publisher
+        from rclpy.subscription import Subscription
+        from rclpy.timer import Timer
+
+        if isinstance(entity, Timer):
+            self.destroy_timer(entity)
+        elif isinstance(entity, Subscription):
+            self.destroy_subscription(entity)
+        elif isinstance(entity, Publisher):
+            self.destroy_publisher(entity)
+
+    # -- the output ---------------------------------------------------------------------
 
     def _chain(self) -> None:
         if self.in_sub.get_publisher_count() > 0:
             self._open_output()
 
-    def _open_output(self) -> None:
+    def _open_output(self) -> Any:
         if self.out_pub is None:
-            self.out_pub = self.create_publisher(*self._out_args)
+            self.out_pub = self.qos.create_publisher(conv.twist_type(self.stamped),
+                                                     self.output_topic, self.cmd_qos)
         if self._chain_timer is not None:
             self.destroy_timer(self._chain_timer)
             self._chain_timer = None
+        return self.out_pub
+
+    def _now_ns(self) -> int:
+        return int(self.get_clock().now().nanoseconds)
+
+    def _send_zero(self) -> None:
+        self._open_output().publish(self.zero.encode(0.0, 0.0, self._now_ns()))
+        if self.logic is not None:
+            self.logic.sent()
 
     # -- parameters -----------------------------------------------------------------------
 
-    def _on_param(self, name: str, value) -> None:
+    def _on_param(self, name: str, value: Any) -> None:
         self.p[name] = value
+        logic = self.logic
+        if logic is None:
+            return
         if name == "v_min":
-            self.rule.v_min = float(value)
+            logic.set_v_min(value)
         elif name == "d_min":
-            self.rule.d_min = float(value)
-            self.detector.d_min = float(value)
+            logic.set_d_min(value)
+        elif name == "enabled":
+            logic.enabled = bool(value)
+        elif name == "goal_tolerance":
+            logic.goal_tolerance = float(value)
+        elif name == "odom_timeout":
+            logic.odom_timeout = float(value)
+        elif name == "progress_window":
+            logic.progress_window = float(value)
         elif name in ("goal_x", "goal_y"):
             x, y = self.p["goal_x"], self.p["goal_y"]
             if math.isfinite(x) and math.isfinite(y):
-                self._set_goal(self.mi, x, y)
-        elif name == "stuck_speed_fraction":
-            self.detector.params = StuckParams(float(value), self.detector.params.window)
-        elif name == "stuck_window":
-            self.detector.params = StuckParams(self.detector.params.speed_fraction, float(value))
+                logic.set_goal(self.mi, x, y)
+        elif name in ("stuck_speed_fraction", "stuck_window"):
+            logic.set_stuck(StuckParams(self.p["stuck_speed_fraction"],
+                                        self.p["stuck_window"]))
 
     # -- inputs ---------------------------------------------------------------------------
 
     def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return float(self.get_clock().now().nanoseconds) * 1e-9
 
     def _on_odom(self, i: int, data: bytes) -> None:
+        logic, w = self.logic, self.wires[i]
+        if logic is None:
+            return
         try:
-            o = conv.odometry_from_cdr(data, self.frame)
+            o = conv.odometry_from_cdr(data, w.odom_frame)
         except conv.BadMessage as exc:
-            self._reject(f"/{self.names[i]}/odom", str(exc))
+            self._reject(w.odom_topic, str(exc))
             return
-        self.position[i] = (o.x, o.y)
-        self.speed[i] = o.v
-        dx, dy = o.x - self.goals[i, 0], o.y - self.goals[i, 1]
-        d = math.sqrt(dx * dx + dy * dy)  # as the core's goal_distances (hypot rounds apart)
-        tol = self.p["goal_tolerance"]
-        if d <= tol:
-            self.reached[i] = True
-        t = o.stamp_ns * 1e-9
-        self.progress.update(t, np.float64(d), rows=i)
-        window = self.p["progress_window"]
-        self.no_progress[i] = bool(window > 0 and not self.reached[i]
-                                   and self.progress.stalled(t)[i] > window)
-        if i != self.mi:
+        if self.pose_source != "odom":
+            logic.on_speed(i, o.v)
             return
-        last = next(reversed(self.distance_at), None)
-        if last is not None and o.stamp_ns < last:
-            if last - o.stamp_ns < 1_000_000_000:
-                self._reject(f"/{self.names[i]}/odom", "out of order")
-                return
-            self._reject(f"/{self.names[i]}/odom time", "time jumped back (a restarted "
-                         "simulation?): resetting the stuck detector")
-            self.distance_at.clear()
-            self.detector.reset()
-        self.master_distance = d
-        if d <= tol:
-            self.master_active = False
-        self.distance_at[o.stamp_ns] = d
-        while len(self.distance_at) > STAMP_HISTORY:
-            self.distance_at.popitem(last=False)
-        self.master_received = self._now()
-        if self.stale_said:
-            self.stale_said = False
-            self.get_logger().info("master odometry is back")
-        distance = np.linalg.norm(self.position - self.goals, axis=1)
-        known = np.isfinite(distance)
-        stuck = self.detector.update(o.stamp_ns * 1e-9, self.speed,
-                                     np.where(known, distance, 0.0))
-        self.stuck = stuck & known
+        x, y = o.x, o.y
+        if w.origin != (0.0, 0.0, 0.0):
+            x, y, _ = (float(c) for c in compose(w.origin, (o.x, o.y, o.yaw)))
+        self._pose_result(i, w.odom_topic, logic.on_odom(i, x, y, o.v, o.stamp_ns))
 
-    def _on_goal(self, i: int, msg) -> None:
+    def _on_pose(self, i: int, data: bytes) -> None:
+        """Localization: PoseWithCovarianceStamped (its pose laid out as PoseStamped's)."""
+        logic, topic = self.logic, self.wires[i].pose_topic
+        if logic is None:
+            return
+        try:
+            stamp, _, x, y, _ = decode_pose_stamped(data, self.frame)
+        except conv.BadMessage as exc:
+            self._reject(topic, str(exc).replace("goal", "pose", 1))
+            return
+        self._pose_result(i, topic, logic.on_pose(i, x, y, stamp))
+
+    def _on_poses(self, data: bytes) -> None:
+        """Motion capture: one PoseArray in the fleet frame, the fleet's robots in order."""
+        logic = self.logic
+        if logic is None:
+            return
+        try:
+            stamp, frame, pose = decode_pose_array(data)
+            conv.check_frame(frame, self.frame, "poses")
+            if len(pose) != len(self.fleet.names if self.fleet else self.names):
+                raise conv.BadMessage(f"poses: {len(pose)} poses for "
+                                      f"{len(self.fleet.names if self.fleet else self.names)} "
+                                      "robots")
+        except conv.BadMessage as exc:
+            self._reject(self.poses_topic, str(exc))
+            return
+        for i, row in enumerate(self.pose_rows):
+            self._pose_result(i, self.poses_topic,
+                              logic.on_pose(i, float(pose[row, 0]), float(pose[row, 1]), stamp))
+
+    def _pose_result(self, i: int, topic: str, reason: str | None) -> None:
+        logic = self.logic
+        assert logic is not None
+        if reason is not None:
+            self._reject(topic, reason)
+        if logic.rewinds != getattr(self, "_rewinds_seen", 0):
+            self._rewinds_seen = logic.rewinds
+            self.rejected[f"{topic} time"] += 1
+        self._flush()
+
+    def _on_goal(self, i: int, msg: Any) -> None:
+        if self.logic is None:
+            return
         try:
             x, y = conv.goal_values(msg, self.frame)
         except conv.BadMessage as exc:
             self._reject(f"/{self.names[i]}/goal_pose", str(exc))
             return
-        self._set_goal(i, x, y)
-
-    def _set_goal(self, i: int, x: float, y: float) -> None:
-        self.goals[i] = (x, y)
-        self.reached[i] = False
-        self.progress.forget(i)
-        self.no_progress[i] = False
-        if i == self.mi:  # a new goal is a new run of the algorithm
-            self.master_active = True
-            self.rule.done = False
-            self.distance_at.clear()
-            self.detector.reset()
-
-    def master_stale(self) -> bool:
-        timeout = self.p["odom_timeout"]
-        if self.master_received is None:
-            return True
-        # a negative age is a clock that went back (a restarted simulation): stale too
-        return timeout > 0 and not 0.0 <= self._now() - self.master_received <= timeout
+        self.logic.set_goal(i, x, y)
 
     def _on_cmd(self, data: bytes) -> None:
-        try:
-            v, w, stamp = conv.command_from_cdr(data, self.stamped)
-        except conv.BadMessage as exc:
-            self._reject(f"/{self.master}/{self.p['input_topic']}", str(exc))
+        logic = self.logic
+        if logic is None:
             return
-        enabled = bool(self.p["enabled"])
-        driving = self.master_active and math.isfinite(self.goals[self.mi, 0])
-        stale = enabled and driving and self.master_stale()
-        if stale and not self.stale_said and self.master_received is not None:
-            self.stale_said = True
-            self.get_logger().warning("master odometry is stale: not boosting, "
-                                      "passing the planner's command through")
-        d = self.distance_at.get(stamp, self.master_distance) if stamp is not None \
-            else self.master_distance
-        v, boosted = self.rule.command(v, d, enabled=enabled, driving=driving and not stale)
-        # the planner's message itself, its linear speed replaced when boosted
-        out = conv.set_command_cdr(data, self.stamped, v) if boosted else data
-        self._open_output()
-        self.out_pub.publish(out)
-        if boosted != self.boosting:
-            self.boosting = boosted
+        try:
+            v, _, stamp = conv.command_from_cdr(data, self.stamped)
+        except conv.BadMessage as exc:
+            self._reject(self.input_topic, str(exc))
+            return
+        decision = logic.on_command(v, stamp)
+        if not self.active:  # a managed node that is inactive: the base stays stopped
+            out = self.zero.encode(0.0, 0.0, self._now_ns())
+        else:
+            # the planner's message itself, its linear speed replaced when boosted
+            out = conv.set_command_cdr(data, self.stamped, decision.v) if decision.boosted \
+                else data
+            if self.stamped:
+                out = restamp(out, output_stamp(stamp, self._now_ns(), self.sim_time))
+        self._open_output().publish(out)
+        logic.sent()
+        self._flush()
+        if decision.changed:
             self.publish_status()
+
+    def _check(self) -> None:
+        if self.logic is not None and self.logic.check():
+            self.publish_status()
+        self._flush()
+
+    def _flush(self) -> None:
+        """Log what the logic has to say."""
+        if self.logic is None:
+            return
+        for notice in self.logic.drain_notices():
+            # (rclpy refuses two severities from one call site: two calls)
+            if notice.level == "warning":
+                self.get_logger().warning(notice.text)
+            else:
+                self.get_logger().info(notice.text)
+
+    # -- compatibility views of the logic's state (tests, the bring-up) --------------------
+
+    @property
+    def rule(self) -> Any:
+        """The paper's rule with its counters (MasterSupervisor)."""
+        assert self.logic is not None
+        return self.logic.rule
+
+    @property
+    def boosting(self) -> bool:
+        return self.logic is not None and self.logic.boosting
+
+    @property
+    def master_received(self) -> float | None:
+        return self.logic.master_received if self.logic is not None else None
+
+    def master_stale(self) -> bool:
+        return self.logic.master_stale() if self.logic is not None else True
+
+    @property
+    def stuck(self) -> np.ndarray:
+        return self.logic.stuck if self.logic is not None else np.zeros(self.n, bool)
+
+    @property
+    def no_progress(self) -> np.ndarray:
+        return self.logic.no_progress if self.logic is not None else np.zeros(self.n, bool)
+
+    @property
+    def goals(self) -> np.ndarray:
+        return self.logic.goals if self.logic is not None else self._config().goals
 
     # -- status ---------------------------------------------------------------------------
 
     def status(self) -> dict[str, str]:
-        names = np.array(self.names)
-        return {
-            "master": self.master,
-            "enabled": str(bool(self.p["enabled"])).lower(),
-            "boosting": str(self.boosting).lower(),
-            "boosts": str(self.rule.boosts),
-            "done": str(self.rule.done).lower(),
-            "stuck": ",".join(names[self.stuck]),
-            "reached": ",".join(names[self.reached]),
-            "no_progress": ",".join(names[self.no_progress]),
-        }
+        """``/supervisor/status`` key/values."""
+        assert self.logic is not None
+        return self.logic.status_values()
+
+    def status_message(self) -> str:
+        assert self.logic is not None
+        message = self.logic.status_message()
+        if self.qos.latest:
+            message += "; " + self.qos.health().message
+        if self.managed and not self.active:
+            message += f"; {self.lifecycle_state}: sending zero"
+        return message
 
     def publish_status(self) -> None:
-        values = self.status()
-        if self.status_msg_type.__name__ == "String":
-            self.status_pub.publish(self.status_msg_type(data=json.dumps(values)))
+        if self.logic is None:
             return
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
+        values = self.status()
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
         st = DiagnosticStatus()
-        st.name = "apf_multi: supervisor"
+        st.name = STATUS_NAME
         st.hardware_id = self.master
-        stuck = values["stuck"]
-        st.level = DiagnosticStatus.WARN if stuck else DiagnosticStatus.OK
-        st.message = ("stale master odometry" if self.stale_said else
-                      "boosting" if self.boosting else "done" if self.rule.done else "watching")
-        if stuck:
-            st.message += f"; stuck: {stuck}"
+        level = max(self.logic.status_level(), Level.ERROR if self.qos.latest else Level.OK)
+        st.level = bytes([int(level)])
+        st.message = self.status_message()
         st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         msg.status = [st]
         self.status_pub.publish(msg)
+
+    def health(self) -> list[HealthStatus]:
+        """The ``/diagnostics`` statuses."""
+        if self.logic is None:
+            return []
+        out = self.logic.health(prefix=self.get_name())
+        out.append(self.qos.health())
+        if self.managed:
+            out.append(status(f"{self.get_name()}: lifecycle",
+                              Level.OK if self.active else Level.WARN, self.lifecycle_state,
+                              self.master, state=self.lifecycle_state))
+        if self.rejected:
+            out.append(status(f"{self.get_name()}: rejected input", Level.WARN,
+                              f"{sum(self.rejected.values())} message(s) rejected", self.master,
+                              **{k: v for k, v in self.rejected.items()}))
+        return out
+
+
+def conv_reliable() -> Any:
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def restamp(data: bytes, stamp_ns: int) -> bytes:
+    """A serialized TwistStamped (any message starting with a Header) with its stamp set."""
+    order = byte_order(data, "velocity command")
+    buf = bytearray(data)
+    struct.pack_into(order + "iI", buf, HEADER_SIZE, *split_stamp(stamp_ns))
+    return bytes(buf)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
