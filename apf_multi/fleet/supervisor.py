@@ -183,7 +183,7 @@ class SupervisorLogic:
         if d <= tol:
             self.reached[i] = True
         t = stamp_ns * 1e-9
-        self.progress.update(t, np.float64(d), rows=i)
+        self.progress.update(t, np.array(d), rows=i)
         window = self.progress_window
         self.no_progress[i] = bool(window > 0 and not self.reached[i]
                                    and self.progress.stalled(t)[i] > window)

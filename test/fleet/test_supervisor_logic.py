@@ -1,0 +1,168 @@
+"""SupervisorLogic without ROS: the rule's gate, freshness, order and rewinds, inputs that
+never came, output stamps and the status, each decided in microseconds with fake clocks."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from apf_multi.core.supervisor import StuckParams
+from apf_multi.fleet.health import Level
+from apf_multi.fleet.supervisor import (
+    MAX_CLOCK_LAG_S,
+    SupervisorConfig,
+    SupervisorLogic,
+    output_stamp,
+)
+from apf_multi.wire.names import STATUS_KEYS
+
+S = 1_000_000_000
+
+
+class Clock:
+    """A settable clock (seconds)."""
+
+    def __init__(self, t: float = 0.0) -> None:
+        self.t = t
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def make(names=("m", "b"), goals=((20.0, 0.0), (20.0, 6.0)), **kwargs):
+    node, wall = Clock(100.0), Clock(5.0)
+    config = SupervisorConfig(tuple(names), names[0], np.array(goals, float),
+                              np.full(len(names), 1.0), v_min=0.5, d_min=1.0,
+                              odom_timeout=0.3, pose_topic="/m/odom", input_topic="/m/nav",
+                              output_topic="/m/cmd", **kwargs)
+    return SupervisorLogic(config, node, wall), node, wall
+
+
+def test_boosts_on_fresh_odometry_passes_through_on_stale_and_says_so_once() -> None:
+    logic, node, _ = make()
+    logic.on_odom(0, 0.0, 0.0, 0.0, 1 * S)
+    d = logic.on_command(0.1, None)
+    assert d.v == pytest.approx(0.6) and d.boosted and d.changed
+    node.t += 0.5  # older than odom_timeout
+    d = logic.on_command(0.1, None)
+    assert (d.v, d.boosted, d.changed) == (0.1, False, True)
+    logic.on_command(0.1, None)
+    texts = [n.text for n in logic.drain_notices()]
+    assert sum("stale" in t for t in texts) == 1, texts
+    logic.on_odom(0, 0.0, 0.0, 0.0, 2 * S)
+    assert any("back" in n.text for n in logic.drain_notices())
+    assert logic.on_command(0.1, None).v == pytest.approx(0.6)
+    assert logic.status_values()["boosts"] == "2"
+
+
+def test_a_clock_that_went_back_is_stale() -> None:
+    logic, node, _ = make()
+    logic.on_odom(0, 0.0, 0.0, 0.0, 1 * S)
+    node.t -= 10.0
+    assert logic.master_stale()
+
+
+def test_never_boosts_without_odometry_or_when_disabled_or_arrived() -> None:
+    logic, _, _ = make()
+    assert logic.on_command(0.1, None).v == 0.1  # no odometry ever
+    off, _, _ = make(enabled=False)
+    off.on_odom(0, 0.0, 0.0, 0.0, S)
+    assert off.on_command(0.1, None).v == 0.1
+    there, _, _ = make()
+    there.on_odom(0, 19.8, 0.0, 0.0, S)  # within goal_tolerance: done driving
+    assert there.on_command(0.1, None).v == 0.1
+
+
+def test_a_stamped_command_uses_the_distance_at_its_stamp() -> None:
+    """d_min is 1 m: the sample at 1 s is 0.5 m from the goal (rule ends), the later one
+    far; a command stamped 1 s uses the near one."""
+    logic, _, _ = make()
+    logic.on_odom(0, 0.0, 0.0, 0.0, S)
+    logic.on_odom(0, 19.5, 0.0, 0.0, 2 * S)
+    logic.master_active = True  # (reached latches; keep driving for the check)
+    logic.on_odom(0, 0.0, 0.0, 0.0, 3 * S)
+    assert logic.on_command(0.1, 3 * S).boosted
+    assert not logic.on_command(0.1, 2 * S).boosted and logic.rule.done
+
+
+def test_out_of_order_refused_and_a_rewind_resets_the_stuck_detector() -> None:
+    logic, _, _ = make(stuck=StuckParams(0.05, 5.0))
+    for t in np.arange(50.0, 52.0, 0.1):
+        assert logic.on_odom(0, 0.0, 0.0, 0.0, int(t * S)) is None
+    assert not logic.stuck[0]
+    for t in np.arange(1.0, 7.05, 0.1):
+        logic.on_odom(0, 0.0, 0.0, 0.0, int(t * S))
+    assert logic.stuck[0], "stuck detector kept the old (later) start time"
+    assert logic.rewinds == 1
+    assert logic.on_odom(0, 0.0, 0.0, 0.0, int(6.95 * S)) == "out of order"
+    assert logic.rewinds == 1
+
+
+def test_missing_inputs_are_said_within_the_silence_and_on_the_status() -> None:
+    logic, _, wall = make(silence=1.0)
+    assert not logic.check()
+    assert logic.status_message() == "watching" and logic.status_level() == Level.OK
+    wall.t += 1.05
+    assert logic.check()  # changed: publish the status now
+    texts = [n.text for n in logic.drain_notices()]
+    assert any("no master odometry on /m/odom" in t for t in texts), texts
+    assert any("no commands from the master's planner on /m/nav" in t for t in texts), texts
+    assert logic.status_message() == "no master odometry on /m/odom"
+    assert logic.status_level() == Level.WARN
+    health = {h.name: h for h in logic.health()}
+    assert health["supervisor: master odometry"].level == Level.ERROR
+    assert health["supervisor: commands"].level == Level.WARN
+    assert not logic.check()  # said once
+    logic.on_odom(0, 0.0, 0.0, 0.0, S)
+    assert any("receiving again" in n.text for n in logic.drain_notices())
+    assert logic.status_message() == "no commands from the master's planner on /m/nav"
+    logic.on_command(0.0, None)
+    assert logic.status_message() == "boosting"
+    wall.t += 1.5  # odometry silent again (wall): said again
+    assert logic.check() and logic.silent["odom"] and logic.silent["cmd"]
+
+
+def test_a_watching_supervisor_does_not_wait_for_commands() -> None:
+    logic, _, wall = make(relay=False)
+    logic.on_odom(0, 0.0, 0.0, 0.0, S)
+    wall.t += 0.9
+    logic.on_odom(0, 0.0, 0.0, 0.0, 2 * S)
+    wall.t += 0.9
+    assert not logic.check() and not logic.silent["cmd"]
+    assert all("commands" not in h.name for h in logic.health())
+
+
+def test_output_stamp_is_the_node_clock() -> None:
+    now = 500 * S
+    assert output_stamp(100 * S, now, sim_time=False) == now  # old planner stamp
+    assert output_stamp(None, now, sim_time=True) == now
+    assert output_stamp(now + S // 2, now, sim_time=False) == now  # wall: never ahead
+    # sim time: our /clock lags the sample the planner answered (lockstep)
+    assert output_stamp(now + S // 20, now, sim_time=True) == now + S // 20
+    assert output_stamp(now + int(2 * MAX_CLOCK_LAG_S * S), now, sim_time=True) == now
+
+
+def test_status_values_keys_and_fleet_state() -> None:
+    logic, _, _ = make(stuck=StuckParams(0.05, 1.0))
+    for k in range(30):
+        logic.on_odom(1, 20.0, 6.0, 0.0, k * S // 10)  # b at its goal
+        logic.on_odom(0, 0.0, 0.0, 0.0, k * S // 10)  # m still, far: stuck
+    values = logic.status_values()
+    assert tuple(values) == STATUS_KEYS
+    assert values["reached"] == "b" and values["stuck"] == "m"
+    assert logic.status_message().endswith("; stuck: m")
+    fleet = {h.name: h for h in logic.health()}["supervisor: fleet"]
+    assert fleet.level == Level.WARN and fleet.value("stuck") == "m"
+
+
+def test_a_new_goal_restarts_the_rule() -> None:
+    logic, _, _ = make()
+    logic.on_odom(0, 19.2, 0.0, 0.0, S)  # within d_min, short of the goal tolerance
+    assert not logic.on_command(0.1, None).boosted
+    assert logic.rule.done and logic.master_active
+    logic.set_goal(0, 40.0, 0.0)
+    logic.on_odom(0, 19.2, 0.0, 0.0, 2 * S)
+    assert not logic.rule.done and logic.on_command(0.1, None).boosted
+    assert math.isclose(logic.master_distance, 20.8)
