@@ -11,8 +11,10 @@ microseconds:
 * **Master odometry freshness**, by the node clock (receipt time; a negative age, a clock
   that went back, is stale too): stale odometry stops the boosting (the planner's command
   passes), said once, and "back" said once. Out-of-order samples (older than the last by
-  less than :data:`REWIND_S`) are refused; a bigger step back (a restarted simulation)
-  resets the stuck detector.
+  less than :data:`~apf_multi.fleet.streams.REWIND_NS`) are refused; a bigger step back (a
+  restarted simulation) resets the stuck detector: the rules of
+  :class:`~apf_multi.fleet.streams.OdomStream`, the planners' too. A rejected message (wrong
+  frame, NaN) leaves the master's pose stale until a good one comes.
 * **Inputs that never came**, by the wall clock: no master odometry, or no command from the
   master's planner, within :attr:`SupervisorConfig.silence` seconds of start (or since the
   last one) is said once in the log (a notice) and on the status, so a supervisor whose
@@ -43,11 +45,11 @@ from apf_multi.core.supervisor import (
 )
 from apf_multi.core.types import FloatArray
 from apf_multi.fleet.health import HealthStatus, Level, status
+from apf_multi.fleet.streams import OdomStream, Offer
 from apf_multi.wire.status import status_values
 
 STAMP_HISTORY = 16  # master odometry samples kept to match stamped commands
 PROGRESS_STEP = 0.5  # m closer to the goal that counts as progress (status no_progress)
-REWIND_S = 1.0  # an odometry stamp this much older than the last: time restarted
 MAX_CLOCK_LAG_S = 1.0  # sim time: a command stamped this much ahead of our clock keeps it
 
 
@@ -134,15 +136,13 @@ class SupervisorLogic:
         self.progress = ProgressTracker(n, PROGRESS_STEP)
         self.no_progress = np.zeros(n, dtype=bool)
         self.master_active = True
-        self.master_received: float | None = None  # node clock
+        self.stream = OdomStream(config.master)  # the master's pose: order, freshness
         self.master_distance = math.nan
         self.distance_at: OrderedDict[int, float] = OrderedDict()
         self.boosting = False
         self.stale_said = False
         self.started_wall = wall()
-        self.odom_wall: float | None = None  # wall time of the last master odometry
         self.cmd_wall: float | None = None  # ... of the last command in
-        self.odom_count = 0
         self.cmd_in = 0
         self.cmd_out = 0
         self.silent: dict[str, bool] = {"odom": False, "cmd": False}
@@ -189,10 +189,11 @@ class SupervisorLogic:
                                    and self.progress.stalled(t)[i] > window)
         if i != self.mi:
             return None
-        last = next(reversed(self.distance_at), None)
-        if last is not None and stamp_ns < last:
-            if last - stamp_ns < REWIND_S * 1e9:
-                return "out of order"
+        last = self.stream.stamp
+        verdict = self.stream.offer(stamp_ns, self.clock(), self.wall())
+        if verdict is Offer.LATE:
+            return "out of order"
+        if verdict is Offer.RESTART:
             self.rewinds += 1
             self._say("warning", f"master {self.config.pose_kind} time jumped back "
                                  f"{(last - stamp_ns) * 1e-9:.3f} s (a restarted simulation?): "
@@ -205,9 +206,6 @@ class SupervisorLogic:
         self.distance_at[stamp_ns] = d
         while len(self.distance_at) > STAMP_HISTORY:
             self.distance_at.popitem(last=False)
-        self.master_received = self.clock()
-        self.odom_wall = self.wall()
-        self.odom_count += 1
         if self.stale_said:
             self.stale_said = False
             self._say("info", "master odometry is back")
@@ -217,6 +215,17 @@ class SupervisorLogic:
         stuck = self.detector.update(t, self.speed, np.where(known, distance, 0.0))
         self.stuck = stuck & known
         return None
+
+    @property
+    def master_received(self) -> float | None:
+        """Node-clock time the last master pose was used (None: never)."""
+        return self.stream.received
+
+    def reject(self, i: int, reason: str) -> None:
+        """Robot ``i``'s pose message could not be used (the node's decoder said why): the
+        master's pose is then stale until a good one comes."""
+        if i == self.mi:
+            self.stream.reject(reason)
 
     def set_goal(self, i: int, x: float, y: float) -> None:
         self.goals[i] = (x, y)
@@ -230,11 +239,9 @@ class SupervisorLogic:
             self.detector.reset()
 
     def master_stale(self) -> bool:
-        if self.master_received is None:
-            return True
-        timeout = self.odom_timeout
-        # a negative age is a clock that went back (a restarted simulation): stale too
-        return timeout > 0 and not 0.0 <= self.clock() - self.master_received <= timeout
+        # never heard, rejected since, older than odom_timeout, or a negative age (the
+        # clock went back: a restarted simulation)
+        return not self.stream.fresh(self.clock(), self.odom_timeout)
 
     def on_command(self, v: float, stamp_ns: int | None) -> Decision:
         """The master planner's command (linear speed ``v``, stamp if TwistStamped)."""
@@ -244,7 +251,7 @@ class SupervisorLogic:
         enabled = self.enabled
         driving = self.master_active and math.isfinite(self.goals[self.mi, 0])
         stale = enabled and driving and self.master_stale()
-        if stale and not self.stale_said and self.master_received is not None:
+        if stale and not self.stale_said and self.stream.heard:
             self.stale_said = True
             self._say("warning", "master odometry is stale: not boosting, passing the "
                                  "planner's command through")
@@ -276,7 +283,7 @@ class SupervisorLogic:
     def silence(self, what: str) -> float:
         """Wall seconds since input ``what`` (odom | cmd) was last heard (since start when
         never)."""
-        last = self.odom_wall if what == "odom" else self.cmd_wall
+        last = self.stream.received_wall if what == "odom" else self.cmd_wall
         return self.wall() - (self.started_wall if last is None else last)
 
     def check(self) -> bool:
@@ -290,7 +297,7 @@ class SupervisorLogic:
             if quiet and not self.silent[what]:
                 self.silent[what] = True
                 changed = True
-                never = (self.odom_count if what == "odom" else self.cmd_in) == 0
+                never = (self.stream.count if what == "odom" else self.cmd_in) == 0
                 self._say("warning", f"no {self._input_name(what)} "
                           + (f"in the {self.silence(what):.1f} s since start"
                              if never else f"for {self.silence(what):.1f} s")
@@ -337,18 +344,19 @@ class SupervisorLogic:
     def health(self, prefix: str = "supervisor") -> list[HealthStatus]:
         """The ``/diagnostics`` statuses: master odometry, commands, the rule, the fleet."""
         c = self.config
-        age = (self.clock() - self.master_received if self.master_received is not None
-               else math.inf)
+        age = self.stream.age(self.clock())
         if self.silent["odom"]:
             odom_level, odom_msg = Level.ERROR, f"no {self._input_name('odom')}"
-        elif self.master_received is None:
-            odom_level, odom_msg = Level.WARN, "waiting for master odometry"
+        elif not self.stream.heard:
+            odom_level, odom_msg = Level.WARN, f"waiting for master {c.pose_kind}"
         elif self.master_stale():
-            odom_level, odom_msg = Level.WARN, "master odometry is stale"
+            why = self.stream.why_not_fresh(self.clock(), self.odom_timeout)
+            odom_level, odom_msg = Level.WARN, f"master {c.pose_kind}: {why}"
         else:
-            odom_level, odom_msg = Level.OK, "master odometry fresh"
+            odom_level, odom_msg = Level.OK, f"master {c.pose_kind} fresh"
         out = [status(f"{prefix}: master odometry", odom_level, odom_msg, c.master,
-                      topic=c.pose_topic, received=self.odom_count, age_s=age,
+                      topic=c.pose_topic, received=self.stream.count,
+                      age_s=math.inf if age is None else age,
                       silent_s=self.silence("odom"))]
         if c.relay:
             if self.silent["cmd"]:

@@ -395,6 +395,8 @@ class SupervisorNode(Managed, Rejections, Node):
             o = conv.odometry_from_cdr(data, w.odom_frame)
         except conv.BadMessage as exc:
             self._reject(w.odom_topic, str(exc))
+            if self.pose_source == "odom":
+                logic.reject(i, str(exc))
             return
         if self.pose_source != "odom":
             logic.on_speed(i, o.v)
@@ -413,6 +415,7 @@ class SupervisorNode(Managed, Rejections, Node):
             stamp, _, x, y, _ = decode_pose_stamped(data, self.frame)
         except conv.BadMessage as exc:
             self._reject(topic, str(exc).replace("goal", "pose", 1))
+            logic.reject(i, str(exc))
             return
         self._pose_result(i, topic, logic.on_pose(i, x, y, stamp))
 
@@ -430,6 +433,7 @@ class SupervisorNode(Managed, Rejections, Node):
                                       "robots")
         except conv.BadMessage as exc:
             self._reject(self.poses_topic, str(exc))
+            logic.reject(self.mi, str(exc))
             return
         for i, row in enumerate(self.pose_rows):
             self._pose_result(i, self.poses_topic,

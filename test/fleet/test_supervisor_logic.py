@@ -166,3 +166,13 @@ def test_a_new_goal_restarts_the_rule() -> None:
     logic.on_odom(0, 19.2, 0.0, 0.0, 2 * S)
     assert not logic.rule.done and logic.on_command(0.1, None).boosted
     assert math.isclose(logic.master_distance, 20.8)
+
+
+def test_a_rejected_master_pose_stops_the_boost_until_a_good_one() -> None:
+    logic, _, _ = make()
+    logic.on_odom(0, 0.0, 0.0, 0.0, S)
+    logic.reject(0, "odometry: frame 'odom', expected 'm/odom'")
+    assert logic.master_stale() and not logic.on_command(0.1, None).boosted
+    logic.reject(1, "not the master")  # a neighbour's bad message changes nothing here
+    logic.on_odom(0, 0.0, 0.0, 0.0, 2 * S)
+    assert logic.on_command(0.1, None).boosted
