@@ -136,7 +136,11 @@ class SupervisorLogic:
         self.progress = ProgressTracker(n, PROGRESS_STEP)
         self.no_progress = np.zeros(n, dtype=bool)
         self.master_active = True
-        self.stream = OdomStream(config.master)  # the master's pose: order, freshness
+        # every robot's pose: order, restarts, freshness (the master's gates the rule; an
+        # unknown neighbour stops the boost, as it stops the planners)
+        self.streams = [OdomStream(name) for name in config.names]
+        self.stream = self.streams[self.mi]
+        self.unknown_said: tuple[str, ...] = ()
         self.master_distance = math.nan
         self.distance_at: OrderedDict[int, float] = OrderedDict()
         self.boosting = False
@@ -176,6 +180,11 @@ class SupervisorLogic:
     def on_pose(self, i: int, x: float, y: float, stamp_ns: int) -> str | None:
         """Robot ``i``'s pose in the fleet frame at ``stamp_ns`` (odometry, localization or
         motion capture). Returns why it was refused (None: used)."""
+        stream = self.streams[i]
+        last = stream.stamp
+        verdict = stream.offer(stamp_ns, self.clock(), self.wall())
+        if verdict is Offer.LATE:
+            return "out of order"
         self.position[i] = (x, y)
         dx, dy = x - self.goals[i, 0], y - self.goals[i, 1]
         d = math.sqrt(dx * dx + dy * dy)  # as the core's goal_distances (hypot rounds apart)
@@ -189,10 +198,6 @@ class SupervisorLogic:
                                    and self.progress.stalled(t)[i] > window)
         if i != self.mi:
             return None
-        last = self.stream.stamp
-        verdict = self.stream.offer(stamp_ns, self.clock(), self.wall())
-        if verdict is Offer.LATE:
-            return "out of order"
         if verdict is Offer.RESTART:
             self.rewinds += 1
             self._say("warning", f"master {self.config.pose_kind} time jumped back "
@@ -223,9 +228,8 @@ class SupervisorLogic:
 
     def reject(self, i: int, reason: str) -> None:
         """Robot ``i``'s pose message could not be used (the node's decoder said why): the
-        master's pose is then stale until a good one comes."""
-        if i == self.mi:
-            self.stream.reject(reason)
+        robot is then unknown (stale) until a good one comes."""
+        self.streams[i].reject(reason)
 
     def set_goal(self, i: int, x: float, y: float) -> None:
         self.goals[i] = (x, y)
@@ -255,12 +259,33 @@ class SupervisorLogic:
             self.stale_said = True
             self._say("warning", "master odometry is stale: not boosting, passing the "
                                  "planner's command through")
+        unknown = self.unknown_robots() if enabled and driving and not stale else []
+        self._say_unknown(unknown)
         d = (self.distance_at.get(stamp_ns, self.master_distance) if stamp_ns is not None
              else self.master_distance)
-        out, boosted = self.rule.command(v, d, enabled=enabled, driving=driving and not stale)
+        out, boosted = self.rule.command(v, d, enabled=enabled,
+                                         driving=driving and not stale and not unknown)
         changed = boosted != self.boosting
         self.boosting = boosted
         return Decision(out, boosted, changed)
+
+    def unknown_robots(self) -> list[tuple[str, str]]:
+        """The other robots whose pose is not fresh (never heard, stale, rejected), with
+        why: the master's planner stops (or slows) for them, so the rule must not push it."""
+        now, timeout = self.clock(), self.odom_timeout
+        return [(s.name, s.why_not_fresh(now, timeout)) for j, s in enumerate(self.streams)
+                if j != self.mi and not s.fresh(now, timeout)]
+
+    def _say_unknown(self, unknown: list[tuple[str, str]]) -> None:
+        names = tuple(name for name, _ in unknown)
+        if names == self.unknown_said:
+            return
+        if names:
+            self._say("warning", "not boosting: " + "; ".join(f"{n} {why}" for n, why in unknown)
+                      + " (the master's planner stops for unknown neighbours)")
+        else:
+            self._say("info", "every robot heard again: the rule may boost")
+        self.unknown_said = names
 
     def sent(self) -> None:
         """The node published a command to the master's base."""
@@ -332,13 +357,16 @@ class SupervisorLogic:
             message = "stale master odometry"
         elif self.silent["cmd"]:
             message = f"no {self._input_name('cmd')}"
+        elif self.unknown_said:
+            message = f"not boosting: unknown {','.join(self.unknown_said)}"
         else:
             message = ("boosting" if self.boosting else "done" if self.rule.done
                        else "watching")
         return message + (f"; stuck: {stuck}" if stuck else "")
 
     def status_level(self) -> Level:
-        missing = self.silent["odom"] or self.silent["cmd"] or self.stale_said
+        missing = (self.silent["odom"] or self.silent["cmd"] or self.stale_said
+                   or bool(self.unknown_said))
         return Level.WARN if missing or self.stuck.any() else Level.OK
 
     def health(self, prefix: str = "supervisor") -> list[HealthStatus]:

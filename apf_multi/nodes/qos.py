@@ -138,6 +138,8 @@ def _endpoint_qos(info: Any) -> str:
     q = info.qos_profile
     rel = getattr(q.reliability, "name", str(q.reliability)).lower()
     dur = getattr(q.durability, "name", str(q.durability)).lower()
+    if info.node_name.startswith("_NODE_NAME_UNKNOWN"):  # its node not discovered yet
+        return f"{rel}/{dur}"
     node = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
     return f"{node}: {rel}/{dur}"
 

@@ -31,7 +31,7 @@ class Clock:
         return self.t
 
 
-def make(names=("m", "b"), goals=((20.0, 0.0), (20.0, 6.0)), **kwargs):
+def make(names=("m",), goals=((20.0, 0.0),), **kwargs):
     node, wall = Clock(100.0), Clock(5.0)
     config = SupervisorConfig(tuple(names), names[0], np.array(goals, float),
                               np.full(len(names), 1.0), v_min=0.5, d_min=1.0,
@@ -145,7 +145,7 @@ def test_output_stamp_is_the_node_clock() -> None:
 
 
 def test_status_values_keys_and_fleet_state() -> None:
-    logic, _, _ = make(stuck=StuckParams(0.05, 1.0))
+    logic, _, _ = make(("m", "b"), ((20.0, 0.0), (20.0, 6.0)), stuck=StuckParams(0.05, 1.0))
     for k in range(30):
         logic.on_odom(1, 20.0, 6.0, 0.0, k * S // 10)  # b at its goal
         logic.on_odom(0, 0.0, 0.0, 0.0, k * S // 10)  # m still, far: stuck
@@ -173,6 +173,35 @@ def test_a_rejected_master_pose_stops_the_boost_until_a_good_one() -> None:
     logic.on_odom(0, 0.0, 0.0, 0.0, S)
     logic.reject(0, "odometry: frame 'odom', expected 'm/odom'")
     assert logic.master_stale() and not logic.on_command(0.1, None).boosted
-    logic.reject(1, "not the master")  # a neighbour's bad message changes nothing here
     logic.on_odom(0, 0.0, 0.0, 0.0, 2 * S)
     assert logic.on_command(0.1, None).boosted
+
+
+def test_no_boost_while_a_neighbour_is_unknown_said_once() -> None:
+    """The master's planner stops for a neighbour never heard, stale or rejected: boosting
+    its zero would drive it anyway."""
+    logic, node, _ = make(("m", "b"), ((20.0, 0.0), (20.0, 6.0)))
+    logic.on_odom(0, 0.0, 0.0, 0.0, S)
+    assert not logic.on_command(0.0, None).boosted  # b never heard
+    logic.on_odom(1, 0.0, 6.0, 0.0, S)
+    assert logic.on_command(0.0, None).boosted
+    node.t += 0.2
+    logic.on_odom(0, 0.0, 0.0, 0.0, 2 * S)
+    node.t += 0.2  # b's last pose is 0.4 s old (timeout 0.3)
+    d = logic.on_command(0.0, None)
+    assert not d.boosted and d.v == 0.0
+    assert logic.status_message() == "not boosting: unknown b"
+    assert logic.status_level() == Level.WARN
+    logic.on_command(0.0, None)
+    logic.on_odom(1, 0.0, 6.0, 0.0, 2 * S)
+    assert logic.on_command(0.0, None).boosted
+    logic.reject(1, "odometry: frame 'odom', expected 'b/odom'")
+    assert not logic.on_command(0.0, None).boosted
+    logic.on_odom(1, 0.0, 6.0, 0.0, 3 * S)
+    assert logic.on_command(0.0, None).boosted
+    texts = [n.text for n in logic.drain_notices()]
+    assert sum("not boosting: b never heard" in t for t in texts) == 1, texts
+    assert sum("not boosting: b stale" in t for t in texts) == 1, texts
+    assert sum("not boosting: b last message rejected" in t for t in texts) == 1, texts
+    assert sum("every robot heard again" in t for t in texts) == 3, texts
+    assert len(texts) == 6, texts  # each change said once
