@@ -31,8 +31,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections import OrderedDict
-from collections.abc import Callable
+from collections import OrderedDict, deque
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,6 +45,7 @@ from apf_multi.core.supervisor import (
 )
 from apf_multi.core.types import FloatArray
 from apf_multi.fleet.health import HealthStatus, Level, status
+from apf_multi.fleet.se2 import compose, inverse
 from apf_multi.fleet.streams import OdomStream, Offer
 from apf_multi.wire.status import status_values
 
@@ -105,6 +106,41 @@ def output_stamp(input_ns: int | None, now_ns: int, sim_time: bool) -> int:
     if sim_time and input_ns is not None and 0 < input_ns - now_ns <= MAX_CLOCK_LAG_S * 1e9:
         return input_ns
     return now_ns
+
+
+class Placement:
+    """Where each robot's odometry frame sits in the fleet frame: fixed (``odom_origin``), or
+    corrected by localization fixes as AMCL's ``map -> odom`` does (``fix ∘ inverse(odometry
+    at the fix's stamp)``), so the odometry carries the pose on between fixes. A robot with
+    localization and no fix yet has no place (None)."""
+
+    def __init__(self, origins: Sequence[tuple[float, float, float]],
+                 localized: bool = False, history: int = STAMP_HISTORY) -> None:
+        self.origins: list[tuple[float, float, float] | None] = (
+            [None] * len(origins) if localized
+            else [(float(o[0]), float(o[1]), float(o[2])) for o in origins])
+        self.history: list[deque[tuple[int, float, float, float]]] = [
+            deque(maxlen=history) for _ in origins]
+        self.identity = not localized and all(o == (0.0, 0.0, 0.0) for o in self.origins)
+
+    def place(self, i: int, stamp_ns: int, x: float, y: float, yaw: float
+              ) -> tuple[float, float, float] | None:
+        """Robot ``i``'s odometry pose in the fleet frame (None: not placed yet)."""
+        self.history[i].append((stamp_ns, x, y, yaw))
+        origin = self.origins[i]
+        if origin is None:
+            return None
+        if self.identity:
+            return x, y, yaw
+        px, py, pyaw = (float(c) for c in compose(origin, (x, y, yaw)))
+        return px, py, pyaw
+
+    def fix(self, i: int, stamp_ns: int, x: float, y: float, yaw: float) -> None:
+        """A localization fix of robot ``i`` in the fleet frame."""
+        hist = self.history[i]
+        at = min(hist, key=lambda h: abs(h[0] - stamp_ns))[1:] if hist else (0.0, 0.0, 0.0)
+        ox, oy, oyaw = (float(c) for c in compose((x, y, yaw), inverse(np.asarray(at))))
+        self.origins[i] = (ox, oy, oyaw)
 
 
 class SupervisorLogic:

@@ -11,10 +11,11 @@ Wiring, one of:
   that frame sits in the fleet frame (``odom_origin``); the master's planner output
   (``FleetConfig.planner_output``) is read and the master's ``cmd_vel`` topic (Twist or
   TwistStamped, its QoS) written. Poses go into the fleet frame by the file's pose source:
-  odometry composed with ``odom_origin``, localization (``PoseWithCovarianceStamped`` in the
-  fleet frame, speed from odometry) or motion capture (one ``PoseArray``). When the fleet's
-  strategy runs in the planners (or the supervisor is disabled) the master's planner drives
-  its base itself and this node only watches and reports.
+  odometry composed with ``odom_origin``, localization (a ``PoseWithCovarianceStamped`` fix in
+  the fleet frame places the odometry frame, as AMCL's ``map -> odom``; the odometry carries
+  the pose on between fixes) or motion capture (one ``PoseArray``; speeds from odometry).
+  When the fleet's strategy runs in the planners (or the supervisor is disabled) the
+  master's planner drives its base itself and this node only watches and reports.
 * ``scenario:=FILE`` or parameters: ``/NAME/odom`` in ``odom_frame``,
   ``/MASTER/{input_topic}`` -> ``/MASTER/{output_topic}``, reliable QoS (the simulator's).
 
@@ -51,8 +52,12 @@ from apf_multi.core.scenario import SupervisorSpec
 from apf_multi.core.supervisor import StuckParams
 from apf_multi.fleet.fleetfile import FleetConfig, load_fleet
 from apf_multi.fleet.health import HealthStatus, Level, status
-from apf_multi.fleet.se2 import compose
-from apf_multi.fleet.supervisor import SupervisorConfig, SupervisorLogic, output_stamp
+from apf_multi.fleet.supervisor import (
+    Placement,
+    SupervisorConfig,
+    SupervisorLogic,
+    output_stamp,
+)
 from apf_multi.nodes import Rejections
 from apf_multi.nodes import conversions as conv
 from apf_multi.nodes.diagnostics import DiagnosticsPublisher
@@ -251,6 +256,8 @@ class SupervisorNode(Managed, Rejections, Node):
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.logic = SupervisorLogic(self._config(), self._now)
+        self.placement = Placement([w.origin for w in self.wires],
+                                   localized=self.pose_source == "localization")
         self.qos = QosWatch(self, f"{self.get_name()}: qos")
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
         cmd_type = conv.twist_type(self.stamped)
@@ -398,26 +405,29 @@ class SupervisorNode(Managed, Rejections, Node):
             if self.pose_source == "odom":
                 logic.reject(i, str(exc))
             return
-        if self.pose_source != "odom":
+        if self.pose_source == "mocap":
             logic.on_speed(i, o.v)
             return
-        x, y = o.x, o.y
-        if w.origin != (0.0, 0.0, 0.0):
-            x, y, _ = (float(c) for c in compose(w.origin, (o.x, o.y, o.yaw)))
-        self._pose_result(i, w.odom_topic, logic.on_odom(i, x, y, o.v, o.stamp_ns))
+        placed = self.placement.place(i, o.stamp_ns, o.x, o.y, o.yaw)
+        if placed is None:  # localization: no fix yet
+            logic.on_speed(i, o.v)
+            return
+        self._pose_result(i, w.odom_topic,
+                          logic.on_odom(i, placed[0], placed[1], o.v, o.stamp_ns))
 
     def _on_pose(self, i: int, data: bytes) -> None:
-        """Localization: PoseWithCovarianceStamped (its pose laid out as PoseStamped's)."""
+        """Localization: PoseWithCovarianceStamped (its pose laid out as PoseStamped's): a
+        fix that places the robot's odometry frame; the odometry carries the pose on."""
         logic, topic = self.logic, self.wires[i].pose_topic
         if logic is None:
             return
         try:
-            stamp, _, x, y, _ = decode_pose_stamped(data, self.frame)
+            stamp, _, x, y, yaw = decode_pose_stamped(data, self.frame)
         except conv.BadMessage as exc:
             self._reject(topic, str(exc).replace("goal", "pose", 1))
             logic.reject(i, str(exc))
             return
-        self._pose_result(i, topic, logic.on_pose(i, x, y, stamp))
+        self.placement.fix(i, stamp, x, y, yaw)
 
     def _on_poses(self, data: bytes) -> None:
         """Motion capture: one PoseArray in the fleet frame, the fleet's robots in order."""

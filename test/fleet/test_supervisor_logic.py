@@ -205,3 +205,16 @@ def test_no_boost_while_a_neighbour_is_unknown_said_once() -> None:
     assert sum("not boosting: b last message rejected" in t for t in texts) == 1, texts
     assert sum("every robot heard again" in t for t in texts) == 3, texts
     assert len(texts) == 6, texts  # each change said once
+
+
+def test_placement_by_origin_and_by_localization_fixes() -> None:
+    from apf_multi.fleet.supervisor import Placement
+
+    fixed = Placement([(3.0, 3.0, -math.pi / 2)])
+    x, y, _ = fixed.place(0, S, 1.0, 0.0, 0.0)
+    assert (x, y) == pytest.approx((3.0, 2.0))
+    amcl = Placement([(0.0, 0.0, 0.0)], localized=True)
+    assert amcl.place(0, S, 1.0, 0.0, 0.0) is None  # no fix yet: not placed
+    amcl.fix(0, S, 10.0, 5.0, math.pi / 2)  # at odometry (1, 0, 0) the robot is here
+    x, y, yaw = amcl.place(0, 2 * S, 2.0, 0.0, 0.0)  # one more metre forward in odom
+    assert (x, y, yaw) == pytest.approx((10.0, 6.0, math.pi / 2))
