@@ -121,8 +121,8 @@ def test_a_failed_configure_stays_unconfigured_and_says_why(ros) -> None:
     logs: list[str] = []
     ros.node("toy_log").create_subscription(Log, "/rosout", lambda m: logs.append(m.msg),
                                             reliable(100))
-    ros.add(_toy_class()(ros.context, managed=True, fail=True))
-    manager = Manager(ros, "toy")
+    ros.add(_toy_class()(ros.context, managed=True, fail=True, name="toy_fail"))
+    manager = Manager(ros, "toy_fail")
     assert not manager.transition("configure")
     assert manager.state() == "unconfigured"
     assert ros.wait(lambda: any("configure failed: fleet file: robots: missing" in m
