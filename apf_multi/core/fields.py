@@ -20,7 +20,9 @@ import numpy as np
 from apf_multi.core.geometry import (
     DENSE_ROBOT_LIMIT,
     Obstacles,
+    ObstacleStack,
     as_complex,
+    indices,
     obstacle_pairs,
     robot_pairs,
     surface_distance,
@@ -96,7 +98,7 @@ def field_force(
     positions: FloatArray,
     goals: FloatArray,
     radii: FloatArray,
-    obstacles: Obstacles,
+    obstacles: Obstacles | ObstacleStack,
     gains: Gains,
     rows: IntArray | None = None,
 ) -> ComplexArray:
@@ -111,20 +113,21 @@ def field_force(
 
 
 def _field_parts(positions: FloatArray, goals: FloatArray, radii: FloatArray,
-                 obstacles: Obstacles, gains: Gains, rows: IntArray | None
+                 obstacles: Obstacles | ObstacleStack, gains: Gains, rows: IntArray | None
                  ) -> tuple[ComplexArray, ComplexArray]:
     """Attraction and repulsion (complex) on robots ``rows``."""
     z = as_complex(positions)
-    own = z if rows is None else z[rows]
-    own_radii = radii if rows is None else radii[rows]
+    own = z if rows is None else z[..., rows]
+    own_radii = radii if rows is None else radii[..., rows]
     f_att = -gains.k_att * (own - as_complex(goals))
     return f_att, _repulsion(z, own, radii, own_radii, obstacles, gains, rows)
 
 
 def _repulsion(z: ComplexArray, own: ComplexArray, radii: FloatArray, own_radii: FloatArray,
-               obstacles: Obstacles, gains: Gains, rows: IntArray | None) -> ComplexArray:
+               obstacles: Obstacles | ObstacleStack, gains: Gains, rows: IntArray | None
+               ) -> ComplexArray:
     push = _obstacle_push(own, own_radii, obstacles, gains.eta_obstacle, gains.rho0_obstacle)
-    if len(z) > 1:
+    if z.shape[-1] > 1:
         push = push + _robot_push(z, radii, gains.eta_robot, gains.rho0_robot, rows)
     if gains.vortex:
         push = push * (1.0 + 1j * gains.vortex)  # rotate: a tangential (vortex) component
@@ -132,36 +135,46 @@ def _repulsion(z: ComplexArray, own: ComplexArray, radii: FloatArray, own_radii:
 
 
 def _obstacle_push(
-    z: ComplexArray, radii: FloatArray, obstacles: Obstacles, eta: float, rho0: float
+    z: ComplexArray, radii: FloatArray, obstacles: Obstacles | ObstacleStack, eta: float,
+    rho0: float
 ) -> ComplexArray:
-    """Sum of obstacle repulsions on each robot (complex, one per robot)."""
-    n = len(z)
+    """Sum of obstacle repulsions on each robot (complex, one per robot; a batch of runs
+    is a leading axis of ``z`` and ``radii`` with an :class:`ObstacleStack`)."""
+    n = z.shape[-1]
     if obstacles.count == 0 or n == 0:
-        return np.zeros(n, dtype=complex)
-    if n * obstacles.elements > DENSE_ELEMENTS:
+        return np.zeros(z.shape, dtype=complex)
+    if isinstance(obstacles, Obstacles) and n * obstacles.elements > DENSE_ELEMENTS:
         op = obstacle_pairs(_xy(z), radii, obstacles, rho0)
         mag = repulsive_magnitude(op.clearance, eta, rho0)
         return (np.bincount(op.robot, weights=mag * op.normal[:, 0], minlength=n)
                 + 1j * np.bincount(op.robot, weights=mag * op.normal[:, 1], minlength=n))
-    surface, normal = surface_distance(z[:, None, None], *obstacles.capsules.broadcast)
-    push: ComplexArray = (repulsive_magnitude(surface - radii[:, None], eta, rho0)
-                          * normal).sum(axis=1)
+    surface, normal = surface_distance(z[..., None, None], *obstacles.broadcast)
+    push: ComplexArray = (repulsive_magnitude(surface - radii[..., None], eta, rho0)
+                          * normal).sum(axis=-1)
     return push
 
 
 def _robot_push(
     z: ComplexArray, radii: FloatArray, eta: float, rho0: float, rows: IntArray | None = None
 ) -> ComplexArray:
-    """Sum of the repulsions of all other robots on robots ``rows`` (complex)."""
-    n = len(z)
+    """Sum of the repulsions of all other robots on robots ``rows`` (complex; a batch of
+    runs is a leading axis)."""
+    n = z.shape[-1]
     if n <= DENSE_ROBOT_LIMIT:
-        index = np.arange(n) if rows is None else np.asarray(rows)
-        delta = z[index][:, None] - z[None, :]
+        if rows is None:
+            own, own_radii, index = z, radii, indices(n)
+        else:
+            index = np.asarray(rows)
+            own, own_radii = z[..., index], radii[..., index]
+        delta = own[..., :, None] - z[..., None, :]
         dist = np.abs(delta)
-        mag = repulsive_magnitude(dist - radii[index][:, None] - radii[None, :], eta, rho0)
-        mag[np.arange(len(index)), index] = 0.0
-        push: ComplexArray = (mag / np.maximum(dist, 1e-12) * delta).sum(axis=1)
+        mag = repulsive_magnitude(dist - own_radii[..., :, None] - radii[..., None, :], eta,
+                                  rho0)
+        mag[..., indices(len(index)), index] = 0.0
+        push: ComplexArray = (mag / np.maximum(dist, 1e-12) * delta).sum(axis=-1)
         return push
+    if z.ndim > 1:
+        raise ValueError(f"a batch of runs has at most {DENSE_ROBOT_LIMIT} robots each")
     rp = robot_pairs(_xy(z), radii, rho0)
     mag = repulsive_magnitude(rp.gap, eta, rho0)  # on i, away from j
     fx, fy = mag * rp.normal[:, 0], mag * rp.normal[:, 1]

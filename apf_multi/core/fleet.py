@@ -22,7 +22,7 @@ from apf_multi.core import strategies
 from apf_multi.core.control import ControlGains, Limits, force_to_command
 from apf_multi.core.fields import Gains, field_force
 from apf_multi.core.frames import observed_yaw
-from apf_multi.core.geometry import Obstacles
+from apf_multi.core.geometry import Obstacles, ObstacleStack
 from apf_multi.core.scenario import Scenario
 from apf_multi.core.strategies import Fleet, Strategy, StrategyInfo, StrategyParams
 from apf_multi.core.types import BoolArray, ComplexArray, FloatArray, IntArray
@@ -32,7 +32,7 @@ def plan(
     pose: FloatArray,
     goals: FloatArray,
     radii: FloatArray,
-    obstacles: Obstacles,
+    obstacles: Obstacles | ObstacleStack,
     gains: Gains,
     control: ControlGains,
     limits: Limits,
@@ -41,26 +41,35 @@ def plan(
 ) -> tuple[FloatArray, FloatArray]:
     """APF command ``(v, w)`` for every robot; inactive robots (at their goal) get zero.
 
-    ``extra_force`` (complex, one per robot) is added to the field force first.
+    ``extra_force`` (complex, one per robot) is added to the field force first. A batch of
+    runs is a leading axis of every array, with an :class:`ObstacleStack` and ``limits``
+    of shape ``(B, N)``.
     """
-    force = field_force(pose[:, :2], goals, radii, obstacles, gains)
+    force = field_force(pose[..., :2], goals, radii, obstacles, gains)
     if extra_force is not None:
         force = force + extra_force
-    v, w = force_to_command(force, pose[:, 2], control, limits)
+    return field_command(force, pose, control, limits, active)
+
+
+def field_command(force: ComplexArray, pose: FloatArray, control: ControlGains,
+                  limits: Limits, active: BoolArray) -> tuple[FloatArray, FloatArray]:
+    """The second half of :func:`plan`: the command ``(v, w)`` of the field force ``force``
+    at ``pose``; inactive robots get zero."""
+    v, w = force_to_command(force, pose[..., 2], control, limits)
     return v * active, w * active
 
 
 def observe(pose: FloatArray) -> FloatArray:
     """Poses as planners receive them: headings round-tripped through a quaternion."""
     seen = pose.copy()
-    seen[:, 2] = observed_yaw(pose[:, 2])
+    seen[..., 2] = observed_yaw(pose[..., 2])
     return seen
 
 
 def goal_distances(pose: FloatArray, goals: FloatArray) -> FloatArray:
     """Each robot's distance to its goal (``sqrt`` of the squares: hypot rounds apart)."""
-    d = pose[:, :2] - goals
-    out: FloatArray = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
+    d = pose[..., :2] - goals
+    out: FloatArray = np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2)
     return out
 
 
@@ -154,15 +163,33 @@ class FleetController:
         seen = pose if seen is None else seen
         speed = np.zeros(len(pose)) if speed is None else speed
         distance = goal_distances(pose, goals) if distance is None else distance
+        obstacles, gains, extra = self.prepare(t, pose, speed, distance)
+        v, w = plan(seen, goals, self.fleet.radii, obstacles, gains, self.control,
+                    self.limits, active, extra)
+        v_nav = v.copy()
+        boosted = self.finish(v, w, seen, distance, active)
+        return StepResult(v_nav, v, w, boosted)
+
+    def prepare(self, t: float, pose: FloatArray, speed: FloatArray, distance: FloatArray
+                ) -> tuple[Obstacles, Gains, ComplexArray | None]:
+        """The first half of :meth:`step`: the strategy's bookkeeping on the true state,
+        then what the field plans with: obstacles, gains, the strategy's extra force.
+
+        A batched runner calls it per run, plans every run at once (:func:`plan` with a
+        run axis), then calls :meth:`finish` per run.
+        """
         s = self.strategy
         s.before_plan(t, pose, speed, distance)
         gains = s.field_gains(s.gains)
-        v, w = plan(seen, goals, self.fleet.radii, s.obstacles, gains, self.control,
-                    self.limits, active, s.extra_force(t, distance, gains.k_att))
-        v_nav = v.copy()
-        boosted = s.command(v, w, seen, distance, active)
+        return s.obstacles, gains, s.extra_force(t, distance, gains.k_att)
+
+    def finish(self, v: FloatArray, w: FloatArray, seen: FloatArray, distance: FloatArray,
+               active: BoolArray) -> BoolArray:
+        """The second half of :meth:`step`: the strategy's speed rules change the field's
+        command ``(v, w)`` in place; returns the robots they boosted (and counts them)."""
+        boosted = self.strategy.command(v, w, seen, distance, active)
         count = int(np.count_nonzero(boosted))
         if count:
             self.boosts += count
             self.row_boosts += boosted
-        return StepResult(v_nav, v, w, boosted)
+        return boosted

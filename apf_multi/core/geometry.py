@@ -9,8 +9,9 @@ all N^2 pairs beyond the influence distance.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import TypeAlias, TypeVar, cast
 
 import numpy as np
@@ -87,8 +88,43 @@ class Obstacles:
     @property
     def elements(self) -> int:
         """Work units of a dense pass per robot (obstacles x segments per obstacle)."""
-        caps = self.capsules
-        return int(caps.radius.size * caps.start.shape[1])
+        return self._cached("_elements", lambda: int(self.capsules.start.size))
+
+    @property
+    def broadcast(self) -> CapsuleArrays:
+        """The capsule arrays of a dense pass, with a leading axis (see :class:`Capsules`)."""
+        return self.capsules.broadcast
+
+
+@dataclass(frozen=True)
+class ObstacleStack:
+    """The obstacles of several runs stacked for one dense pass over all of them (a batch):
+    the capsule arrays of run ``b`` are row ``b`` of each array, ``(B, 1, O, K)`` (``O`` and
+    ``K`` equal in every run: :func:`stack_key` groups runs that can share a pass)."""
+
+    count: int
+    elements: int
+    broadcast: CapsuleArrays
+
+    @staticmethod
+    def of(runs: Sequence[Obstacles]) -> ObstacleStack:
+        first = runs[0]
+        arrays = zip(*(o.capsules.broadcast for o in runs), strict=True)
+        return ObstacleStack(first.count, first.elements,
+                             cast(CapsuleArrays, tuple(np.stack(a) for a in arrays)))
+
+
+def stack_key(obstacles: Obstacles) -> tuple[int, ...]:
+    """Obstacles with equal keys stack into one :class:`ObstacleStack` (capsule shapes)."""
+    return obstacles.capsules.start.shape
+
+
+@lru_cache(maxsize=256)
+def indices(n: int) -> IntArray:
+    """``np.arange(n)``, made once per ``n`` (read only: shared by every caller)."""
+    out = np.arange(n)
+    out.flags.writeable = False
+    return out
 
 
 @dataclass(frozen=True)

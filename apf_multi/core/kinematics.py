@@ -9,11 +9,12 @@ from apf_multi.core.types import FloatArray
 
 
 def integrate_unicycle(pose: FloatArray, v: FloatArray, w: FloatArray, dt: float) -> FloatArray:
-    """Advance poses ``(N, 3) = (x, y, theta)`` by one step (midpoint heading)."""
-    mid = pose[:, 2] + 0.5 * w * dt
+    """Advance poses ``(..., N, 3) = (x, y, theta)`` by one step (midpoint heading)."""
+    theta = pose[..., 2]
+    mid = theta + 0.5 * w * dt
     out = np.empty_like(pose)
-    out[:, 0] = pose[:, 0] + v * np.cos(mid) * dt
-    out[:, 1] = pose[:, 1] + v * np.sin(mid) * dt
-    out[:, 2] = wrap_angle(pose[:, 2] + w * dt)
+    out[..., 0] = pose[..., 0] + v * np.cos(mid) * dt
+    out[..., 1] = pose[..., 1] + v * np.sin(mid) * dt
+    out[..., 2] = wrap_angle(theta + w * dt)
     return out
 

@@ -78,11 +78,11 @@ class StuckDetector:
 
     params: StuckParams
     v_max: FloatArray
-    d_min: float
+    d_min: float | FloatArray
     slow_since: FloatArray = field(init=False)
 
     def __post_init__(self) -> None:
-        self.slow_since = np.full(len(self.v_max), np.nan)
+        self.slow_since = np.full(np.shape(self.v_max), np.nan)
 
     def reset(self) -> None:
         self.slow_since[:] = np.nan
@@ -130,23 +130,26 @@ class ProgressTracker:
 
 class DeadlockWatch:
     """A deadlock: every robot still under way has been stuck for ``hold`` seconds (runs and
-    sweeps stop there)."""
+    sweeps stop there). Arrays over robots, or over runs and robots (a batch of runs:
+    ``v_max`` ``(B, N)``, ``d_min`` a float or ``(B, 1)``)."""
 
-    def __init__(self, params: StuckParams, v_max: FloatArray, d_min: float,
+    def __init__(self, params: StuckParams, v_max: FloatArray, d_min: float | FloatArray,
                  hold: float) -> None:
         self.detector = StuckDetector(params, v_max, d_min)
         self.hold = hold
 
     def update(self, t: float, speed: FloatArray, distance: FloatArray,
-               active: BoolArray) -> bool:
-        """Feed one sample; is the fleet deadlocked now?"""
+               active: BoolArray) -> BoolArray:
+        """Feed one sample; is the fleet deadlocked now (one verdict per run: a 0-d array
+        for one run)? Every robot under way stuck, and slow for ``hold``."""
         stuck = self.detector.update(t, speed, distance)
-        since = self.detector.slow_since[active]
-        return bool(active.any() and stuck[active].all() and np.all(t - since >= self.hold))
+        held = t - self.detector.slow_since >= self.hold
+        verdict = active.any(axis=-1) & ((stuck & held) | ~active).all(axis=-1)
+        return np.asarray(verdict)
 
 
 def _slow(speed: FloatArray, distance: FloatArray, v_max: FloatArray | float,
-          params: StuckParams, d_min: float) -> BoolArray:
+          params: StuckParams, d_min: float | FloatArray) -> BoolArray:
     slow: BoolArray = (np.abs(speed) < params.speed_fraction * v_max) & (distance > d_min)
     return slow
 

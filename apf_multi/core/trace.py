@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from apf_multi.core.types import BoolArray, FloatArray
+from apf_multi.core.types import BoolArray, FloatArray, IntArray
 
 COMMAND_FIELDS = ("v_cmd", "w_cmd", "v_nav")
 
@@ -73,26 +73,32 @@ class TraceRecorder:
     A sample is the state (:meth:`add`), then, if the run goes on, the command answering it
     (:meth:`command`); a sample without a command keeps NaN commands and ``boosted`` False,
     as the last sample of every run does.
+
+    ``runs``: the recorder of a batch of that many runs stepped together (their samples
+    share the times; every array gets a run axis after the sample axis, and ``slots`` say
+    which runs a sample or command is for, default all). :meth:`trace` of a run is then
+    the samples up to ``size`` of its slot.
     """
 
     def __init__(self, names: list[str], *, v_nav: bool = True,
-                 capacity: int | None = None) -> None:
+                 capacity: int | None = None, runs: int | None = None) -> None:
         self.names = list(names)
         self.n = len(self.names)
         self.size = 0
         self._with_nav = v_nav
+        self._lead: tuple[int, ...] = () if runs is None else (runs,)
         self._alloc(max(1, INITIAL_CAPACITY if capacity is None else capacity))
 
     def _alloc(self, capacity: int) -> None:
-        n = self.n
+        shape = (capacity, *self._lead, self.n)
         self._t = np.empty(capacity)
-        self._pose = np.empty((capacity, n, 3))
-        self._v = np.empty((capacity, n))
-        self._w = np.empty((capacity, n))
-        self._boosted = np.zeros(capacity, dtype=bool)
-        self._v_cmd = np.full((capacity, n), np.nan)
-        self._w_cmd = np.full((capacity, n), np.nan)
-        self._v_nav = np.full((capacity, n), np.nan)
+        self._pose = np.empty((*shape, 3))
+        self._v = np.empty(shape)
+        self._w = np.empty(shape)
+        self._boosted = np.zeros(shape[:-1], dtype=bool)
+        self._v_cmd = np.full(shape, np.nan)
+        self._w_cmd = np.full(shape, np.nan)
+        self._v_nav = np.full(shape, np.nan)
 
     def _grow(self) -> None:
         old = (self._t, self._pose, self._v, self._w, self._boosted, self._v_cmd, self._w_cmd,
@@ -103,30 +109,35 @@ class TraceRecorder:
         for dst, src in zip(new, old, strict=True):
             dst[: self.size] = src[: self.size]
 
-    def add(self, t: float, pose: FloatArray, v: FloatArray, w: FloatArray) -> None:
-        """Record sample ``size``: time, poses ``(N, 3)`` and actual speeds ``(N,)``."""
+    def add(self, t: float, pose: FloatArray, v: FloatArray, w: FloatArray,
+            slots: IntArray | None = None) -> None:
+        """Record sample ``size``: time, poses ``(N, 3)`` and actual speeds ``(N,)`` (of the
+        runs ``slots`` of a batch: ``(len(slots), N, ...)``)."""
         if self.size == len(self._t):
             self._grow()
         k = self.size
         self._t[k] = t
-        self._pose[k] = pose
-        self._v[k] = v
-        self._w[k] = w
+        at = (k,) if slots is None else (k, slots)
+        self._pose[at] = pose
+        self._v[at] = v
+        self._w[at] = w
         self.size = k + 1
 
     def command(self, v_cmd: FloatArray, w_cmd: FloatArray, v_nav: FloatArray | None = None,
-                boosted: bool = False) -> None:
-        """Record the command that answers the latest sample."""
-        k = self.size - 1
-        self._v_cmd[k] = v_cmd
-        self._w_cmd[k] = w_cmd
+                boosted: bool | BoolArray = False, slots: IntArray | None = None) -> None:
+        """Record the command that answers the latest sample (of the runs ``slots``)."""
+        at = (self.size - 1,) if slots is None else (self.size - 1, slots)
+        self._v_cmd[at] = v_cmd
+        self._w_cmd[at] = w_cmd
         if v_nav is not None:
-            self._v_nav[k] = v_nav
-        self._boosted[k] = boosted
+            self._v_nav[at] = v_nav
+        self._boosted[at] = boosted
 
-    def trace(self) -> Trace:
-        """The samples so far (views of the buffers: copy before recording more)."""
-        m = self.size
-        return Trace(self.names, self._t[:m], self._pose[:m], self._v[:m], self._w[:m],
-                     self._boosted[:m], self._v_cmd[:m], self._w_cmd[:m],
-                     self._v_nav[:m] if self._with_nav else None)
+    def trace(self, slot: int | None = None, size: int | None = None) -> Trace:
+        """The samples so far (views of the buffers: copy before recording more); of a
+        batch's run ``slot``, its first ``size`` samples (default: all so far)."""
+        m = self.size if size is None else size
+        at = (slice(0, m),) if slot is None else (slice(0, m), slot)
+        return Trace(self.names, self._t[:m], self._pose[at], self._v[at], self._w[at],
+                     self._boosted[at], self._v_cmd[at], self._w_cmd[at],
+                     self._v_nav[at] if self._with_nav else None)

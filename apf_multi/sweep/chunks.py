@@ -21,8 +21,13 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from apf_multi.core.families import family_parameters, generate, header_for, to_yaml
+
+if TYPE_CHECKING:
+    from apf_multi.core.runner import RunResult
+    from apf_multi.core.scenario import Scenario
 
 DEADLOCK_HOLD = 10.0
 """Seconds every robot under way must stay stuck before a sweep run is ended as a deadlock
@@ -80,15 +85,28 @@ class Chunk:
         return f"{self.family}-n{self.n}-{self.strategy}-s{self.seeds[0]}+{len(self.seeds)}"
 
 
+def _scenario(family: str, n: int | None, seed: int, strategy: str) -> Scenario:
+    from apf_multi.core.scenario import parse_scenario
+
+    data = generate(family, n=n, seed=seed, strategy=strategy)
+    return parse_scenario(data, f"<{data['name']}>")
+
+
 def run_one(family: str, n: int | None, seed: int, strategy: str) -> Row:
     """Generate, run and summarise one scenario; its row of ``results.csv``."""
     from apf_multi.core.runner import run
-    from apf_multi.core.scenario import parse_scenario
 
     began = time.perf_counter()
-    data = generate(family, n=n, seed=seed, strategy=strategy)
-    scenario = parse_scenario(data, f"<{data['name']}>")
+    scenario = _scenario(family, n, seed, strategy)
     result = run(scenario, stop_on_deadlock=DEADLOCK_HOLD)
+    row = _row(family, seed, strategy, scenario, result)
+    row["wall_time"] = time.perf_counter() - began
+    return {k: format_value(row[k]) for k in COLUMNS}
+
+
+def _row(family: str, seed: int, strategy: str, scenario: Scenario, result: RunResult
+         ) -> dict[str, object]:
+    """A run's row (every column but ``wall_time``) from its result."""
     summary = result.summary()
     robots = list(summary.robots.values())
     success = all(r.reached for r in robots)
@@ -100,7 +118,7 @@ def run_one(family: str, n: int | None, seed: int, strategy: str) -> Row:
     clearances = [r.min_obstacle_clearance for r in robots
                   if r.min_obstacle_clearance is not None]
     times = [r.time_to_goal for r in robots if r.time_to_goal is not None]
-    row: dict[str, object] = {
+    return {
         "family": family, "n": len(scenario.robots), "strategy": strategy, "seed": seed,
         "success": int(success), "deadlock": int(deadlock),
         "timeout": int(not success and not deadlock),
@@ -113,17 +131,26 @@ def run_one(family: str, n: int | None, seed: int, strategy: str) -> Row:
         "min_clearance": min(clearances) if clearances else None,
         "boosts": summary.boosts, "sim_time": summary.sim_time,
     }
-    row["wall_time"] = time.perf_counter() - began
-    return {k: format_value(row[k]) for k in COLUMNS}
 
 
 def run_chunk(chunk: Chunk) -> list[Row]:
     """The rows of every run of ``chunk``, in its seed order.
 
-    The one function every engine executes: the place where a batched or compiled runner
-    replaces the per-run loop.
+    The one function every engine executes. The chunk's runs step together as one batch
+    (:func:`apf_multi.core.runner.run_batch`: each run's numbers are those it has alone, so
+    every row equals :func:`run_one`'s, ``wall_time`` aside: here each run's share of the
+    chunk's wall time).
     """
-    return [run_one(chunk.family, chunk.n, seed, chunk.strategy) for seed in chunk.seeds]
+    from apf_multi.core.runner import run_batch
+
+    began = time.perf_counter()
+    scenarios = [_scenario(chunk.family, chunk.n, seed, chunk.strategy) for seed in chunk.seeds]
+    results = run_batch(scenarios, stop_on_deadlock=DEADLOCK_HOLD)
+    rows = [_row(chunk.family, seed, chunk.strategy, scenario, result)
+            for seed, scenario, result in zip(chunk.seeds, scenarios, results, strict=True)]
+    share = (time.perf_counter() - began) / max(len(rows), 1)
+    return [{k: format_value(share if k == "wall_time" else row[k]) for k in COLUMNS}
+            for row in rows]
 
 
 # ---------------------------------------------------------------------------------------

@@ -91,3 +91,55 @@ def test_summary_json_keeps_the_keys_and_their_order():
         "master", "reached", "time_to_goal", "path_length", "final_distance_to_goal",
         "min_obstacle_clearance", "stuck_intervals"]
     assert json.loads(json.dumps(d)) == d
+
+
+TRACE_ARRAYS = ("t", "pose", "v", "w", "boosted", "v_cmd", "w_cmd", "v_nav")
+
+
+def _assert_same_run(alone, batched, label):
+    for name in TRACE_ARRAYS:
+        a, b = getattr(alone.trace, name), getattr(batched.trace, name)
+        assert a.shape == b.shape, f"{label}: {name} {a.shape} != {b.shape}"
+        assert np.array_equal(a, b, equal_nan=True), f"{label}: {name} differs"
+    assert alone.trace.names == batched.trace.names
+    assert (alone.boosts, alone.strategy, alone.virtual_obstacles) == (
+        batched.boosts, batched.strategy, batched.virtual_obstacles), label
+    assert alone.summary().to_dict() | {"wall_time": 0} == (
+        batched.summary().to_dict() | {"wall_time": 0}), label
+
+
+@pytest.mark.parametrize("family,strategy", [
+    ("door", "none"), ("door", "vortex_follow"), ("utrap", "paper"),
+    ("clutter", "virtual_obstacle"), ("corridor", "random"), ("antipodal", "vortex")])
+def test_a_batch_of_runs_equals_each_run_alone_bit_for_bit(family, strategy):
+    """run_batch steps the runs together (one field pass per step over runs of equal
+    obstacle shapes; clutter's differ, virtual obstacles change them mid-run) and drops each
+    as it ends; every run's trace, counts and summary are those of run() alone."""
+    from apf_multi.core.families import generate
+    from apf_multi.core.runner import run_batch
+    from apf_multi.core.scenario import parse_scenario
+
+    scenarios = [parse_scenario(generate(family, seed=seed, strategy=strategy))
+                 for seed in range(5)]
+    batched = run_batch(scenarios, stop_on_deadlock=10.0)
+    alone = [run(s, stop_on_deadlock=10.0) for s in scenarios]
+    lengths = {len(r.trace.t) for r in alone}
+    assert len(batched) == len(scenarios)
+    for seed, (a, b) in enumerate(zip(alone, batched, strict=True)):
+        _assert_same_run(a, b, f"{family}/{strategy}/{seed}")
+    if family == "door":  # the runs end at different steps: the batch drops them one by one
+        assert len(lengths) > 1
+
+
+def test_a_batch_keeps_the_order_of_scenarios_of_different_kinds():
+    """Scenarios that cannot step together (other robot counts) run in their own batches;
+    the results come back in the order given."""
+    from apf_multi.core.families import generate
+    from apf_multi.core.runner import run_batch
+    from apf_multi.core.scenario import parse_scenario
+
+    scenarios = [parse_scenario(generate("door", n=n, seed=seed, strategy="paper"))
+                 for seed, n in ((0, 2), (1, 3), (2, 2))]
+    batched = run_batch(scenarios, max_steps=150)
+    for s, b in zip(scenarios, batched, strict=True):
+        _assert_same_run(run(s, max_steps=150), b, s.name)
