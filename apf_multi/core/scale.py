@@ -160,10 +160,8 @@ class StrategyScale:
     governor_margin: float  # braking governor: clearance kept in reserve, m
 
     def supervisor_fields(self) -> dict[str, float]:
-        """The knobs as ``supervisor:`` keys (the governor's margin is not one)."""
-        out = {k: getattr(self, k) for k in self.__dataclass_fields__}
-        out.pop("governor_margin")
-        return out
+        """The knobs as ``supervisor:`` keys."""
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
 @dataclass(frozen=True)
@@ -307,7 +305,8 @@ def default_duration(travel_time: float, scale: RobotScale) -> float:
 
 
 _LENGTH_KEYS = {"radius", "rho0_obstacle", "rho0_robot", "goal_tolerance", "d_min",
-                "safety_distance", "virtual_radius", "follow_progress", "follow_leave"}
+                "safety_distance", "virtual_radius", "follow_progress", "follow_leave",
+                "governor_margin"}
 _TIME_KEYS = {"step", "duration", "window", "horizon", "perturbation_time", "follow_window",
               "follow_time"}
 _SPEED_KEYS = {"v_max", "v_min"}

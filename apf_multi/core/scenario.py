@@ -93,6 +93,11 @@ class SupervisorSpec:
         """Within this distance of its goal (m) the rule ends and stuck is not counted."""
         return self.value("d_min")
 
+    @property
+    def governor(self) -> bool:
+        """Is the braking governor on (every strategy, ``none`` included)?"""
+        return bool(self.value("governor"))
+
 
 @dataclass(frozen=True)
 class Scenario:
@@ -436,6 +441,8 @@ def _supervisor(c: _Checker, raw: Any, defaults: dict[str, float] | None = None
 
 
 def _knob(c: _Checker, value: Any, where: str, spec: Knob) -> float:
+    if spec.kind == "flag":
+        return c.boolean(value, where)
     if spec.kind == "count":
         if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < 2**63:
             raise c.fail(where, f"must be a non-negative integer, got {value!r}")

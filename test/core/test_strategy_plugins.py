@@ -82,6 +82,67 @@ def test_virtual_obstacle_is_dropped_where_a_robot_is_stuck():
     assert 50 < x < 70 and 28 < y < 36 and r == 0.5  # at the door of case 2
 
 
+# -- the braking governor, every strategy's switch ----------------------------------------
+
+def wall_ahead(strategy: str, governor: bool | None) -> dict:
+    """A master 0.4 m in front of a wall, facing it (its goal behind the wall)."""
+    sup = {"enabled": strategy != "none", "strategy": strategy}
+    if governor is not None:
+        sup["governor"] = governor
+    return {"step": 0.05, "duration": 5.0,
+            "defaults": {"radius": 0.5, "v_max": 2.0, "a_max": 1.0, "w_max": 2.0},
+            "robots": [{"name": "m", "start": [0.0, 0.0, 0.0], "goal": [10.0, 0.0],
+                        "master": True}],
+            "obstacles": [{"wall": {"from": [1.0, -5.0], "to": [1.0, 5.0],
+                                    "thickness": 0.2}}],
+            "supervisor": sup}
+
+
+@pytest.mark.parametrize("strategy", strategies.names())
+def test_the_governor_caps_every_strategy_and_is_on_unless_switched_off(strategy):
+    pose, distance, active = np.zeros((1, 3)), np.array([10.0]), np.ones(1, bool)
+    commanded = {}
+    for governor in (None, True, False):
+        s = parse_scenario(wall_ahead(strategy, governor))
+        assert s.supervisor.governor == (governor is not False)
+        esc = FleetController.for_scenario(s).strategy
+        v, w = np.array([2.0]), np.zeros(1)
+        esc.before_plan(0.0, pose, np.zeros(1), distance)
+        esc.command(v, w, pose, distance, active)
+        commanded[governor] = float(v[0])
+    room = 0.4 - s.supervisor.value("governor_margin")  # 0.05 m: a tenth of the radius
+    assert commanded[None] == commanded[True] == pytest.approx((2.0 * 1.0 * room) ** 0.5)
+    assert commanded[False] >= 2.0  # the strategy's command as it is (a boost may add)
+
+
+def test_paper_ungoverned_hits_the_walls_of_a_narrow_corridor_governed_not():
+    """Held-out scene: the boosted master of `paper` touches the walls as the paper states
+    the rule; the governor (the default) keeps it clear, the rule otherwise unchanged."""
+    s = load_scenario(REPO / "benchmarks/heldout/corridor_narrow_follow.yaml")
+    got = {}
+    for governor in (False, True):
+        g = replace(s, supervisor=replace(s.supervisor, strategy="paper", enabled=True,
+                                          values={**s.supervisor.values,
+                                                  "governor": governor}))
+        r = run(g, stop_on_deadlock=20.0)
+        got[governor] = (r.summary().collisions, r.boosts)
+    assert got[False][0] > 0 and got[True][0] == 0, got
+    assert got[True][1] > 0  # the paper's boost still ran
+
+
+@pytest.mark.parametrize("case", ["case1", "case2"])
+def test_the_paper_cases_are_the_same_with_the_governor_on(case):
+    """The case files switch the governor off (the paper's algorithm as written); on, it
+    never binds there: the same runs bit for bit, with and without the supervisor."""
+    s = load_scenario(REPO / f"config/{case}.yaml")
+    assert not s.supervisor.governor
+    on = replace(s, supervisor=replace(s.supervisor, values={**s.supervisor.values,
+                                                             "governor": True}))
+    for supervisor in (True, False):
+        a, b = run(s, supervisor=supervisor), run(on, supervisor=supervisor)
+        assert np.array_equal(a.trace.pose, b.trace.pose), (case, supervisor)
+
+
 def test_random_kicks_depend_on_the_seed():
     a = run(case2("random"))
     s = case2("random")
@@ -139,7 +200,7 @@ def test_a_strategy_is_one_registration_and_shared_keys_must_agree(monkeypatch):
     class Brake(Strategy):
         params_type = BrakeParams
 
-        def command(self, v, w, pose, distance, active):
+        def steer(self, v, w, pose, distance, active):
             v *= self.params.factor
             return np.zeros(len(v), dtype=bool)
 

@@ -9,7 +9,6 @@ from apf_multi.core.families import generate
 from apf_multi.core.fleet import FleetController
 from apf_multi.core.runner import run
 from apf_multi.core.scenario import parse_scenario
-from apf_multi.core.strategies.governor import GOVERNOR_MARGIN
 
 
 def outcome(family: str, seed: int, strategy: str) -> dict:
@@ -58,7 +57,7 @@ def test_governor_brakes_in_time_for_a_wall_ahead():
     esc.before_plan(0.0, pose, np.zeros(1), np.array([5.0]))
     esc.command(v, w, pose, np.array([5.0]), np.ones(1, bool))
     a = s.limits.a_max[0]
-    assert v[0] ** 2 / (2 * a) <= 0.4 - GOVERNOR_MARGIN + 1e-9
+    assert v[0] ** 2 / (2 * a) <= 0.4 - esc.params.governor_margin + 1e-9
     pose[0, 2] = np.pi  # facing away: no limit
     v = np.array([1.5])
     esc.command(v, w, pose, np.array([5.0]), np.ones(1, bool))

@@ -6,7 +6,8 @@ step calls in this order (see :class:`apf_multi.core.fleet.FleetController`):
 1. :meth:`Strategy.before_plan` with the true state (bookkeeping: stuck, progress);
 2. :meth:`Strategy.extra_force` adds a force to the field's (complex, one per robot);
 3. :meth:`Strategy.command` changes the field's command ``(v, w)`` in place and returns
-   which robots it boosted.
+   which robots it boosted: the strategy's own rules (:meth:`Strategy.steer`, what a
+   strategy overrides), then the braking governor when ``governor`` is on.
 
 Its state is arrays over robots, never per-robot objects, so a batch axis can be added.
 
@@ -26,12 +27,13 @@ import numpy as np
 from apf_multi.core.control import ControlGains, Limits
 from apf_multi.core.fields import Gains
 from apf_multi.core.geometry import Obstacles
+from apf_multi.core.strategies.governor import GOVERNOR_MARGIN, govern
 from apf_multi.core.supervisor import StuckDetector, StuckParams
 from apf_multi.core.types import BoolArray, ComplexArray, FloatArray
 
-KnobKind = Literal["positive", "count"]
+KnobKind = Literal["positive", "count", "flag"]
 """``positive``: a finite number > 0 (at most 1e6 in magnitude); ``count``: an integer in
-``[0, 2**63)`` (seeds)."""
+``[0, 2**63)`` (seeds); ``flag``: ``true`` or ``false``."""
 
 
 @dataclass(frozen=True)
@@ -49,7 +51,19 @@ def knob(default: float, doc: str, kind: KnobKind = "positive") -> Any:
 
 @dataclass(frozen=True)
 class StrategyParams:
-    """Base of every strategy's parameters (frozen dataclasses of :func:`knob` fields)."""
+    """Base of every strategy's parameters (frozen dataclasses of :func:`knob` fields).
+
+    Every strategy has the braking governor's switch and margin
+    (:mod:`apf_multi.core.strategies.governor`): ``governor: true`` (the default) caps each
+    robot's speed so it can stop short of whatever it approaches, after the strategy's own
+    rules; ``governor: false`` leaves the strategy's command as it is (``paper`` with it off
+    is the paper's algorithm as written).
+    """
+
+    governor: bool = knob(True, "braking governor on: no robot approaches an obstacle or "
+                                "robot faster than it can stop", kind="flag")
+    governor_margin: float = knob(GOVERNOR_MARGIN,
+                                  "clearance the braking governor keeps in reserve (m)")
 
     @classmethod
     def knobs(cls) -> dict[str, tuple[float, Knob]]:
@@ -66,7 +80,7 @@ class StrategyParams:
     def from_values(cls, values: dict[str, float]) -> StrategyParams:
         """The parameters from a ``supervisor:`` block's values (defaults for the rest;
         keys of other strategies are ignored)."""
-        mine = {k: v for k, v in values.items() if k in cls.knobs()}
+        mine: dict[str, Any] = {k: v for k, v in values.items() if k in cls.knobs()}
         return cls(**mine)
 
 
@@ -136,7 +150,17 @@ class Strategy(Generic[P]):
 
     def command(self, v: FloatArray, w: FloatArray, pose: FloatArray, distance: FloatArray,
                 active: BoolArray) -> BoolArray:
-        """Change the field's command in place; return the robots boosted (raised speed)."""
+        """The strategy's rules (:meth:`steer`), then the braking governor when it is on:
+        change the field's command in place; return the robots boosted (raised speed)."""
+        boosted = self.steer(v, w, pose, distance, active)
+        if self.params.governor:
+            govern(v, pose, self.fleet.radii, self.fleet.limits.a_max, self.obstacles, active,
+                   self.params.governor_margin)
+        return boosted
+
+    def steer(self, v: FloatArray, w: FloatArray, pose: FloatArray, distance: FloatArray,
+              active: BoolArray) -> BoolArray:
+        """The strategy's own speed rules, in place; the robots boosted (default: none)."""
         return np.zeros(len(v), dtype=bool)
 
 

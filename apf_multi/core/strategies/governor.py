@@ -2,8 +2,10 @@
 faster than it can stop within that clearance less :data:`GOVERNOR_MARGIN`
 (``v^2 / 2 a_max``), like Nav2's collision monitor in its "approach" mode.
 
-A reusable piece: today ``vortex_follow`` applies it after its boost (its vortices add
-force, so they must not add speed into a corner); any strategy's command can go through it.
+Every strategy's command goes through it after the strategy's own rules when the
+``supervisor:`` key ``governor`` is true (the default; see
+:meth:`apf_multi.core.strategies.base.Strategy.command`), so a boost, a vortex or a kick
+never adds speed into a corner; ``governor_margin`` is the margin.
 """
 
 from __future__ import annotations
@@ -14,7 +16,9 @@ from apf_multi.core.geometry import Obstacles, obstacle_pairs
 from apf_multi.core.types import BoolArray, FloatArray
 
 GOVERNOR_MARGIN = 0.1
-"""Clearance (m) the braking governor keeps in reserve."""
+"""Clearance (m) the braking governor keeps in reserve: the ``governor_margin`` knob's
+default (a scenario without it gets a tenth of its smallest radius,
+:mod:`~apf_multi.core.scale`)."""
 
 
 def govern(v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: FloatArray,

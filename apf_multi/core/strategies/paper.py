@@ -55,8 +55,8 @@ class Paper(Strategy[PaperParams]):
         super().__init__(fleet, params)
         self.boost = MasterBoost(fleet, params)
 
-    def command(self, v: FloatArray, w: FloatArray, pose: FloatArray, distance: FloatArray,
-                active: BoolArray) -> BoolArray:
+    def steer(self, v: FloatArray, w: FloatArray, pose: FloatArray, distance: FloatArray,
+              active: BoolArray) -> BoolArray:
         return self.boost.apply(v, distance, active)
 
 

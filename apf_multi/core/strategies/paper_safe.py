@@ -39,8 +39,8 @@ class PaperSafe(Strategy[PaperSafeParams]):
                             v_min=p.v_min, d_min=p.d_min, safety_distance=p.safety_distance,
                             horizon=p.horizon, rule_done=self.boost.rule.done)
 
-    def command(self, v: FloatArray, w: FloatArray, pose: FloatArray, distance: FloatArray,
-                active: BoolArray) -> BoolArray:
+    def steer(self, v: FloatArray, w: FloatArray, pose: FloatArray, distance: FloatArray,
+              active: BoolArray) -> BoolArray:
         m = self.fleet.master
         if m is not None and active[m] and self.unsafe(m, v, pose, distance):
             f = self.fleet

@@ -27,8 +27,8 @@ class VminAll(Strategy[VminAllParams]):
         super().__init__(fleet, params)
         self.done = np.zeros(fleet.n, dtype=bool)
 
-    def command(self, v: FloatArray, w: FloatArray, pose: FloatArray, distance: FloatArray,
-                active: BoolArray) -> BoolArray:
+    def steer(self, v: FloatArray, w: FloatArray, pose: FloatArray, distance: FloatArray,
+              active: BoolArray) -> BoolArray:
         self.done |= distance < self.params.d_min
         boost: BoolArray = active & ~self.done & (v < self.params.v_min)
         v += boost * self.params.v_min

@@ -23,7 +23,6 @@ import numpy as np
 from apf_multi.core.fields import field_force
 from apf_multi.core.geometry import Obstacles
 from apf_multi.core.strategies.base import Fleet, Strategy, knob
-from apf_multi.core.strategies.governor import govern
 from apf_multi.core.strategies.paper import MasterBoost
 from apf_multi.core.strategies.paper_safe import PaperSafeParams
 from apf_multi.core.strategies.registry import register
@@ -118,13 +117,12 @@ class VortexFollow(Strategy[VortexFollowParams]):
         return not (unsafe or cornered(m, v, pose, f.radii, f.limits.a_max, self.obstacles,
                                        v_min=p.v_min, safety_distance=p.safety_distance))
 
-    def command(self, v: FloatArray, w: FloatArray, pose: FloatArray, distance: FloatArray,
-                active: BoolArray) -> BoolArray:
+    def steer(self, v: FloatArray, w: FloatArray, pose: FloatArray, distance: FloatArray,
+              active: BoolArray) -> BoolArray:
         if self._may_boost(v, pose, distance, active):
             boosted = self.boost.apply(v, distance, active)
         else:
             boosted = np.zeros(len(v), dtype=bool)
-        govern(v, pose, self.fleet.radii, self.fleet.limits.a_max, self.obstacles, active)
         return boosted
 
 
