@@ -305,8 +305,10 @@ def _nesting_depth(text: str) -> tuple[int, int]:
     return deepest, at
 
 
-def parse_scenario_text(text: str, source: str = "<scenario>", default_name: str = "scenario"
-                        ) -> Scenario:
+def load_yaml_text(text: str, source: str = "<scenario>") -> Any:
+    """YAML text as plain data, the way scenario files are read (a SafeLoader that refuses
+    duplicate keys; NUL bytes and nesting deeper than :data:`MAX_NESTING` refused); every
+    problem is one :class:`ScenarioError` line (file, where, why)."""
     if "\0" in text:
         raise ScenarioError(source, f"line {text[:text.index(chr(0))].count(chr(10)) + 1}",
                             "not valid YAML (a NUL byte)")
@@ -315,7 +317,7 @@ def parse_scenario_text(text: str, source: str = "<scenario>", default_name: str
         raise ScenarioError(source, f"line {line}", f"nested more than {MAX_NESTING} levels "
                             "deep (no scenario field is)")
     try:
-        data = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
+        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else "yaml"
@@ -323,6 +325,11 @@ def parse_scenario_text(text: str, source: str = "<scenario>", default_name: str
         raise ScenarioError(source, where, f"not valid YAML ({problem})") from None
     except RecursionError:  # block-style nesting deep enough to exhaust the stack
         raise ScenarioError(source, "yaml", "nested too deeply") from None
+
+
+def parse_scenario_text(text: str, source: str = "<scenario>", default_name: str = "scenario"
+                        ) -> Scenario:
+    data = load_yaml_text(text, source)
     return parse_scenario(data, source, text=text, default_name=default_name)
 
 
