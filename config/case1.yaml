@@ -55,14 +55,12 @@ supervisor:
   enabled: true
   v_min: 0.8          # m/s
   d_min: 1.0          # m
-  # The paper's algorithm as it states it: no braking governor (the governor, on by default
-  # for every strategy, caps a robot's speed so it can stop short of what it approaches).
-  # Here it never binds: with `governor: true` both runs, with and without the supervisor,
-  # are the same bit for bit (test/core/test_strategy_plugins.py), so the three outcomes are
-  # the paper's either way; off, the file is exactly the paper's rule, and the ROS graph's
-  # supervisor node (which relays the paper's boost and does not govern) equals the
-  # headless run.
-  governor: false
+  # The braking governor (on by default for every strategy: no robot approaches anything
+  # faster than it can stop) stays on here. It never binds in this case: with
+  # `governor: false` (the paper's rule as the paper states it) both runs, with and without
+  # the supervisor, are the same bit for bit (test/core/test_strategy_plugins.py), so the
+  # three outcomes are the paper's either way; on, the file stays collision-free when its
+  # strategy is changed (vortex_follow's boundary following relies on the governor).
 stuck:
   speed_fraction: 0.05  # stuck: |v| < 5 % of v_max ...
   window: 5.0           # ... for 5 s, farther than d_min from the goal

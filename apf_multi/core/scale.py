@@ -156,7 +156,7 @@ class StrategyScale:
     follow_window: float  # vortex_follow: s without progress before following
     follow_progress: float  # vortex_follow: m of goal distance that counts as progress
     follow_leave: float  # vortex_follow: m closer than where following began
-    follow_time: float  # vortex_follow: s, longest following
+    follow_distance: float  # vortex_follow: m, first leg of boundary following
     governor_margin: float  # braking governor: clearance kept in reserve, m
 
     def supervisor_fields(self) -> dict[str, float]:
@@ -282,7 +282,7 @@ def _strategy(radius: float, v_max: float, diameter_time: float, stopping_time: 
         follow_window=3.0 * diameter_time,
         follow_progress=0.25 * radius,
         follow_leave=0.5 * radius,
-        follow_time=30.0 * diameter_time,
+        follow_distance=20.0 * radius,
         governor_margin=0.1 * radius,
     )
 
@@ -306,9 +306,8 @@ def default_duration(travel_time: float, scale: RobotScale) -> float:
 
 _LENGTH_KEYS = {"radius", "rho0_obstacle", "rho0_robot", "goal_tolerance", "d_min",
                 "safety_distance", "virtual_radius", "follow_progress", "follow_leave",
-                "governor_margin"}
-_TIME_KEYS = {"step", "duration", "window", "horizon", "perturbation_time", "follow_window",
-              "follow_time"}
+                "governor_margin", "follow_distance"}
+_TIME_KEYS = {"step", "duration", "window", "horizon", "perturbation_time", "follow_window"}
 _SPEED_KEYS = {"v_max", "v_min"}
 _RATE_KEYS = {"w_max", "k_w", "k_v"}
 

@@ -64,7 +64,7 @@ def scaled_parameters(p, s: float, tau: float) -> dict[str, float]:
         "safety_distance": k.safety_distance * s, "horizon": k.horizon * tau,
         "perturbation_time": k.perturbation_time * tau, "virtual_radius": k.virtual_radius * s,
         "follow_window": k.follow_window * tau, "follow_progress": k.follow_progress * s,
-        "follow_leave": k.follow_leave * s, "follow_time": k.follow_time * tau,
+        "follow_leave": k.follow_leave * s, "follow_distance": k.follow_distance * s,
         "governor_margin": k.governor_margin * s,
     }
 

@@ -49,7 +49,8 @@ def test_vortex_turns_repulsion_by_its_share():
 def test_vmin_all_boosts_every_robot_far_from_goal():
     esc = FleetController.for_scenario(case2("vmin_all")).strategy
     v, w = np.array([0.0, 0.1]), np.zeros(2)
-    boosted = esc.command(v, w, np.zeros((2, 3)), np.array([5.0, 5.0]), np.ones(2, bool))
+    apart = np.array([[0.0, 0.0, 0.0], [100.0, 100.0, 0.0]])
+    boosted = esc.command(v, w, apart, np.array([5.0, 5.0]), np.ones(2, bool))
     assert boosted.all() and v == pytest.approx([0.8, 0.9])
 
 
@@ -131,15 +132,16 @@ def test_paper_ungoverned_hits_the_walls_of_a_narrow_corridor_governed_not():
 
 
 @pytest.mark.parametrize("case", ["case1", "case2"])
-def test_the_paper_cases_are_the_same_with_the_governor_on(case):
-    """The case files switch the governor off (the paper's algorithm as written); on, it
-    never binds there: the same runs bit for bit, with and without the supervisor."""
+def test_the_paper_cases_are_the_papers_algorithm_with_the_governor_on(case):
+    """The case files keep the governor on (the default); it never binds there: the same
+    runs bit for bit as with `governor: false` (the paper's rule as written), with and
+    without the supervisor."""
     s = load_scenario(REPO / f"config/{case}.yaml")
-    assert not s.supervisor.governor
-    on = replace(s, supervisor=replace(s.supervisor, values={**s.supervisor.values,
-                                                             "governor": True}))
+    assert s.supervisor.governor
+    off = replace(s, supervisor=replace(s.supervisor, values={**s.supervisor.values,
+                                                              "governor": False}))
     for supervisor in (True, False):
-        a, b = run(s, supervisor=supervisor), run(on, supervisor=supervisor)
+        a, b = run(s, supervisor=supervisor), run(off, supervisor=supervisor)
         assert np.array_equal(a.trace.pose, b.trace.pose), (case, supervisor)
 
 
@@ -168,7 +170,7 @@ def test_registry_states_where_each_strategy_runs_and_whom_it_boosts():
 def test_supervisor_keys_and_ranges_come_from_the_parameters_dataclasses():
     knobs = strategies.knobs()
     params = {f for n in strategies.names() for f in strategies.get(n).params.knobs()}
-    assert set(knobs) == params and "follow_time" in knobs and knobs["seed"][1].kind == "count"
+    assert set(knobs) == params and "follow_distance" in knobs and knobs["seed"][1].kind == "count"
     world = paper_safe_world(8.0)
     world["supervisor"]["horizon"] = -1.0
     with pytest.raises(ValueError, match="supervisor.horizon: must be positive"):
@@ -220,3 +222,28 @@ def test_a_strategy_is_one_registration_and_shared_keys_must_agree(monkeypatch):
 
     with pytest.raises(ValueError, match="supervisor.v_min"):
         strategies.register("bad", Bad, runs_in="headless", boosts="nobody")
+
+
+def test_the_governor_brakes_for_oblique_approaches_and_for_turns_toward_a_wall():
+    """Braking along its heading, a robot at angle a to a wall closes cos(a) v^2 / 2a_max of
+    the clearance; turning toward the wall while it stops, the worst heading it sweeps."""
+    from apf_multi.core.strategies.governor import govern
+
+    wall = Obstacles.build([], [np.array([[-50.0, 1.0], [50.0, 1.0], [50.0, 2.0],
+                                          [-50.0, 2.0]])])  # lower face at y = 1
+    radii, a_max, active = np.array([0.5]), np.array([1.0]), np.ones(1, bool)
+    room = 1.0 - 0.5 - 0.1  # clearance less the margin
+    for angle in (0.3, 0.8, 1.5):  # heading above the wall's direction
+        v = np.array([5.0])
+        govern(v, np.array([[0.0, 0.0, angle]]), radii, a_max, wall, active, 0.1)
+        assert np.sin(angle) * v[0] ** 2 / 2.0 == pytest.approx(room)
+    along = np.array([[0.0, 0.0, 0.0]])  # parallel to the wall
+    v = np.array([2.0])
+    govern(v, along, radii, a_max, wall, active, 0.1)
+    assert v[0] == 2.0  # not approaching: no cap
+    v = np.array([2.0])
+    govern(v, along, radii, a_max, wall, active, 0.1, w=np.array([1.0]))  # turning in
+    assert v[0] < 2.0 and v[0] ** 2 / 2.0 <= room + 1e-9
+    v = np.array([2.0])
+    govern(v, along, radii, a_max, wall, active, 0.1, w=np.array([-1.0]))  # turning away
+    assert v[0] == 2.0

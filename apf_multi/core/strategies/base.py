@@ -155,7 +155,7 @@ class Strategy(Generic[P]):
         boosted = self.steer(v, w, pose, distance, active)
         if self.params.governor:
             govern(v, pose, self.fleet.radii, self.fleet.limits.a_max, self.obstacles, active,
-                   self.params.governor_margin)
+                   self.params.governor_margin, w)
         return boosted
 
     def steer(self, v: FloatArray, w: FloatArray, pose: FloatArray, distance: FloatArray,

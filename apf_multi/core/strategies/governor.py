@@ -1,6 +1,8 @@
 """The braking governor: no robot approaches an obstacle (or half the gap to a robot)
-faster than it can stop within that clearance less :data:`GOVERNOR_MARGIN`
-(``v^2 / 2 a_max``), like Nav2's collision monitor in its "approach" mode.
+faster than it can stop within that clearance less the margin, like Nav2's collision
+monitor in its "approach" mode. A robot brakes along its heading: from speed ``v`` it stops
+after ``v^2 / 2 a_max``, of which the share ``toward`` (the cosine between its heading and
+the direction to the obstacle) closes the clearance, so ``v <= sqrt(2 a_max room / toward)``.
 
 Every strategy's command goes through it after the strategy's own rules when the
 ``supervisor:`` key ``governor`` is true (the default; see
@@ -21,32 +23,55 @@ default (a scenario without it gets a tenth of its smallest radius,
 :mod:`~apf_multi.core.scale`)."""
 
 
+def _worst_toward(heading: FloatArray, turn: FloatArray, direction: FloatArray) -> FloatArray:
+    """The largest share of a braking path that closes a clearance: the largest cosine
+    between ``direction`` (angles toward the obstacles) and the heading as it sweeps from
+    ``heading`` through ``heading + turn`` while the robot stops."""
+    rel0 = (heading - direction + np.pi) % (2.0 * np.pi) - np.pi
+    rel1 = rel0 + turn
+    lo, hi = np.minimum(rel0, rel1), np.maximum(rel0, rel1)
+    through = ((lo <= 0.0) & (hi >= 0.0)) | (hi >= 2.0 * np.pi) | (lo <= -2.0 * np.pi)
+    out: FloatArray = np.where(through, 1.0, np.maximum(np.cos(rel0), np.cos(rel1)))
+    return out
+
+
 def govern(v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: FloatArray,
-           obstacles: Obstacles, active: BoolArray, margin: float = GOVERNOR_MARGIN) -> None:
+           obstacles: Obstacles, active: BoolArray, margin: float = GOVERNOR_MARGIN,
+           w: FloatArray | None = None) -> None:
     """Cap the linear commands ``v`` of the robots under way, in place (all robots at once;
-    pairs only within the largest braking reach)."""
+    pairs only within the largest braking reach).
+
+    With ``w`` (the turn rates commanded with ``v``) the heading keeps turning at that rate
+    during the stop (``v / a_max`` s, at most half a turn), and the cap holds for every
+    heading it sweeps (a robot that its field is turning into a wall still stops short of
+    it); without it, braking straight ahead.
+    """
     rows = np.flatnonzero(active & (v > 0))
     if not len(rows):
         return
-    pos, a = pose[:, :2], a_max
-    heading = np.column_stack([np.cos(pose[rows, 2]), np.sin(pose[rows, 2])])
-    reach = float((v[rows] ** 2 / (2.0 * a[rows])).max()) + margin
+    pos, a = pose[:, :2], a_max[rows]
+    theta = pose[rows, 2]
+    turn = (np.zeros(len(rows)) if w is None
+            else np.clip(w[rows] * v[rows] / a, -np.pi, np.pi))
+    reach = float((v[rows] ** 2 / (2.0 * a)).max()) + margin
     limit = np.full(len(rows), np.inf)
     near = obstacle_pairs(pos[rows], radii[rows], obstacles, reach)
     if len(near.robot):
-        toward = -np.einsum("ij,ij->i", heading[near.robot], near.normal)
+        inward = np.arctan2(-near.normal[:, 1], -near.normal[:, 0])
+        toward = _worst_toward(theta[near.robot], turn[near.robot], inward)
         room = np.maximum(near.clearance - margin, 0.0)
-        cap = np.where(toward > 1e-6, np.sqrt(2.0 * a[rows][near.robot] * room)
-                       / np.maximum(toward, 1e-6), np.inf)
+        cap = np.where(toward > 1e-6, np.sqrt(2.0 * a[near.robot] * room
+                                              / np.maximum(toward, 1e-6)), np.inf)
         np.minimum.at(limit, near.robot, cap)
     if len(pose) > 1:
         delta = pos[None, :, :] - pos[rows][:, None, :]  # from each governed robot
         dist = np.linalg.norm(delta, axis=2)
         gap = dist - radii[rows][:, None] - radii[None, :]
         gap[np.arange(len(rows)), rows] = np.inf
-        toward = np.einsum("ik,ijk->ij", heading, delta) / np.maximum(dist, 1e-9)
+        toward = _worst_toward(theta[:, None], turn[:, None],
+                               np.arctan2(delta[..., 1], delta[..., 0]))
         room = np.maximum(gap / 2.0 - margin, 0.0)
-        cap = np.where(toward > 1e-6, np.sqrt(2.0 * a[rows][:, None] * room)
-                       / np.maximum(toward, 1e-6), np.inf)
+        cap = np.where(toward > 1e-6, np.sqrt(2.0 * a[:, None] * room
+                                              / np.maximum(toward, 1e-6)), np.inf)
         limit = np.minimum(limit, cap.min(axis=1))
     v[rows] = np.minimum(v[rows], limit)

@@ -4,14 +4,32 @@
    (the keep-right rule of ``vortex``, but walls and robots parked at their goals repel
    plainly, so a corridor wall does not push a robot back).
 2. The paper's non-minimum speed on the master (not into something: no boost that is unsafe
-   as ``paper_safe`` checks it, nor when the master is cornered), then the braking governor
-   (:mod:`apf_multi.core.strategies.governor`) on every robot.
-3. A robot that has not come ``follow_progress`` m closer to its goal for ``follow_window``
-   s (stuck, or circling under the boost) follows the obstacle boundary: its obstacle
-   repulsion is rotated by ``follow_vortex`` (mostly tangential, a wall-following field)
-   and the master's boost pauses, until it is ``follow_leave`` m closer to its goal than
-   where it started following (the leave rule of Lumelsky and Stepanov's Bug2) or
-   ``follow_time`` s passed.
+   as ``paper_safe`` checks it, nor when the master is cornered); the braking governor
+   (:mod:`apf_multi.core.strategies.governor`, on unless ``governor: false``) on every robot.
+3. Boundary following, Bug-style, for a robot near an obstacle that has not come
+   ``follow_progress`` m closer to its goal for ``follow_window`` s (stuck, or circling
+   under the boost). While it follows, its attraction is replaced by a pull of the same
+   size along the nearest obstacle's boundary that holds half the obstacle influence
+   distance of clearance (turning out as the clearance shrinks, in by up to
+   ``atan(1 / follow_vortex)`` as it grows), the obstacles repel it only within that half,
+   and the master's boost pauses. It leaves once it is ``follow_leave`` m closer to its
+   goal than it ever was (Bug2's leave rule), or where the straight way toward the goal
+   opens, free for the influence distance plus a diameter, to a point that much closer
+   (TangentBug's): then it drives through the opening with the obstacles repelling only
+   within half a radius (the probes found room for its disc) for that length.
+
+   Which way: the side whose tangent points toward the goal (the goal's side), so robot 2
+   of the paper's case 2 slides toward the door, not away. If that side is wrong (a long
+   wall whose door is the other way, a deep cup) the robot turns back after a leg of
+   ``max(follow_distance, 3 x its goal distance)`` m of driving, and each later leg is
+   twice the one before (the doubling search: an opening at any distance ``L`` along the
+   boundary is reached within about ``9 L`` of driving); a leg that stalls (a robot in the
+   way) for ``follow_window`` s also turns. The legs are kept until the robot gets closer
+   to its goal than it ever was. Legs are metres driven, never seconds.
+
+   The boundary following and the drive through openings weaken the obstacle repulsion:
+   they are collision-free with the braking governor (the default); with ``governor:
+   false`` they are not.
 """
 
 from __future__ import annotations
@@ -21,7 +39,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from apf_multi.core.fields import field_force
-from apf_multi.core.geometry import Obstacles
+from apf_multi.core.geometry import Obstacles, obstacle_pairs
 from apf_multi.core.strategies.base import Fleet, Strategy, knob
 from apf_multi.core.strategies.paper import MasterBoost
 from apf_multi.core.strategies.paper_safe import PaperSafeParams
@@ -38,11 +56,12 @@ class VortexFollowParams(PaperSafeParams):
     """The master's boost, the keep-right vortex and boundary following."""
 
     robot_vortex: float = knob(1.0, "tangential share of the repulsion between moving robots")
-    follow_vortex: float = knob(3.0, "tangential share of obstacle repulsion when following")
+    follow_vortex: float = knob(3.0, "tangential over normal share of the following pull")
     follow_window: float = knob(3.0, "s without progress before following")
     follow_progress: float = knob(0.25, "m of goal distance that counts as progress")
     follow_leave: float = knob(0.5, "m closer than where following began to stop it")
-    follow_time: float = knob(30.0, "s, longest following")
+    follow_distance: float = knob(20.0, "m driven along a boundary before turning back "
+                                        "(each later leg twice as long)")
 
 
 class VortexFollow(Strategy[VortexFollowParams]):
@@ -56,34 +75,140 @@ class VortexFollow(Strategy[VortexFollowParams]):
         n = fleet.n
         self.progress = ProgressTracker(n, params.follow_progress)
         self.leave_at = np.full(n, np.inf)  # finite while following
-        self.follow_until = np.full(n, -np.inf)
+        self.side = np.ones(n)  # +1: boundary on the robot's right, -1: on its left
+        self.leg = np.zeros(n)  # m driven on this leg of the follow
+        self.leg_length = np.full(n, np.nan)  # NaN: no follow to remember
+        self.leg_progress = ProgressTracker(n, params.follow_progress)
         self.parked = np.zeros(n, dtype=bool)
+        self.closest = np.full(n, np.inf)  # the closest each robot ever came to its goal
+        self.pass_left = np.zeros(n)  # > 0: m left to drive through an opening
         self.follows = 0  # times some robot started following
+        self.turns = 0  # times a follower turned back
         self.pose = np.asarray(fleet.goals, dtype=float)[:, :2]  # replaced in before_plan
+        self.last_xy: FloatArray | None = None
+        self.last_t = 0.0
 
     @property
     def following(self) -> BoolArray:
         following: BoolArray = np.isfinite(self.leave_at)
         return following
 
+    def _reach(self) -> float:
+        return float(self.gains.rho0_obstacle)
+
+    def _boundary(self, rows: np.ndarray, pose: FloatArray) -> tuple[np.ndarray, np.ndarray,
+                                                                      np.ndarray]:
+        """For robots ``rows``: is an obstacle within the influence distance, the outward
+        unit normal of the nearest one (complex) and its clearance (m)."""
+        normal = np.zeros(len(rows), dtype=complex)
+        clearance = np.full(len(rows), np.inf)
+        if not len(rows) or not self.obstacles.count:
+            return np.zeros(len(rows), dtype=bool), normal, clearance
+        near = obstacle_pairs(pose[rows, :2], self.fleet.radii[rows], self.obstacles,
+                              self._reach())
+        if len(near.robot):
+            order = np.lexsort((near.clearance, near.robot))  # nearest first per robot
+            robot = near.robot[order]
+            first = np.ones(len(robot), dtype=bool)
+            first[1:] = robot[1:] != robot[:-1]
+            pick = order[first]
+            normal[near.robot[pick]] = near.normal[pick, 0] + 1j * near.normal[pick, 1]
+            clearance[near.robot[pick]] = near.clearance[pick]
+        return np.isfinite(clearance), normal, clearance
+
+    def _way_clear(self, rows: np.ndarray, pose: FloatArray, distance: FloatArray
+                   ) -> tuple[BoolArray, FloatArray]:
+        """For robots ``rows``: is the straight way toward the goal free of obstacles for
+        the obstacle influence distance plus a diameter (or to the goal, if nearer), and
+        that length (m)? Disc probes at most half a radius apart."""
+        xy, radii = pose[rows, :2], self.fleet.radii[rows]
+        length = np.minimum(distance[rows], self._reach() + 2.0 * radii)
+        free = np.ones(len(rows), dtype=bool)
+        if not len(rows) or not self.obstacles.count:
+            return free, length
+        ahead = self.fleet.goals[rows] - xy
+        ahead /= np.maximum(np.linalg.norm(ahead, axis=1, keepdims=True), 1e-12)
+        count = int(np.ceil(float((length / (0.5 * radii)).max()))) + 1
+        share = np.linspace(0.0, 1.0, count)
+        probes = xy[:, None, :] + (share[None, :, None] * length[:, None, None]
+                                   * ahead[:, None, :])
+        owner = np.repeat(np.arange(len(rows)), count)
+        hits = obstacle_pairs(probes.reshape(-1, 2), radii[owner], self.obstacles, 0.0)
+        free[np.unique(owner[hits.robot])] = False
+        return free, length
+
     def before_plan(self, t: float, pose: FloatArray, speed: FloatArray,
                     distance: FloatArray) -> None:
-        """Start and stop boundary following from each robot's progress."""
+        """Start, turn and stop boundary following from each robot's progress."""
         p = self.params
         self.pose = pose
+        xy = pose[:, :2]
+        if self.last_xy is not None:
+            driven = np.linalg.norm(xy - self.last_xy, axis=1)
+            self.leg += driven * self.following
+            self.pass_left -= driven
+        self.last_xy = xy.copy()
         self.parked |= distance <= self.fleet.control.goal_tolerance
+        self.closest = np.minimum(self.closest, distance)
         self.progress.update(t, distance)
-        done = self.following & ((distance < self.leave_at) | (t >= self.follow_until))
+        self.pass_left[self.progress.stalled(t) >= p.follow_window - 1e-9] = 0.0
+        following = self.following
+        done = following & (distance < self.leave_at)
+        self.leg_length[done] = np.nan  # real progress: the next follow starts afresh
+        if (following & ~done).any():
+            # ... or where the way to the goal opens (a door, a wall's end) to a point a
+            # diameter closer than the follow's leave distance (TangentBug's leave rule; a
+            # disc probing into a pocket gets no farther than that past the robot's best)
+            rows = np.flatnonzero(following & ~done)
+            clear, seen = self._way_clear(rows, pose, distance)
+            reach = distance[rows] - seen + 2.0 * self.fleet.radii[rows]
+            opening = clear & (reach < self.leave_at[rows])
+            done[rows[opening]] = True
+            # through the opening: the walls repel only within half a radius (the probes
+            # found room for the disc) for the probed length plus a diameter
+            self.pass_left[rows[opening]] = seen[opening] + 2.0 * self.fleet.radii[rows[opening]]
         if done.any():  # progress is measured afresh from here
             self.leave_at[done] = np.inf
-            self.follow_until[done] = -np.inf
             self.progress.restart(done, t, distance)
-        start = (~self.following & ~self.parked & (distance > p.d_min)
-                 & (self.progress.stalled(t) >= p.follow_window - 1e-9))
-        if start.any():
-            self.leave_at[start] = distance[start] - p.follow_leave
-            self.follow_until[start] = t + p.follow_time
-            self.follows += int(start.sum())
+        following = self.following
+        if following.any():
+            # a leg ends after its length, or when it stalls: turn back, the next leg twice
+            # as long (from where the robot turns)
+            self.leg_progress.update(t, -self.leg)
+            stalled = self.leg_progress.stalled(t) >= p.follow_window - 1e-9
+            turn = following & ((self.leg >= self.leg_length) | stalled)
+            if turn.any():
+                self.side[turn] *= -1.0
+                self.leg_length[turn] = np.where(self.leg[turn] >= self.leg_length[turn],
+                                                 2.0 * self.leg_length[turn],
+                                                 self.leg_length[turn] + self.leg[turn])
+                self.leg[turn] = 0.0
+                self.leg_progress.restart(turn, t, -self.leg)
+                self.turns += int(turn.sum())
+        candidates = np.flatnonzero(~self.following & ~self.parked & (distance > p.d_min)
+                                    & (self.progress.stalled(t) >= p.follow_window - 1e-9))
+        if not len(candidates):
+            return
+        near, normal, _ = self._boundary(candidates, pose)
+        start = candidates[near]
+        if not len(start):
+            return
+        to_goal = (self.fleet.goals[start, 0] - xy[start, 0]
+                   + 1j * (self.fleet.goals[start, 1] - xy[start, 1]))
+        tangent = 1j * normal[near]  # side +1's way along the boundary
+        toward = (np.conj(tangent) * to_goal).real
+        self.side[start] = np.where(toward >= 0.0, 1.0, -1.0)
+        # leave closer than the robot ever came before (Bug2's hit point, but a robot that
+        # circled before it followed does not leave on the near side of its circle)
+        self.leave_at[start] = self.closest[start] - p.follow_leave
+        self.leg[start] = 0.0
+        # the first leg: three times the goal distance (the scale of a detour round what
+        # stands between), but at least follow_distance; a robot that left through an
+        # opening without getting closer keeps the legs it had
+        fresh = start[np.isnan(self.leg_length[start])]
+        self.leg_length[fresh] = np.maximum(p.follow_distance, 3.0 * distance[fresh])
+        self.leg_progress.restart(np.isin(np.arange(len(distance)), start), t, -self.leg)
+        self.follows += len(start)
 
     def extra_force(self, t: float, distance: FloatArray, k_att: float) -> ComplexArray | None:
         """The tangential parts (complex, one per robot)."""
@@ -97,11 +222,43 @@ class VortexFollow(Strategy[VortexFollowParams]):
                                robots_only)
             extra[moving] += 1j * self.params.robot_vortex * push
         rows = np.flatnonzero(self.following)
-        if len(rows) and self.params.follow_vortex and self.obstacles.count:
-            walls_only = replace(self.gains, k_att=0.0, eta_robot=0.0, vortex=0.0)
-            push = field_force(pos[rows], pos[rows], radii[rows], self.obstacles, walls_only)
-            extra[rows] += 1j * self.params.follow_vortex * push
+        if len(rows):
+            near, normal, clearance = self._boundary(rows, self.pose)
+            rows, normal, clearance = rows[near], normal[near], clearance[near]
+            if len(rows):
+                # the follower's attraction is replaced by a pull of the attraction's size
+                # along the boundary that holds half the influence distance of clearance,
+                # and its obstacle repulsion reaches only that far (still a barrier at
+                # contact; robots repel it as before)
+                goals = self.fleet.goals[rows]
+                xy = pos[rows]
+                attraction = k_att * ((goals[:, 0] - xy[:, 0]) + 1j * (goals[:, 1] - xy[:, 1]))
+                walls = replace(self.gains, k_att=0.0, eta_robot=0.0, vortex=0.0)
+                held = replace(walls, rho0_obstacle=0.5 * self._reach())
+                extra[rows] += (np.abs(attraction) * self._way(normal, clearance, rows)
+                                - attraction
+                                - field_force(xy, xy, radii[rows], self.obstacles, walls)
+                                + field_force(xy, xy, radii[rows], self.obstacles, held))
+        rows = np.flatnonzero(self.pass_left > 0.0)
+        if len(rows) and self.obstacles.count:
+            xy = pos[rows]
+            plain = replace(self.gains, k_att=0.0, eta_robot=0.0, vortex=0.0)
+            close = replace(plain, rho0_obstacle=0.5 * float(radii[rows].min()))
+            extra[rows] += (field_force(xy, xy, radii[rows], self.obstacles, close)
+                            - field_force(xy, xy, radii[rows], self.obstacles, plain))
         return extra
+
+    def _way(self, normal: ComplexArray, clearance: FloatArray, rows: np.ndarray
+             ) -> ComplexArray:
+        """The follower's direction (unit, complex) from the nearest obstacle's outward
+        ``normal``: along the boundary on its side at half the influence distance of
+        clearance, turning out to straight away as the clearance goes to zero and in by up
+        to ``atan(1 / follow_vortex)`` (the tangential share) as it grows to twice that."""
+        hold = 0.5 * self._reach()
+        near = np.clip(clearance / hold, 0.0, 1.0) * (np.pi / 2.0)
+        far = np.clip(clearance / hold - 1.0, 0.0, 1.0) * np.arctan(1.0 / self.params.follow_vortex)
+        way: ComplexArray = normal * np.exp(1j * self.side[rows] * (near + far))
+        return way
 
     def _may_boost(self, v: FloatArray, pose: FloatArray, distance: FloatArray,
                    active: BoolArray) -> bool:
@@ -109,7 +266,7 @@ class VortexFollow(Strategy[VortexFollowParams]):
         m, p, f = self.fleet.master, self.params, self.fleet
         if m is None or not active[m]:
             return True  # the rule itself does nothing then
-        if self.following[m]:
+        if self.following[m] or self.pass_left[m] > 0.0:
             return False
         unsafe = boost_unsafe(m, v, pose, distance, f.radii, self.obstacles, v_min=p.v_min,
                               d_min=p.d_min, safety_distance=p.safety_distance,
@@ -120,11 +277,10 @@ class VortexFollow(Strategy[VortexFollowParams]):
     def steer(self, v: FloatArray, w: FloatArray, pose: FloatArray, distance: FloatArray,
               active: BoolArray) -> BoolArray:
         if self._may_boost(v, pose, distance, active):
-            boosted = self.boost.apply(v, distance, active)
-        else:
-            boosted = np.zeros(len(v), dtype=bool)
-        return boosted
+            return self.boost.apply(v, distance, active)
+        return np.zeros(len(v), dtype=bool)
 
 
 INFO = register("vortex_follow", VortexFollow, runs_in="planner", boosts="master",
-                summary="keep-right vortex, boundary following, the master's safe boost")
+                summary="keep-right vortex, Bug-style boundary following (goal side, "
+                        "doubling legs), the master's safe boost")
