@@ -27,7 +27,8 @@ import numpy as np
 from apf_multi.core.control import ControlGains, Limits
 from apf_multi.core.fields import Gains
 from apf_multi.core.geometry import Obstacles
-from apf_multi.core.strategies.governor import GOVERNOR_MARGIN, govern
+from apf_multi.core.strategies import governor
+from apf_multi.core.strategies.governor import GOVERNOR_MARGIN
 from apf_multi.core.supervisor import StuckDetector, StuckParams
 from apf_multi.core.types import BoolArray, ComplexArray, FloatArray
 
@@ -153,10 +154,14 @@ class Strategy(Generic[P]):
         """The strategy's rules (:meth:`steer`), then the braking governor when it is on:
         change the field's command in place; return the robots boosted (raised speed)."""
         boosted = self.steer(v, w, pose, distance, active)
-        if self.params.governor:
-            govern(v, pose, self.fleet.radii, self.fleet.limits.a_max, self.obstacles, active,
-                   self.params.governor_margin, w)
+        governor.apply(self.params, v, w, pose, self.fleet.radii, self.fleet.limits.a_max,
+                       self.obstacles, active)
         return boosted
+
+    @property
+    def governed(self) -> bool:
+        """Does :meth:`command` put the strategy's command through the braking governor?"""
+        return bool(self.params.governor)
 
     def steer(self, v: FloatArray, w: FloatArray, pose: FloatArray, distance: FloatArray,
               active: BoolArray) -> BoolArray:

@@ -12,10 +12,15 @@ never adds speed into a corner; ``governor_margin`` is the margin.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from apf_multi.core.geometry import Obstacles, obstacle_pairs
 from apf_multi.core.types import BoolArray, FloatArray
+
+if TYPE_CHECKING:
+    from apf_multi.core.strategies.base import StrategyParams
 
 GOVERNOR_MARGIN = 0.1
 """Clearance (m) the braking governor keeps in reserve: the ``governor_margin`` knob's
@@ -75,3 +80,13 @@ def govern(v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: FloatArray
                                               / np.maximum(toward, 1e-6)), np.inf)
         limit = np.minimum(limit, cap.min(axis=1))
     v[rows] = np.minimum(v[rows], limit)
+
+
+def apply(params: StrategyParams, v: FloatArray, w: FloatArray, pose: FloatArray,
+          radii: FloatArray, a_max: FloatArray, obstacles: Obstacles, active: BoolArray
+          ) -> None:
+    """The governor as every strategy's command applies it after its own rules (and a
+    supervisor node after the paper's boost): :func:`govern` with the commanded turn rates
+    ``w`` and ``params.governor_margin`` when ``params.governor`` is on, else nothing."""
+    if params.governor:
+        govern(v, pose, radii, a_max, obstacles, active, params.governor_margin, w)

@@ -24,8 +24,12 @@ class Vortex(Strategy[VortexParams]):
 
     params_type = VortexParams
 
+    _rotated: tuple[Gains, Gains] | None = None  # (gains, the same rotated): made once
+
     def field_gains(self, gains: Gains) -> Gains:
-        return replace(gains, vortex=self.params.vortex)
+        if self._rotated is None or self._rotated[0] is not gains:
+            self._rotated = (gains, replace(gains, vortex=self.params.vortex))
+        return self._rotated[1]
 
 
 INFO = register("vortex", Vortex, runs_in="planner", boosts="nobody",

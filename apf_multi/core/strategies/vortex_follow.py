@@ -38,7 +38,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from apf_multi.core.fields import field_force
+from apf_multi.core.fields import Gains, field_force
 from apf_multi.core.geometry import Obstacles, obstacle_pairs
 from apf_multi.core.strategies.base import Fleet, Strategy, knob
 from apf_multi.core.strategies.paper import MasterBoost
@@ -49,6 +49,17 @@ from apf_multi.core.supervisor import ProgressTracker
 from apf_multi.core.types import BoolArray, ComplexArray, FloatArray
 
 _NO_OBSTACLES = Obstacles.build()
+
+
+@dataclass(frozen=True)
+class _GainParts:
+    """Gains ``of`` split: robots only (no attraction), walls only, walls within half the
+    influence distance."""
+
+    of: Gains
+    robots: Gains
+    walls: Gains
+    held: Gains
 
 
 @dataclass(frozen=True)
@@ -86,12 +97,23 @@ class VortexFollow(Strategy[VortexFollowParams]):
         self.turns = 0  # times a follower turned back
         self.pose = np.asarray(fleet.goals, dtype=float)[:, :2]  # replaced in before_plan
         self.last_xy: FloatArray | None = None
+        self._gain_parts: _GainParts | None = None
         self.last_t = 0.0
 
     @property
     def following(self) -> BoolArray:
         following: BoolArray = np.isfinite(self.leave_at)
         return following
+
+    def _parts(self) -> _GainParts:
+        """The field gains split into the parts this strategy evaluates (made once per
+        gains object: a planner may replace the gains at run time)."""
+        if self._gain_parts is None or self._gain_parts.of is not self.gains:
+            walls = replace(self.gains, k_att=0.0, eta_robot=0.0, vortex=0.0)
+            self._gain_parts = _GainParts(
+                self.gains, replace(self.gains, k_att=0.0, vortex=0.0), walls,
+                replace(walls, rho0_obstacle=0.5 * self._reach()))
+        return self._gain_parts
 
     def _reach(self) -> float:
         return float(self.gains.rho0_obstacle)
@@ -217,7 +239,7 @@ class VortexFollow(Strategy[VortexFollowParams]):
         extra = np.zeros(len(pos), dtype=complex)
         moving = np.flatnonzero(~self.parked)
         if len(moving) > 1 and self.params.robot_vortex:
-            robots_only = replace(self.gains, k_att=0.0, vortex=0.0)
+            robots_only = self._parts().robots
             push = field_force(pos[moving], pos[moving], radii[moving], _NO_OBSTACLES,
                                robots_only)
             extra[moving] += 1j * self.params.robot_vortex * push
@@ -233,8 +255,7 @@ class VortexFollow(Strategy[VortexFollowParams]):
                 goals = self.fleet.goals[rows]
                 xy = pos[rows]
                 attraction = k_att * ((goals[:, 0] - xy[:, 0]) + 1j * (goals[:, 1] - xy[:, 1]))
-                walls = replace(self.gains, k_att=0.0, eta_robot=0.0, vortex=0.0)
-                held = replace(walls, rho0_obstacle=0.5 * self._reach())
+                walls, held = self._parts().walls, self._parts().held
                 extra[rows] += (np.abs(attraction) * self._way(normal, clearance, rows)
                                 - attraction
                                 - field_force(xy, xy, radii[rows], self.obstacles, walls)
@@ -242,7 +263,7 @@ class VortexFollow(Strategy[VortexFollowParams]):
         rows = np.flatnonzero(self.pass_left > 0.0)
         if len(rows) and self.obstacles.count:
             xy = pos[rows]
-            plain = replace(self.gains, k_att=0.0, eta_robot=0.0, vortex=0.0)
+            plain = self._parts().walls
             close = replace(plain, rho0_obstacle=0.5 * float(radii[rows].min()))
             extra[rows] += (field_force(xy, xy, radii[rows], self.obstacles, close)
                             - field_force(xy, xy, radii[rows], self.obstacles, plain))
