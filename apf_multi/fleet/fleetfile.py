@@ -46,21 +46,17 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal, cast, get_args
 
-import yaml
-
 from apf_multi.core import strategies
 from apf_multi.core.feasibility import ScenarioWarning
 from apf_multi.core.scenario import (
     _TOP_KEYS as SCENARIO_KEYS,
 )
 from apf_multi.core.scenario import (
-    MAX_NESTING,
     Scenario,
     ScenarioError,
     _Checker,
-    _nesting_depth,
-    _StrictLoader,
     feasibility_warnings,
+    load_yaml_text,
     parse_scenario,
 )
 from apf_multi.wire.names import cmd_vel_nav_topic
@@ -203,27 +199,8 @@ def load_fleet(path: str | Path) -> FleetConfig:
 def parse_fleet_text(text: str, source: str = "<fleet>", default_name: str = "fleet"
                      ) -> FleetConfig:
     """A fleet from YAML text (the scenario's safe loader: no tags, no duplicate keys)."""
-    return parse_fleet(_load_yaml(text, source), source, text=text, default_name=default_name)
-
-
-def _load_yaml(text: str, source: str) -> Any:
-    """YAML as the scenario reader loads it (NUL bytes, nesting depth, syntax: one line)."""
-    if "\0" in text:
-        raise ScenarioError(source, f"line {text[:text.index(chr(0))].count(chr(10)) + 1}",
-                            "not valid YAML (a NUL byte)")
-    deepest, line = _nesting_depth(text)
-    if deepest > MAX_NESTING:
-        raise ScenarioError(source, f"line {line}", f"nested more than {MAX_NESTING} levels "
-                            "deep (no fleet field is)")
-    try:
-        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark is not None else "yaml"
-        problem = " ".join(str(getattr(exc, "problem", exc)).split())
-        raise ScenarioError(source, where, f"not valid YAML ({problem})") from None
-    except RecursionError:
-        raise ScenarioError(source, "yaml", "nested too deeply") from None
+    return parse_fleet(load_yaml_text(text, source), source, text=text,
+                       default_name=default_name)
 
 
 def parse_fleet(data: Any, source: str = "<fleet>", text: str = "",

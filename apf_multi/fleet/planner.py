@@ -27,6 +27,13 @@ straight at us at its v_max since it was last heard, ``g = d - r_i - r_j - v_max
 and ``v <= a (sqrt(T^2 + 2 g / a) - T)`` (brake at ``a_max`` after one control period
 ``T``); this does not protect against a neighbour that keeps driving at us after that.
 Each change of the set of unknown neighbours is said once, with the reasons.
+
+The command: :func:`apf_multi.core.fleet.plan` over the known robots with the own row
+active, then (``govern``: strategy ``none`` with a scenario) the scenario's braking governor
+(:func:`apf_multi.core.strategies.governor.apply`) on the own row among every robot, as the
+headless step does; a master whose planner feeds the supervisor leaves that to the
+supervisor (it governs after the boost). A planner-side strategy runs as
+:meth:`~apf_multi.core.fleet.FleetController.step` over the whole fleet, own row kept.
 """
 
 from __future__ import annotations
@@ -45,6 +52,7 @@ from apf_multi.core.fields import Gains
 from apf_multi.core.fleet import FleetController, goal_distances, plan, scenario_fleet
 from apf_multi.core.geometry import Obstacles
 from apf_multi.core.scenario import Scenario
+from apf_multi.core.strategies import StrategyParams, governor
 from apf_multi.core.types import BoolArray, FloatArray
 from apf_multi.fleet import se2
 from apf_multi.fleet.health import HealthStatus, Level, status
@@ -148,6 +156,9 @@ class PlannerConfig:
     scan_source: bool = False
     strategy: str = strategies.NONE
     scenario: Scenario | None = None
+    govern: bool = False
+    """Strategy ``none``: put the own command through the scenario's braking governor (as
+    the headless runner does); False for a master whose supervisor governs after its boost."""
     labels: dict[str, tuple[str, ...]] = field(default_factory=dict)
     """Names of the inputs for messages and rejection counts: kind (odom, pose, poses,
     obstacles) -> one per robot (poses, obstacles: one); default odom / NAME odom /
@@ -214,11 +225,18 @@ class PlannerLogic:
         self.last_command_wall: float | None = None
         self.boosted_stamps: set[int] = set()
         self.controller: FleetController | None = None
+        self.fix_pending: list[Pose | None] = [None] * n  # a fix newer than the odometry
+        self.placed = np.zeros(n, dtype=bool)  # localization: odometry frame placed by a fix
+        fleet_scenario = c.scenario is not None and list(c.scenario.names) == list(c.names)
+        if (c.strategy != strategies.NONE or c.govern) and not fleet_scenario:
+            raise ValueError(f"strategy {c.strategy!r} (or the governor) needs the scenario of "
+                             "the fleet (its robots, goals and limits)")
+        self.governor: StrategyParams | None = None
         if c.strategy != strategies.NONE:
-            if c.scenario is None or list(c.scenario.names) != list(c.names):
-                raise ValueError(f"strategy {c.strategy!r} needs the scenario of the fleet "
-                                 "(its robots, goals and limits)")
             self._new_controller()
+        elif c.govern and c.scenario is not None:
+            self.governor = c.scenario.supervisor.params(strategies.NONE)
+            self.a_max = c.scenario.limits.a_max
 
     # -- settings changed at run time ----------------------------------------------------
 
@@ -261,6 +279,9 @@ class PlannerLogic:
             self.pending = None
         self.raw[i] = (odom.x, odom.y, odom.yaw)
         self.history[i].append((odom.stamp_ns, odom.x, odom.y, odom.yaw))
+        pending = self.fix_pending[i]
+        if pending is not None and odom.stamp_ns >= pending.stamp_ns:
+            self._apply_fix(i, pending)
         if c.pose_source != "mocap" and (own or c.pose_source != "poses"):
             self.pose[i] = self._place(i, self.raw[i])
         if own and self.stale_said:
@@ -277,11 +298,21 @@ class PlannerLogic:
         if stream.offer(fix.stamp_ns, self.clock(), self.wall()) is Offer.LATE:
             self.notes.reject(self._topic("pose", i), "out of order")
             return None
+        if fix.stamp_ns > self.odom[i].stamp:
+            self.fix_pending[i] = fix  # placed when the odometry of its stamp comes
+        else:
+            self._apply_fix(i, fix)
+        return self._try_answer()
+
+    def _apply_fix(self, i: int, fix: Pose) -> None:
+        """Place robot ``i``'s odometry frame so that its odometry of the fix's stamp is the
+        fix (``fix ∘ inverse(odometry)``)."""
         at = self._odometry_at(i, fix.stamp_ns)
         self.origins[i] = se2.compose((fix.x, fix.y, fix.yaw), se2.inverse(at))
         self._identity = False
+        self.placed[i] = True
+        self.fix_pending[i] = None
         self.pose[i] = self._place(i, self.raw[i])
-        return self._try_answer()
 
     def on_poses(self, stamp_ns: int, pose: FloatArray) -> Command | None:
         """The PoseArray of every robot (checked: fleet frame, one pose per robot)."""
@@ -457,9 +488,20 @@ class PlannerLogic:
         active[me] = True
         lim = self.limits
         limits = Limits(lim.v_max[idx], lim.w_max[idx], lim.a_max[idx], lim.alpha_max[idx])
-        v, w = plan(pose, goals, self.radii[idx], self._obstacles(), self.gains,
+        obstacles = self._obstacles()
+        v, w = plan(pose, goals, self.radii[idx], obstacles, self.gains,
                     self.control, limits, active)
-        return float(v[me]), float(w[me])
+        if self.governor is None or v[me] <= 0.0:
+            return float(v[me]), float(w[me])
+        # the braking governor on the own row, among every robot (as the headless step)
+        n = self.config.n
+        v_all, w_all = np.zeros(n), np.zeros(n)
+        v_all[self.me], w_all[self.me] = v[me], w[me]
+        own = np.zeros(n, dtype=bool)
+        own[self.me] = True
+        governor.apply(self.governor, v_all, w_all, self.pose, self.radii, self.a_max,
+                       obstacles, own)
+        return float(v_all[self.me]), float(w_all[self.me])
 
     def _new_controller(self) -> None:
         """Fresh strategy state for the fleet (also on a new goal)."""
@@ -524,7 +566,7 @@ class PlannerLogic:
         c = self.config
         if c.pose_source == "mocap":
             return self.snapshot.heard
-        if c.pose_source == "localization" and not self.fixes[self.me].heard:
+        if c.pose_source == "localization" and not self.placed[self.me]:
             return False
         return self.odom[self.me].heard
 
@@ -534,7 +576,7 @@ class PlannerLogic:
             return f"no pose of {c.robot} yet on {self._topic('poses', -1)}"
         if not self.odom[self.me].heard and c.pose_source != "mocap":
             return f"no odometry yet on {self._topic('odom', self.me)}"
-        if c.pose_source == "localization" and not self.fixes[self.me].heard:
+        if c.pose_source == "localization" and not self.placed[self.me]:
             return f"no pose yet on {self._topic('pose', self.me)}"
         return "no own pose yet"
 
@@ -543,7 +585,7 @@ class PlannerLogic:
         if c.pose_source in ("poses", "mocap"):
             return self.snapshot.heard
         heard = self.odom[j].heard
-        return heard and self.fixes[j].heard if c.pose_source == "localization" else heard
+        return heard and bool(self.placed[j]) if c.pose_source == "localization" else heard
 
     def _neighbour_problem(self, j: int, now: float) -> str:
         """Why neighbour ``j`` is unknown ('' when it is known). A localization fix needs
@@ -555,8 +597,9 @@ class PlannerLogic:
         if why:
             return f"{stream.name}: {why}"
         fix = self.fixes[j]
-        if c.pose_source == "localization" and (not fix.heard or fix.rejected is not None):
-            return f"{fix.name}: " + ("never heard" if not fix.heard
+        if c.pose_source == "localization" and (not self.placed[j] or fix.rejected is not None):
+            return f"{fix.name}: " + ("never heard" if not fix.heard else
+                                      "no odometry of its stamp yet" if not self.placed[j]
                                       else f"last message rejected: {fix.rejected}")
         return ""
 
@@ -570,7 +613,7 @@ class PlannerLogic:
         bad = [j for j, s in enumerate(self.odom) if j != self.me and not s.fresh(now, timeout)]
         if c.pose_source == "localization":
             bad += [j for j, f in enumerate(self.fixes) if j != self.me and j not in bad
-                    and (not f.heard or f.rejected is not None)]
+                    and (not self.placed[j] or f.rejected is not None)]
         return bad
 
     def _neighbour_state(self, say: bool = True) -> tuple[BoolArray, float, str]:

@@ -321,7 +321,13 @@ class PlannerNode(Managed, Rejections, Node):
 
     @staticmethod
     def _common_config(p, a_max: float, strategy: str, scenario) -> dict:
-        return {"lockstep": bool(p["lockstep"]), "odom_timeout": p["odom_timeout"],
+        # a planner feeding the supervisor (cmd_vel_nav) leaves the governor to it: it
+        # governs after its boost, as the headless step does (governing twice differs)
+        feeds_supervisor = p["cmd_vel_topic"].rstrip("/").rsplit("/", 1)[-1] == "cmd_vel_nav"
+        govern = (scenario is not None and strategy == strategies.NONE
+                  and list(scenario.names) == list(p["robots"]) and not feeds_supervisor)
+        return {"govern": govern,
+                "lockstep": bool(p["lockstep"]), "odom_timeout": p["odom_timeout"],
                 "wall_timeout": p["odom_wall_timeout"], "period": 1.0 / p["control_rate"],
                 "a_max": a_max, "wait_for_obstacles": bool(p["wait_for_obstacles"]),
                 "scan_source": p["obstacle_source"] == "scan", "strategy": strategy,

@@ -320,3 +320,55 @@ def test_localization_fixes_need_no_freshness_odometry_carries_the_pose():
     assert cmd.v > 0 and cmd.reason == ""
     logic.reject("pose", 1, "pose: frame 'odom', expected 'map'")
     assert "b pose: last message rejected" in logic.tick().reason
+
+
+def test_fix_before_the_odometry_of_its_stamp_waits_for_it():
+    """A simulator publishes amcl_pose(k) before odometry(k): the fix is placed with the
+    odometry of its own stamp, not the one before (off by a step of motion)."""
+    logic, clock, _ = make(names=("a",), pose_source="localization", frame="map")
+    logic.on_odometry(0, odom(S, 1.0))
+    logic.on_fix(0, Pose(2 * S, "map", 5.0, 5.0, 0.0))  # odometry of 2 S not in yet
+    assert not logic.placed[0] and logic.tick().v == 0.0
+    logic.on_odometry(0, odom(2 * S, 1.5))
+    assert logic.placed[0] and logic.pose[0] == pytest.approx([5.0, 5.0, 0.0])
+
+
+def _governed_scenario():
+    from apf_multi.core.scenario import parse_scenario
+
+    return parse_scenario({
+        "robots": [{"name": "a", "start": [0.0, 0.0, 0.0], "goal": [4.0, 0.0],
+                    "radius": 0.3, "v_max": 0.5, "a_max": 0.2},
+                   {"name": "b", "start": [1.2, 0.0, 3.14159], "goal": [-3.0, 0.0],
+                    "radius": 0.3, "v_max": 0.5, "a_max": 0.2}],
+        "gains": {"rho0_robot": 0.5}})
+
+
+def test_strategy_none_governs_its_row_as_the_headless_step():
+    """Where the braking governor binds, the planner's row equals FleetController's."""
+    from apf_multi.core.fleet import FleetController, observe
+
+    scenario = _governed_scenario()
+    pose = scenario.starts
+    ctl = FleetController.for_scenario(scenario, enabled=False)
+    head = ctl.step(0.0, pose, scenario.goals, np.ones(2, dtype=bool), seen=observe(pose))
+    free = FleetController.for_scenario(scenario.with_supervisor(False), enabled=False)
+    free.strategy.params = replace(free.strategy.params, governor=False)
+    ungoverned = free.step(0.0, pose, scenario.goals, np.ones(2, dtype=bool),
+                           seen=observe(pose))
+    assert head.v[0] < ungoverned.v[0], "the governor does not bind here"
+    clock = Clock()
+    for govern, expected in ((True, head.v[0]), (False, ungoverned.v[0])):
+        cfg = PlannerConfig(names=("a", "b"), me=0, scenario=scenario, govern=govern,
+                            lockstep=True)
+        inf = np.full(2, np.inf)
+        logic = PlannerLogic(cfg, radii=scenario.radii, gains=scenario.gains,
+                             control=scenario.control,
+                             limits=Limits(scenario.limits.v_max, scenario.limits.w_max,
+                                           inf, inf),
+                             goal=(4.0, 0.0), obstacles=scenario.obstacles, clock=clock.now,
+                             wall=clock.monotonic)
+        seen = observe(pose)
+        logic.on_odometry(0, odom(0, *seen[0]))
+        cmd = logic.on_odometry(1, odom(0, *seen[1]))
+        assert cmd.v == expected and cmd.w == head.w[0]
