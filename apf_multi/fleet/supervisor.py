@@ -112,7 +112,9 @@ class Placement:
     """Where each robot's odometry frame sits in the fleet frame: fixed (``odom_origin``), or
     corrected by localization fixes as AMCL's ``map -> odom`` does (``fix ∘ inverse(odometry
     at the fix's stamp)``), so the odometry carries the pose on between fixes. A robot with
-    localization and no fix yet has no place (None)."""
+    localization and no fix yet has no place (None). A fix that arrives before the odometry
+    of its stamp (a simulator publishes the pose first) is placed with the nearest odometry
+    at once and again, exactly, when the odometry of its stamp comes."""
 
     def __init__(self, origins: Sequence[tuple[float, float, float]],
                  localized: bool = False, history: int = STAMP_HISTORY) -> None:
@@ -121,12 +123,17 @@ class Placement:
             else [(float(o[0]), float(o[1]), float(o[2])) for o in origins])
         self.history: list[deque[tuple[int, float, float, float]]] = [
             deque(maxlen=history) for _ in origins]
+        self.pending: list[tuple[int, float, float, float] | None] = [None] * len(origins)
         self.identity = not localized and all(o == (0.0, 0.0, 0.0) for o in self.origins)
 
     def place(self, i: int, stamp_ns: int, x: float, y: float, yaw: float
               ) -> tuple[float, float, float] | None:
         """Robot ``i``'s odometry pose in the fleet frame (None: not placed yet)."""
         self.history[i].append((stamp_ns, x, y, yaw))
+        pending = self.pending[i]
+        if pending is not None and pending[0] == stamp_ns:
+            self._set(i, pending[1:], (x, y, yaw))
+            self.pending[i] = None
         origin = self.origins[i]
         if origin is None:
             return None
@@ -138,8 +145,13 @@ class Placement:
     def fix(self, i: int, stamp_ns: int, x: float, y: float, yaw: float) -> None:
         """A localization fix of robot ``i`` in the fleet frame."""
         hist = self.history[i]
-        at = min(hist, key=lambda h: abs(h[0] - stamp_ns))[1:] if hist else (0.0, 0.0, 0.0)
-        ox, oy, oyaw = (float(c) for c in compose((x, y, yaw), inverse(np.asarray(at))))
+        near = min(hist, key=lambda h: abs(h[0] - stamp_ns)) if hist else None
+        self.pending[i] = None if near is not None and near[0] == stamp_ns else (
+            stamp_ns, x, y, yaw)
+        self._set(i, (x, y, yaw), near[1:] if near is not None else (0.0, 0.0, 0.0))
+
+    def _set(self, i: int, fix: Sequence[float], odom: Sequence[float]) -> None:
+        ox, oy, oyaw = (float(c) for c in compose(np.asarray(fix), inverse(np.asarray(odom))))
         self.origins[i] = (ox, oy, oyaw)
 
 

@@ -218,3 +218,14 @@ def test_placement_by_origin_and_by_localization_fixes() -> None:
     amcl.fix(0, S, 10.0, 5.0, math.pi / 2)  # at odometry (1, 0, 0) the robot is here
     x, y, yaw = amcl.place(0, 2 * S, 2.0, 0.0, 0.0)  # one more metre forward in odom
     assert (x, y, yaw) == pytest.approx((10.0, 6.0, math.pi / 2))
+
+
+
+def test_a_fix_before_its_odometry_is_placed_exactly_when_that_odometry_comes() -> None:
+    from apf_multi.fleet.supervisor import Placement
+
+    amcl = Placement([(0.0, 0.0, 0.0)], localized=True)
+    amcl.place(0, 1 * S, 1.0, 0.0, 0.0)
+    amcl.fix(0, 2 * S, 5.0, 5.0, 0.0)  # odometry of 2 s not in yet: nearest (1 s) for now
+    x, y, _ = amcl.place(0, 2 * S, 1.5, 0.0, 0.0)  # the odometry of the fix's stamp
+    assert (x, y) == pytest.approx((5.0, 5.0)), "offset not recomputed from its own stamp"
