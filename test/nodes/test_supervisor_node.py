@@ -4,6 +4,7 @@ supervisor driven through its lifecycle services."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from nodes_util import odometry, reliable
 from test_managed import Manager
@@ -124,3 +125,75 @@ def test_managed_supervisor_through_its_lifecycle_services(ros) -> None:
     assert manager.transition("cleanup") and manager.state() == "unconfigured"
     assert sup.logic is None and sup.out_pub is None
     assert manager.transition("shutdown") and manager.state() == "finalized"
+
+
+@pytest.mark.parametrize("example", ["nav2", "mocap"])
+def test_localization_and_mocap_pose_sources(ros, example) -> None:
+    """nav2.yaml: amcl_pose fixes place each robot's odometry (a robot without a fix is
+    unknown: no boost); mocap.yaml: one best-effort PoseArray places them all."""
+    from pathlib import Path
+
+    from geometry_msgs.msg import Pose, PoseArray, PoseWithCovarianceStamped, Twist
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from apf_multi.nodes.supervisor import SupervisorNode
+
+    fleet = load_fleet(Path(__file__).resolve().parents[2] / f"config/fleets/{example}.yaml")
+    sup = ros.add(SupervisorNode(context=ros.context, fleet=fleet, node_name=f"sup_{example}"))
+    node = ros.node(f"rig_{example}")
+    odom = {n: node.create_publisher(Odometry, fleet.robot(n).odom_topic, reliable())
+            for n in fleet.names}
+    amcl = {n: node.create_publisher(PoseWithCovarianceStamped, fleet.robot(n).pose_topic,
+                                     reliable()) for n in fleet.names}
+    poses = node.create_publisher(PoseArray, fleet.poses_topic, QoSProfile(
+        depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+    nav = node.create_publisher(Twist, fleet.planner_output("robot1"), reliable())
+    out: list[float] = []
+    node.create_subscription(Twist, fleet.robot("robot1").cmd_vel_topic,
+                             lambda m: out.append(m.linear.x), reliable())
+    assert ros.wait(lambda: nav.get_subscription_count() > 0 and sup.out_pub is not None
+                    and sup.out_pub.get_subscription_count() > 0, timeout=10)
+    starts = {r.name: r.start for r in fleet.scenario.robots}
+
+    def feed(fixed: list[str]) -> None:
+        now = node.get_clock().now().nanoseconds
+        for n in fleet.names:
+            msg = odometry(0.0, 0.0, 0.0, now, frame=fleet.robot(n).odom_frame)
+            odom[n].publish(msg)
+        if example == "nav2":
+            for n in fixed:
+                fix = PoseWithCovarianceStamped()
+                fix.header.frame_id = fleet.frame
+                fix.header.stamp.sec, fix.header.stamp.nanosec = divmod(now, S)
+                fix.pose.pose.position.x, fix.pose.pose.position.y = starts[n][:2]
+                fix.pose.pose.orientation.w = 1.0
+                amcl[n].publish(fix)
+        else:
+            msg = PoseArray()
+            msg.header.frame_id = fleet.frame
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now, S)
+            for n in fleet.names:
+                p = Pose()
+                p.position.x, p.position.y = starts[n][:2]
+                p.orientation.w = 1.0
+                msg.poses.append(p)
+            poses.publish(msg)
+
+    def send() -> float:
+        count = len(out)
+        nav.publish(Twist())
+        assert ros.wait(lambda: len(out) > count, timeout=5)
+        return out[-1]
+
+    if example == "nav2":
+        feed(["robot1", "robot3"])  # robot2 has no fix: unknown
+        ros.spin_for(0.1)
+        feed([])
+        ros.spin_for(0.1)
+        assert send() == 0.0, "boosted although robot2 was never placed"
+    for _ in range(3):
+        feed(list(fleet.names))
+        ros.spin_for(0.1)
+    assert send() == pytest.approx(fleet.scenario.supervisor.v_min), sup.logic.status_message()
+    assert np.allclose(sup.logic.position[:, :2], [starts[n][:2] for n in fleet.names])
