@@ -283,13 +283,13 @@ class SupervisorNode(Managed, Rejections, Node):
                     lambda data, i=i: self._on_pose(i, data), w.pose_qos, raw=True))
             add(self.create_subscription(PoseStamped, f"/{self.names[i]}/goal_pose",
                                          lambda msg, i=i: self._on_goal(i, msg),
-                                         conv_reliable()))
+                                         _reliable()))
         if self.pose_source == "mocap":
             add(self.qos.create_subscription(PoseArray, self.poses_topic, self._on_poses,
                                              self.poses_qos, raw=True))
         self.status_msg_type = conv.status_type()
         self.status_pub = self.create_publisher(self.status_msg_type, self.p["status_topic"],
-                                                conv_reliable())
+                                                _reliable())
         add(self.status_pub)
         add(self.create_timer(1.0 / self.p["status_rate"], self.publish_status))
         add(self.create_timer(CHECK_PERIOD, self._check, clock=steady))
@@ -591,7 +591,7 @@ class SupervisorNode(Managed, Rejections, Node):
         return out
 
 
-def conv_reliable() -> Any:
+def _reliable() -> Any:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
