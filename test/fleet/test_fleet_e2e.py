@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from faults_util import child_env, fresh_participant, module_cmd
 
 from apf_multi.fleet.fleetfile import FleetConfig, load_fleet
 from apf_multi.fleet.se2 import compose, inverse
@@ -41,19 +42,6 @@ README_MARKER = "<!-- real-robot-commands -->"
 RUN_LIMIT = 60.0  # wall s for the fleet to arrive (headless: about 19 s of driving)
 QOS_DISCOVERY_BOUND = 5.0  # s: the incompatible-QoS event waits for DDS discovery
 LOG_TIME = re.compile(r"^\[(\w+)\] \[(\d+\.\d+)\] \[([^\]]+)\]: (.*)$")
-
-
-def _env(**extra: str) -> dict[str, str]:
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["PYTHONUNBUFFERED"] = "1"
-    env["RCUTILS_LOGGING_BUFFERED_STREAM"] = "0"
-    env.update(extra)
-    return env
-
-
-def _module(name: str, *args: str) -> list[str]:
-    return [sys.executable, "-m", f"apf_multi.nodes.{name}", *args]
 
 
 def log_lines(text: str) -> list[tuple[float, str, str, str]]:
@@ -167,20 +155,20 @@ class Fleet:
                    label: str | None = None):
         cmd = [sys.executable, str(HERE / "diff_drive_base.py"), "--name", name,
                "--report", str(self.report_path(name)), *extra]
-        proc = self.procs(cmd, env or _env(), label or f"base_{name}")
+        proc = self.procs(cmd, env or child_env(), label or f"base_{name}")
         self.bases[name] = proc
         return proc
 
     def start_planner(self, name: str):
-        proc = self.procs(_module("planner", "--ros-args", "-r", f"__ns:=/{name}",
-                                  "-p", f"fleet:={self.file}"), _env(), f"planner_{name}")
+        proc = self.procs(module_cmd("planner", "--ros-args", "-r", f"__ns:=/{name}",
+                                  "-p", f"fleet:={self.file}"), child_env(), f"planner_{name}")
         self.planners[name] = proc
         return proc
 
     def start_supervisor(self, *extra: str):
-        self.supervisor = self.procs(_module("supervisor", "--ros-args",
+        self.supervisor = self.procs(module_cmd("supervisor", "--ros-args",
                                              "-p", f"fleet:={self.file}", *extra),
-                                     _env(), "supervisor")
+                                     child_env(), "supervisor")
         return self.supervisor
 
     def start_all(self) -> None:
@@ -245,8 +233,6 @@ def test_diff_drive_fleet_arrives_without_contact(ros, procs, tmp_path) -> None:
 @pytest.mark.isolated
 def test_killed_base_stops_its_neighbours_and_they_go_on_after_restart(
         ros, procs, tmp_path) -> None:
-    from faults_util import fresh_participant
-
     run = Fleet(procs, tmp_path)
     probe = Probe(run.fleet)
     probe.attach(ros.node("fleet_probe_kill"))
@@ -281,7 +267,7 @@ def test_killed_base_stops_its_neighbours_and_they_go_on_after_restart(
     w = run.fleet.robot(victim)
     local = compose(inverse(np.asarray(w.odom_origin, dtype=float)), stood)
     run.start_base(victim, "--start", ",".join(f"{c:.6f}" for c in local),
-                   env=_env(**fresh_participant(tmp_path, 92)), label=f"base_{victim}_2")
+                   env=child_env(**fresh_participant(tmp_path, 92)), label=f"base_{victim}_2")
     t_restart = time.monotonic()
     assert ros.wait(lambda: np.all(np.linalg.norm(probe.pose[others, :2] - held, axis=1)
                                    > 0.2), timeout=20), \
@@ -375,7 +361,7 @@ def test_readme_real_robot_commands_run_literally(colcon_prefix, ros, procs,
     shim.write_text(ROS2_SHIM.replace("{prefix}", str(colcon_prefix.prefix)))
     shim.chmod(0o755)
     env = dict(colcon_prefix.env)
-    env.update(_env())
+    env.update(child_env())
     env["PATH"] = f"{shim_dir}{os.pathsep}{env.get('PATH', '')}"
     fleet_files = {m.group(0) for c in commands for m in re.finditer(r"\S+\.yaml", c)}
     assert len(fleet_files) == 1, fleet_files
