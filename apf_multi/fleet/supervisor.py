@@ -19,6 +19,10 @@ microseconds:
   master's planner, within :attr:`SupervisorConfig.silence` seconds of start (or since the
   last one) is said once in the log (a notice) and on the status, so a supervisor whose
   inputs are mis-wired is never quietly "watching".
+* **The braking governor** after the rule, when the strategy has it on (``governor``): the
+  master's command capped so it can stop short of obstacles and other robots, computed as
+  the headless strategies do (their ``steer`` then ``govern``), from every robot's pose at
+  the command's stamp.
 * **Output stamps**: a TwistStamped the node sends carries the node's current time
   (:func:`output_stamp`), so a controller's ``cmd_vel_timeout`` judges it by when it was
   sent.
@@ -37,6 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from apf_multi.core.geometry import Obstacles
 from apf_multi.core.supervisor import (
     MasterSupervisor,
     ProgressTracker,
@@ -52,6 +57,18 @@ from apf_multi.wire.status import status_values
 STAMP_HISTORY = 16  # master odometry samples kept to match stamped commands
 PROGRESS_STEP = 0.5  # m closer to the goal that counts as progress (status no_progress)
 MAX_CLOCK_LAG_S = 1.0  # sim time: a command stamped this much ahead of our clock keeps it
+
+
+@dataclass(frozen=True)
+class Governor:
+    """The strategy's braking governor (``apf_multi.core.strategies.governor.govern``) and
+    what it needs: every robot's radius and a_max, the obstacles, the margin."""
+
+    govern: Callable[..., None]
+    radii: FloatArray
+    a_max: FloatArray
+    obstacles: Obstacles
+    margin: float
 
 
 @dataclass(frozen=True)
@@ -75,6 +92,7 @@ class SupervisorConfig:
     input_topic: str = ""
     output_topic: str = ""
     relay: bool = True  # False: the planner drives the base itself; we only watch
+    governor: Governor | None = None  # the braking governor after the rule (None: off)
 
     @property
     def master_index(self) -> int:
@@ -200,6 +218,9 @@ class SupervisorLogic:
         self.silent: dict[str, bool] = {"odom": False, "cmd": False}
         self.notices: list[Notice] = []
         self.rewinds = 0  # master time resets seen
+        self.poses: list[deque[tuple[int, float, float, float]]] = [
+            deque(maxlen=STAMP_HISTORY) for _ in config.names]
+        self.governed = 0  # commands the braking governor slowed
 
     # -- settings (runtime parameter changes) ------------------------------------------
 
@@ -215,17 +236,19 @@ class SupervisorLogic:
 
     # -- inputs -------------------------------------------------------------------------
 
-    def on_odom(self, i: int, x: float, y: float, v: float, stamp_ns: int) -> str | None:
+    def on_odom(self, i: int, x: float, y: float, v: float, stamp_ns: int,
+                yaw: float = math.nan) -> str | None:
         """One odometry sample of robot ``i`` (pose in the fleet frame, forward speed).
         Returns why it was refused (None: used)."""
         self.speed[i] = v
-        return self.on_pose(i, x, y, stamp_ns)
+        return self.on_pose(i, x, y, stamp_ns, yaw)
 
     def on_speed(self, i: int, v: float) -> None:
         """Robot ``i``'s forward speed (its odometry, when the pose comes from elsewhere)."""
         self.speed[i] = v
 
-    def on_pose(self, i: int, x: float, y: float, stamp_ns: int) -> str | None:
+    def on_pose(self, i: int, x: float, y: float, stamp_ns: int,
+                yaw: float = math.nan) -> str | None:
         """Robot ``i``'s pose in the fleet frame at ``stamp_ns`` (odometry, localization or
         motion capture). Returns why it was refused (None: used)."""
         stream = self.streams[i]
@@ -234,6 +257,7 @@ class SupervisorLogic:
         if verdict is Offer.LATE:
             return "out of order"
         self.position[i] = (x, y)
+        self.poses[i].append((stamp_ns, x, y, yaw))
         dx, dy = x - self.goals[i, 0], y - self.goals[i, 1]
         d = math.sqrt(dx * dx + dy * dy)  # as the core's goal_distances (hypot rounds apart)
         tol = self.goal_tolerance
@@ -295,8 +319,9 @@ class SupervisorLogic:
         # clock went back: a restarted simulation)
         return not self.stream.fresh(self.clock(), self.odom_timeout)
 
-    def on_command(self, v: float, stamp_ns: int | None) -> Decision:
-        """The master planner's command (linear speed ``v``, stamp if TwistStamped)."""
+    def on_command(self, v: float, stamp_ns: int | None, w: float = 0.0) -> Decision:
+        """The master planner's command (linear speed ``v``, turn rate ``w``, stamp if
+        TwistStamped): the rule, then the braking governor when the strategy has it on."""
         self.cmd_in += 1
         self.cmd_wall = self.wall()
         self._heard("cmd")
@@ -313,9 +338,40 @@ class SupervisorLogic:
              else self.master_distance)
         out, boosted = self.rule.command(v, d, enabled=enabled,
                                          driving=driving and not stale and not unknown)
+        if self.config.governor is not None and enabled and driving and out > 0.0:
+            out = self._govern(out, w, stamp_ns)
         changed = boosted != self.boosting
         self.boosting = boosted
         return Decision(out, boosted, changed)
+
+    def _poses_at(self, stamp_ns: int | None) -> FloatArray:
+        """Every robot's ``(x, y, yaw)`` at ``stamp_ns`` where held, else its latest."""
+        out = np.full((self.n, 3), np.nan)
+        for i, hist in enumerate(self.poses):
+            if not hist:
+                continue
+            row = hist[-1]
+            if stamp_ns is not None:
+                row = next((h for h in reversed(hist) if h[0] == stamp_ns), row)
+            out[i] = row[1:]
+        return out
+
+    def _govern(self, v: float, w: float, stamp_ns: int | None) -> float:
+        """The master's speed through the braking governor, as the headless strategies
+        apply it after their rules (the other robots are obstacles, not governed here)."""
+        gov = self.config.governor
+        assert gov is not None
+        pose = self._poses_at(stamp_ns)
+        if not np.isfinite(pose).all():  # a robot never placed: the unknown gate handles it
+            return v
+        vv = np.zeros(self.n)
+        ww = np.zeros(self.n)
+        vv[self.mi], ww[self.mi] = v, w
+        gov.govern(vv, pose, gov.radii, gov.a_max, gov.obstacles, ~self.reached, gov.margin,
+                   ww)
+        if vv[self.mi] < v:
+            self.governed += 1
+        return float(vv[self.mi])
 
     def unknown_robots(self) -> list[tuple[str, str]]:
         """The other robots whose pose is not fresh (never heard, stale, rejected), with
@@ -449,7 +505,8 @@ class SupervisorLogic:
                           enabled=self.enabled, boosting=self.boosting,
                           boosts=self.rule.boosts, done=self.rule.done,
                           v_min=self.rule.v_min, d_min=self.rule.d_min,
-                          distance=self.master_distance))
+                          distance=self.master_distance,
+                          governor=self.config.governor is not None, governed=self.governed))
         values = self.status_values()
         out.append(status(f"{prefix}: fleet", Level.WARN if self.stuck.any() else Level.OK,
                           f"stuck: {values['stuck']}" if values["stuck"] else "no robot stuck",

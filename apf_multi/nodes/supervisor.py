@@ -53,6 +53,7 @@ from apf_multi.core.supervisor import StuckParams
 from apf_multi.fleet.fleetfile import FleetConfig, load_fleet
 from apf_multi.fleet.health import HealthStatus, Level, status
 from apf_multi.fleet.supervisor import (
+    Governor,
     Placement,
     SupervisorConfig,
     SupervisorLogic,
@@ -246,7 +247,24 @@ class SupervisorNode(Managed, Rejections, Node):
             progress_window=p["progress_window"], silence=p["silence"],
             pose_topic=pose_topic,
             pose_kind="odometry" if self.pose_source == "odom" else "pose",
-            input_topic=self.input_topic, output_topic=self.output_topic, relay=self.relay)
+            input_topic=self.input_topic, output_topic=self.output_topic, relay=self.relay,
+            governor=self._governor())
+
+    def _governor(self) -> Governor | None:
+        """The braking governor of the scenario's strategy, when it has one and it is on
+        (``supervisor: {governor: true}``): applied after the rule, as headless."""
+        s = self.scenario
+        if s is None or any(name not in s.names for name in self.names):
+            return None
+        params = s.supervisor.params()
+        if not getattr(params, "governor", False):
+            return None
+        from apf_multi.core.strategies.governor import govern
+
+        idx = [s.names.index(name) for name in self.names]
+        return Governor(govern, np.array([s.robots[j].radius for j in idx]),
+                        np.array([s.robots[j].a_max for j in idx]), s.obstacles,
+                        float(params.governor_margin))
 
     # -- lifecycle ------------------------------------------------------------------------
 
@@ -413,7 +431,7 @@ class SupervisorNode(Managed, Rejections, Node):
             logic.on_speed(i, o.v)
             return
         self._pose_result(i, w.odom_topic,
-                          logic.on_odom(i, placed[0], placed[1], o.v, o.stamp_ns))
+                          logic.on_odom(i, placed[0], placed[1], o.v, o.stamp_ns, placed[2]))
 
     def _on_pose(self, i: int, data: bytes) -> None:
         """Localization: PoseWithCovarianceStamped (its pose laid out as PoseStamped's): a
@@ -446,8 +464,8 @@ class SupervisorNode(Managed, Rejections, Node):
             logic.reject(self.mi, str(exc))
             return
         for i, row in enumerate(self.pose_rows):
-            self._pose_result(i, self.poses_topic,
-                              logic.on_pose(i, float(pose[row, 0]), float(pose[row, 1]), stamp))
+            self._pose_result(i, self.poses_topic, logic.on_pose(
+                i, float(pose[row, 0]), float(pose[row, 1]), stamp, float(pose[row, 2])))
 
     def _pose_result(self, i: int, topic: str, reason: str | None) -> None:
         logic = self.logic
@@ -474,17 +492,17 @@ class SupervisorNode(Managed, Rejections, Node):
         if logic is None:
             return
         try:
-            v, _, stamp = conv.command_from_cdr(data, self.stamped)
+            v, w, stamp = conv.command_from_cdr(data, self.stamped)
         except conv.BadMessage as exc:
             self._reject(self.input_topic, str(exc))
             return
-        decision = logic.on_command(v, stamp)
+        decision = logic.on_command(v, stamp, w)
         if not self.active:  # a managed node that is inactive: the base stays stopped
             out = self.zero.encode(0.0, 0.0, self._now_ns())
         else:
             # the planner's message itself, its linear speed replaced when boosted
-            out = conv.set_command_cdr(data, self.stamped, decision.v) if decision.boosted \
-                else data
+            out = conv.set_command_cdr(data, self.stamped, decision.v) \
+                if decision.v != v else data
             if self.stamped:
                 out = restamp(out, output_stamp(stamp, self._now_ns(), self.sim_time))
         self._open_output().publish(out)

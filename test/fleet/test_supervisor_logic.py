@@ -229,3 +229,33 @@ def test_a_fix_before_its_odometry_is_placed_exactly_when_that_odometry_comes() 
     amcl.fix(0, 2 * S, 5.0, 5.0, 0.0)  # odometry of 2 s not in yet: nearest (1 s) for now
     x, y, _ = amcl.place(0, 2 * S, 1.5, 0.0, 0.0)  # the odometry of the fix's stamp
     assert (x, y) == pytest.approx((5.0, 5.0)), "offset not recomputed from its own stamp"
+
+
+
+def test_the_governor_runs_after_the_rule_on_the_poses_of_the_commands_stamp() -> None:
+    """The headless order: the rule's boost, then the braking governor, for the master's
+    row, every robot's pose at the command's stamp (the others as obstacles only)."""
+    from apf_multi.core.geometry import Obstacles
+    from apf_multi.fleet.supervisor import Governor
+
+    calls = []
+
+    def govern(v, pose, radii, a_max, obstacles, active, margin, w):
+        calls.append((v.copy(), pose.copy(), active.copy(), margin, w.copy()))
+        v[active & (v > 0)] = np.minimum(v[active & (v > 0)], 0.25)
+
+    gov = Governor(govern, np.array([0.3, 0.3]), np.array([1.0, 1.0]),
+                   Obstacles(), 0.03)
+    logic, _, _ = make(("m", "b"), ((20.0, 0.0), (20.0, 6.0)), governor=gov)
+    logic.on_odom(0, 0.0, 0.0, 0.0, S, yaw=0.1)
+    logic.on_odom(1, 1.0, 6.0, 0.0, S, yaw=0.2)
+    logic.on_odom(0, 0.5, 0.0, 0.0, 2 * S, yaw=0.3)
+    logic.on_odom(1, 1.5, 6.0, 0.0, 2 * S, yaw=0.4)
+    d = logic.on_command(0.1, S, w=0.7)  # boosted to 0.6, governed to 0.25
+    assert d.boosted and d.v == 0.25
+    v, pose, active, margin, w = calls[-1]
+    assert list(v) == [0.6, 0.0] and list(w) == [0.7, 0.0] and margin == 0.03
+    assert pose.tolist() == [[0.0, 0.0, 0.1], [1.0, 6.0, 0.2]], "not the poses of its stamp"
+    assert list(active) == [True, True]
+    assert logic.on_command(0.1, None).v == 0.25 and calls[-1][1][0, 0] == 0.5  # latest
+    assert logic.governed == 2
