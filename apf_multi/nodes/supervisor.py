@@ -306,8 +306,9 @@ class SupervisorNode(Managed, Rejections, Node):
             add(self.qos.create_subscription(PoseArray, self.poses_topic, self._on_poses,
                                              self.poses_qos, raw=True))
         self.status_msg_type = conv.status_type()
+        # transient local: a monitor started later still gets the current status at once
         self.status_pub = self.create_publisher(self.status_msg_type, self.p["status_topic"],
-                                                _reliable())
+                                                _reliable(latched=True))
         add(self.status_pub)
         add(self.create_timer(1.0 / self.p["status_rate"], self.publish_status))
         add(self.create_timer(CHECK_PERIOD, self._check, clock=steady))
@@ -512,9 +513,12 @@ class SupervisorNode(Managed, Rejections, Node):
             self.publish_status()
 
     def _check(self) -> None:
-        if self.logic is not None and self.logic.check():
+        if self.logic is None:
+            return
+        changed = self.logic.check()
+        self._flush()  # the log says it first, then the status
+        if changed:
             self.publish_status()
-        self._flush()
 
     def _flush(self) -> None:
         """Log what the logic has to say."""
@@ -609,10 +613,12 @@ class SupervisorNode(Managed, Rejections, Node):
         return out
 
 
-def _reliable() -> Any:
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
+def _reliable(latched: bool = False) -> Any:
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                      else DurabilityPolicy.VOLATILE)
 
 
 def restamp(data: bytes, stamp_ns: int) -> bytes:

@@ -66,7 +66,7 @@ class Probe:
     min_gap: float = math.inf
     min_obstacle_gap: float = math.inf
     samples: int = 0
-    status: list[tuple[float, int, str, dict[str, str]]] = field(default_factory=list)
+    status: list[tuple[float, int, str, dict[str, str]]] = field(default_factory=list)  # stamp
     diagnostics: list[tuple[float, str, int, str]] = field(default_factory=list)
     speeds: list[tuple[float, np.ndarray]] = field(default_factory=list)
 
@@ -85,7 +85,7 @@ class Probe:
     def attach(self, node) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Odometry
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         for i, name in enumerate(self.fleet.names):
@@ -93,7 +93,8 @@ class Probe:
             node.create_subscription(Odometry, w.odom_topic,
                                      lambda m, i=i: self._on_odom(i, m), reliable)
         node.create_subscription(DiagnosticArray, "/supervisor/status", self._on_status,
-                                 reliable)
+                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
                                  reliable)
 
@@ -121,7 +122,8 @@ class Probe:
 
     def _on_status(self, m) -> None:
         for st in m.status:
-            self.status.append((time.time(), st.level[0], st.message,
+            stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9  # when it was sent
+            self.status.append((stamp, st.level[0], st.message,
                                 {kv.key: kv.value for kv in st.values}))
 
     def _on_diagnostics(self, m) -> None:
@@ -301,6 +303,7 @@ def test_best_effort_master_odometry_is_reported_by_the_supervisor_within_2_s(
     sup = run.start_supervisor()
     assert ros.wait(lambda: any("RELIABILITY" in m and topic in m
                                 for _, _, _, m in log_lines(sup.stderr))
+                    and any("no master odometry" in m for _, _, _, m in log_lines(sup.stderr))
                     and any("no master odometry" in s[2] for s in probe.status),
                     timeout=20), (probe.status[-2:], sup.report())
     lines = log_lines(sup.stderr)
@@ -315,8 +318,8 @@ def test_best_effort_master_odometry_is_reported_by_the_supervisor_within_2_s(
     assert qos - t0 <= QOS_DISCOVERY_BOUND, (qos - t0, lines[:6])
     warned = next(m for t, sev, _, m in lines if "RELIABILITY" in m and topic in m)
     assert "best_effort" in warned, warned  # names the publisher's offer
-    level, message = next((lv, m) for _, lv, m, _ in reversed(probe.status))
-    assert level >= 1 and "incompatible QoS" in message, (level, message)
+    assert ros.wait(lambda: any(lv == 2 and "incompatible QoS" in m and topic in m
+                                for _, lv, m, _ in probe.status), timeout=3), probe.status[-3:]
     assert ros.wait(lambda: any(n == "supervisor: qos" and lv == 2
                                 for _, n, lv, _ in probe.diagnostics), timeout=3), \
         probe.diagnostics[-5:]
