@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 import struct
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -78,6 +79,7 @@ from apf_multi.wire.poses import decode_pose_array, decode_pose_stamped
 from apf_multi.wire.twist import CommandEncoder
 
 CHECK_PERIOD = 0.1  # s, wall: how often the inputs' silence is looked at
+REJECTED_RECENT = 10.0  # s, wall: rejected input this recent makes /diagnostics WARN
 
 
 @dataclass(frozen=True)
@@ -185,6 +187,7 @@ class SupervisorNode(Managed, Rejections, Node):
         self._wire_up()
         self.logic: SupervisorLogic | None = None
         self._entities: list[Any] = []
+        self._last_rejected = -math.inf
         self._init_rejections()
         self._init_managed(bool(head[MANAGED_PARAM]))
 
@@ -607,10 +610,18 @@ class SupervisorNode(Managed, Rejections, Node):
                               Level.OK if self.active else Level.WARN, self.lifecycle_state,
                               self.master, state=self.lifecycle_state))
         if self.rejected:
-            out.append(status(f"{self.get_name()}: rejected input", Level.WARN,
-                              f"{sum(self.rejected.values())} message(s) rejected", self.master,
+            recent = time.monotonic() - self._last_rejected <= REJECTED_RECENT
+            out.append(status(f"{self.get_name()}: rejected input",
+                              Level.WARN if recent else Level.OK,
+                              f"{sum(self.rejected.values())} message(s) rejected so far"
+                              + (f", the last {REJECTED_RECENT:g} s ago or less" if recent
+                                 else ""), self.master,
                               **{k: v for k, v in self.rejected.items()}))
         return out
+
+    def _reject(self, topic: str, reason: str) -> None:
+        super()._reject(topic, reason)
+        self._last_rejected = time.monotonic()
 
 
 def _reliable(latched: bool = False) -> Any:
