@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from apf_multi.core.geometry import Obstacles
+from apf_multi.core.scenario import Scenario
 from apf_multi.core.supervisor import (
     MasterSupervisor,
     ProgressTracker,
@@ -69,6 +70,23 @@ class Governor:
     a_max: FloatArray
     obstacles: Obstacles
     margin: float
+
+
+def governor_for(scenario: Scenario | None, names: Sequence[str]) -> Governor | None:
+    """The braking governor of the scenario's strategy for robots ``names``, when the
+    strategy has one and it is on (``supervisor: {governor: true}``); None otherwise (no
+    scenario, or a robot it does not list: no radius to govern with)."""
+    if scenario is None or any(name not in scenario.names for name in names):
+        return None
+    params = scenario.supervisor.params()
+    if not getattr(params, "governor", False):
+        return None
+    from apf_multi.core.strategies.governor import govern
+
+    rows = [scenario.robots[scenario.names.index(name)] for name in names]
+    return Governor(govern, np.array([r.radius for r in rows]),
+                    np.array([r.a_max for r in rows]), scenario.obstacles,
+                    float(getattr(params, "governor_margin")))  # noqa: B009
 
 
 @dataclass(frozen=True)

@@ -54,10 +54,10 @@ from apf_multi.core.supervisor import StuckParams
 from apf_multi.fleet.fleetfile import FleetConfig, load_fleet
 from apf_multi.fleet.health import HealthStatus, Level, status
 from apf_multi.fleet.supervisor import (
-    Governor,
     Placement,
     SupervisorConfig,
     SupervisorLogic,
+    governor_for,
     output_stamp,
 )
 from apf_multi.nodes import Rejections
@@ -251,23 +251,7 @@ class SupervisorNode(Managed, Rejections, Node):
             pose_topic=pose_topic,
             pose_kind="odometry" if self.pose_source == "odom" else "pose",
             input_topic=self.input_topic, output_topic=self.output_topic, relay=self.relay,
-            governor=self._governor())
-
-    def _governor(self) -> Governor | None:
-        """The braking governor of the scenario's strategy, when it has one and it is on
-        (``supervisor: {governor: true}``): applied after the rule, as headless."""
-        s = self.scenario
-        if s is None or any(name not in s.names for name in self.names):
-            return None
-        params = s.supervisor.params()
-        if not getattr(params, "governor", False):
-            return None
-        from apf_multi.core.strategies.governor import govern
-
-        idx = [s.names.index(name) for name in self.names]
-        return Governor(govern, np.array([s.robots[j].radius for j in idx]),
-                        np.array([s.robots[j].a_max for j in idx]), s.obstacles,
-                        float(params.governor_margin))
+            governor=governor_for(self.scenario, self.names))
 
     # -- lifecycle ------------------------------------------------------------------------
 
