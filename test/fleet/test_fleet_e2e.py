@@ -265,6 +265,10 @@ def test_killed_base_stops_its_neighbours_and_they_go_on_after_restart(
                 if "unknown neighbours" in m and victim in m]
         assert said, (f"{name}'s planner did not say why it stopped",
                       run.planners[name].report())
+    # the supervisor did not boost the master's stop (the master's planner stops for robot2)
+    said = [m for _, _, _, m in log_lines(run.supervisor.stderr)
+            if m.startswith(f"not boosting: {victim}")]
+    assert said, ("the supervisor did not say it stopped boosting", run.supervisor.report())
     # restart where it stood (in its own odom frame), with a participant id of its own
     w = run.fleet.robot(victim)
     local = compose(inverse(np.asarray(w.odom_origin, dtype=float)), stood)
