@@ -43,6 +43,7 @@ import numpy as np
 
 from apf_multi.core.geometry import Obstacles
 from apf_multi.core.scenario import Scenario
+from apf_multi.core.strategies import StrategyParams, governor
 from apf_multi.core.supervisor import (
     MasterSupervisor,
     ProgressTracker,
@@ -62,31 +63,30 @@ MAX_CLOCK_LAG_S = 1.0  # sim time: a command stamped this much ahead of our cloc
 
 @dataclass(frozen=True)
 class Governor:
-    """The strategy's braking governor (``apf_multi.core.strategies.governor.govern``) and
-    what it needs: every robot's radius and a_max, the obstacles, the margin."""
+    """The strategy's braking governor as its command applies it after its own rules
+    (``apply(params, v, w, pose, radii, a_max, obstacles, active)``:
+    :func:`apf_multi.core.strategies.governor.apply`) and what it needs: the strategy's
+    parameters, every robot's radius and a_max, the obstacles."""
 
-    govern: Callable[..., None]
+    apply: Callable[..., None]
+    params: StrategyParams
     radii: FloatArray
     a_max: FloatArray
     obstacles: Obstacles
-    margin: float
 
 
 def governor_for(scenario: Scenario | None, names: Sequence[str]) -> Governor | None:
-    """The braking governor of the scenario's strategy for robots ``names``, when the
-    strategy has one and it is on (``supervisor: {governor: true}``); None otherwise (no
-    scenario, or a robot it does not list: no radius to govern with)."""
+    """The braking governor of the scenario's strategy for robots ``names`` when it is on
+    (``supervisor: {governor: true}``, the default); None otherwise (no scenario, or a
+    robot it does not list: no radius to govern with)."""
     if scenario is None or any(name not in scenario.names for name in names):
         return None
     params = scenario.supervisor.params()
-    if not getattr(params, "governor", False):
+    if not params.governor:
         return None
-    from apf_multi.core.strategies.governor import govern
-
     rows = [scenario.robots[scenario.names.index(name)] for name in names]
-    return Governor(govern, np.array([r.radius for r in rows]),
-                    np.array([r.a_max for r in rows]), scenario.obstacles,
-                    float(getattr(params, "governor_margin")))  # noqa: B009
+    return Governor(governor.apply, params, np.array([r.radius for r in rows]),
+                    np.array([r.a_max for r in rows]), scenario.obstacles)
 
 
 @dataclass(frozen=True)
@@ -385,8 +385,8 @@ class SupervisorLogic:
         vv = np.zeros(self.n)
         ww = np.zeros(self.n)
         vv[self.mi], ww[self.mi] = v, w
-        gov.govern(vv, pose, gov.radii, gov.a_max, gov.obstacles, ~self.reached, gov.margin,
-                   ww)
+        gov.apply(gov.params, vv, ww, pose, gov.radii, gov.a_max, gov.obstacles,
+                  ~self.reached)
         if vv[self.mi] < v:
             self.governed += 1
         return float(vv[self.mi])

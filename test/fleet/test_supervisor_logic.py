@@ -236,16 +236,17 @@ def test_the_governor_runs_after_the_rule_on_the_poses_of_the_commands_stamp() -
     """The headless order: the rule's boost, then the braking governor, for the master's
     row, every robot's pose at the command's stamp (the others as obstacles only)."""
     from apf_multi.core.geometry import Obstacles
+    from apf_multi.core.strategies.paper import PaperParams
     from apf_multi.fleet.supervisor import Governor
 
     calls = []
 
-    def govern(v, pose, radii, a_max, obstacles, active, margin, w):
-        calls.append((v.copy(), pose.copy(), active.copy(), margin, w.copy()))
+    def apply(params, v, w, pose, radii, a_max, obstacles, active):
+        calls.append((v.copy(), pose.copy(), active.copy(), params.governor_margin, w.copy()))
         v[active & (v > 0)] = np.minimum(v[active & (v > 0)], 0.25)
 
-    gov = Governor(govern, np.array([0.3, 0.3]), np.array([1.0, 1.0]),
-                   Obstacles(), 0.03)
+    gov = Governor(apply, PaperParams(governor_margin=0.03), np.array([0.3, 0.3]),
+                   np.array([1.0, 1.0]), Obstacles())
     logic, _, _ = make(("m", "b"), ((20.0, 0.0), (20.0, 6.0)), governor=gov)
     logic.on_odom(0, 0.0, 0.0, 0.0, S, yaw=0.1)
     logic.on_odom(1, 1.0, 6.0, 0.0, S, yaw=0.2)
@@ -259,3 +260,44 @@ def test_the_governor_runs_after_the_rule_on_the_poses_of_the_commands_stamp() -
     assert list(active) == [True, True]
     assert logic.on_command(0.1, None).v == 0.25 and calls[-1][1][0, 0] == 0.5  # latest
     assert logic.governed == 2
+
+
+GOVERNED = """
+name: governed
+step: 0.05
+defaults: {radius: 0.3, v_max: 0.5, w_max: 2.0, a_max: 0.5, alpha_max: 4.0}
+supervisor: {enabled: true, strategy: paper, v_min: 0.2, d_min: 0.3}
+robots:
+  - {name: m, start: [0.0, 0.0, 0.0], goal: [10.0, 0.0], master: true}
+  - {name: b, start: [0.0, 5.0, 0.0], goal: [10.0, 5.0]}
+obstacles:
+  - circle: {center: [1.0, 0.05], radius: 0.3}
+"""
+
+
+@pytest.mark.parametrize("x", [0.0, 0.35, 0.37])
+def test_boost_then_governor_equals_the_headless_strategy(x) -> None:
+    """The master's field command through the supervisor (the rule, then the scenario's
+    governor) is the headless FleetController's master command, float for float, where
+    the governor binds (x = 0.35, 0.37: boosted 0.2 capped near the pillar) and not."""
+    from apf_multi.core.fleet import FleetController, observe
+    from apf_multi.core.scenario import parse_scenario_text
+    from apf_multi.fleet.supervisor import governor_for
+
+    s = parse_scenario_text(GOVERNED, "governed")
+    pose = np.array([[x, 0.0, 0.1], [0.0, 5.0, 0.0]])
+    seen = observe(pose)
+    want = FleetController.for_scenario(s).step(0.0, pose, np.array(s.goals),
+                                                np.array([True, True]), seen=seen)
+    assert want.boosted[0]
+    sup = s.supervisor
+    config = SupervisorConfig(tuple(s.names), "m", np.array(s.goals), np.full(2, 0.5),
+                              v_min=sup.v_min, d_min=sup.d_min,
+                              goal_tolerance=s.control.goal_tolerance,
+                              governor=governor_for(s, s.names))
+    logic = SupervisorLogic(config, Clock(1.0), Clock(1.0))
+    for i in range(2):
+        logic.on_odom(i, seen[i, 0], seen[i, 1], 0.0, S, yaw=seen[i, 2])
+    got = logic.on_command(float(want.v_nav[0]), S, float(want.w[0]))
+    assert got.v == want.v[0]
+    assert (logic.governed == 1) == (want.v[0] < sup.v_min)
