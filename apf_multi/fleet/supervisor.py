@@ -19,6 +19,10 @@ microseconds:
   master's planner, within :attr:`SupervisorConfig.silence` seconds of start (or since the
   last one) is said once in the log (a notice) and on the status, so a supervisor whose
   inputs are mis-wired is never quietly "watching".
+* **The braking governor** after the rule, when the strategy has it on (``governor``): the
+  master's command capped so it can stop short of obstacles and other robots, computed as
+  the headless strategies do (their ``steer`` then ``govern``), from every robot's pose at
+  the command's stamp.
 * **Output stamps**: a TwistStamped the node sends carries the node's current time
   (:func:`output_stamp`), so a controller's ``cmd_vel_timeout`` judges it by when it was
   sent.
@@ -37,6 +41,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from apf_multi.core.geometry import Obstacles
+from apf_multi.core.scenario import Scenario
+from apf_multi.core.strategies import StrategyParams, governor
 from apf_multi.core.supervisor import (
     MasterSupervisor,
     ProgressTracker,
@@ -52,6 +59,34 @@ from apf_multi.wire.status import status_values
 STAMP_HISTORY = 16  # master odometry samples kept to match stamped commands
 PROGRESS_STEP = 0.5  # m closer to the goal that counts as progress (status no_progress)
 MAX_CLOCK_LAG_S = 1.0  # sim time: a command stamped this much ahead of our clock keeps it
+
+
+@dataclass(frozen=True)
+class Governor:
+    """The strategy's braking governor as its command applies it after its own rules
+    (``apply(params, v, w, pose, radii, a_max, obstacles, active)``:
+    :func:`apf_multi.core.strategies.governor.apply`) and what it needs: the strategy's
+    parameters, every robot's radius and a_max, the obstacles."""
+
+    apply: Callable[..., None]
+    params: StrategyParams
+    radii: FloatArray
+    a_max: FloatArray
+    obstacles: Obstacles
+
+
+def governor_for(scenario: Scenario | None, names: Sequence[str]) -> Governor | None:
+    """The braking governor of the scenario's strategy for robots ``names`` when it is on
+    (``supervisor: {governor: true}``, the default); None otherwise (no scenario, or a
+    robot it does not list: no radius to govern with)."""
+    if scenario is None or any(name not in scenario.names for name in names):
+        return None
+    params = scenario.supervisor.params()
+    if not params.governor:
+        return None
+    rows = [scenario.robots[scenario.names.index(name)] for name in names]
+    return Governor(governor.apply, params, np.array([r.radius for r in rows]),
+                    np.array([r.a_max for r in rows]), scenario.obstacles)
 
 
 @dataclass(frozen=True)
@@ -75,6 +110,7 @@ class SupervisorConfig:
     input_topic: str = ""
     output_topic: str = ""
     relay: bool = True  # False: the planner drives the base itself; we only watch
+    governor: Governor | None = None  # the braking governor after the rule (None: off)
 
     @property
     def master_index(self) -> int:
@@ -112,7 +148,9 @@ class Placement:
     """Where each robot's odometry frame sits in the fleet frame: fixed (``odom_origin``), or
     corrected by localization fixes as AMCL's ``map -> odom`` does (``fix ∘ inverse(odometry
     at the fix's stamp)``), so the odometry carries the pose on between fixes. A robot with
-    localization and no fix yet has no place (None)."""
+    localization and no fix yet has no place (None). A fix that arrives before the odometry
+    of its stamp (a simulator publishes the pose first) is placed with the nearest odometry
+    at once and again, exactly, when the odometry of its stamp comes."""
 
     def __init__(self, origins: Sequence[tuple[float, float, float]],
                  localized: bool = False, history: int = STAMP_HISTORY) -> None:
@@ -121,12 +159,17 @@ class Placement:
             else [(float(o[0]), float(o[1]), float(o[2])) for o in origins])
         self.history: list[deque[tuple[int, float, float, float]]] = [
             deque(maxlen=history) for _ in origins]
+        self.pending: list[tuple[int, float, float, float] | None] = [None] * len(origins)
         self.identity = not localized and all(o == (0.0, 0.0, 0.0) for o in self.origins)
 
     def place(self, i: int, stamp_ns: int, x: float, y: float, yaw: float
               ) -> tuple[float, float, float] | None:
         """Robot ``i``'s odometry pose in the fleet frame (None: not placed yet)."""
         self.history[i].append((stamp_ns, x, y, yaw))
+        pending = self.pending[i]
+        if pending is not None and pending[0] == stamp_ns:
+            self._set(i, pending[1:], (x, y, yaw))
+            self.pending[i] = None
         origin = self.origins[i]
         if origin is None:
             return None
@@ -138,8 +181,13 @@ class Placement:
     def fix(self, i: int, stamp_ns: int, x: float, y: float, yaw: float) -> None:
         """A localization fix of robot ``i`` in the fleet frame."""
         hist = self.history[i]
-        at = min(hist, key=lambda h: abs(h[0] - stamp_ns))[1:] if hist else (0.0, 0.0, 0.0)
-        ox, oy, oyaw = (float(c) for c in compose((x, y, yaw), inverse(np.asarray(at))))
+        near = min(hist, key=lambda h: abs(h[0] - stamp_ns)) if hist else None
+        self.pending[i] = None if near is not None and near[0] == stamp_ns else (
+            stamp_ns, x, y, yaw)
+        self._set(i, (x, y, yaw), near[1:] if near is not None else (0.0, 0.0, 0.0))
+
+    def _set(self, i: int, fix: Sequence[float], odom: Sequence[float]) -> None:
+        ox, oy, oyaw = (float(c) for c in compose(np.asarray(fix), inverse(np.asarray(odom))))
         self.origins[i] = (ox, oy, oyaw)
 
 
@@ -188,6 +236,9 @@ class SupervisorLogic:
         self.silent: dict[str, bool] = {"odom": False, "cmd": False}
         self.notices: list[Notice] = []
         self.rewinds = 0  # master time resets seen
+        self.poses: list[deque[tuple[int, float, float, float]]] = [
+            deque(maxlen=STAMP_HISTORY) for _ in config.names]
+        self.governed = 0  # commands the braking governor slowed
 
     # -- settings (runtime parameter changes) ------------------------------------------
 
@@ -203,17 +254,19 @@ class SupervisorLogic:
 
     # -- inputs -------------------------------------------------------------------------
 
-    def on_odom(self, i: int, x: float, y: float, v: float, stamp_ns: int) -> str | None:
+    def on_odom(self, i: int, x: float, y: float, v: float, stamp_ns: int,
+                yaw: float = math.nan) -> str | None:
         """One odometry sample of robot ``i`` (pose in the fleet frame, forward speed).
         Returns why it was refused (None: used)."""
         self.speed[i] = v
-        return self.on_pose(i, x, y, stamp_ns)
+        return self.on_pose(i, x, y, stamp_ns, yaw)
 
     def on_speed(self, i: int, v: float) -> None:
         """Robot ``i``'s forward speed (its odometry, when the pose comes from elsewhere)."""
         self.speed[i] = v
 
-    def on_pose(self, i: int, x: float, y: float, stamp_ns: int) -> str | None:
+    def on_pose(self, i: int, x: float, y: float, stamp_ns: int,
+                yaw: float = math.nan) -> str | None:
         """Robot ``i``'s pose in the fleet frame at ``stamp_ns`` (odometry, localization or
         motion capture). Returns why it was refused (None: used)."""
         stream = self.streams[i]
@@ -222,6 +275,7 @@ class SupervisorLogic:
         if verdict is Offer.LATE:
             return "out of order"
         self.position[i] = (x, y)
+        self.poses[i].append((stamp_ns, x, y, yaw))
         dx, dy = x - self.goals[i, 0], y - self.goals[i, 1]
         d = math.sqrt(dx * dx + dy * dy)  # as the core's goal_distances (hypot rounds apart)
         tol = self.goal_tolerance
@@ -283,8 +337,9 @@ class SupervisorLogic:
         # clock went back: a restarted simulation)
         return not self.stream.fresh(self.clock(), self.odom_timeout)
 
-    def on_command(self, v: float, stamp_ns: int | None) -> Decision:
-        """The master planner's command (linear speed ``v``, stamp if TwistStamped)."""
+    def on_command(self, v: float, stamp_ns: int | None, w: float = 0.0) -> Decision:
+        """The master planner's command (linear speed ``v``, turn rate ``w``, stamp if
+        TwistStamped): the rule, then the braking governor when the strategy has it on."""
         self.cmd_in += 1
         self.cmd_wall = self.wall()
         self._heard("cmd")
@@ -301,9 +356,40 @@ class SupervisorLogic:
              else self.master_distance)
         out, boosted = self.rule.command(v, d, enabled=enabled,
                                          driving=driving and not stale and not unknown)
+        if self.config.governor is not None and enabled and driving and out > 0.0:
+            out = self._govern(out, w, stamp_ns)
         changed = boosted != self.boosting
         self.boosting = boosted
         return Decision(out, boosted, changed)
+
+    def _poses_at(self, stamp_ns: int | None) -> FloatArray:
+        """Every robot's ``(x, y, yaw)`` at ``stamp_ns`` where held, else its latest."""
+        out = np.full((self.n, 3), np.nan)
+        for i, hist in enumerate(self.poses):
+            if not hist:
+                continue
+            row = hist[-1]
+            if stamp_ns is not None:
+                row = next((h for h in reversed(hist) if h[0] == stamp_ns), row)
+            out[i] = row[1:]
+        return out
+
+    def _govern(self, v: float, w: float, stamp_ns: int | None) -> float:
+        """The master's speed through the braking governor, as the headless strategies
+        apply it after their rules (the other robots are obstacles, not governed here)."""
+        gov = self.config.governor
+        assert gov is not None
+        pose = self._poses_at(stamp_ns)
+        if not np.isfinite(pose).all():  # a robot never placed: the unknown gate handles it
+            return v
+        vv = np.zeros(self.n)
+        ww = np.zeros(self.n)
+        vv[self.mi], ww[self.mi] = v, w
+        gov.apply(gov.params, vv, ww, pose, gov.radii, gov.a_max, gov.obstacles,
+                  ~self.reached)
+        if vv[self.mi] < v:
+            self.governed += 1
+        return float(vv[self.mi])
 
     def unknown_robots(self) -> list[tuple[str, str]]:
         """The other robots whose pose is not fresh (never heard, stale, rejected), with
@@ -437,7 +523,8 @@ class SupervisorLogic:
                           enabled=self.enabled, boosting=self.boosting,
                           boosts=self.rule.boosts, done=self.rule.done,
                           v_min=self.rule.v_min, d_min=self.rule.d_min,
-                          distance=self.master_distance))
+                          distance=self.master_distance,
+                          governor=self.config.governor is not None, governed=self.governed))
         values = self.status_values()
         out.append(status(f"{prefix}: fleet", Level.WARN if self.stuck.any() else Level.OK,
                           f"stuck: {values['stuck']}" if values["stuck"] else "no robot stuck",

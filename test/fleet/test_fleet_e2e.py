@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from faults_util import child_env, fresh_participant, module_cmd
 
 from apf_multi.fleet.fleetfile import FleetConfig, load_fleet
 from apf_multi.fleet.se2 import compose, inverse
@@ -41,19 +42,6 @@ README_MARKER = "<!-- real-robot-commands -->"
 RUN_LIMIT = 60.0  # wall s for the fleet to arrive (headless: about 19 s of driving)
 QOS_DISCOVERY_BOUND = 5.0  # s: the incompatible-QoS event waits for DDS discovery
 LOG_TIME = re.compile(r"^\[(\w+)\] \[(\d+\.\d+)\] \[([^\]]+)\]: (.*)$")
-
-
-def _env(**extra: str) -> dict[str, str]:
-    env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["PYTHONUNBUFFERED"] = "1"
-    env["RCUTILS_LOGGING_BUFFERED_STREAM"] = "0"
-    env.update(extra)
-    return env
-
-
-def _module(name: str, *args: str) -> list[str]:
-    return [sys.executable, "-m", f"apf_multi.nodes.{name}", *args]
 
 
 def log_lines(text: str) -> list[tuple[float, str, str, str]]:
@@ -78,7 +66,7 @@ class Probe:
     min_gap: float = math.inf
     min_obstacle_gap: float = math.inf
     samples: int = 0
-    status: list[tuple[float, int, str, dict[str, str]]] = field(default_factory=list)
+    status: list[tuple[float, int, str, dict[str, str]]] = field(default_factory=list)  # stamp
     diagnostics: list[tuple[float, str, int, str]] = field(default_factory=list)
     speeds: list[tuple[float, np.ndarray]] = field(default_factory=list)
 
@@ -97,7 +85,7 @@ class Probe:
     def attach(self, node) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Odometry
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         for i, name in enumerate(self.fleet.names):
@@ -105,7 +93,8 @@ class Probe:
             node.create_subscription(Odometry, w.odom_topic,
                                      lambda m, i=i: self._on_odom(i, m), reliable)
         node.create_subscription(DiagnosticArray, "/supervisor/status", self._on_status,
-                                 reliable)
+                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
                                  reliable)
 
@@ -133,7 +122,8 @@ class Probe:
 
     def _on_status(self, m) -> None:
         for st in m.status:
-            self.status.append((time.time(), st.level[0], st.message,
+            stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9  # when it was sent
+            self.status.append((stamp, st.level[0], st.message,
                                 {kv.key: kv.value for kv in st.values}))
 
     def _on_diagnostics(self, m) -> None:
@@ -167,20 +157,20 @@ class Fleet:
                    label: str | None = None):
         cmd = [sys.executable, str(HERE / "diff_drive_base.py"), "--name", name,
                "--report", str(self.report_path(name)), *extra]
-        proc = self.procs(cmd, env or _env(), label or f"base_{name}")
+        proc = self.procs(cmd, env or child_env(), label or f"base_{name}")
         self.bases[name] = proc
         return proc
 
     def start_planner(self, name: str):
-        proc = self.procs(_module("planner", "--ros-args", "-r", f"__ns:=/{name}",
-                                  "-p", f"fleet:={self.file}"), _env(), f"planner_{name}")
+        proc = self.procs(module_cmd("planner", "--ros-args", "-r", f"__ns:=/{name}",
+                                  "-p", f"fleet:={self.file}"), child_env(), f"planner_{name}")
         self.planners[name] = proc
         return proc
 
     def start_supervisor(self, *extra: str):
-        self.supervisor = self.procs(_module("supervisor", "--ros-args",
+        self.supervisor = self.procs(module_cmd("supervisor", "--ros-args",
                                              "-p", f"fleet:={self.file}", *extra),
-                                     _env(), "supervisor")
+                                     child_env(), "supervisor")
         return self.supervisor
 
     def start_all(self) -> None:
@@ -245,8 +235,6 @@ def test_diff_drive_fleet_arrives_without_contact(ros, procs, tmp_path) -> None:
 @pytest.mark.isolated
 def test_killed_base_stops_its_neighbours_and_they_go_on_after_restart(
         ros, procs, tmp_path) -> None:
-    from faults_util import fresh_participant
-
     run = Fleet(procs, tmp_path)
     probe = Probe(run.fleet)
     probe.attach(ros.node("fleet_probe_kill"))
@@ -277,11 +265,15 @@ def test_killed_base_stops_its_neighbours_and_they_go_on_after_restart(
                 if "unknown neighbours" in m and victim in m]
         assert said, (f"{name}'s planner did not say why it stopped",
                       run.planners[name].report())
+    # the supervisor did not boost the master's stop (the master's planner stops for robot2)
+    said = [m for _, _, _, m in log_lines(run.supervisor.stderr)
+            if m.startswith(f"not boosting: {victim}")]
+    assert said, ("the supervisor did not say it stopped boosting", run.supervisor.report())
     # restart where it stood (in its own odom frame), with a participant id of its own
     w = run.fleet.robot(victim)
     local = compose(inverse(np.asarray(w.odom_origin, dtype=float)), stood)
     run.start_base(victim, "--start", ",".join(f"{c:.6f}" for c in local),
-                   env=_env(**fresh_participant(tmp_path, 92)), label=f"base_{victim}_2")
+                   env=child_env(**fresh_participant(tmp_path, 92)), label=f"base_{victim}_2")
     t_restart = time.monotonic()
     assert ros.wait(lambda: np.all(np.linalg.norm(probe.pose[others, :2] - held, axis=1)
                                    > 0.2), timeout=20), \
@@ -315,6 +307,7 @@ def test_best_effort_master_odometry_is_reported_by_the_supervisor_within_2_s(
     sup = run.start_supervisor()
     assert ros.wait(lambda: any("RELIABILITY" in m and topic in m
                                 for _, _, _, m in log_lines(sup.stderr))
+                    and any("no master odometry" in m for _, _, _, m in log_lines(sup.stderr))
                     and any("no master odometry" in s[2] for s in probe.status),
                     timeout=20), (probe.status[-2:], sup.report())
     lines = log_lines(sup.stderr)
@@ -329,8 +322,8 @@ def test_best_effort_master_odometry_is_reported_by_the_supervisor_within_2_s(
     assert qos - t0 <= QOS_DISCOVERY_BOUND, (qos - t0, lines[:6])
     warned = next(m for t, sev, _, m in lines if "RELIABILITY" in m and topic in m)
     assert "best_effort" in warned, warned  # names the publisher's offer
-    level, message = next((lv, m) for _, lv, m, _ in reversed(probe.status))
-    assert level >= 1 and "incompatible QoS" in message, (level, message)
+    assert ros.wait(lambda: any(lv == 2 and "incompatible QoS" in m and topic in m
+                                for _, lv, m, _ in probe.status), timeout=3), probe.status[-3:]
     assert ros.wait(lambda: any(n == "supervisor: qos" and lv == 2
                                 for _, n, lv, _ in probe.diagnostics), timeout=3), \
         probe.diagnostics[-5:]
@@ -375,7 +368,7 @@ def test_readme_real_robot_commands_run_literally(colcon_prefix, ros, procs,
     shim.write_text(ROS2_SHIM.replace("{prefix}", str(colcon_prefix.prefix)))
     shim.chmod(0o755)
     env = dict(colcon_prefix.env)
-    env.update(_env())
+    env.update(child_env())
     env["PATH"] = f"{shim_dir}{os.pathsep}{env.get('PATH', '')}"
     fleet_files = {m.group(0) for c in commands for m in re.finditer(r"\S+\.yaml", c)}
     assert len(fleet_files) == 1, fleet_files
