@@ -31,13 +31,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from apf_multi.core.geometry import obstacle_pairs, robot_pairs
+from apf_multi.core.geometry import DENSE_ROBOT_LIMIT, obstacle_pairs
 from apf_multi.core.scenario import Scenario
 from apf_multi.core.supervisor import stuck_intervals
 from apf_multi.core.trace import Trace
-from apf_multi.core.types import BoolArray, FloatArray, Json
+from apf_multi.core.types import BoolArray, FloatArray, IntArray, Json
 
 _CHUNK_ELEMENTS = 2_000_000
+_PAIR_CHUNK_ELEMENTS = 1 << 15  # robot pairs x samples per step: temporaries stay in cache
 
 
 @dataclass(frozen=True)
@@ -133,8 +134,8 @@ def summarize(
     n = len(trace.names)
     radii = scenario.radii
     pos = trace.pose[:, :, :2]
-    dist = np.linalg.norm(pos - goals[None, :, :], axis=2)  # (T, N)
-    step_len = np.linalg.norm(np.diff(pos, axis=0), axis=2)  # (T-1, N)
+    dist = _distances(pos, goals)  # (T, N)
+    step_len = _step_lengths(pos)  # (T-1, N)
     tol = scenario.control.goal_tolerance
     v_max = scenario.limits.v_max
     clearance, obstacle_contacts = _obstacle_stats(trace, scenario)
@@ -283,37 +284,144 @@ def _obstacle_stats(trace: Trace, scenario: Scenario) -> tuple[FloatArray, int]:
     return best, onsets
 
 
+def _planar_norm(dx: FloatArray, dy: FloatArray) -> FloatArray:
+    """``sqrt(dx*dx + dy*dy)``, in place in ``dx`` (its first argument is consumed): the
+    value ``np.linalg.norm`` gives over a last axis of (dx, dy), bit for bit, without
+    building the ``(..., 2)`` array or its temporaries."""
+    np.multiply(dx, dx, out=dx)
+    dx += dy * dy
+    return np.sqrt(dx, out=dx)
+
+
+def _distances(xy: FloatArray, points: FloatArray) -> FloatArray:
+    """``(T, N)`` distances of ``xy`` ``(T, N, 2)`` from ``points`` ``(N, 2)``."""
+    return _planar_norm(xy[:, :, 0] - points[:, 0], xy[:, :, 1] - points[:, 1])
+
+
+def _step_lengths(xy: FloatArray) -> FloatArray:
+    """``(T-1, N)`` distances between consecutive samples."""
+    return _planar_norm(np.diff(xy[:, :, 0], axis=0), np.diff(xy[:, :, 1], axis=0))
+
+
 def _robot_stats(trace: Trace, radii: FloatArray) -> tuple[float, int]:
-    """Minimum disc-to-disc gap over the run and the number of robot contacts that begin."""
+    """Minimum disc-to-disc gap over the run and the number of robot contacts that begin.
+
+    Up to :data:`~apf_multi.core.geometry.DENSE_ROBOT_LIMIT` robots every pair at every
+    sample (``(samples, pairs)`` arrays, in chunks); beyond it the pairs within
+    ``10 * max(radius)`` of each sample (:func:`_near_pairs`, all samples of a chunk at
+    once), as :func:`~apf_multi.core.geometry.robot_pairs` finds them."""
     n = len(trace.names)
     if n < 2 or len(trace.t) == 0:
         return math.inf, 0
+    if n > DENSE_ROBOT_LIMIT:
+        return _sparse_robot_stats(trace, radii)
     best = math.inf
     onsets = 0
-    in_contact: set[tuple[int, int]] = set()
-    dense = n <= 64
-    if dense:
-        i, j = np.triu_indices(n, k=1)
-        chunk = max(1, _CHUNK_ELEMENTS // len(i))
-        previous = None
-        for start in range(0, len(trace.t), chunk):
-            pos = trace.pose[start : start + chunk, :, :2]
-            gap = np.linalg.norm(pos[:, i] - pos[:, j], axis=2) - radii[i] - radii[j]
-            best = min(best, float(gap.min()))
-            touching = gap < 0
-            onsets += _count_onsets(touching, previous)
-            previous = touching[-1]
-        return best, onsets
-    cutoff = 10.0 * float(radii.max())
-    for k in range(len(trace.t)):
-        pairs = robot_pairs(trace.pose[k, :, :2], radii, cutoff)
-        if len(pairs.gap):
-            best = min(best, float(pairs.gap.min()))
-        now = {(int(a), int(b)) for a, b, g in zip(pairs.i, pairs.j, pairs.gap, strict=True)
-               if g < 0}
-        onsets += len(now - in_contact)
-        in_contact = now
+    i, j = np.triu_indices(n, k=1)
+    ri, rj = radii[i][:, None], radii[j][:, None]
+    x = np.ascontiguousarray(trace.pose[:, :, 0].T)  # (N, T): a pair's row is one gather
+    y = np.ascontiguousarray(trace.pose[:, :, 1].T)
+    chunk = max(1, _PAIR_CHUNK_ELEMENTS // len(i))
+    previous: BoolArray | None = None
+    for start in range(0, len(trace.t), chunk):
+        xs, ys = x[:, start:start + chunk], y[:, start:start + chunk]
+        gap = _planar_norm(xs[i] - xs[j], ys[i] - ys[j])  # (pairs, samples)
+        gap -= ri
+        gap -= rj
+        low = float(gap.min())
+        best = min(best, low)
+        if low >= 0:  # no contact in this chunk: no onset, none carried over
+            previous = None
+            continue
+        touching = (gap < 0).T
+        onsets += _count_onsets(touching, previous)
+        previous = touching[-1]
     return best, onsets
+
+
+def _sparse_robot_stats(trace: Trace, radii: FloatArray) -> tuple[float, int]:
+    """:func:`_robot_stats` of many robots: pairs within the cutoff only, chunk by chunk."""
+    n = len(trace.names)
+    cutoff = 10.0 * float(radii.max())
+    best = math.inf
+    onsets = 0
+    carried = np.zeros(0, np.int64)  # pair codes (i * n + j) in contact at the last sample
+    chunk = max(1, _CHUNK_ELEMENTS // (8 * n))
+    for start in range(0, len(trace.t), chunk):
+        xy = trace.pose[start:start + chunk, :, :2]
+        sample, a, b, gap = _near_pairs(xy, radii, cutoff)
+        if len(gap):
+            best = min(best, float(gap.min()))
+        touch = gap < 0
+        code = a[touch] * n + b[touch]
+        when = sample[touch]
+        key = when * (n * n) + code
+        # a contact begins when its pair was not in contact at the sample before: the
+        # contacts moved one sample on (the last chunk's last ones onto sample 0)
+        before = np.concatenate([carried, key + n * n])
+        if len(key):
+            onsets += int(np.count_nonzero(~np.isin(key, before)))
+        last = len(xy) - 1
+        carried = np.sort(code[when == last])
+    return best, onsets
+
+
+def _near_pairs(xy: FloatArray, radii: FloatArray, cutoff: float
+                ) -> tuple[IntArray, IntArray, IntArray, FloatArray]:
+    """Per sample of ``xy`` ``(S, N, 2)``: the robot pairs ``i < j`` whose gap is at most
+    ``cutoff`` - ``(sample, i, j, gap)`` - the pairs and gaps
+    :func:`~apf_multi.core.geometry.robot_pairs` gives at each sample, found with one grid
+    of cells of side ``cutoff + 2 * max(radius)`` (a pair within the cutoff is in the same
+    or an adjacent cell) keyed by sample and cell."""
+    samples, n = xy.shape[:2]
+    reach = cutoff + 2.0 * float(radii.max())
+    flat = xy.reshape(-1, 2)
+    if not (np.isfinite(reach) and reach > 0 and np.isfinite(flat).all()):
+        i, j = np.triu_indices(n, k=1)
+        sample = np.repeat(np.arange(samples), len(i))
+        first = np.tile(i, samples)
+        second = np.tile(j, samples)
+    else:
+        cell = np.floor(flat / reach).astype(np.int64)
+        cell -= cell.min(axis=0) - 1
+        height = int(cell[:, 1].max()) + 3
+        width = int(cell[:, 0].max()) + 3
+        owner = np.repeat(np.arange(samples, dtype=np.int64), n)
+        key = (owner * width + cell[:, 0]) * height + cell[:, 1]
+        order = np.argsort(key, kind="stable")
+        sorted_key = key[order]
+        firsts, seconds = [], []
+        for dx, dy in ((0, 0), (1, -1), (1, 0), (1, 1), (0, 1)):  # half the 3x3 block
+            target = key + dx * height + dy
+            lo = np.searchsorted(sorted_key, target, side="left")
+            hi = np.searchsorted(sorted_key, target, side="right")
+            counts = hi - lo
+            total = int(counts.sum())
+            if total == 0:
+                continue
+            who = np.repeat(np.arange(len(key)), counts)
+            offsets = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+            other = order[np.repeat(lo, counts) + offsets]
+            if dx == 0 and dy == 0:
+                keep = other > who  # same cell: each pair once
+                who, other = who[keep], other[keep]
+            firsts.append(who)
+            seconds.append(other)
+        if not firsts:
+            empty = np.zeros(0, np.int64)
+            return empty, empty, empty, np.zeros(0)
+        p = np.concatenate(firsts)
+        q = np.concatenate(seconds)
+        sample = p // n
+        first = np.minimum(p, q) % n
+        second = np.maximum(p, q) % n
+    s_first = sample * n + first
+    s_second = sample * n + second
+    dist = _planar_norm(flat[s_first, 0] - flat[s_second, 0],
+                        flat[s_first, 1] - flat[s_second, 1])
+    gap = dist - radii[first] - radii[second]
+    keep = gap <= cutoff
+    return sample[keep], first[keep], second[keep], gap[keep]
 
 
 def _count_onsets(touching: BoolArray, previous: BoolArray | None) -> int:

@@ -96,3 +96,47 @@ def test_robots_stuck_at_different_times_are_no_deadlock():
     m = summarize(trace_of([r0, r1]), s, False, 0.0).to_dict()
     assert m["deadlocks"] == []
     assert all(r["stuck_intervals"] for r in m["robots"].values())
+
+
+def _pairs_by_sample(pose: np.ndarray, radii: np.ndarray, cutoff: float) -> tuple[float, int]:
+    """The robot statistics written out sample by sample (every pair i < j): the smallest
+    gap within ``cutoff`` and the contacts (gap < 0) that begin."""
+    n = pose.shape[1]
+    i, j = np.triu_indices(n, k=1)
+    best, onsets, before = np.inf, 0, set()
+    for xy in pose[:, :, :2]:
+        d = xy[i] - xy[j]
+        gap = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) - radii[i] - radii[j]
+        near = gap <= cutoff
+        if near.any():
+            best = min(best, float(gap[near].min()))
+        now = {(int(a), int(b)) for a, b in zip(i[gap < 0], j[gap < 0], strict=True)}
+        onsets += len(now - before)
+        before = now
+    return best, onsets
+
+
+def _crowd(n: int, samples: int, seed: int) -> tuple[Trace, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    xy = np.cumsum(rng.normal(0, 0.05, (samples, n, 2)), axis=0) + rng.uniform(0, 0.4 * np.sqrt(n) + 1.0, (1, n, 2))
+    pose = np.concatenate([xy, np.zeros((samples, n, 1))], axis=2)
+    zeros = np.zeros((samples, n))
+    trace = Trace([f"r{k}" for k in range(n)], STEP * np.arange(samples), pose, zeros, zeros,
+                  np.zeros(samples, dtype=bool))
+    return trace, rng.uniform(0.2, 0.3, n)
+
+
+@pytest.mark.parametrize("n", [5, 70])
+def test_robot_statistics_equal_the_sample_by_sample_definition(n, monkeypatch):
+    """Dense (few robots) and cell-grid (> 64 robots) paths, in small chunks (contacts
+    carried across chunk borders), give the per-sample definition's gap and onsets."""
+    from apf_multi.core import metrics
+
+    trace, radii = _crowd(n, 300, seed=n)
+    cutoff = np.inf if n <= 64 else 10.0 * float(radii.max())
+    want = _pairs_by_sample(trace.pose, radii, cutoff)
+    assert want[1] > 3  # the crowd touches, so onsets are counted
+    assert metrics._robot_stats(trace, radii) == want
+    monkeypatch.setattr(metrics, "_PAIR_CHUNK_ELEMENTS", 7 * n)
+    monkeypatch.setattr(metrics, "_CHUNK_ELEMENTS", 40 * n)
+    assert metrics._robot_stats(trace, radii) == want
