@@ -28,7 +28,6 @@ from typing import Any, Protocol
 
 import numpy as np
 import yaml
-from numpy.typing import NDArray
 
 from apf_multi.errors import BagError
 from apf_multi.wire.cdr import I64, U8, gather
@@ -40,11 +39,20 @@ from apf_multi.wire.names import (
 )
 
 Progress = Callable[[int], None]
-GROUP_BYTES = 32 << 20  # decompressed bytes walked at once by the MCAP fast path (one
-# buffer, reused: its pages are touched once, and it stays in the caches' reach)
+GROUP_BYTES = 4 << 20  # decompressed bytes decoded at once by the MCAP fast path (one
+# buffer, reused: its pages are touched once, and the decoders' gathers hit the cache)
 _BATCH = 8192  # generic path: messages joined per batch
-INDEX_LOOKUP_COST = 0.1  # one message index lookup against one lockstep record step
+USE_MESSAGE_INDEXES = True  # False: find messages by walking the chunks' records (tests)
 _OP_MESSAGE = 0x05
+_OP_MESSAGE_INDEX = 0x07
+# Message record: opcode u8, record length u64, channel_id u16, sequence u32, log_time u64,
+# publish_time u64, then the data
+_MESSAGE_HEAD = np.dtype([("op", "u1"), ("length", "<u8"), ("channel", "<u2"),
+                          ("sequence", "<u4"), ("log_time", "<u8"), ("publish_time", "<u8")])
+# Message Index record: opcode u8, record length u64, channel_id u16, records length u32,
+# then (log_time u64, offset u64) pairs
+_INDEX_HEAD = np.dtype([("op", "u1"), ("length", "<u8"), ("channel", "<u2"),
+                        ("bytes", "<u4")])
 
 
 @dataclass
@@ -204,8 +212,10 @@ class McapIndex:
     chunk_compression: list[str]
     compressed_size: I64
     uncompressed_size: I64
-    chunk_channels: list[frozenset[int]]  # channel ids with messages (empty: unknown)
-    message_indexes: list[NDArray[np.void]]  # per chunk: (channel, file offset) entries
+    entry_chunk: I64  # the chunks' message_index_offsets, all chunks: chunk number,
+    entry_channel: I64  # channel id
+    entry_offset: I64  # and file offset of the Message Index record
+    entries: I64  # per chunk: how many (0: the chunk has no message indexes)
 
 
 _FOOTER_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
@@ -236,8 +246,8 @@ def read_mcap_index(path: Path) -> McapIndex | None:
             channels: dict[int, Any] = {}
             counts: dict[int, int] = {}
             metadata_at: list[Any] = []
-            starts, comps, csizes, usizes, chans = [], [], [], [], []
-            maps: list[NDArray[np.void]] = []
+            starts, comps, csizes, usizes = [], [], [], []
+            maps: list[bytes] = []
             pos = start
             while pos + 9 <= foot:
                 op = mm[pos]
@@ -246,15 +256,12 @@ def read_mcap_index(path: Path) -> McapIndex | None:
                 if op == 0x08:  # ChunkIndex
                     starts.append(_U64.unpack_from(mm, body + 16)[0])
                     (map_len,) = _U32.unpack_from(mm, body + 32)
-                    entries = np.frombuffer(mm, _INDEX_ENTRY, map_len // 10, body + 36).copy()
-                    ids = frozenset(entries["channel"].tolist())
-                    maps.append(entries)
+                    maps.append(mm[body + 36:body + 36 + map_len - map_len % 10])
                     at = body + 36 + map_len + 8  # past message_index_length
                     (clen,) = _U32.unpack_from(mm, at)
                     comps.append(mm[at + 4:at + 4 + clen].decode())
                     csizes.append(_U64.unpack_from(mm, at + 4 + clen)[0])
                     usizes.append(_U64.unpack_from(mm, at + 12 + clen)[0])
-                    chans.append(ids)
                 elif op in (0x03, 0x04, 0x0B, 0x0D):
                     stream = ReadDataStream(io.BytesIO(mm[body:body + length]))
                     if op == 0x03:
@@ -280,8 +287,13 @@ def read_mcap_index(path: Path) -> McapIndex | None:
         return None
     if not metadata_at:  # written without a metadata index: read the records in order
         metadata = mcap_metadata(path)
+    entries = np.array([len(m) // 10 for m in maps], np.int64)
+    table = np.frombuffer(b"".join(maps), _INDEX_ENTRY)
     return McapIndex(schemas, channels, counts, metadata, np.array(starts, np.int64), comps,
-                     np.array(csizes, np.int64), np.array(usizes, np.int64), chans, maps)
+                     np.array(csizes, np.int64), np.array(usizes, np.int64),
+                     np.repeat(np.arange(len(maps), dtype=np.int64), entries),
+                     table["channel"].astype(np.int64), table["offset"].astype(np.int64),
+                     entries)
 
 
 def mcap_metadata(path: Path, summary: Any = None) -> dict[str, dict[str, str]]:
@@ -386,28 +398,66 @@ def walk_records(buf: U8, begins: I64, ends: I64) -> tuple[I64, I64]:
     return pos[keep], lengths[keep]
 
 
-def _indexed_messages(mm: mmap.mmap, index: McapIndex, group: list[int], begins: I64,
-                      channels: set[int]) -> I64:
-    """Positions (in the group's buffer) of the messages of ``channels``, from the chunks'
-    Message Index records (opcode, length, channel u16, records length u32, then
-    (log_time u64, offset u64) pairs), in file order."""
-    parts: list[I64] = []
-    for j, k in enumerate(group):
-        entries = index.message_indexes[k]
-        for cid, off in zip(entries["channel"].tolist(), entries["offset"].tolist(),
-                            strict=True):
-            if cid not in channels:
-                continue
-            if mm[off] != 0x07:
-                raise BagError("an MCAP message index offset points at no message index")
-            (nbytes,) = _U32.unpack_from(mm, off + 11)
-            pairs = np.frombuffer(mm, "<u8", nbytes // 8, off + 15)
-            parts.append(pairs[1::2].astype(np.int64) + int(begins[j]))
-    if not parts:
-        return np.zeros(0, np.int64)
-    pos = np.concatenate(parts)
-    pos.sort(kind="stable")  # file order (recording order within every topic)
-    return pos
+@dataclass
+class IndexedMessages:
+    """The messages of some channels, from the Message Index records of a file: chunk
+    number, offset in the decompressed chunk, channel id; chunks in file order, each
+    channel's messages in file order."""
+
+    chunk: I64
+    offset: I64
+    channel: I64
+
+
+def read_message_indexes(mm: mmap.mmap, path: Path, index: McapIndex, channels: I64
+                         ) -> IndexedMessages:
+    """Every Message Index record of ``channels`` (all chunks at once: numpy gathers from
+    the mapped file, no Python step per chunk or per message); BagError if one is not
+    where the chunk index says or runs past the file."""
+    file = np.frombuffer(mm, np.uint8)
+    try:
+        found = _message_indexes(file, index, channels)
+    finally:
+        del file  # no view of the map may outlive this call (it could not be closed)
+    if isinstance(found, str):
+        raise BagError(f"{path}: {found}")
+    return found
+
+
+def _message_indexes(file: U8, index: McapIndex, channels: I64) -> IndexedMessages | str:
+    pick = np.isin(index.entry_channel, channels)
+    offset = index.entry_offset[pick]
+    chunk = index.entry_chunk[pick]
+    if not len(offset):
+        empty = np.zeros(0, np.int64)
+        return IndexedMessages(empty, empty, empty)
+    if offset.min() < 0 or offset.max() + _INDEX_HEAD.itemsize > len(file):
+        return "an MCAP message index offset points outside the file"
+    head = gather(file, offset, _INDEX_HEAD.itemsize, "u1").view(_INDEX_HEAD)[:, 0]
+    nbytes = head["bytes"].astype(np.int64)
+    if np.any(head["op"] != _OP_MESSAGE_INDEX) or \
+            np.any(head["channel"] != index.entry_channel[pick]) or np.any(nbytes % 16) or \
+            np.any(offset + _INDEX_HEAD.itemsize + nbytes > len(file)):
+        return ("an MCAP message index offset points at no message index (or the index "
+                "runs past the file)")
+    counts = nbytes // 16
+    total = int(counts.sum())
+    first = np.cumsum(counts) - counts
+    at = np.repeat(offset + _INDEX_HEAD.itemsize - 16 * first, counts) + 16 * np.arange(total)
+    where = gather(file, at + 8, 8, "<u8")[:, 0].astype(np.int64)  # offsets in the chunk
+    rank = np.empty(len(index.chunk_start), np.int64)
+    rank[np.argsort(index.chunk_start, kind="stable")] = np.arange(len(index.chunk_start))
+    channel = np.repeat(head["channel"].astype(np.int64), counts)
+    # As writers write them, chunk indexes come in file order and each message index lists
+    # its messages in file order: then the entries in turn are in file order per channel
+    # (what the batches promise), and no sort is needed.
+    rising = np.diff(where) > 0
+    rising[first[counts > 0][1:] - 1] = True  # where one message index ends, another begins
+    chunk = np.repeat(chunk, counts)
+    if np.all(np.diff(rank[index.entry_chunk[pick]]) >= 0) and rising.all():
+        return IndexedMessages(chunk, where, channel)
+    order = np.lexsort((where, rank[chunk]))  # file order
+    return IndexedMessages(chunk[order], where[order], channel[order])
 
 
 class McapSource:
@@ -460,36 +510,54 @@ class McapSource:
             if ch.topic in slot:
                 lookup[cid] = slot[ch.topic]
                 types[slot[ch.topic]] = self.topics[ch.topic].msgtype
-        wanted = {cid for cid, ch in index.channels.items() if ch.topic in slot}
-        keep = [k for k, ids in enumerate(index.chunk_channels) if not ids or ids & wanted]
-        order = sorted(keep, key=lambda k: int(index.chunk_start[k]))
-        groups: list[list[int]] = [[]]
-        size = 0
-        for k in order:
-            if size >= GROUP_BYTES:
-                groups.append([])
-                size = 0
-            groups[-1].append(k)
-            size += int(index.uncompressed_size[k])
-        largest = max((int(index.uncompressed_size[g].sum()) for g in groups if g), default=0)
-        buf = np.empty(largest, np.uint8)
-        # how to find the messages in the decompressed chunks: walk the records of a group's
-        # chunks in lockstep (numpy steps ~ records per chunk x groups), or read the chunks'
-        # message indexes (Python steps ~ chunks x wanted channels); whichever is fewer
-        records = sum(index.counts.values()) / max(1, len(index.chunk_start))
-        lookups = sum(int(np.count_nonzero(np.isin(index.message_indexes[k]["channel"],
-                                                   list(wanted)))) for k in keep)
-        indexed = all(len(index.message_indexes[k]) for k in keep) and bool(index.counts) \
-            and lookups * INDEX_LOOKUP_COST < records * len(groups)
+        wanted = np.array(sorted(cid for cid, ch in index.channels.items()
+                                 if ch.topic in slot), np.int64)
+        # messages found by the chunks' Message Index records when every chunk has them
+        # (rosbag2, rosbags and mcap's writers write them), else by walking the records
+        indexed = USE_MESSAGE_INDEXES and bool(np.all(index.entries > 0))
         with path.open("rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            found = read_message_indexes(mm, path, index, wanted) if indexed else None
+            if found is not None:
+                keep = np.unique(found.chunk)
+            else:  # chunks whose index lists a wanted channel, or lists none
+                listed = np.isin(index.entry_channel, wanted)
+                hits = np.bincount(index.entry_chunk[listed], minlength=len(index.entries))
+                keep = np.flatnonzero((hits > 0) | (index.entries == 0))
+            order = keep[np.argsort(index.chunk_start[keep], kind="stable")]
+            sizes = index.uncompressed_size[order]
+            groups: list[I64] = []
+            first, size = 0, 0
+            for k, n in enumerate(sizes.tolist()):
+                if size >= GROUP_BYTES:
+                    groups.append(order[first:k])
+                    first, size = k, 0
+                size += n
+            if first < len(order):
+                groups.append(order[first:])
+            largest = max((int(index.uncompressed_size[g].sum()) for g in groups), default=0)
+            buf = np.empty(largest, np.uint8)
+            if found is not None:  # a chunk's place in its group; a group's message count
+                place = np.zeros(len(index.chunk_start), np.int64)
+                for group in groups:
+                    place[group] = np.arange(len(group))
+                per_chunk = np.bincount(found.chunk, minlength=len(index.chunk_start))
+            done = 0
             for group in groups:
-                if group:
-                    yield from self._group(mm, index, group, buf, names, lookup, types,
-                                           progress, wanted if indexed else None)
+                part = None
+                if found is not None:  # chunks in file order: a group's messages are one slice
+                    stop = done + int(per_chunk[group].sum())
+                    part = IndexedMessages(place[found.chunk[done:stop]],
+                                           found.offset[done:stop], found.channel[done:stop])
+                    done = stop
+                yield from self._group(mm, index, group, buf, names, lookup, types,
+                                       progress, part)
 
-    def _group(self, mm: mmap.mmap, index: McapIndex, group: list[int], buf: U8,
+    def _group(self, mm: mmap.mmap, index: McapIndex, group: I64, buf: U8,
                names: tuple[str, ...], lookup: I64, types: dict[int, str],
-               progress: Progress | None, indexed: set[int] | None) -> Iterator[Batch]:
+               progress: Progress | None, found: IndexedMessages | None) -> Iterator[Batch]:
+        """Decompress the chunks of ``group`` into ``buf`` and yield their messages of the
+        wanted topics (``found``: where the message indexes put them, ``chunk`` = place in
+        the group; None: walk the records)."""
         import zstandard
 
         dctx = zstandard.ZstdDecompressor()
@@ -497,47 +565,58 @@ class McapSource:
         starts = index.chunk_start[group].tolist()
         csizes = index.compressed_size[group].tolist()
         usizes = index.uncompressed_size[group].tolist()
-        view = memoryview(mm)
         at = 0
-        for j, (k, off, csize, n) in enumerate(zip(group, starts, csizes, usizes,
-                                                    strict=True)):
-            comp = index.chunk_compression[k]
-            records = off + 41 + len(comp) + 8  # past the chunk's header fields
-            raw = view[records:records + csize]
-            data: bytes | memoryview
-            try:
-                data = (dctx.decompress(raw, max_output_size=n) if comp == "zstd"
-                        else _decompress(raw, comp, n))
-            except BagError:
-                raise
-            except Exception as exc:  # noqa: BLE001 - zstd / lz4 errors
-                raise BagError(f"{self.path}: an MCAP chunk at byte {off} cannot be "
-                               f"decompressed ({reason(exc)})") from None
-            if len(data) != n:
-                raise BagError(f"{self.path}: an MCAP chunk at byte {off} holds {len(data)} "
-                               f"bytes, its index says {n}")
-            buf[at:at + n] = np.frombuffer(data, np.uint8)
-            begins[j] = at
-            at += n
-        view.release()
+        problem = ""
+        with memoryview(mm) as view:  # released before any error leaves (else the map
+            for j, (k, off, csize, n) in enumerate(zip(  # could not be closed)
+                    group.tolist(), starts, csizes, usizes, strict=True)):
+                comp = index.chunk_compression[k]
+                records = off + 41 + len(comp) + 8  # past the chunk's header fields
+                with view[records:records + csize] as raw:
+                    try:
+                        data = (dctx.decompress(raw, max_output_size=n) if comp == "zstd"
+                                else _decompress(raw, comp, n))
+                    except BagError as exc:
+                        problem = str(exc)
+                    except Exception as exc:  # noqa: BLE001 - zstd / lz4 errors
+                        problem = (f"an MCAP chunk at byte {off} cannot be decompressed "
+                                   f"({reason(exc)})")
+                    else:
+                        if len(data) == n:
+                            buf[at:at + n] = np.frombuffer(data, np.uint8)
+                        else:
+                            problem = (f"an MCAP chunk at byte {off} holds {len(data)} "
+                                       f"bytes, its index says {n}")
+                    data = b""
+                if problem:
+                    break
+                begins[j] = at
+                at += n
+        if problem:
+            raise BagError(f"{self.path}: {problem}")
         ends = np.append(begins[1:], at)
-        if indexed is not None:
-            pos = _indexed_messages(mm, index, group, begins, indexed)
-            if len(pos) and (pos.min() < 0 or pos.max() + 31 > at):
+        if found is not None:  # found.chunk: the chunk's place in the group
+            pos = begins[found.chunk] + found.offset
+            end = ends[found.chunk]
+            if len(pos) and (pos.min() < 0 or np.any(pos + _MESSAGE_HEAD.itemsize > end)):
                 raise BagError(f"{self.path}: an MCAP message index points outside its chunk")
-            length = gather(buf, pos + 1, 8, "<u8")[:, 0].astype(np.int64)
+            head = gather(buf, pos, _MESSAGE_HEAD.itemsize, "u1").view(_MESSAGE_HEAD)[:, 0]
+            length = head["length"].astype(np.int64)
+            if np.any(head["op"] != _OP_MESSAGE) or np.any(head["channel"] != found.channel) \
+                    or np.any(length < 22) or np.any(pos + 9 + length > end):
+                raise BagError(f"{self.path}: an MCAP message index points at no message")
         else:
             pos, length = walk_records(buf, begins, ends)
-        is_msg = (buf[pos] == _OP_MESSAGE) & (length >= 22)
-        if not is_msg.all() and indexed is not None:
-            raise BagError(f"{self.path}: an MCAP message index points at no message")
-        pos, length = pos[is_msg], length[is_msg]
-        cid = gather(buf, pos + 9, 2, "<u2")[:, 0].astype(np.int64)
+            is_msg = (buf[pos] == _OP_MESSAGE) & (length >= 22)
+            pos, length = pos[is_msg], length[is_msg]
+            head = gather(buf, pos, _MESSAGE_HEAD.itemsize, "u1").view(_MESSAGE_HEAD)[:, 0]
+        cid = head["channel"].astype(np.int64)
         known = cid < len(lookup)
         topic = np.where(known, lookup[np.where(known, cid, 0)], -1)
-        wanted = topic >= 0
-        pos, length, topic = pos[wanted], length[wanted], topic[wanted]
-        log_time = gather(buf, pos + 15, 8, "<u8")[:, 0].astype(np.int64)
+        keep = topic >= 0
+        if not keep.all():
+            pos, length, topic, head = pos[keep], length[keep], topic[keep], head[keep]
+        log_time = head["log_time"].astype(np.int64)
         by_type: dict[str, list[int]] = {}
         for t, msgtype in types.items():
             by_type.setdefault(msgtype, []).append(t)

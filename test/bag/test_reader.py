@@ -275,8 +275,8 @@ def test_fast_path_both_ways_of_finding_messages_agree(tmp_path, tiny, monkeypat
     topics = {t.replace("/r", "/robot") for t in topics}
     with sources.RosbagsSource(bag, sources.identify(bag)) as src:
         want = R.read_topics(src, topics)
-    for cost in (0.0, 1e12):  # always the message indexes / always the record walk
-        monkeypatch.setattr(sources, "INDEX_LOOKUP_COST", cost)
+    for indexes in (True, False):  # the message indexes / the record walk
+        monkeypatch.setattr(sources, "USE_MESSAGE_INDEXES", indexes)
         with sources.open_bag(bag) as src:
             assert isinstance(src, sources.McapSource)
             got = R.read_topics(src, topics)
@@ -294,4 +294,88 @@ def test_other_encapsulations_are_refused_by_name_not_misread(tmp_path, tiny):
 
     bag = write_rosbags(tmp_path / "pl", tiny, storage="mcap", transform=to_pl_cdr)
     with pytest.raises(BagError, match="/robot2/odom: encapsulation PL_CDR_LE is not plain"):
+        R.read_run(bag)
+
+
+def _small_chunk_bag(tmp_path: Path, result, chunk_size: int = 2048) -> Path:
+    """The headless run re-recorded with small chunks (as a live recording has them)."""
+    from apf_multi.bag import sources
+    from apf_multi.bag.headless import write_run_bag
+    from apf_multi.bag.writer import BagWriter
+
+    ref = write_run_bag(result, tmp_path / "ref")
+    bag = tmp_path / "bag"
+    with sources.RosbagsSource(ref, sources.identify(ref)) as src, \
+            BagWriter(bag, custom_data=src.custom, flush_period=None,
+                      chunk_size=chunk_size) as w:
+        ids = {c.topic: w.add_topic(c.topic, c.msgtype) for c in src.reader.connections}
+        for conn, t, raw in src.reader.messages():
+            w.write(ids[conn.topic], t, raw)
+    return bag
+
+
+def _message_index_records(path: Path) -> list[tuple[int, int]]:
+    """(file offset of the pairs, their byte length) of every Message Index record."""
+    import struct
+
+    from apf_multi.bag.sources import read_mcap_index
+
+    index = read_mcap_index(path)
+    data = path.read_bytes()
+    out = []
+    for off in index.entry_offset.tolist():
+        assert data[off] == 0x07
+        (nbytes,) = struct.unpack_from("<I", data, off + 11)
+        out.append((off + 15, nbytes))
+    return out
+
+
+def _batch_rows(bag: Path, topics: set[str]) -> dict[str, list[tuple[int, bytes]]]:
+    """Per topic, (log time, bytes) of every message in the order the batches give them."""
+    rows: dict[str, list[tuple[int, bytes]]] = {}
+    with R.open_bag(bag) as src:
+        assert isinstance(src, R.McapSource)
+        for batch in src.batches(topics):
+            for i, s, n, t in zip(batch.topic.tolist(), batch.starts.tolist(),
+                                  batch.lengths.tolist(), batch.log_time.tolist(),
+                                  strict=True):
+                rows.setdefault(batch.names[i], []).append((t, batch.buf[s:s + n].tobytes()))
+    return rows
+
+
+def test_message_indexes_in_any_order_give_the_recording_order(tmp_path, tiny, monkeypatch):
+    """A writer may list a chunk's messages in another order (by log time, say): the index
+    path gives each topic's messages in recording order, as the record walk does."""
+    from apf_multi.bag import sources
+
+    bag = _small_chunk_bag(tmp_path, tiny, chunk_size=32768)
+    path = next(bag.glob("*.mcap"))
+    topics = {"/robot1/odom", "/robot2/odom", "/robot1/cmd_vel", "/robot1/cmd_vel_nav"}
+    monkeypatch.setattr(sources, "USE_MESSAGE_INDEXES", False)
+    want = _batch_rows(bag, topics)
+    monkeypatch.setattr(sources, "USE_MESSAGE_INDEXES", True)
+    assert _batch_rows(bag, topics) == want
+    data = bytearray(path.read_bytes())
+    reversed_any = False
+    for at, nbytes in _message_index_records(path):
+        pairs = np.frombuffer(bytes(data[at:at + nbytes]), "<u8").reshape(-1, 2)
+        reversed_any |= len(pairs) > 1
+        data[at:at + nbytes] = pairs[::-1].tobytes()
+    assert reversed_any
+    path.write_bytes(bytes(data))
+    got = _batch_rows(bag, topics)
+    assert set(got) == set(want) == topics
+    assert got == want
+
+
+def test_a_message_index_pointing_at_no_message_is_a_bag_error(tmp_path, tiny):
+    bag = _small_chunk_bag(tmp_path, tiny)
+    path = next(bag.glob("*.mcap"))
+    data = bytearray(path.read_bytes())
+    at, nbytes = _message_index_records(path)[3]
+    pairs = np.frombuffer(bytes(data[at:at + nbytes]), "<u8").reshape(-1, 2).copy()
+    pairs[-1, 1] += 1  # the last message's offset one byte off
+    data[at:at + nbytes] = pairs.tobytes()
+    path.write_bytes(bytes(data))
+    with pytest.raises(BagError, match="message index points at no message"):
         R.read_run(bag)
