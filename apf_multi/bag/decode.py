@@ -6,9 +6,10 @@ malformed) is deserialized with rosbags from the bag's own definition, or named 
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from apf_multi.bag.sources import Batch, Progress, Source, reason
 from apf_multi.errors import BagError
@@ -39,13 +40,21 @@ Columns = dict[str, np.ndarray]
 
 
 def _decode(batch: Batch) -> tuple[Columns, np.ndarray]:
+    """Columns ``stamp_ns``, ``twist`` (n, 6) and for Odometry ``pose`` (n, 7), as the wire
+    decoders lay them out (one block each: merging batches copies whole rows)."""
     if batch.msgtype == ODOMETRY:
         o = odometry.decode_batch(batch.buf, batch.starts, batch.lengths)
-        return ({"stamp_ns": o.stamp_ns, "position": o.position, "orientation": o.orientation,
-                 "linear": o.linear, "angular": o.angular}, o.ok)
+        return {"stamp_ns": o.stamp_ns, "pose": o.pose, "twist": o.twist}, o.ok
     t = twist.decode_batch(batch.buf, batch.starts, batch.lengths,
                            batch.msgtype == TWIST_STAMPED)
-    return {"stamp_ns": t.stamp_ns, "linear": t.linear, "angular": t.angular}, t.ok
+    return {"stamp_ns": t.stamp_ns, "twist": t.twist}, t.ok
+
+
+def _arrays(msgtype: str, cols: Columns) -> TopicArrays:
+    pose, tw = cols.get("pose"), cols["twist"]
+    return TopicArrays(msgtype, cols["log_time"], cols["stamp_ns"], tw[:, :3], tw[:, 3:6],
+                       None if pose is None else pose[:, :3],
+                       None if pose is None else pose[:, 3:7])
 
 
 def _vec(v: object, names: str = "xyz") -> list[float]:
@@ -74,14 +83,42 @@ def _fallback(source: Source, batch: Batch, cols: Columns, ok: np.ndarray,
             else msg.twist
         if batch.msgtype != TWIST:
             cols["stamp_ns"][i] = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        cols["linear"][i] = _vec(tw.linear)
-        cols["angular"][i] = _vec(tw.angular)
+        cols["twist"][i] = _vec(tw.linear) + _vec(tw.angular)
         if batch.msgtype == ODOMETRY:
-            cols["position"][i] = _vec(msg.pose.pose.position)
-            cols["orientation"][i] = _vec(msg.pose.pose.orientation, "xyzw")
+            cols["pose"][i] = (_vec(msg.pose.pose.position)
+                               + _vec(msg.pose.pose.orientation, "xyzw"))
 
 
 RawMessages = dict[str, list[tuple[int, bytes]]]
+_MAX_PRESIZED_ROWS = 1 << 24  # a bag's message count presizes a topic's arrays up to this
+
+
+class _TopicColumns:
+    """One topic's decoded columns, filled batch by batch into arrays sized by the bag's
+    message count (grown if it holds more): each row is copied once, while it is still in
+    the cache, instead of every batch being joined at the end."""
+
+    def __init__(self, expected: int) -> None:
+        self.expected = min(max(expected, 0), _MAX_PRESIZED_ROWS)
+        self.cols: Columns = {}
+        self.size = 0
+
+    def add(self, part: Columns) -> None:
+        rows = len(part["log_time"])
+        room = len(self.cols["log_time"]) if self.cols else 0
+        if self.size + rows > room:
+            capacity = max(self.expected, 2 * room, self.size + rows)
+            grown = {k: np.empty((capacity,) + v.shape[1:], v.dtype) for k, v in part.items()}
+            for k, v in self.cols.items():
+                grown[k][:self.size] = v[:self.size]
+            self.cols = grown
+        for k, v in part.items():
+            self.cols[k][self.size:self.size + rows] = v
+        self.size += rows
+
+    def result(self) -> Columns:
+        return {k: v[:self.size] for k, v in self.cols.items()}
+
 
 
 def read_topics(source: Source, topics: Iterable[str], progress: Progress | None = None
@@ -103,12 +140,14 @@ def read_bag(source: Source, topics: Iterable[str], raw_topics: Iterable[str],
         if info is not None and info.msgtype not in DECODABLE:
             raise BagError(f"{source.path}: topic {topic} has type {info.msgtype}, which the "
                            "analysis cannot read")
-    pieces: dict[str, list[Columns]] = {}
+    collected: dict[str, _TopicColumns] = {}
     raw: RawMessages = {}
+    decoded: dict[tuple[str, ...], NDArray[np.bool_]] = {}  # batch names -> decoded or not
     for batch in source.batches(wanted | raw_wanted, progress):
         which = batch.topic
-        if batch.msgtype not in DECODABLE or not any(batch.names[i] in wanted
-                                                     for i in np.unique(which)):
+        if batch.names not in decoded:
+            decoded[batch.names] = np.array([t in wanted for t in batch.names], bool)
+        if batch.msgtype not in DECODABLE or not decoded[batch.names][which].any():
             for i, s, n, t in zip(which.tolist(), batch.starts.tolist(),
                                   batch.lengths.tolist(), batch.log_time.tolist(),
                                   strict=True):
@@ -136,17 +175,17 @@ def read_bag(source: Source, topics: Iterable[str], raw_topics: Iterable[str],
         for i, topic in enumerate(batch.names):
             a, b = bounds[i], bounds[i + 1]
             if b > a and topic in wanted:
-                pieces.setdefault(topic, []).append({k: v[a:b] for k, v in cols.items()})
+                if topic not in collected:
+                    collected[topic] = _TopicColumns(source.topics[topic].count)
+                collected[topic].add({k: v[a:b] for k, v in cols.items()})
     out: dict[str, TopicArrays] = {}
-    names = {f.name for f in fields(TopicArrays)}
-    for topic, parts in pieces.items():
-        merged = {k: np.concatenate([c[k] for c in parts]) if len(parts) > 1 else parts[0][k]
-                  for k in parts[0] if k in names}
+    for topic, columns in collected.items():
+        merged = columns.result()
         log_time = merged["log_time"]
         if len(log_time) > 1 and np.any(log_time[1:] < log_time[:-1]):
             order = np.argsort(log_time, kind="stable")
             merged = {k: v[order] for k, v in merged.items()}
-        out[topic] = TopicArrays(source.topics[topic].msgtype, **merged)
+        out[topic] = _arrays(source.topics[topic].msgtype, merged)
     for messages in raw.values():
         messages.sort(key=lambda m: m[0])
     return out, raw

@@ -287,10 +287,11 @@ def _choose_times(odoms: list[TopicArrays], topics: list[str]) -> tuple[list[Int
         "bag's receive times instead")
 
 
-def _dedupe_sorted(stamps: IntArray) -> IntArray:
-    """Indices that sort by stamp, keeping the first message of each stamp."""
+def _dedupe_sorted(stamps: IntArray) -> IntArray | slice:
+    """What sorts by stamp, keeping the first message of each stamp: indices, or the slice
+    of everything when the stamps already increase (the usual case: no copy)."""
     if len(stamps) < 2 or np.all(stamps[1:] > stamps[:-1]):
-        return np.arange(len(stamps))  # already increasing (the usual case): no sort
+        return slice(None)
     order = np.argsort(stamps, kind="stable")
     s = stamps[order]
     keep = np.concatenate([[True], s[1:] != s[:-1]])
@@ -326,10 +327,15 @@ def _build_trace(names: list[str], odoms: list[TopicArrays], times: list[IntArra
     notes: list[str] = []
     if aligned:
         stamps = first
-        pose = np.stack([np.column_stack([r[1][:, 0], r[1][:, 1],
-                                          quaternion_to_yaw(*r[2].T)]) for r in per_robot], 1)
-        v = np.stack([r[3] for r in per_robot], 1)
-        w = np.stack([r[4] for r in per_robot], 1)
+        pose = np.empty((len(stamps), len(per_robot), 3))
+        v = np.empty((len(stamps), len(per_robot)))
+        w = np.empty_like(v)
+        for i, (_, position, quat, lin, ang) in enumerate(per_robot):
+            pose[:, i, 0] = position[:, 0]
+            pose[:, i, 1] = position[:, 1]
+            pose[:, i, 2] = quaternion_to_yaw(quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3])
+            v[:, i] = lin
+            w[:, i] = ang
     else:
         stamps, pose, v, w = _resample(per_robot)
         end = int(stamps[-1])

@@ -518,7 +518,8 @@ class McapSource:
         with path.open("rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
             found = read_message_indexes(mm, path, index, wanted) if indexed else None
             if found is not None:
-                keep = np.unique(found.chunk)
+                per_chunk = np.bincount(found.chunk, minlength=len(index.chunk_start))
+                keep = np.flatnonzero(per_chunk)
             else:  # chunks whose index lists a wanted channel, or lists none
                 listed = np.isin(index.entry_channel, wanted)
                 hits = np.bincount(index.entry_chunk[listed], minlength=len(index.entries))
@@ -536,11 +537,10 @@ class McapSource:
                 groups.append(order[first:])
             largest = max((int(index.uncompressed_size[g].sum()) for g in groups), default=0)
             buf = np.empty(largest, np.uint8)
-            if found is not None:  # a chunk's place in its group; a group's message count
+            if found is not None:  # a chunk's place in its group
                 place = np.zeros(len(index.chunk_start), np.int64)
                 for group in groups:
                     place[group] = np.arange(len(group))
-                per_chunk = np.bincount(found.chunk, minlength=len(index.chunk_start))
             done = 0
             for group in groups:
                 part = None

@@ -118,23 +118,37 @@ def take(buf: U8, pos: I64, ok: Mask, nbytes: int, dtype: str) -> NDArray[np.gen
     return out
 
 
-def batch_order(buf: U8, starts: I64, lengths: I64) -> tuple[Mask, Mask]:
-    """Per message: (is CDR_LE, is CDR_BE), the other representations neither."""
+HEAD_SIZE = 16  # encapsulation header, a std_msgs/Header's stamp and frame_id length
+
+
+def batch_heads(buf: U8, starts: I64, lengths: I64) -> tuple[Mask, Mask, U8]:
+    """Per message: (is CDR_LE, is CDR_BE - the other representations neither - and its
+    first :data:`HEAD_SIZE` bytes), in one gather: the encapsulation header, then, for a
+    message starting with a std_msgs/Header, its stamp and frame_id length (the bytes
+    :func:`batch_header` reads); zeros past a shorter message's end."""
     ok = (lengths >= HEADER_SIZE) & (starts >= 0) & (starts + lengths <= len(buf))
-    head = take(buf, starts, ok, 2, "u1")
+    full = ok & (lengths >= HEAD_SIZE)
+    head = np.ascontiguousarray(take(buf, starts, full, HEAD_SIZE, "u1"), np.uint8)
+    short = ok & ~full
+    if short.any():
+        head[short, :HEADER_SIZE] = gather(buf, starts[short], HEADER_SIZE, "u1")
     little = ok & (head[:, 0] == 0) & (head[:, 1] == 1)
     big = ok & (head[:, 0] == 0) & (head[:, 1] == 0)
-    return little, big
+    return little, big, head
 
 
-def batch_header(buf: U8, starts: I64, lengths: I64, ok: Mask, order: str
-                 ) -> tuple[I64, I64, Mask]:
+def batch_header(buf: U8, starts: I64, lengths: I64, ok: Mask, order: str,
+                 heads: U8 | None = None) -> tuple[I64, I64, Mask]:
     """A std_msgs/Header at the body start: stamp (ns), end of ``frame_id`` (body offset) and
-    the rows where it fits (within ``ok``)."""
-    body = starts + HEADER_SIZE
+    the rows where it fits (within ``ok``). ``heads``: the messages' :func:`batch_heads`
+    bytes, which hold the header's fields (no second gather)."""
     body_len = lengths - HEADER_SIZE
     ok = ok & (lengths >= HEADER_SIZE + 12)
-    head = take(buf, body, ok, 12, order + "u4").astype(np.int64)
+    if heads is None:
+        words = take(buf, starts + HEADER_SIZE, ok, 12, order + "u4")
+    else:
+        words = heads[:, HEADER_SIZE:HEAD_SIZE].view(order + "u4")
+    head = words.astype(np.int64)
     sec = head[:, 0].astype(np.uint32).view(np.int32).astype(np.int64)
     end = 12 + head[:, 2]  # frame_id: uint32 length (with its NUL), then the characters
     ok &= (head[:, 2] >= 1) & (end <= body_len)

@@ -30,7 +30,7 @@ from apf_multi.wire.cdr import (
     Mask,
     align,
     batch_header,
-    batch_order,
+    batch_heads,
     batch_string_end,
     byte_order,
     read_string,
@@ -74,14 +74,29 @@ class OdometryValues:
 @dataclass
 class OdometryBatch:
     """Many decoded Odometry messages; ``ok`` False where a message could not be taken
-    (not plain CDR, malformed): its row is zeros."""
+    (not plain CDR, malformed): its row is zeros. ``pose`` holds position and orientation
+    as they lie in the message (7 float64), ``twist`` linear and angular (6)."""
 
     stamp_ns: I64
-    position: F64  # (n, 3)
-    orientation: F64  # (n, 4) x y z w
-    linear: F64  # (n, 3)
-    angular: F64  # (n, 3)
+    pose: F64  # (n, 7): x y z, then the quaternion x y z w
+    twist: F64  # (n, 6): linear x y z, angular x y z
     ok: Mask
+
+    @property
+    def position(self) -> F64:
+        return self.pose[:, :3]
+
+    @property
+    def orientation(self) -> F64:  # x y z w
+        return self.pose[:, 3:7]
+
+    @property
+    def linear(self) -> F64:
+        return self.twist[:, :3]
+
+    @property
+    def angular(self) -> F64:
+        return self.twist[:, 3:6]
 
     def __len__(self) -> int:
         return len(self.stamp_ns)
@@ -178,19 +193,22 @@ def decode(data: Bytes, frame: str | None = None) -> OdometryValues:
 
 def decode_batch(buf: U8, starts: ArrayLike, lengths: ArrayLike) -> OdometryBatch:
     """Decode the Odometry messages at ``starts`` (each ``lengths`` bytes, from the
-    encapsulation header) in ``buf``; CDR_LE and CDR_BE rows, anything else ``ok`` False."""
+    encapsulation header) in ``buf``; CDR_LE and CDR_BE rows, anything else ``ok`` False.
+
+    Four gathers per batch: the first 16 bytes (encapsulation, stamp, frame_id length),
+    child_frame_id's length, the pose and the twist."""
     s = np.asarray(starts, dtype=np.int64)
     n_ = np.asarray(lengths, dtype=np.int64)
     n = len(s)
-    out = OdometryBatch(np.zeros(n, np.int64), np.zeros((n, 3)), np.zeros((n, 4)),
-                        np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n, bool))
+    out = OdometryBatch(np.zeros(n, np.int64), np.zeros((n, 7)), np.zeros((n, 6)),
+                        np.zeros(n, bool))
     if n == 0:
         return out
-    little, big = batch_order(buf, s, n_)
+    little, big, heads = batch_heads(buf, s, n_)
     for order, rows in (("<", little), (">", big)):
         if not rows.any():
             continue
-        stamp, end1, ok = batch_header(buf, s, n_, rows, order)
+        stamp, end1, ok = batch_header(buf, s, n_, rows, order, heads)
         end2, ok = batch_string_end(buf, s, n_, end1, ok, order)
         block = (end2 + 7) & ~7
         ok &= block + FIXED_SIZE <= n_ - HEADER_SIZE
@@ -198,13 +216,10 @@ def decode_batch(buf: U8, starts: ArrayLike, lengths: ArrayLike) -> OdometryBatc
         pose = take(buf, at + POSITION, ok, 56, order + "f8")
         twist = take(buf, at + LINEAR, ok, 48, order + "f8")
         if ok.all():  # the usual case: every message little-endian and well formed
-            p = pose.astype(np.float64, copy=False)
-            t = twist.astype(np.float64, copy=False)
-            return OdometryBatch(stamp, p[:, :3], p[:, 3:7], t[:, :3], t[:, 3:6], ok)
+            return OdometryBatch(stamp, pose.astype(np.float64, copy=False),
+                                 twist.astype(np.float64, copy=False), ok)
         out.stamp_ns[ok] = stamp[ok]
-        out.position[ok] = pose[ok, :3]
-        out.orientation[ok] = pose[ok, 3:7]
-        out.linear[ok] = twist[ok, :3]
-        out.angular[ok] = twist[ok, 3:6]
+        out.pose[ok] = pose[ok]
+        out.twist[ok] = twist[ok]
         out.ok |= ok
     return out

@@ -24,7 +24,7 @@ from apf_multi.wire.cdr import (
     Mask,
     align,
     batch_header,
-    batch_order,
+    batch_heads,
     byte_order,
     read_string,
     split_stamp,
@@ -42,9 +42,16 @@ TWIST_SIZE = 48
 @dataclass
 class TwistBatch:
     stamp_ns: I64  # zeros for Twist
-    linear: F64  # (n, 3)
-    angular: F64  # (n, 3)
+    twist: F64  # (n, 6): linear x y z, angular x y z
     ok: Mask
+
+    @property
+    def linear(self) -> F64:
+        return self.twist[:, :3]
+
+    @property
+    def angular(self) -> F64:
+        return self.twist[:, 3:6]
 
     def __len__(self) -> int:
         return len(self.stamp_ns)
@@ -137,26 +144,23 @@ def decode_batch(buf: U8, starts: ArrayLike, lengths: ArrayLike, stamped: bool
     s = np.asarray(starts, dtype=np.int64)
     n_ = np.asarray(lengths, dtype=np.int64)
     n = len(s)
-    out = TwistBatch(np.zeros(n, np.int64), np.zeros((n, 3)), np.zeros((n, 3)),
-                     np.zeros(n, bool))
+    out = TwistBatch(np.zeros(n, np.int64), np.zeros((n, 6)), np.zeros(n, bool))
     if n == 0:
         return out
-    little, big = batch_order(buf, s, n_)
+    little, big, heads = batch_heads(buf, s, n_)
     for order, rows in (("<", little), (">", big)):
         if not rows.any():
             continue
         if stamped:
-            stamp, end1, ok = batch_header(buf, s, n_, rows, order)
+            stamp, end1, ok = batch_header(buf, s, n_, rows, order, heads)
             rel = (end1 + 7) & ~7
         else:
             stamp, ok, rel = np.zeros(n, np.int64), rows.copy(), np.zeros(n, np.int64)
         ok &= rel + TWIST_SIZE <= n_ - HEADER_SIZE
         vals = take(buf, s + HEADER_SIZE + rel, ok, TWIST_SIZE, order + "f8")
         if ok.all():
-            v = vals.astype(np.float64, copy=False)
-            return TwistBatch(stamp, v[:, :3], v[:, 3:6], ok)
+            return TwistBatch(stamp, vals.astype(np.float64, copy=False), ok)
         out.stamp_ns[ok] = stamp[ok]
-        out.linear[ok] = vals[ok, :3]
-        out.angular[ok] = vals[ok, 3:6]
+        out.twist[ok] = vals[ok]
         out.ok |= ok
     return out

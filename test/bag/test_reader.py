@@ -379,3 +379,27 @@ def test_a_message_index_pointing_at_no_message_is_a_bag_error(tmp_path, tiny):
     path.write_bytes(bytes(data))
     with pytest.raises(BagError, match="message index points at no message"):
         R.read_run(bag)
+
+
+@pytest.mark.parametrize("count", [0, 1, 10**12])
+def test_a_wrong_message_count_in_the_summary_changes_nothing(tmp_path, tiny, count,
+                                                             monkeypatch):
+    """The arrays are presized by the bag's message counts; a summary that says fewer
+    messages (or absurdly many) than the bag holds gives the same arrays (each chunk is
+    a batch here, so the arrays grow many times)."""
+    from apf_multi.bag import sources
+    from apf_multi.bag.sources import TopicInfo
+
+    monkeypatch.setattr(sources, "GROUP_BYTES", 1)
+
+    bag = _small_chunk_bag(tmp_path, tiny)
+    topics = {"/robot1/odom", "/robot2/odom", "/robot1/cmd_vel", "/robot1/cmd_vel_nav"}
+    with R.open_bag(bag) as src:
+        want = R.read_topics(src, topics)
+    with R.open_bag(bag) as src:
+        src.topics = {t: TopicInfo(i.msgtype, count) for t, i in src.topics.items()}
+        got = R.read_topics(src, topics)
+    for topic in topics:
+        for key in ("log_time", "stamp_ns", "linear", "angular", "position", "orientation"):
+            a, b = getattr(got[topic], key), getattr(want[topic], key)
+            assert (a is None and b is None) or np.array_equal(a, b)

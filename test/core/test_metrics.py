@@ -118,7 +118,8 @@ def _pairs_by_sample(pose: np.ndarray, radii: np.ndarray, cutoff: float) -> tupl
 
 def _crowd(n: int, samples: int, seed: int) -> tuple[Trace, np.ndarray]:
     rng = np.random.default_rng(seed)
-    xy = np.cumsum(rng.normal(0, 0.05, (samples, n, 2)), axis=0) + rng.uniform(0, 0.4 * np.sqrt(n) + 1.0, (1, n, 2))
+    side = 0.4 * np.sqrt(n) + 1.0  # crowded: the robots touch now and then
+    xy = np.cumsum(rng.normal(0, 0.05, (samples, n, 2)), axis=0) + rng.uniform(0, side, (1, n, 2))
     pose = np.concatenate([xy, np.zeros((samples, n, 1))], axis=2)
     zeros = np.zeros((samples, n))
     trace = Trace([f"r{k}" for k in range(n)], STEP * np.arange(samples), pose, zeros, zeros,

@@ -19,12 +19,18 @@ def store():
     return get_typestore(Stores.ROS2_JAZZY)
 
 
+def _fields(batch, names: str) -> dict:
+    return {k: getattr(batch, k) for k in names.split()}
+
+
 def decode_odometry(buf, starts, lengths):
-    return vars(odometry.decode_batch(buf, starts, lengths))
+    return _fields(odometry.decode_batch(buf, starts, lengths),
+                   "stamp_ns position orientation linear angular ok")
 
 
 def decode_twist(buf, starts, lengths, stamped):
-    return vars(twist.decode_batch(buf, starts, lengths, stamped))
+    return _fields(twist.decode_batch(buf, starts, lengths, stamped),
+                   "stamp_ns linear angular ok")
 
 
 def _odom(store, frame: str, child: str, values: np.ndarray, sec: int, nsec: int):
