@@ -24,7 +24,7 @@ import struct
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 import yaml
@@ -195,6 +195,21 @@ def mcap_summary(path: Path) -> Any:
         return None
 
 
+class SchemaRecord(NamedTuple):
+    id: int
+    name: str
+    encoding: str
+    data: bytes
+
+
+class ChannelRecord(NamedTuple):
+    id: int
+    schema_id: int
+    topic: str
+    message_encoding: str
+    metadata: dict[str, str]
+
+
 @dataclass
 class McapIndex:
     """What the fast path needs from an MCAP file's summary section, read once.
@@ -204,8 +219,8 @@ class McapIndex:
     Python per chunk index; schemas, channels, statistics and metadata records (a few)
     are read by ``mcap``'s own record classes."""
 
-    schemas: dict[int, Any]
-    channels: dict[int, Any]
+    schemas: dict[int, SchemaRecord]
+    channels: dict[int, ChannelRecord]
     counts: dict[int, int]  # messages per channel id (the Statistics record)
     metadata: dict[str, dict[str, str]]
     chunk_start: I64  # file offset of each Chunk record
@@ -221,15 +236,51 @@ class McapIndex:
 _FOOTER_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
 _U32, _U64 = struct.Struct("<I"), struct.Struct("<Q")
 _INDEX_ENTRY = np.dtype([("channel", "<u2"), ("offset", "<u8")])  # message_index_offsets
+_COUNT_ENTRY = np.dtype([("channel", "<u2"), ("count", "<u8")])  # channel_message_counts
+
+
+class _Fields:
+    """An MCAP record body read field by field (little endian, as the format is), with
+    ``struct``: the few summary records the fast path needs, without importing mcap's
+    record classes (~30 ms of every analyze)."""
+
+    __slots__ = ("at", "data", "end")
+
+    def __init__(self, data: Any, at: int, end: int) -> None:
+        self.data, self.at, self.end = data, at, end
+
+    def _take(self, n: int) -> int:
+        at = self.at
+        if n < 0 or at + n > self.end:
+            raise ValueError("an MCAP summary record is shorter than its fields")
+        self.at = at + n
+        return at
+
+    def u16(self) -> int:
+        return int(struct.unpack_from("<H", self.data, self._take(2))[0])
+
+    def u64(self) -> int:
+        return int(_U64.unpack_from(self.data, self._take(8))[0])
+
+    def raw(self) -> bytes:
+        (n,) = _U32.unpack_from(self.data, self._take(4))
+        at = self._take(n)
+        return bytes(self.data[at:at + n])
+
+    def string(self) -> str:
+        return self.raw().decode("utf-8")
+
+    def string_map(self) -> dict[str, str]:
+        (n,) = _U32.unpack_from(self.data, self._take(4))
+        end, out = self.at + n, {}
+        while self.at < end:
+            key = self.string()
+            out[key] = self.string()
+        return out
 
 
 def read_mcap_index(path: Path) -> McapIndex | None:
     """The summary of a complete, summarised MCAP file; None otherwise."""
-    import io
-
-    from mcap.data_stream import ReadDataStream
-    from mcap.records import Channel, Metadata, MetadataIndex, Schema, Statistics
-
     try:
         with path.open("rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
             size = len(mm)
@@ -242,10 +293,10 @@ def read_mcap_index(path: Path) -> McapIndex | None:
             (start,) = _U64.unpack_from(mm, foot + 9)
             if not 0 < start <= foot:
                 return None
-            schemas: dict[int, Any] = {}
-            channels: dict[int, Any] = {}
+            schemas: dict[int, SchemaRecord] = {}
+            channels: dict[int, ChannelRecord] = {}
             counts: dict[int, int] = {}
-            metadata_at: list[Any] = []
+            metadata_at: list[tuple[int, int]] = []  # (offset, length) of Metadata records
             starts, comps, csizes, usizes = [], [], [], []
             maps: list[bytes] = []
             pos = start
@@ -263,24 +314,31 @@ def read_mcap_index(path: Path) -> McapIndex | None:
                     csizes.append(_U64.unpack_from(mm, at + 4 + clen)[0])
                     usizes.append(_U64.unpack_from(mm, at + 12 + clen)[0])
                 elif op in (0x03, 0x04, 0x0B, 0x0D):
-                    stream = ReadDataStream(io.BytesIO(mm[body:body + length]))
-                    if op == 0x03:
-                        record = Schema.read(stream)
-                        schemas[record.id] = record
-                    elif op == 0x04:
-                        record = Channel.read(stream)
-                        channels[record.id] = record
-                    elif op == 0x0B:
-                        counts = dict(Statistics.read(stream).channel_message_counts)
-                    else:
-                        metadata_at.append(MetadataIndex.read(stream))
+                    f = _Fields(mm, body, body + length)
+                    if op == 0x03:  # Schema
+                        schema = SchemaRecord(f.u16(), f.string(), f.string(), f.raw())
+                        schemas[schema.id] = schema
+                    elif op == 0x04:  # Channel
+                        channel = ChannelRecord(f.u16(), f.u16(), f.string(), f.string(),
+                                                f.string_map())
+                        channels[channel.id] = channel
+                    elif op == 0x0B:  # Statistics: counts, then the per-channel map
+                        f._take(8 + 2 + 4 * 4 + 8 + 8)  # message, schema ... chunk counts, times
+                        (n,) = _U32.unpack_from(mm, f._take(4))
+                        pairs = mm[f._take(n):f.at][:n - n % 10]
+                        table = np.frombuffer(pairs, _COUNT_ENTRY)
+                        counts = dict(zip(table["channel"].tolist(), table["count"].tolist(),
+                                          strict=True))
+                    else:  # MetadataIndex: offset, length (of the whole record), name
+                        metadata_at.append((f.u64(), f.u64()))
                 pos = body + length
             metadata: dict[str, dict[str, str]] = {}
-            for index in metadata_at:
-                body = index.offset + 9
-                record = Metadata.read(ReadDataStream(io.BytesIO(
-                    mm[body:index.offset + index.length])))
-                metadata[record.name] = dict(record.metadata)
+            for offset, length in metadata_at:
+                if mm[offset] != 0x0C:
+                    return None
+                f = _Fields(mm, offset + 9, offset + length)
+                name = f.string()
+                metadata[name] = f.string_map()
     except (OSError, ValueError, struct.error, UnicodeDecodeError, IndexError):
         return None
     if not starts:
