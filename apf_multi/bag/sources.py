@@ -423,6 +423,43 @@ def _decompress(raw: memoryview, compression: str, size: int) -> bytes | memoryv
 _CHUNK_HEAD = struct.Struct("<BQQQQIi")  # opcode, length, start, end, size, crc, comp len
 
 
+def _decompress_zstd_group(mm: mmap.mmap, index: McapIndex, group: I64, buf: U8
+                           ) -> int | None:
+    """Decompress the zstd chunks of ``group`` straight into ``buf`` with one zstd stream
+    over their frames (no bytes object per chunk, no copy); the total size. None when a
+    chunk is not zstd, a frame does not state its size or states another than the chunk
+    index, or zstd fails: then the chunks go one by one (which names the bad one)."""
+    import zstandard
+
+    if any(index.chunk_compression[k] != "zstd" for k in group.tolist()):
+        return None
+    sizes = index.uncompressed_size[group]
+    total = int(sizes.sum())
+    frames: list[memoryview] = []
+    with memoryview(mm) as view:
+        try:
+            for off, csize, n in zip(index.chunk_start[group].tolist(),
+                                     index.compressed_size[group].tolist(), sizes.tolist(),
+                                     strict=True):
+                records = off + 41 + 4 + 8  # past the chunk's header fields ("zstd")
+                frames.append(view[records:records + csize])
+                if zstandard.frame_content_size(frames[-1]) != n:
+                    return None
+            joined = b"".join(frames)  # the compressed frames: a small copy
+        except zstandard.ZstdError:
+            return None
+        finally:
+            for frame in frames:  # no view of the map may outlive this call
+                frame.release()
+    try:
+        with zstandard.ZstdDecompressor().stream_reader(joined,
+                                                        read_across_frames=True) as reader:
+            got = reader.readinto(buf.data[:total])
+    except zstandard.ZstdError:
+        return None
+    return total if got == total else None
+
+
 def walk_records(buf: U8, begins: I64, ends: I64) -> tuple[I64, I64]:
     """Positions and lengths of every record in the regions ``[begins[k], ends[k])`` of
     ``buf`` (each a sequence of MCAP records: opcode u8, length u64, body), in file order.
@@ -616,42 +653,10 @@ class McapSource:
         """Decompress the chunks of ``group`` into ``buf`` and yield their messages of the
         wanted topics (``found``: where the message indexes put them, ``chunk`` = place in
         the group; None: walk the records)."""
-        import zstandard
-
-        dctx = zstandard.ZstdDecompressor()
-        begins = np.empty(len(group), np.int64)
-        starts = index.chunk_start[group].tolist()
-        csizes = index.compressed_size[group].tolist()
-        usizes = index.uncompressed_size[group].tolist()
-        at = 0
-        problem = ""
-        with memoryview(mm) as view:  # released before any error leaves (else the map
-            for j, (k, off, csize, n) in enumerate(zip(  # could not be closed)
-                    group.tolist(), starts, csizes, usizes, strict=True)):
-                comp = index.chunk_compression[k]
-                records = off + 41 + len(comp) + 8  # past the chunk's header fields
-                with view[records:records + csize] as raw:
-                    try:
-                        data = (dctx.decompress(raw, max_output_size=n) if comp == "zstd"
-                                else _decompress(raw, comp, n))
-                    except BagError as exc:
-                        problem = str(exc)
-                    except Exception as exc:  # noqa: BLE001 - zstd / lz4 errors
-                        problem = (f"an MCAP chunk at byte {off} cannot be decompressed "
-                                   f"({reason(exc)})")
-                    else:
-                        if len(data) == n:
-                            buf[at:at + n] = np.frombuffer(data, np.uint8)
-                        else:
-                            problem = (f"an MCAP chunk at byte {off} holds {len(data)} "
-                                       f"bytes, its index says {n}")
-                    data = b""
-                if problem:
-                    break
-                begins[j] = at
-                at += n
-        if problem:
-            raise BagError(f"{self.path}: {problem}")
+        at = _decompress_zstd_group(mm, index, group, buf)
+        if at is None:  # not all zstd with their sizes in the frames, or an error: by chunk
+            at = self._decompress_chunks(mm, index, group, buf)
+        begins = np.concatenate([[0], np.cumsum(index.uncompressed_size[group])[:-1]])
         ends = np.append(begins[1:], at)
         if found is not None:  # found.chunk: the chunk's place in the group
             pos = begins[found.chunk] + found.offset
@@ -689,6 +694,46 @@ class McapSource:
                 count = len(pos)
             if progress:
                 progress(count)
+
+    def _decompress_chunks(self, mm: mmap.mmap, index: McapIndex, group: I64, buf: U8
+                           ) -> int:
+        """Decompress the chunks of ``group`` one by one into ``buf``; their total size.
+        BagError naming the chunk that cannot be decompressed or has another size."""
+        import zstandard
+
+        dctx = zstandard.ZstdDecompressor()
+        starts = index.chunk_start[group].tolist()
+        csizes = index.compressed_size[group].tolist()
+        usizes = index.uncompressed_size[group].tolist()
+        at = 0
+        problem = ""
+        with memoryview(mm) as view:  # released before any error leaves (else the map
+            for k, off, csize, n in zip(  # could not be closed)
+                    group.tolist(), starts, csizes, usizes, strict=True):
+                comp = index.chunk_compression[k]
+                records = off + 41 + len(comp) + 8  # past the chunk's header fields
+                with view[records:records + csize] as raw:
+                    try:
+                        data = (dctx.decompress(raw, max_output_size=n) if comp == "zstd"
+                                else _decompress(raw, comp, n))
+                    except BagError as exc:
+                        problem = str(exc)
+                    except Exception as exc:  # noqa: BLE001 - zstd / lz4 errors
+                        problem = (f"an MCAP chunk at byte {off} cannot be decompressed "
+                                   f"({reason(exc)})")
+                    else:
+                        if len(data) == n:
+                            buf[at:at + n] = np.frombuffer(data, np.uint8)
+                        else:
+                            problem = (f"an MCAP chunk at byte {off} holds {len(data)} "
+                                       f"bytes, its index says {n}")
+                    data = b""
+                if problem:
+                    break
+                at += n
+        if problem:
+            raise BagError(f"{self.path}: {problem}")
+        return at
 
     def _typestore(self) -> Any:
         if self._store is None:

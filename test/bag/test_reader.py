@@ -260,17 +260,8 @@ def test_fast_path_both_ways_of_finding_messages_agree(tmp_path, tiny, monkeypat
     the lockstep record walk and the message-index lookup find the same messages as
     rosbags."""
     from apf_multi.bag import sources
-    from apf_multi.bag.headless import write_run_bag
-    from apf_multi.bag.writer import BagWriter
 
-    ref = write_run_bag(tiny, tmp_path / "ref")
-    bag = tmp_path / "bag"
-    with sources.RosbagsSource(ref, sources.identify(ref)) as src, \
-            BagWriter(bag, custom_data=src.custom, flush_period=None,
-                      chunk_size=chunk_size) as w:
-        ids = {c.topic: w.add_topic(c.topic, c.msgtype) for c in src.reader.connections}
-        for conn, t, raw in src.reader.messages():
-            w.write(ids[conn.topic], t, raw)
+    bag = _small_chunk_bag(tmp_path, tiny, chunk_size)
     topics = {"/r1/odom", "/r2/odom", "/r1/cmd_vel", "/r1/cmd_vel_nav", "/r2/cmd_vel"}
     topics = {t.replace("/r", "/robot") for t in topics}
     with sources.RosbagsSource(bag, sources.identify(bag)) as src:
@@ -297,17 +288,18 @@ def test_other_encapsulations_are_refused_by_name_not_misread(tmp_path, tiny):
         R.read_run(bag)
 
 
-def _small_chunk_bag(tmp_path: Path, result, chunk_size: int = 2048) -> Path:
+def _small_chunk_bag(tmp_path: Path, result, chunk_size: int = 2048,
+                     compression: str = "zstd") -> Path:
     """The headless run re-recorded with small chunks (as a live recording has them)."""
     from apf_multi.bag import sources
     from apf_multi.bag.headless import write_run_bag
     from apf_multi.bag.writer import BagWriter
 
     ref = write_run_bag(result, tmp_path / "ref")
-    bag = tmp_path / "bag"
+    bag = tmp_path / f"bag_{compression}"
     with sources.RosbagsSource(ref, sources.identify(ref)) as src, \
             BagWriter(bag, custom_data=src.custom, flush_period=None,
-                      chunk_size=chunk_size) as w:
+                      chunk_size=chunk_size, compression=compression) as w:
         ids = {c.topic: w.add_topic(c.topic, c.msgtype) for c in src.reader.connections}
         for conn, t, raw in src.reader.messages():
             w.write(ids[conn.topic], t, raw)
@@ -403,3 +395,73 @@ def test_a_wrong_message_count_in_the_summary_changes_nothing(tmp_path, tiny, co
         for key in ("log_time", "stamp_ns", "linear", "angular", "position", "orientation"):
             a, b = getattr(got[topic], key), getattr(want[topic], key)
             assert (a is None and b is None) or np.array_equal(a, b)
+
+
+def test_chunks_zstd_lz4_or_uncompressed_read_alike(tmp_path, tiny, monkeypatch):
+    """zstd groups are decompressed in one stream, lz4 and uncompressed chunks one by one;
+    in groups of one chunk or of many, the same messages come out."""
+    from apf_multi.bag import sources
+
+    topics = {"/robot1/odom", "/robot2/odom", "/robot1/cmd_vel", "/robot1/cmd_vel_nav"}
+    ref = tmp_path / "ref"
+    ref.mkdir()
+    want = _batch_rows(_small_chunk_bag(ref, tiny, compression="none"), topics)
+    assert sum(len(v) for v in want.values()) > 100
+    for group_bytes in (1, 4 << 20):
+        monkeypatch.setattr(sources, "GROUP_BYTES", group_bytes)
+        for compression in ("zstd", "lz4", "none"):
+            folder = tmp_path / f"{compression}_{group_bytes}"
+            folder.mkdir()
+            assert _batch_rows(_small_chunk_bag(folder, tiny, compression=compression),
+                               topics) == want
+
+
+def _chunk_records(path: Path) -> list[tuple[int, int, int]]:
+    """(file offset of the compressed records, their length, the Chunk record's offset)."""
+    from apf_multi.bag.sources import read_mcap_index
+
+    index = read_mcap_index(path)
+    return [(off + 41 + len(comp) + 8, csize, off) for off, comp, csize in zip(
+        index.chunk_start.tolist(), index.chunk_compression,
+        index.compressed_size.tolist(), strict=True)]
+
+
+def test_a_chunk_that_cannot_be_decompressed_is_one_bag_error(tmp_path, tiny):
+    bag = _small_chunk_bag(tmp_path, tiny)
+    path = next(bag.glob("*.mcap"))
+    data = bytearray(path.read_bytes())
+    at, size, chunk = _chunk_records(path)[5]
+    data[at + 14:at + size] = b"\xff" * (size - 14)  # the frame header kept, its blocks not
+    path.write_bytes(bytes(data))
+    with pytest.raises(BagError, match=f"an MCAP chunk at byte {chunk} cannot be "
+                                       "decompressed"):
+        R.read_run(bag)
+
+
+def test_a_chunk_of_another_size_than_its_index_says_is_one_bag_error(tmp_path, tiny):
+    """The chunk index says one byte more than the chunk holds (its frame says the truth):
+    never decompressed into the wrong place of the group's buffer."""
+    import struct
+
+    from apf_multi.bag.sources import read_mcap_index
+
+    bag = _small_chunk_bag(tmp_path, tiny)
+    path = next(bag.glob("*.mcap"))
+    index = read_mcap_index(path)
+    data = bytearray(path.read_bytes())
+    (start,) = struct.unpack_from("<Q", data, len(data) - 8 - 29 + 9)  # footer summary_start
+    pos, found = start, None
+    while found is None:
+        op, length = data[pos], struct.unpack_from("<Q", data, pos + 1)[0]
+        body = pos + 9
+        if op == 0x08 and struct.unpack_from("<Q", data, body + 16)[0] == \
+                int(index.chunk_start[3]):
+            found = body
+        pos = body + length
+    (map_len,) = struct.unpack_from("<I", data, found + 32)
+    at = found + 36 + map_len + 8 + 4 + 4 + 8  # uncompressed_size (compression "zstd")
+    (size,) = struct.unpack_from("<Q", data, at)
+    struct.pack_into("<Q", data, at, size + 1)
+    path.write_bytes(bytes(data))
+    with pytest.raises(BagError, match=f"holds {size} bytes, its index says {size + 1}"):
+        R.read_run(bag)
