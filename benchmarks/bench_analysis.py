@@ -19,19 +19,27 @@ Then, in one run, per chunking:
 * ``rosbags deserialize (process)``: a new process that opens the bag with rosbags'
   ``AnyReader`` and deserializes every message with its typestore, copying out the fields
   the analysis uses (the baseline the issue names);
+* ``apf-multi analyze (process, no bytecode cache)``: the command once more with
+  ``PYTHONDONTWRITEBYTECODE=1`` (as the development sandbox sets it): installed packages'
+  ``.pyc`` are used, but this package's modules, installed editable from a tree without
+  ``__pycache__``, are compiled from source at every start;
 * in this process: ``read_run`` (fast MCAP path), ``generic path`` (rosbags' iteration +
   this package's numpy decode: what the fast path itself gains), ``rosbags raw`` (iteration
   only, bytes not looked at) and ``rosbags deserialize``.
 
-It prints a table per chunking and the ratios the issue asks for (whole processes: >= 8x
-on ``live`` (aim 10x), >= 20x on ``1mib``), by wall time and by the processes' CPU
-seconds. The decoded values of this package and of rosbags are compared; a mismatch fails
-the benchmark (exit 1). Ratios measured on a loaded machine are indicative only.
+The processes run as an installed package runs: with Python's bytecode cache (kept in a
+temporary folder, ``PYTHONPYCACHEPREFIX``, filled by a warm-up run of each command), for
+apf-multi and rosbags alike. It prints a table per chunking and the ratios the issue asks
+for (whole processes: >= 8x on ``live`` (aim 10x), >= 20x on ``1mib``), by wall time and
+by the processes' CPU seconds (user + system; steadier on a loaded machine). The decoded
+values of this package and of rosbags are compared; a mismatch fails the benchmark
+(exit 1). Ratios measured on a loaded machine are indicative only.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import subprocess
 import sys
@@ -146,13 +154,16 @@ def time_read_run(path: Path) -> float:
 
 
 CPU: dict[str, float] = {}  # CPU seconds (user + sys) of each process row
+CACHED_ENV: dict[str, str] = {}  # bytecode cached (set in main: a temporary prefix)
+UNCACHED_ENV: dict[str, str] = {}
 
 
-def process(name: str, argv: list[str]) -> float:
+def process(name: str, argv: list[str], env: dict[str, str] | None = None) -> float:
     """Wall seconds of a new process running ``argv``; its CPU seconds go to ``CPU``."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     began = time.perf_counter()
-    subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                   env=env or CACHED_ENV or None)
     wall = time.perf_counter() - began
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     CPU[name] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -170,6 +181,10 @@ def same(mine: dict, theirs: dict) -> bool:
     return True
 
 
+_EXE = Path(sys.executable).parent / "apf-multi"
+CLI = [str(_EXE)] if _EXE.exists() else [sys.executable, "-m", "apf_multi.cli"]
+
+
 def bench(folder: Path, chunking: str, messages: int, robots: int) -> tuple[dict, bool]:
     path = folder / f"bench_{chunking}.mcap"
     path.unlink(missing_ok=True)
@@ -181,13 +196,14 @@ def bench(folder: Path, chunking: str, messages: int, robots: int) -> tuple[dict
     print(f"\n== {chunking}: {n} Odometry messages, {robots} robots, {chunks} zstd chunks, "
           f"{path.stat().st_size / 2**20:.0f} MiB, written in {t_write:.1f} s")
     topics = {f"/robot{k}/odom" for k in range(robots)}
-    exe = Path(sys.executable).parent / "apf-multi"
-    cli = [str(exe)] if exe.exists() else [sys.executable, "-m", "apf_multi.cli"]
     rows = {
         "apf-multi analyze (process)": process(f"analyze {chunking}",
-                                               [*cli, "analyze", str(path), "--json"]),
+                                               [*CLI, "analyze", str(path), "--json"]),
         "rosbags deserialize (process)": process(f"rosbags {chunking}", [
             sys.executable, __file__, "--baseline", str(path), "--robots", str(robots)]),
+        "apf-multi analyze (process, no bytecode cache)": process(
+            f"analyze uncached {chunking}", [*CLI, "analyze", str(path), "--json"],
+            UNCACHED_ENV),
         "read_run (fast MCAP path)": time_read_run(path),
     }
     t_fast, fast = ours(path, topics, generic=False)
@@ -218,12 +234,19 @@ def main(argv: list[str] | None = None) -> int:
         rosbags_deserialize(Path(args.baseline), {f"/robot{k}/odom" for k in range(args.robots)})
         return 0
     verdicts = []
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, tempfile.TemporaryDirectory() as pycache:
         folder = Path(args.keep or tmp)
         folder.mkdir(parents=True, exist_ok=True)
-        warm = folder / "warmup.mcap"  # imports and caches warm in this process
-        write_bag(warm, 100 * args.robots, args.robots, "live")
+        base = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+        CACHED_ENV.update(base, PYTHONPYCACHEPREFIX=pycache)
+        UNCACHED_ENV.update({k: v for k, v in base.items() if k != "PYTHONPYCACHEPREFIX"},
+                            PYTHONDONTWRITEBYTECODE="1")
+        warm = folder / "warmup.mcap"  # imports and caches warm, in this process and in
+        write_bag(warm, 100 * args.robots, args.robots, "live")  # the processes' bytecode
         ours(warm, {f"/robot{k}/odom" for k in range(args.robots)}, False)
+        process("warm-up", [*CLI, "analyze", str(warm), "--json"])
+        process("warm-up", [sys.executable, __file__, "--baseline", str(warm), "--robots",
+                            str(args.robots)])
         warm.unlink()
         results = {c: bench(folder, c, args.messages, args.robots)
                    for c in args.chunking.split(",")}
@@ -237,10 +260,12 @@ def main(argv: list[str] | None = None) -> int:
         verdicts.append(good)
         aim = f", aim {AIM[chunking]:.0f}x" if chunking in AIM else ""
         cpu = CPU[f"rosbags {chunking}"] / CPU[f"analyze {chunking}"]
+        cold = CPU[f"rosbags {chunking}"] / CPU[f"analyze uncached {chunking}"]
         print(f"{chunking}: apf-multi analyze {ratio:.1f}x faster than rosbags deserializing "
               f"every message, whole processes (target >= {target:.0f}x{aim}; CPU seconds "
               f"{CPU[f'analyze {chunking}']:.2f} against {CPU[f'rosbags {chunking}']:.2f}: "
-              f"{cpu:.1f}x, the steadier figure on a loaded machine); fast path "
+              f"{cpu:.1f}x, the steadier figure on a loaded machine; without bytecode cache "
+              f"{CPU[f'analyze uncached {chunking}']:.2f} s: {cold:.1f}x); fast path "
               f"{fast_gain:.1f}x the generic path; values identical: {ok}  "
               f"[{'PASS' if good else 'FAIL'}]")
     return 0 if all(verdicts) else 1
