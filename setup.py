@@ -3,16 +3,21 @@
 Two ways to install, both supported:
 
 * ``colcon build`` (the ROS way): console scripts land in ``<prefix>/lib/apf_multi/``
-  (where ``ros2 run apf_multi <exe>`` looks), data files under ``<prefix>/share/apf_multi``.
-  That location comes from ``setup.cfg``.
+  (where ``ros2 run apf_multi <exe>`` looks) under their ROS names (``sim``, ``planner``,
+  ``supervisor``, ``recorder``, ``replay``, and ``apf-multi``), data files under
+  ``<prefix>/share/apf_multi``. That location comes from ``setup.cfg``.
 * ``pip install -e .[test]`` (what ``scripts/env.sh`` does): console scripts land in the
-  venv's ``bin/``. See the comment in ``setup.cfg`` and ``pyproject.toml`` for why the
-  ``lib/apf_multi`` setting does not leak into the pip install.
+  venv's ``bin/``, only ``apf-multi`` and ``apf-multi-*`` (``apf-multi-sim``, ...), no
+  generic names on the PATH. See the comment in ``setup.cfg`` and ``pyproject.toml`` for why
+  the ``lib/apf_multi`` setting does not leak into the pip install.
 """
 
+import os
 from glob import glob
 
 from setuptools import find_packages, setup
+from setuptools.command.develop import develop
+from setuptools.command.install_scripts import install_scripts
 
 PACKAGE = 'apf_multi'
 
@@ -55,14 +60,47 @@ TEST_REQUIRES = [
     'colcon-common-extensions',
 ]
 
-EXECUTABLES = {
-    'apf-multi': 'apf_multi.cli:main',
+CLI = {'apf-multi': 'apf_multi.cli:main'}
+
+# The node executables under their ROS names, as `ros2 run apf_multi NAME` and launch files
+# know them. Generic names like these must not land on a venv's PATH, so the console scripts
+# are called `apf-multi-NAME`; installed into <prefix>/lib/apf_multi/ (colcon: setup.cfg)
+# they get the ROS name back (the commands below).
+NODES = {
     'sim': 'apf_multi.nodes.bringup:main',
     'planner': 'apf_multi.nodes.planner:main',
     'supervisor': 'apf_multi.nodes.supervisor:main',
     'recorder': 'apf_multi.nodes.recorder:main',
     'replay': 'apf_multi.nodes.replay:main',
 }
+ROS_NAMES = {f'apf-multi-{name}': name for name in NODES}
+ROS_EXEC_DIR = ('lib', PACKAGE)
+"""Where `ros2 run` looks (`<prefix>/lib/<package>/`): scripts there get their ROS names."""
+
+
+def ros_script_name(script_name: str, directory: str) -> str:
+    """``apf-multi-sim`` -> ``sim`` when the script goes to ``<prefix>/lib/apf_multi``;
+    any other name or place is kept (a venv's bin/ keeps ``apf-multi-sim``)."""
+    if tuple(os.path.normpath(directory).split(os.sep)[-2:]) == ROS_EXEC_DIR:
+        return ROS_NAMES.get(script_name, script_name)
+    return script_name
+
+
+class InstallScripts(install_scripts):
+    """`setup.py install` (colcon build): ROS names in lib/apf_multi."""
+
+    def write_script(self, script_name, *args, **kwargs):
+        return super().write_script(ros_script_name(script_name, self.install_dir),
+                                    *args, **kwargs)
+
+
+class Develop(develop):
+    """`setup.py develop` (colcon build --symlink-install): ROS names in lib/apf_multi."""
+
+    def write_script(self, script_name, *args, **kwargs):
+        return super().write_script(ros_script_name(script_name, self.script_dir),
+                                    *args, **kwargs)
+
 
 setup(
     name=PACKAGE,
@@ -99,6 +137,8 @@ setup(
         'test': TEST_REQUIRES,
     },
     entry_points={
-        'console_scripts': [f'{name} = {target}' for name, target in EXECUTABLES.items()],
+        'console_scripts': [f'{name} = {target}' for name, target in CLI.items()]
+        + [f'apf-multi-{name} = {target}' for name, target in NODES.items()],
     },
+    cmdclass={'install_scripts': InstallScripts, 'develop': Develop},
 )

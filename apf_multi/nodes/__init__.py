@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import contextlib
 import math
+import signal
 import sys
+import threading
 import time
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 WARN_PERIOD = 5.0
@@ -91,35 +93,132 @@ def spin_until(executor: Any, done: Callable[[], bool], context: Any = None,
     return done()
 
 
+class StopRequest:
+    """SIGINT and SIGTERM as a request to stop, never an exception.
+
+    Installed for the life of a node process (:func:`ros_session`): a signal sets
+    :attr:`event`, the spin loop sees it within one poll and the process cleans up (zero
+    command, bag closed, nodes destroyed). Further signals while it does so, as a terminal
+    under a launcher or ``timeout`` deliver them, are only counted: no ``KeyboardInterrupt``
+    can land in the middle of the clean-up. Once a signal asked the process to stop, later
+    ones are ignored (:meth:`release`); a run that ended by itself gets the previous
+    handlers back.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.signals = 0
+        self._previous: dict[int, Any] = {}
+
+    def __call__(self, signum: int, frame: Any) -> None:
+        self.signals += 1
+        self.event.set()
+
+    def is_set(self) -> bool:
+        return self.event.is_set()
+
+    def install(self) -> None:
+        """Take over SIGINT/SIGTERM (only possible on the main thread; elsewhere a no-op)."""
+        if threading.current_thread() is threading.main_thread():
+            self._previous = {s: signal.signal(s, self) for s in self.SIGNALS}
+
+    def release(self) -> None:
+        """Give the previous handlers back; but once a signal has asked to stop, ignore
+        SIGINT/SIGTERM from now on: the process is on its way out, and Python's finalization
+        would reset a Python handler to the default one, so a late second Ctrl-C would
+        kill it (exit -2) in the middle of DDS teardown."""
+        for s, handler in self._previous.items():
+            signal.signal(s, signal.SIG_IGN if self.signals else handler)
+        self._previous = {}
+
+
+@contextlib.contextmanager
+def ros_session(argv: Sequence[str] | None, context: Any = None) -> Iterator[StopRequest]:
+    """rclpy initialised with ``argv`` (ROS arguments included; None = ``sys.argv``) on
+    ``context`` (None = the default one) with rclpy's own signal handlers off; yields the
+    :class:`StopRequest` that SIGINT/SIGTERM set. Shuts the context down at the end. The one
+    place the executables start and end ROS."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    stop = StopRequest()
+    stop.install()  # before init: a signal during rcl_init is a stop request too
+    try:
+        rclpy.init(args=list(sys.argv if argv is None else argv), context=context,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            yield stop
+        finally:
+            rclpy.try_shutdown(context=context)
+    finally:
+        stop.release()
+
+
+HALT_ACK_TIMEOUT = 0.5
+"""Wall seconds :func:`halt` waits for reliable subscribers to acknowledge the zero."""
+
+
+def halt(nodes: Sequence[Any], timeout: float = HALT_ACK_TIMEOUT) -> int:
+    """Send one zero command on every velocity-command publisher of ``nodes``
+    (``geometry_msgs/Twist`` or ``TwistStamped``, stamped with the node's clock now) and wait
+    up to ``timeout`` for reliable subscribers to have it; returns how many were sent.
+
+    Called by the executables after the spin loop ends (Ctrl-C, SIGTERM, a finished run), so
+    the last command a robot sees from this process is a stop: a base keeps its last command
+    until its own watchdog fires (0.5 s on diff_drive_controller, 5 s on Stage).
+    """
+    from geometry_msgs.msg import Twist, TwistStamped
+    from rclpy.duration import Duration
+
+    sent = []
+    for node in nodes:
+        if not node.context.ok():
+            continue
+        for pub in list(node.publishers):
+            if pub.msg_type not in (Twist, TwistStamped):
+                continue
+            msg = pub.msg_type()
+            if isinstance(msg, TwistStamped):
+                msg.header.stamp = node.get_clock().now().to_msg()
+            pub.publish(msg)
+            sent.append(pub)
+    deadline = time.monotonic() + timeout
+    for pub in sent:
+        pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
+    return len(sent)
+
+
 def run_main(build: Callable[[], Sequence[Any]], argv: Sequence[str] | None,
              executor_kind: str = "events") -> int:
     """Shared ``main`` of the single-node executables: init rclpy with ``argv`` (ROS
-    arguments included), build the nodes, spin until Ctrl-C or shutdown, clean up.
+    arguments included), build the nodes, spin until Ctrl-C, SIGTERM or shutdown, send the
+    robot a zero (:func:`halt`), clean up; exit status 0.
 
     A :class:`~apf_multi.errors.UsageError` while building (a bad parameter or scenario) is
     printed without a traceback and gives exit status 2.
     """
-    import rclpy
     from rclpy.executors import ExternalShutdownException
 
     from apf_multi.errors import UsageError
 
-    rclpy.init(args=list(sys.argv if argv is None else argv))
-    nodes: list[Any] = []
-    try:
+    with ros_session(argv) as stop:
+        nodes: list[Any] = []
         try:
-            nodes = list(build())
-        except UsageError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        executor = make_executor(executor_kind)
-        for node in nodes:
-            executor.add_node(node)
-        with contextlib.suppress(KeyboardInterrupt, ExternalShutdownException):
-            spin_until(executor, lambda: any(getattr(n, "finished", False) for n in nodes))
-        return 0
-    finally:
-        for node in nodes:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+            try:
+                nodes = list(build())
+            except UsageError as exc:
+                print(f"error: {exc}", file=sys.stderr)
+                return 2
+            executor = make_executor(executor_kind)
+            for node in nodes:
+                executor.add_node(node)
+            with contextlib.suppress(ExternalShutdownException):
+                spin_until(executor, lambda: stop.is_set()
+                           or any(getattr(n, "finished", False) for n in nodes))
+            halt(nodes)
+            return 0
+        finally:
+            for node in nodes:
+                node.destroy_node()

@@ -195,55 +195,55 @@ class _Bringup:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """The ``sim`` executable. Exit status: 0 done, 2 bad parameters or scenario."""
-    import rclpy
+    """The ``sim`` executable. Exit status: 0 done (or stopped by Ctrl-C/SIGTERM: the
+    summary of what ran is printed, the bag closed), 2 bad parameters or scenario."""
     from rclpy.executors import ExternalShutdownException
 
     from apf_multi.errors import UsageError
-    from apf_multi.nodes import make_executor, spin_until
+    from apf_multi.nodes import halt, make_executor, ros_session, spin_until
 
-    rclpy.init(args=list(sys.argv if argv is None else argv))
-    bring = None
-    nodes: dict[str, Any] = {}
-    ros_nodes: list[Any] = []
-    try:
+    with ros_session(argv) as stop:
+        bring = None
+        nodes: dict[str, Any] = {}
+        ros_nodes: list[Any] = []
         try:
-            bring = _Bringup()
-            nodes = build(bring)
-        except UsageError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        ros_nodes = [bring.node] + [n for key in ("simulator", "supervisor", "recorder")
-                                    if nodes.get(key) is not None for n in [nodes[key]]]
-        ros_nodes += nodes["planners"]
-        executor = make_executor(bring.p["executor"])
-        for node in ros_nodes:
-            executor.add_node(node)
-        sim = nodes.get("simulator")
-        began = time.monotonic()
-        final = None
-        with contextlib.suppress(KeyboardInterrupt, ExternalShutdownException):
-            spin_until(executor, lambda: sim is not None and sim.finished)
-            # read now: during the drain the lockstep planners answer the last sample,
-            # one strategy step more than the run had
-            final = _escape_state(nodes, sim)
-            if nodes.get("recorder") is not None:
-                # the last samples are still queued for the recorder: let it take them
-                spin_until(executor, lambda: False, timeout=DRAIN_TIME, poll=0.05)
-        if sim is not None:
-            _report(bring, nodes, sim, time.monotonic() - began, final)
-        return 0
-    finally:
-        recorder = nodes.get("recorder")
-        if recorder is not None and hasattr(recorder, "close"):
             try:
-                recorder.close()
-            except Exception as exc:  # report, but still tear the graph down
-                print(f"recorder: close failed: {exc}", file=sys.stderr)
-        for node in ros_nodes:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+                bring = _Bringup()
+                nodes = build(bring)
+            except UsageError as exc:
+                print(f"error: {exc}", file=sys.stderr)
+                return 2
+            ros_nodes = [bring.node] + [n for key in ("simulator", "supervisor", "recorder")
+                                        if nodes.get(key) is not None for n in [nodes[key]]]
+            ros_nodes += nodes["planners"]
+            executor = make_executor(bring.p["executor"])
+            for node in ros_nodes:
+                executor.add_node(node)
+            sim = nodes.get("simulator")
+            began = time.monotonic()
+            final = None
+            with contextlib.suppress(ExternalShutdownException):
+                spin_until(executor, lambda: stop.is_set()
+                           or (sim is not None and sim.finished))
+                # read now: during the drain the lockstep planners answer the last sample,
+                # one strategy step more than the run had
+                final = _escape_state(nodes, sim)
+                if nodes.get("recorder") is not None:
+                    # the last samples are still queued for the recorder: let it take them
+                    spin_until(executor, lambda: False, timeout=DRAIN_TIME, poll=0.05)
+            halt(ros_nodes)
+            if sim is not None:
+                _report(bring, nodes, sim, time.monotonic() - began, final)
+            return 0
+        finally:
+            recorder = nodes.get("recorder")
+            if recorder is not None and hasattr(recorder, "close"):
+                try:
+                    recorder.close()
+                except Exception as exc:  # report, but still tear the graph down
+                    print(f"recorder: close failed: {exc}", file=sys.stderr)
+            for node in ros_nodes:
+                node.destroy_node()
 
 
 def _escape_state(nodes: dict[str, Any], sim) -> tuple[int, bool]:

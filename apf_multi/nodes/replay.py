@@ -17,14 +17,15 @@ recorded rate (the bag's receive times) scaled by ``--rate``.
 * ``--wait-for TOPIC`` (repeatable): before playing, wait until each of these topics has a
   subscriber (at most ``--wait-timeout`` seconds, then play anyway), so that nothing a
   known listener wants is lost to discovery. Latched topics need no waiting.
-* Ctrl-C / SIGTERM stop playback cleanly (exit status 0, no traceback). A bag that cannot
-  be read exits with status 2 and one line on stderr.
+* Ctrl-C / SIGTERM (once or twice) stop playback cleanly (exit status 0, no traceback);
+  each replayed Twist/TwistStamped topic then gets one zero command, so a robot that obeyed
+  the replayed ``cmd_vel`` stops. A bag that cannot be read exits with status 2 and one
+  line on stderr.
 """
 
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import threading
 import time
@@ -103,11 +104,6 @@ def replay_bag(options: ReplayOptions, ros_args: Sequence[str] = ()) -> int:
 
     if not options.rate > 0:
         raise UsageError(f"--rate must be positive, got {options.rate}")
-    stop = threading.Event()
-
-    def on_signal(signum: int, frame: Any) -> None:
-        stop.set()
-
     path = Path(options.bag)
     with RosbagsSource(path, identify(path)) as source:
         conns = source.reader.connections
@@ -115,22 +111,18 @@ def replay_bag(options: ReplayOptions, ros_args: Sequence[str] = ()) -> int:
             raise BagError(f"{options.bag}: the bag has no topics")
         import rclpy
         from rclpy.context import Context
-        from rclpy.signals import SignalHandlerOptions
 
-        previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        from apf_multi.nodes import halt, ros_session
+
         context = Context()
-        rclpy.init(args=["replay", *ros_args], context=context,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        try:
+        with ros_session(["replay", *ros_args], context=context) as stop:
             node = rclpy.create_node("apf_multi_replay", context=context)
             try:
-                return _play(node, source, conns, options, stop)
+                code = _play(node, source, conns, options, stop.event)
+                halt([node])  # a robot that obeyed a replayed cmd_vel stops
+                return code
             finally:
                 node.destroy_node()
-        finally:
-            rclpy.try_shutdown(context=context)
-            for s, handler in previous.items():
-                signal.signal(s, handler)
 
 
 def _play(node: Any, source: Any, conns: list[Any], args: ReplayOptions,

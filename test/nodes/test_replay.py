@@ -276,7 +276,10 @@ def test_synthesized_clock_and_clean_ctrl_c(tmp_path, listener_factory, children
     proc = start_replay(tmp_path / "bag", "--wait-for", "/clock")
     children.append(proc)
     assert listener.wait(lambda: listener.count("/clock") >= 5, 30)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signal.SIGINT)  # twice, as a terminal under a launcher may deliver it
+    time.sleep(0.05)
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=20)
     assert proc.returncode == 0, err
     assert "Traceback" not in err and "stopped" in err

@@ -11,7 +11,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
 PACKAGE = 'apf_multi'
-EXECUTABLES = ['apf-multi', 'sim', 'planner', 'supervisor', 'recorder', 'replay']
+ROS_EXECUTABLES = ['sim', 'planner', 'supervisor', 'recorder', 'replay']
+EXECUTABLES = ['apf-multi', *ROS_EXECUTABLES]
 
 FIND_PREFIX = (
     'from ament_index_python.packages import get_package_prefix; '
@@ -50,6 +51,44 @@ def test_executables_are_where_ros2_run_looks(colcon_prefix) -> None:
         assert shebang.startswith('#!') and Path(shebang[2:].split()[0]).is_relative_to(
             sys.prefix), shebang
     assert not (colcon_prefix.prefix / 'bin').exists(), 'scripts leaked into <prefix>/bin'
+    installed = sorted(p.name for p in (colcon_prefix.prefix / 'lib' / PACKAGE).iterdir())
+    assert installed == sorted(EXECUTABLES), installed  # ROS names only, no apf-multi-*
+
+
+def test_venv_bin_has_only_apf_multi_names() -> None:
+    """`pip install` (scripts/env.sh) puts `apf-multi` and `apf-multi-*` on the PATH, never
+    a generic `sim` or `planner`."""
+    from importlib.metadata import distribution
+
+    scripts = sorted(ep.name for ep in distribution(PACKAGE).entry_points
+                     if ep.group == 'console_scripts')
+    assert scripts == sorted(['apf-multi', *(f'apf-multi-{n}' for n in ROS_EXECUTABLES)])
+    bin_dir = Path(sys.executable).parent
+    for name in scripts:
+        assert os.access(bin_dir / name, os.X_OK), f'{bin_dir / name} missing'
+    for name in ROS_EXECUTABLES:
+        assert not (bin_dir / name).exists(), f'{bin_dir / name}: a generic name on the PATH'
+
+
+def test_symlink_install_keeps_the_ros_names(tmp_path) -> None:
+    """`colcon build --symlink-install` (setup.py develop) writes the same names into
+    lib/apf_multi, and they run."""
+    env = dict(os.environ)
+    env['AMENT_PREFIX_PATH'] = os.pathsep.join(
+        [sys.prefix] + [p for p in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p])
+    install = tmp_path / 'install'
+    cmd = [str(Path(sys.executable).parent / 'colcon'),
+        '--log-base', str(tmp_path / 'log'), 'build', '--symlink-install',
+        '--base-paths', str(REPO), '--packages-select', PACKAGE,
+        '--build-base', str(tmp_path / 'build'), '--install-base', str(install)]
+    result = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True,
+                            text=True, timeout=600)
+    assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-4000:]
+    lib = install / PACKAGE / 'lib' / PACKAGE
+    assert sorted(p.name for p in lib.iterdir()) == sorted(EXECUTABLES)
+    help_text = subprocess.run([str(lib / 'replay'), '--help'], capture_output=True,
+                               text=True, timeout=60, env=env)
+    assert help_text.returncode == 0 and 'usage' in help_text.stdout, help_text.stderr
 
 
 def test_config_and_launch_files_are_installed(colcon_prefix) -> None:
