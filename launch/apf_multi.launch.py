@@ -11,19 +11,25 @@ real robots whose bases take ``/NAME/cmd_vel`` and publish ``/NAME/odom`` in the
 ``odom`` frame (remap or set the planners' topic parameters otherwise).
 
 The robots are read from the scenario when the launch file runs (an OpaqueFunction), so
-the planners match the simulator's robots. The executable ``sim`` with its defaults is the
-one-process form of the same graph.
+the planners match the simulator's robots. The nodes and their parameters are
+:func:`apf_multi.nodes.graph.node_specs`, the list the executable ``sim`` hosts in one
+process: the same graph either way.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
+try:
+    from launch.actions import DeclareLaunchArgument, OpaqueFunction
+    from launch.substitutions import LaunchConfiguration
+    from launch_ros.actions import Node
 
-from launch import LaunchDescription
+    from launch import LaunchDescription
+except ImportError:  # no launch (the PyPI wheels): node_specs_for() still imports
+    DeclareLaunchArgument = OpaqueFunction = LaunchConfiguration = Node = None
+    LaunchDescription = None
 
 PACKAGE = "apf_multi"
 
@@ -34,73 +40,44 @@ def _default_scenario() -> str:
     return os.path.join(get_package_share_directory(PACKAGE), "config", "case2.yaml")
 
 
-def _truthy(text: str) -> bool:
-    return text.strip().lower() in ("1", "true", "yes", "on")
+LAUNCH_ARGUMENTS = ("scenario", "real_time_factor", "supervisor", "record", "cmd_vel_stamped",
+                    "simulator", "control_rate")
+"""The ``sim`` parameters (apf_multi.nodes.graph.GRAPH_PARAMS) offered as launch arguments,
+with the same defaults and descriptions."""
+
+
+def node_specs_for(arguments: Mapping[str, str]) -> list:
+    """The nodes to launch for these launch arguments (text, as given on the command line):
+    :func:`apf_multi.nodes.graph.node_specs` of the scenario."""
+    from apf_multi.core.scenario import load_scenario
+    from apf_multi.nodes.graph import GraphOptions, node_specs
+
+    simulated = GraphOptions.from_text({"simulator": arguments["simulator"]}).simulator
+    # a launched simulator runs until Ctrl-C; the other nodes follow its /clock, and with
+    # real robots (simulator:=false) there is no /robot_poses
+    options = GraphOptions.from_text(arguments, exit_when_done=False,
+                                     use_sim_time=simulated, robot_poses=simulated)
+    return node_specs(load_scenario(arguments["scenario"]), options)
 
 
 def _nodes(context, *args, **kwargs):
-    from apf_multi.core.scenario import load_scenario
-    from apf_multi.nodes.bringup import escape_roles, neighbour_radius
-
-    arg = {name: LaunchConfiguration(name).perform(context) for name in (
-        "scenario", "real_time_factor", "supervisor", "record", "cmd_vel_stamped",
-        "simulator", "control_rate")}
-    scenario = load_scenario(arg["scenario"])
-    rtf = float(arg["real_time_factor"])
-    stamped = _truthy(arg["cmd_vel_stamped"])
-    master = scenario.master_index
-    # paper: the supervisor node; vmin_all, vortex, vortex_follow: inside every planner
-    strategy, supervised = escape_roles(scenario, _truthy(arg["supervisor"]))
-    simulated = _truthy(arg["simulator"])
-    common = {"scenario": arg["scenario"], "cmd_vel_stamped": stamped,
-              "use_sim_time": simulated}
-    actions = []
-    if simulated:
-        actions.append(Node(
-            # no name=: launch_ros's __node remap would rename every node of the process
-            package=PACKAGE, executable="sim", output="screen",
-            parameters=[{"scenario": arg["scenario"], "cmd_vel_stamped": stamped,
-                         "real_time_factor": rtf, "planners": False, "supervisor": False,
-                         "record": False, "exit_when_done": False}]))
-    for i, name in enumerate(scenario.names):
-        actions.append(Node(
-            package=PACKAGE, executable="planner", name="planner", namespace=name,
-            output="screen",
-            parameters=[common | {
-                "robot": name,
-                "strategy": strategy,
-                "lockstep": rtf == 0.0,
-                "cmd_vel_topic": "cmd_vel_nav" if supervised and i == master else "cmd_vel",
-                "control_rate": float(arg["control_rate"]),
-                "neighbour_radius": neighbour_radius(scenario),
-                "robot_poses_topic": "/robot_poses" if simulated else "",
-            }]))
-    if supervised:
-        actions.append(Node(package=PACKAGE, executable="supervisor", name="supervisor",
-                            output="screen", parameters=[common]))
-    if _truthy(arg["record"]):
-        actions.append(Node(package=PACKAGE, executable="recorder", name="recorder",
-                            output="screen",
-                            parameters=[common | {"supervisor": supervised
-                                                  or strategy != "none"}]))
-    return actions
+    arguments = {name: LaunchConfiguration(name).perform(context) for name in LAUNCH_ARGUMENTS}
+    return [Node(package=PACKAGE, executable=spec.executable, name=spec.name,
+                 namespace=spec.namespace or None, output="screen",
+                 parameters=[dict(spec.parameters)], remappings=list(spec.remappings))
+            for spec in node_specs_for(arguments)]
 
 
 def generate_launch_description() -> LaunchDescription:
+    from apf_multi.nodes.graph import GRAPH_PARAMS
+
+    params = {p.name: p for p in GRAPH_PARAMS}
+    defaults = {name: str(params[name].default).lower()
+                if isinstance(params[name].default, bool) else str(params[name].default)
+                for name in LAUNCH_ARGUMENTS} | {"scenario": _default_scenario()}
     return LaunchDescription([
-        DeclareLaunchArgument("scenario", default_value=_default_scenario(),
-                              description="scenario YAML file"),
-        DeclareLaunchArgument("real_time_factor", default_value="1.0",
-                              description="sim seconds per wall second; 0 = lockstep"),
-        DeclareLaunchArgument("supervisor", default_value="true",
-                              description="run the master's supervisor"),
-        DeclareLaunchArgument("record", default_value="true",
-                              description="record a bag"),
-        DeclareLaunchArgument("cmd_vel_stamped", default_value="false",
-                              description="TwistStamped instead of Twist on cmd_vel"),
-        DeclareLaunchArgument("simulator", default_value="true",
-                              description="run the simulator (false: real robots)"),
-        DeclareLaunchArgument("control_rate", default_value="20.0",
-                              description="planner commands per second"),
+        *(DeclareLaunchArgument(name, default_value=defaults[name],
+                                description=params[name].description)
+          for name in LAUNCH_ARGUMENTS),
         OpaqueFunction(function=_nodes),
     ])

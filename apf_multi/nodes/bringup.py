@@ -5,7 +5,9 @@ robot (``/NAME/planner``), the master's supervisor and the bag recorder in one p
 one executor, runs until every robot is at its goal (or the duration), and prints the run
 summary (:func:`apf_multi.core.metrics.summarize`, the schema of ``apf-multi run --json``)
 as JSON on stdout. Switch hosted nodes off (``planners:=false`` ...) and the same command is
-a bare simulator for someone else's planners.
+a bare simulator for someone else's planners. Which nodes, with which parameters, is
+:func:`apf_multi.nodes.graph.node_specs` (one node object per spec here; the launch file
+starts the same specs as processes).
 
 Parameters of the ``sim`` node (forwarded to the hosted nodes):
 
@@ -48,76 +50,46 @@ from typing import Any
 
 from apf_multi.core import strategies
 from apf_multi.nodes import EXECUTORS
+from apf_multi.nodes.graph import (
+    GRAPH_PARAMS,
+    GraphOptions,
+    NodeSpec,
+    escape_roles,
+    neighbour_radius,
+    node_specs,
+    simulator_parameters,
+)
 from apf_multi.nodes.params import Param, declare, load_scenario_param
+
+__all__ = ["BRINGUP_PARAMS", "build", "escape_roles", "host", "main", "neighbour_radius"]
 
 DRAIN_TIME = 0.5
 """Wall seconds the executor keeps spinning after the run so the recorder gets the last
 messages already on their way."""
 
 BRINGUP_PARAMS = [
-    Param("scenario", "", "scenario YAML ('' = the package's config/case2.yaml)",
-          read_only=True),
-    Param("simulator", True, "host the simulator", read_only=True),
-    Param("planners", True, "host one planner per robot", read_only=True),
-    Param("supervisor", True, "host the master's supervisor", read_only=True),
-    Param("record", True, "host the bag recorder", read_only=True),
-    Param("real_time_factor", 1.0, "0 = lockstep", lo=0.0, hi=1000.0, read_only=True),
-    Param("cmd_vel_stamped", False, "TwistStamped on cmd_vel", read_only=True),
-    Param("robot_poses", True, "planners use /robot_poses", read_only=True),
-    Param("control_rate", 20.0, "planner rate (Hz)", lo=0.0, hi=1000.0, positive=True,
-          read_only=True),
-    Param("exit_when_done", True, "end when every robot is done", read_only=True),
-    Param("lockstep_timeout", 2.0, "lockstep wait (wall s)", lo=0.0, hi=3600.0,
-          positive=True, read_only=True),
-    Param("cmd_timeout", 0.5, "watchdog (sim s), 0 = off", lo=0.0, hi=3600.0, read_only=True),
+    *GRAPH_PARAMS,
     Param("executor", "events", "executor kind", choices=EXECUTORS, read_only=True),
-    Param("bag_dir", "", "recorder: where bags go ('' = its default, bags/)", read_only=True),
     Param("summary_file", "", "write the summary JSON here too", read_only=True),
     Param("trace_file", "", "save the simulator trace here", read_only=True),
-    Param("scan", False, "simulate a LaserScan per robot and let the planners take their "
-          "obstacles from it (not from /obstacles)", read_only=True),
 ]
-
-
-def neighbour_radius(scenario) -> float:
-    """A distance beyond which no robot can push another: influence + both radii."""
-    return float(scenario.gains.rho0_robot + 2.0 * scenario.radii.max() + 1.0)
-
-
-def escape_roles(scenario, supervisor: bool) -> tuple[str, bool]:
-    """Who runs the scenario's escape strategy on the graph: ``(strategy, supervisor_node)``.
-
-    ``strategy`` is what every planner runs (``none`` or a strategy the registry runs in
-    planners, :func:`apf_multi.core.strategies.planner_names`); ``supervisor_node`` whether
-    the master's supervisor node sits in its command chain (``paper``; also the
-    pass-through relay of a disabled supervisor).
-    """
-    strategy = scenario.supervisor.strategy if supervisor and scenario.supervisor.enabled \
-        else strategies.NONE
-    if strategies.get(strategy).in_planners:
-        return strategy, False
-    return strategies.NONE, bool(supervisor) and scenario.master_index is not None
+"""The ``sim`` node's parameters: the graph's (:data:`~apf_multi.nodes.graph.GRAPH_PARAMS`)
+and this process's own."""
 
 
 def build(bring) -> dict[str, Any]:
-    """Create the hosted nodes from the ``sim`` node's parameters."""
-    from rclpy.parameter import Parameter
-
-    from apf_multi.nodes.planner import PlannerNode
-    from apf_multi.nodes.simulator import SimulatorNode
-    from apf_multi.nodes.supervisor import SupervisorNode
-
+    """Create the hosted nodes from the ``sim`` node's parameters: one node per
+    :class:`~apf_multi.nodes.graph.NodeSpec` of :func:`~apf_multi.nodes.graph.node_specs`
+    (the list the launch file starts as processes)."""
     p = bring.p
     scenario = load_scenario_param(p["scenario"], default=True)
-    path = scenario.source
-    lockstep = p["real_time_factor"] == 0.0
-    master = scenario.master_index
-    planner_strategy, with_supervisor = escape_roles(scenario, bool(p["supervisor"]))
-    in_planners = planner_strategy != "none"
-    if p["supervisor"] and master is None and not in_planners:
+    options = GraphOptions.from_parameters(p, scenario=str(scenario.source))
+    planner_strategy, with_supervisor = escape_roles(scenario, options.supervisor)
+    in_planners = planner_strategy != strategies.NONE
+    if options.supervisor and scenario.master_index is None and not in_planners:
         bring.get_logger().info(f"scenario {scenario.name!r} has no master: no supervisor")
     strategy = scenario.supervisor.strategy
-    if (p["supervisor"] and scenario.supervisor.enabled
+    if (options.supervisor and scenario.supervisor.enabled
             and strategies.get(strategy).runs_in == "headless"):
         on_graph = [n for n in strategies.names() if strategies.get(n).runs_in != "headless"
                     and n != strategies.NONE]
@@ -125,60 +97,51 @@ def build(bring) -> dict[str, Any]:
             f"scenario {scenario.name!r} asks for supervisor.strategy {strategy!r}, which "
             f"runs headless only; the ROS graph runs 'paper' (the supervisor node) instead "
             f"(in the nodes: {', '.join(on_graph)})")
-    common = [Parameter("scenario", value=path),
-              Parameter("cmd_vel_stamped", value=bool(p["cmd_vel_stamped"]))]
-    sim_time = [Parameter("use_sim_time", value=True)]
-    # scan:=true: one scan per step (so a lockstep planner answers every sample with the
-    # scan of that sample), reliable (in-process, nothing may be lost in lockstep)
-    scan_sim = ([Parameter("publish_scan", value=True),
-                 Parameter("scan_rate", value=1.0 / scenario.step)] if p["scan"] else [])
-    scan_planner = ([Parameter("obstacle_source", value="scan"),
-                     Parameter("scan_reliability", value="reliable")] if p["scan"] else [])
     nodes: dict[str, Any] = {"scenario": scenario, "planners": [],
                              "planner_strategy": in_planners}
-    if p["simulator"]:
-        nodes["simulator"] = SimulatorNode(scenario=scenario, parameter_overrides=common + [
-            Parameter("real_time_factor", value=float(p["real_time_factor"])),
-            Parameter("exit_when_done", value=bool(p["exit_when_done"])),
-            Parameter("publish_robot_poses", value=bool(p["robot_poses"])),
-            Parameter("lockstep_timeout", value=float(p["lockstep_timeout"])),
-            Parameter("cmd_timeout", value=float(p["cmd_timeout"]))] + scan_sim)
-    if p["planners"]:
-        for i, name in enumerate(scenario.names):
-            topic = "cmd_vel_nav" if with_supervisor and i == master else "cmd_vel"
-            nodes["planners"].append(PlannerNode(namespace=f"/{name}", scenario=scenario,
-                                                 parameter_overrides=(
-                common + sim_time + [
-                    Parameter("robot", value=name),
-                    Parameter("strategy", value=planner_strategy),
-                    Parameter("lockstep", value=lockstep),
-                    Parameter("cmd_vel_topic", value=topic),
-                    Parameter("control_rate", value=float(p["control_rate"])),
-                    Parameter("neighbour_radius", value=neighbour_radius(scenario)),
-                    Parameter("robot_poses_topic",
-                              value="/robot_poses" if p["robot_poses"] else "")]
-                + scan_planner)))
-    if with_supervisor:
-        nodes["supervisor"] = SupervisorNode(scenario=scenario,
-                                             parameter_overrides=common + sim_time)
-    if p["record"]:
-        extra = [Parameter("bag_dir", value=p["bag_dir"])] if p["bag_dir"] else []
-        nodes["recorder"] = _recorder(bring, common + sim_time + extra + [
-            Parameter("supervisor", value=with_supervisor or in_planners),
-            Parameter("scan", value=bool(p["scan"]))])
+    for spec in node_specs(scenario, options):
+        node = host(spec, scenario)
+        if spec.executable == "planner":
+            nodes["planners"].append(node)
+        else:
+            nodes[KINDS[spec.executable]] = node
     return nodes
 
 
-def _recorder(bring, overrides) -> Any:
-    """The recorder of the bag issue, if it is installed (imported only when wanted)."""
-    try:
+KINDS = {"sim": "simulator", "supervisor": "supervisor", "recorder": "recorder"}
+"""The key under which :func:`build` keeps the node of each executable."""
+
+
+def host(spec: NodeSpec, scenario) -> Any:
+    """The in-process node of ``spec`` (``scenario``: the loaded file, parsed once for
+    all the nodes)."""
+    from rclpy.parameter import Parameter
+
+    def overrides(values) -> list[Any]:
+        return [Parameter(key, value=value) for key, value in values.items()]
+
+    if spec.executable == "sim":
+        from apf_multi.nodes.simulator import SimulatorNode
+
+        return SimulatorNode(scenario=scenario, parameter_overrides=overrides(
+            simulator_parameters(spec, scenario)), remappings=spec.remappings)
+    if spec.remappings:
+        raise ValueError(f"{spec.executable}: remappings are not supported in one process")
+    if spec.executable == "planner":
+        from apf_multi.nodes.planner import PlannerNode
+
+        return PlannerNode(node_name=spec.name or "planner", namespace=spec.namespace,
+                           scenario=scenario, parameter_overrides=overrides(spec.parameters))
+    if spec.executable == "supervisor":
+        from apf_multi.nodes.supervisor import SupervisorNode
+
+        return SupervisorNode(node_name=spec.name or "supervisor", scenario=scenario,
+                              parameter_overrides=overrides(spec.parameters))
+    if spec.executable == "recorder":
         from apf_multi.nodes.recorder import RecorderNode
-    except ImportError as exc:
-        bring.get_logger().warning(
-            f"record:=true but apf_multi.nodes.recorder.RecorderNode is not available "
-            f"({exc}); running without a bag (record:=false silences this)")
-        return None
-    return RecorderNode(parameter_overrides=overrides)
+
+        return RecorderNode(parameter_overrides=overrides(spec.parameters))
+    raise ValueError(f"no in-process node for executable {spec.executable!r}")
 
 
 class _Bringup:

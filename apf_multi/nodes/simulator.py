@@ -37,6 +37,7 @@ Before the first sample it waits (at most ``startup_timeout`` wall seconds) unti
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -92,13 +93,16 @@ PARAMS = [
 
 
 class SimulatorNode(Rejections, Node):
-    """The simulator. ``scenario`` (an already loaded Scenario) overrides the parameter."""
+    """The simulator. ``scenario`` (an already loaded Scenario) overrides the parameter;
+    ``remappings`` (``(from, to)`` topic names) apply to this node only, as ``-r`` would."""
 
     def __init__(self, *, node_name: str = "simulator", namespace: str | None = None,
                  parameter_overrides=None, context=None, scenario: Scenario | None = None,
-                 ) -> None:
+                 remappings: Sequence[tuple[str, str]] = ()) -> None:
+        cli_args = ["--ros-args", *(a for old, new in remappings for a in ("-r", f"{old}:={new}"))]
         super().__init__(node_name, namespace=namespace, context=context,
-                         parameter_overrides=parameter_overrides or [])
+                         parameter_overrides=parameter_overrides or [],
+                         cli_args=cli_args if remappings else None)
         p = declare(self, PARAMS, self._on_param)
         self.scenario = scenario or load_scenario_param(p["scenario"], default=True)
         s = self.scenario

@@ -289,3 +289,79 @@ robots:
     finally:
         ros.close()
     assert planner.interrupt(timeout=20) == 0, planner.report()
+
+
+# -- one description of the graph (NodeSpec) for `sim` and the launch file ------------------
+
+LAUNCH_ARGS = {"scenario": str(CASE2), "real_time_factor": "0.0", "supervisor": "true",
+               "record": "true", "cmd_vel_stamped": "false", "simulator": "true",
+               "control_rate": "20.0"}
+
+
+def _launch_module():
+    """launch/apf_multi.launch.py imported as it is (no launch package here: its launch
+    imports are guarded, the spec builder needs none)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("apf_multi_launch_plain",
+                                                  REPO / "launch" / "apf_multi.launch.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_launch_file_starts_the_node_specs_of_sim() -> None:
+    """The launch file's nodes are :func:`node_specs` of its arguments: the same planner
+    wiring as ``sim`` hosts (strategy, lockstep, the master's cmd_vel_nav, /robot_poses)."""
+    from apf_multi.core.scenario import load_scenario
+    from apf_multi.nodes.graph import GraphOptions, node_specs
+
+    specs = _launch_module().node_specs_for(LAUNCH_ARGS)
+    scenario = load_scenario(CASE2)
+    options = GraphOptions.from_text(LAUNCH_ARGS, exit_when_done=False)
+    assert specs == node_specs(scenario, options)
+    assert [(s.executable, s.name, s.namespace) for s in specs] == [
+        ("sim", None, ""), ("planner", "planner", "/robot1"), ("planner", "planner", "/robot2"),
+        ("supervisor", "supervisor", ""), ("recorder", "recorder", "")]
+    sim, planner1, planner2 = specs[:3]
+    assert sim.parameters["planners"] is False and sim.parameters["real_time_factor"] == 0.0
+    assert planner1.parameters["cmd_vel_topic"] == "cmd_vel_nav"  # robot1 is the master
+    assert planner2.parameters["cmd_vel_topic"] == "cmd_vel"
+    assert all(p.parameters["lockstep"] and p.parameters["robot_poses_topic"] == "/robot_poses"
+               and p.parameters["use_sim_time"] for p in (planner1, planner2))
+    real = _launch_module().node_specs_for(LAUNCH_ARGS | {"simulator": "false"})
+    assert [s.executable for s in real] == ["planner", "planner", "supervisor", "recorder"]
+    assert not any(s.parameters["use_sim_time"] or s.parameters.get("robot_poses_topic")
+                   for s in real)
+
+
+@pytest.mark.timeout(60)
+def test_sim_hosts_each_node_spec_as_specified(tmp_path) -> None:
+    """``sim`` in one process: one node per spec, with the spec's name, namespace and every
+    parameter value (the simulator: :func:`simulator_parameters` of its spec)."""
+    import rclpy
+
+    from apf_multi.core.scenario import load_scenario
+    from apf_multi.nodes.bringup import host
+    from apf_multi.nodes.graph import GraphOptions, node_specs, simulator_parameters
+
+    scenario = load_scenario(CASE2)
+    options = GraphOptions.from_parameters({"scenario": str(CASE2), "real_time_factor": 0.0,
+                                            "bag_dir": str(tmp_path / "bag")})
+    rclpy.init(args=[])  # host() makes its nodes on the default context, as sim does
+    hosted = []
+    try:
+        for spec in node_specs(scenario, options):
+            node = host(spec, scenario)
+            hosted.append(node)
+            want = (simulator_parameters(spec, scenario) if spec.executable == "sim"
+                    else spec.parameters)
+            assert node.get_name() == (spec.name or "simulator")
+            assert node.get_namespace() == (spec.namespace or "/")
+            for key, value in want.items():
+                assert node.get_parameter(key).value == value, (spec.executable, key)
+        assert len(hosted) == 5
+    finally:
+        for node in hosted:
+            node.destroy_node()
+        rclpy.shutdown()
