@@ -117,6 +117,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml'))),
+        ('share/' + PACKAGE + '/config/fleets', sorted(glob('config/fleets/*.yaml'))),
         ('share/' + PACKAGE + '/launch', sorted(glob('launch/*.py'))),
     ],
     install_requires=[

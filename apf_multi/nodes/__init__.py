@@ -139,15 +139,21 @@ def ros_session(argv: Sequence[str] | None, context: Any = None) -> Iterator[Sto
     """rclpy initialised with ``argv`` (ROS arguments included; None = ``sys.argv``) on
     ``context`` (None = the default one) with rclpy's own signal handlers off; yields the
     :class:`StopRequest` that SIGINT/SIGTERM set. Shuts the context down at the end. The one
-    place the executables start and end ROS."""
+    place the executables start and end ROS. ROS arguments rcl cannot parse raise
+    :class:`~apf_multi.errors.UsageError`."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
+
+    from apf_multi.errors import UsageError
 
     stop = StopRequest()
     stop.install()  # before init: a signal during rcl_init is a stop request too
     try:
-        rclpy.init(args=list(sys.argv if argv is None else argv), context=context,
-                   signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            rclpy.init(args=list(sys.argv if argv is None else argv), context=context,
+                       signal_handler_options=SignalHandlerOptions.NO)
+        except RuntimeError as exc:  # rclpy's RCLError: arguments rcl cannot parse
+            raise UsageError(f"ROS arguments: {str(exc).split(', at ')[0]}") from None
         try:
             yield stop
         finally:
@@ -196,29 +202,29 @@ def run_main(build: Callable[[], Sequence[Any]], argv: Sequence[str] | None,
     arguments included), build the nodes, spin until Ctrl-C, SIGTERM or shutdown, send the
     robot a zero (:func:`halt`), clean up; exit status 0.
 
-    A :class:`~apf_multi.errors.UsageError` while building (a bad parameter or scenario) is
-    printed without a traceback and gives exit status 2.
+    A :class:`~apf_multi.errors.UsageError` (bad ROS arguments, a bad parameter or
+    scenario) is printed without a traceback and gives exit status 2.
     """
     from rclpy.executors import ExternalShutdownException
 
     from apf_multi.errors import UsageError
 
-    with ros_session(argv) as stop:
-        nodes: list[Any] = []
-        try:
+    try:
+        with ros_session(argv) as stop:
+            nodes: list[Any] = []
             try:
                 nodes = list(build())
-            except UsageError as exc:
-                print(f"error: {exc}", file=sys.stderr)
-                return 2
-            executor = make_executor(executor_kind)
-            for node in nodes:
-                executor.add_node(node)
-            with contextlib.suppress(ExternalShutdownException):
-                spin_until(executor, lambda: stop.is_set()
-                           or any(getattr(n, "finished", False) for n in nodes))
-            halt(nodes)
-            return 0
-        finally:
-            for node in nodes:
-                node.destroy_node()
+                executor = make_executor(executor_kind)
+                for node in nodes:
+                    executor.add_node(node)
+                with contextlib.suppress(ExternalShutdownException):
+                    spin_until(executor, lambda: stop.is_set()
+                               or any(getattr(n, "finished", False) for n in nodes))
+                halt(nodes)
+                return 0
+            finally:
+                for node in nodes:
+                    node.destroy_node()
+    except UsageError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2

@@ -82,8 +82,15 @@ def build(bring) -> dict[str, Any]:
     :class:`~apf_multi.nodes.graph.NodeSpec` of :func:`~apf_multi.nodes.graph.node_specs`
     (the list the launch file starts as processes)."""
     p = bring.p
-    scenario = load_scenario_param(p["scenario"], default=True)
-    options = GraphOptions.from_parameters(p, scenario=str(scenario.source))
+    fleet = None
+    if p["fleet"]:
+        from apf_multi.fleet import load_fleet
+
+        fleet = load_fleet(p["fleet"])
+        scenario = fleet.scenario
+    else:
+        scenario = load_scenario_param(p["scenario"], default=True)
+    options = GraphOptions.from_parameters(p, scenario="" if fleet else str(scenario.source))
     planner_strategy, with_supervisor = escape_roles(scenario, options.supervisor)
     in_planners = planner_strategy != strategies.NONE
     if options.supervisor and scenario.master_index is None and not in_planners:
@@ -99,8 +106,8 @@ def build(bring) -> dict[str, Any]:
             f"(in the nodes: {', '.join(on_graph)})")
     nodes: dict[str, Any] = {"scenario": scenario, "planners": [],
                              "planner_strategy": in_planners}
-    for spec in node_specs(scenario, options):
-        node = host(spec, scenario)
+    for spec in node_specs(scenario, options, fleet):
+        node = host(spec, scenario, fleet)
         if spec.executable == "planner":
             nodes["planners"].append(node)
         else:
@@ -112,9 +119,9 @@ KINDS = {"sim": "simulator", "supervisor": "supervisor", "recorder": "recorder"}
 """The key under which :func:`build` keeps the node of each executable."""
 
 
-def host(spec: NodeSpec, scenario) -> Any:
-    """The in-process node of ``spec`` (``scenario``: the loaded file, parsed once for
-    all the nodes)."""
+def host(spec: NodeSpec, scenario, fleet=None) -> Any:
+    """The in-process node of ``spec`` (``scenario``, ``fleet``: the loaded files, parsed
+    once for all the nodes)."""
     from rclpy.parameter import Parameter
 
     def overrides(values) -> list[Any]:
@@ -123,7 +130,7 @@ def host(spec: NodeSpec, scenario) -> Any:
     if spec.executable == "sim":
         from apf_multi.nodes.simulator import SimulatorNode
 
-        return SimulatorNode(scenario=scenario, parameter_overrides=overrides(
+        return SimulatorNode(scenario=scenario, fleet=fleet, parameter_overrides=overrides(
             simulator_parameters(spec, scenario)), remappings=spec.remappings)
     if spec.remappings:
         raise ValueError(f"{spec.executable}: remappings are not supported in one process")
@@ -131,11 +138,13 @@ def host(spec: NodeSpec, scenario) -> Any:
         from apf_multi.nodes.planner import PlannerNode
 
         return PlannerNode(node_name=spec.name or "planner", namespace=spec.namespace,
-                           scenario=scenario, parameter_overrides=overrides(spec.parameters))
+                           scenario=None if fleet else scenario, fleet=fleet,
+                           parameter_overrides=overrides(spec.parameters))
     if spec.executable == "supervisor":
         from apf_multi.nodes.supervisor import SupervisorNode
 
-        return SupervisorNode(node_name=spec.name or "supervisor", scenario=scenario,
+        return SupervisorNode(node_name=spec.name or "supervisor",
+                              scenario=None if fleet else scenario,
                               parameter_overrides=overrides(spec.parameters))
     if spec.executable == "recorder":
         from apf_multi.nodes.recorder import RecorderNode
@@ -165,48 +174,47 @@ def main(argv: Sequence[str] | None = None) -> int:
     from apf_multi.errors import UsageError
     from apf_multi.nodes import halt, make_executor, ros_session, spin_until
 
-    with ros_session(argv) as stop:
-        bring = None
-        nodes: dict[str, Any] = {}
-        ros_nodes: list[Any] = []
-        try:
+    try:
+        with ros_session(argv) as stop:
+            nodes: dict[str, Any] = {}
+            ros_nodes: list[Any] = []
             try:
                 bring = _Bringup()
                 nodes = build(bring)
-            except UsageError as exc:
-                print(f"error: {exc}", file=sys.stderr)
-                return 2
-            ros_nodes = [bring.node] + [n for key in ("simulator", "supervisor", "recorder")
-                                        if nodes.get(key) is not None for n in [nodes[key]]]
-            ros_nodes += nodes["planners"]
-            executor = make_executor(bring.p["executor"])
-            for node in ros_nodes:
-                executor.add_node(node)
-            sim = nodes.get("simulator")
-            began = time.monotonic()
-            final = None
-            with contextlib.suppress(ExternalShutdownException):
-                spin_until(executor, lambda: stop.is_set()
-                           or (sim is not None and sim.finished))
-                # read now: during the drain the lockstep planners answer the last sample,
-                # one strategy step more than the run had
-                final = _escape_state(nodes, sim)
-                if nodes.get("recorder") is not None:
-                    # the last samples are still queued for the recorder: let it take them
-                    spin_until(executor, lambda: False, timeout=DRAIN_TIME, poll=0.05)
-            halt(ros_nodes)
-            if sim is not None:
-                _report(bring, nodes, sim, time.monotonic() - began, final)
-            return 0
-        finally:
-            recorder = nodes.get("recorder")
-            if recorder is not None and hasattr(recorder, "close"):
-                try:
-                    recorder.close()
-                except Exception as exc:  # report, but still tear the graph down
-                    print(f"recorder: close failed: {exc}", file=sys.stderr)
-            for node in ros_nodes:
-                node.destroy_node()
+                ros_nodes = [bring.node] + [nodes[key] for key in KINDS.values()
+                                            if nodes.get(key) is not None]
+                ros_nodes += nodes["planners"]
+                executor = make_executor(bring.p["executor"])
+                for node in ros_nodes:
+                    executor.add_node(node)
+                sim = nodes.get("simulator")
+                began = time.monotonic()
+                final = None
+                with contextlib.suppress(ExternalShutdownException):
+                    spin_until(executor, lambda: stop.is_set()
+                               or (sim is not None and sim.finished))
+                    # read now: during the drain the lockstep planners answer the last sample,
+                    # one strategy step more than the run had
+                    final = _escape_state(nodes, sim)
+                    if nodes.get("recorder") is not None:
+                        # the last samples are still queued for the recorder: let it take them
+                        spin_until(executor, lambda: False, timeout=DRAIN_TIME, poll=0.05)
+                halt(ros_nodes)
+                if sim is not None:
+                    _report(bring, nodes, sim, time.monotonic() - began, final)
+                return 0
+            finally:
+                recorder = nodes.get("recorder")
+                if recorder is not None and hasattr(recorder, "close"):
+                    try:
+                        recorder.close()
+                    except Exception as exc:  # report, but still tear the graph down
+                        print(f"recorder: close failed: {exc}", file=sys.stderr)
+                for node in ros_nodes:
+                    node.destroy_node()
+    except UsageError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
 
 
 def _escape_state(nodes: dict[str, Any], sim) -> tuple[int, bool]:

@@ -23,9 +23,13 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+import yaml
+
 from apf_multi.core import strategies
 from apf_multi.core.scenario import Scenario
+from apf_multi.fleet.fleetfile import FleetConfig
 from apf_multi.nodes.params import Param
+from apf_multi.wire.names import CLOCK_TOPIC, OBSTACLES_TOPIC, STATUS_TOPIC
 
 ParamValue = bool | int | float | str | list[str]
 
@@ -60,12 +64,17 @@ class NodeSpec:
 
 
 def _yaml_value(value: ParamValue) -> str:
-    """A parameter value as ``-p`` reads it (YAML)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
+    """A parameter value as ``-p`` reads it (YAML, one line; a string that YAML would read
+    as something else, or not at all, is quoted)."""
+    if isinstance(value, str):
+        try:
+            plain = yaml.safe_load(value) == value and "\n" not in value
+        except yaml.YAMLError:
+            plain = False
+        return value if plain else "'" + value.replace("'", "''") + "'"
     if isinstance(value, list):
-        return "[" + ", ".join(value) + "]"
-    return str(value)
+        return "[" + ", ".join("'" + v.replace("'", "''") + "'" for v in value) + "]"
+    return yaml.safe_dump(value, default_flow_style=True).splitlines()[0]
 
 
 GRAPH_PARAMS = [
@@ -87,6 +96,10 @@ GRAPH_PARAMS = [
     Param("bag_dir", "", "recorder: where bags go ('' = its default, bags/)", read_only=True),
     Param("scan", False, "simulate a LaserScan per robot and let the planners take their "
           "obstacles from it (not from /obstacles)", read_only=True),
+    Param("fleet", "", "fleet file (config/fleets/*.yaml) instead of a scenario: the "
+          "simulator publishes what its robots would (topics, frames, pose source), the "
+          "planners and the supervisor read it, the recorder records its topics",
+          read_only=True),
 ]
 """The ``sim`` parameters that shape the graph (names, defaults, descriptions): the fields
 of :class:`GraphOptions`, and the launch file's arguments."""
@@ -111,6 +124,7 @@ class GraphOptions:
     cmd_timeout: float
     bag_dir: str
     scan: bool
+    fleet: str
     use_sim_time: bool = True
 
     @classmethod
@@ -168,13 +182,17 @@ SIMULATOR_ONLY = {"simulator": True, "planners": False, "supervisor": False, "re
 """The ``sim`` parameters that make it the bare simulator."""
 
 SIMULATOR_KEYS = ("scenario", "cmd_vel_stamped", "real_time_factor", "exit_when_done",
-                  "robot_poses", "lockstep_timeout", "cmd_timeout", "scan")
+                  "robot_poses", "lockstep_timeout", "cmd_timeout", "scan", "fleet")
 """The options the simulator's spec carries."""
 
 
-def node_specs(scenario: Scenario, o: GraphOptions) -> list[NodeSpec]:
+def node_specs(scenario: Scenario, o: GraphOptions,
+               fleet: FleetConfig | None = None) -> list[NodeSpec]:
     """The nodes of the graph for ``scenario`` (loaded from ``o.scenario``), in start order:
-    simulator, planners (scenario order), supervisor, recorder."""
+    simulator, planners (scenario order), supervisor, recorder. With ``fleet`` (loaded from
+    ``o.fleet``; ``scenario`` is its scenario): :func:`fleet_node_specs`."""
+    if fleet is not None:
+        return fleet_node_specs(fleet, o)
     strategy, supervised = escape_roles(scenario, o.supervisor)
     master = scenario.master_index
     common: dict[str, ParamValue] = {"scenario": o.scenario,
@@ -208,6 +226,45 @@ def node_specs(scenario: Scenario, o: GraphOptions) -> list[NodeSpec]:
     return specs
 
 
+def fleet_node_specs(fleet: FleetConfig, o: GraphOptions) -> list[NodeSpec]:
+    """The graph of a fleet file on the simulator: the simulator publishing what the
+    fleet's robots would, one planner per robot in ``/NAME`` and the supervisor, each
+    reading the fleet file (every topic, QoS, frame and the strategy come from it, as on
+    the real fleet), and a recorder of the fleet's topics."""
+    timed: dict[str, ParamValue] = {"fleet": o.fleet, "use_sim_time": o.use_sim_time}
+    specs: list[NodeSpec] = []
+    if o.simulator:
+        values = {k: getattr(o, k) for k in SIMULATOR_KEYS}
+        specs.append(NodeSpec("sim", None, parameters=values | SIMULATOR_ONLY))
+    if o.planners:
+        specs += [NodeSpec("planner", "planner", f"/{name}", timed | {
+            "lockstep": o.lockstep, "control_rate": float(o.control_rate)})
+            for name in fleet.names]
+    if o.supervisor and fleet.supervisor_filters:
+        specs.append(NodeSpec("supervisor", "supervisor", parameters=timed))
+    if o.record:
+        bag: dict[str, ParamValue] = {"bag_dir": o.bag_dir} if o.bag_dir else {}
+        specs.append(NodeSpec("recorder", "recorder", parameters=bag | {
+            "use_sim_time": o.use_sim_time, "topics": fleet_topics(fleet)}))
+    return specs
+
+
+def fleet_topics(fleet: FleetConfig) -> list[str]:
+    """What a run of ``fleet`` carries: /clock, /obstacles, the supervisor's status and
+    per robot odometry, cmd_vel (and the master's cmd_vel_nav when the supervisor filters
+    it), the localization pose or the one PoseArray of the pose source."""
+    topics = [CLOCK_TOPIC, OBSTACLES_TOPIC, STATUS_TOPIC]
+    for r in fleet.robots:
+        topics += [r.odom_topic, r.cmd_vel_topic]
+        if fleet.planner_output(r.name) != r.cmd_vel_topic:
+            topics.append(fleet.planner_output(r.name))
+        if fleet.pose_source == "localization":
+            topics.append(r.pose_topic)
+    if fleet.pose_source == "mocap":
+        topics.append(fleet.poses_topic)
+    return topics
+
+
 def simulator_parameters(spec: NodeSpec, scenario: Scenario) -> dict[str, ParamValue]:
     """The simulator node's own parameters (:mod:`apf_multi.nodes.simulator`) for the
     simulator's spec, as ``sim`` hosts it."""
@@ -218,7 +275,7 @@ def simulator_parameters(spec: NodeSpec, scenario: Scenario) -> dict[str, ParamV
         "exit_when_done": p["exit_when_done"],
         "publish_robot_poses": p["robot_poses"],
         "lockstep_timeout": float(p["lockstep_timeout"]),
-        "cmd_timeout": float(p["cmd_timeout"])}
+        "cmd_timeout": float(p["cmd_timeout"]), "fleet": p["fleet"]}
     if p["scan"]:
         # one scan per step, so a lockstep planner answers every sample with its scan
         out |= {"publish_scan": True, "scan_rate": 1.0 / scenario.step}

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -50,9 +51,13 @@ from apf_multi.core.runner import Base, Simulation
 from apf_multi.core.scan import beam_angles, simulate_scans
 from apf_multi.core.scenario import Scenario
 from apf_multi.core.trace import Trace
+from apf_multi.fleet import se2
+from apf_multi.fleet.fleetfile import FleetConfig
 from apf_multi.nodes import Rejections
 from apf_multi.nodes import conversions as conv
 from apf_multi.nodes.params import Param, declare, load_scenario_param
+from apf_multi.wire import odometry as wire_odometry
+from apf_multi.wire.names import ROBOT_POSES_TOPIC, base_frame
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -78,6 +83,11 @@ PARAMS = [
           read_only=True),
     Param("publish_robot_poses", True, "publish /robot_poses (PoseArray, scenario order)",
           read_only=True),
+    Param("fleet", "", "fleet file (config/fleets/*.yaml) to simulate instead of a scenario: "
+          "its robots on its topics (odometry, cmd_vel Twist or TwistStamped, QoS), frames "
+          "(odometry relative to each odom_origin) and pose source (localization: NAME's "
+          "pose topic, PoseWithCovarianceStamped; mocap: the poses topic, PoseArray; both in "
+          "the fleet frame)", read_only=True),
     Param("exit_when_done", True, "finish when every robot is at its goal or at duration"),
     Param("duration", 0.0, "sim seconds to run; 0 = the scenario's duration", lo=0.0,
           hi=1e7, read_only=True),
@@ -92,28 +102,67 @@ PARAMS = [
 ]
 
 
+@dataclass(frozen=True)
+class SimulatedRobot:
+    """The topics and frames of one simulated robot."""
+
+    odom_topic: str
+    cmd_vel_topic: str
+    stamped: bool  # cmd_vel is TwistStamped
+    cmd_vel_reliability: ReliabilityPolicy
+    odom_frame: str
+    base_frame: str
+    odom_origin: tuple[float, float, float]  # odom_frame's pose in the world frame
+    pose_topic: str  # '' = none; else a PoseWithCovarianceStamped per sample
+
+
+def wiring(scenario: Scenario, p: dict, fleet: FleetConfig | None) -> list[SimulatedRobot]:
+    """Per robot: the scenario's defaults (``NAME/odom``, ``NAME/cmd_vel``, every odometry
+    in ``odom_frame``), or what ``fleet`` says its robots use."""
+    if fleet is None:
+        reliable = ReliabilityPolicy.RELIABLE
+        return [SimulatedRobot(f"{name}/odom", f"{name}/cmd_vel", bool(p["cmd_vel_stamped"]),
+                               reliable, p["odom_frame"], base_frame(name), (0.0, 0.0, 0.0),
+                               "") for name in scenario.names]
+    return [SimulatedRobot(
+        r.odom_topic, r.cmd_vel_topic, r.stamped,
+        ReliabilityPolicy.BEST_EFFORT if r.qos("cmd_vel") == "best_effort"
+        else ReliabilityPolicy.RELIABLE,
+        r.odom_frame, r.base_frame, tuple(r.odom_origin),
+        r.pose_topic if fleet.pose_source == "localization" else "")
+        for r in (fleet.robot(name) for name in scenario.names)]
+
+
 class SimulatorNode(Rejections, Node):
     """The simulator. ``scenario`` (an already loaded Scenario) overrides the parameter;
     ``remappings`` (``(from, to)`` topic names) apply to this node only, as ``-r`` would."""
 
     def __init__(self, *, node_name: str = "simulator", namespace: str | None = None,
                  parameter_overrides=None, context=None, scenario: Scenario | None = None,
-                 remappings: Sequence[tuple[str, str]] = ()) -> None:
+                 remappings: Sequence[tuple[str, str]] = (),
+                 fleet: FleetConfig | None = None) -> None:
         cli_args = ["--ros-args", *(a for old, new in remappings for a in ("-r", f"{old}:={new}"))]
         super().__init__(node_name, namespace=namespace, context=context,
                          parameter_overrides=parameter_overrides or [],
                          cli_args=cli_args if remappings else None)
         p = declare(self, PARAMS, self._on_param)
-        self.scenario = scenario or load_scenario_param(p["scenario"], default=True)
+        if fleet is None and p["fleet"]:
+            from apf_multi.fleet import load_fleet
+
+            fleet = load_fleet(p["fleet"])
+        self.fleet = fleet
+        self.scenario = (fleet.scenario if fleet is not None
+                         else scenario or load_scenario_param(p["scenario"], default=True))
         s = self.scenario
         self.rtf = float(p["real_time_factor"])
         self.lockstep = self.rtf == 0.0
         self.lockstep_timeout = float(p["lockstep_timeout"])
         self.cmd_timeout = float(p["cmd_timeout"])
         self.exit_when_done = bool(p["exit_when_done"])
-        self.stamped = bool(p["cmd_vel_stamped"])
-        self.frame = p["odom_frame"]
         self.names = s.names
+        self.robots = wiring(s, p, fleet)
+        # the world frame: goals, obstacles, /robot_poses, localization poses
+        self.frame = fleet.frame if fleet is not None else p["odom_frame"]
         self.n = n = len(self.names)
         self.dt = s.step
         self.dt_ns = int(round(s.step * 1e9))
@@ -142,21 +191,28 @@ class SimulatorNode(Rejections, Node):
         self.startup_settle = float(p["startup_settle"])
         self._setup_scans(p)
 
-        cmd_type = conv.twist_type(self.stamped)
         self.clock_pub = self.create_publisher(_clock_type(), "/clock", RELIABLE)
-        self.odom_pubs = [self.create_publisher(_odom_type(), f"{name}/odom", RELIABLE)
-                          for name in self.names]
-        self.odom_encoders = [conv.OdometryEncoder(name, self.frame) for name in self.names]
+        self.odom_pubs = [self.create_publisher(_odom_type(), r.odom_topic, RELIABLE)
+                          for r in self.robots]
+        self.odom_encoders = [wire_odometry.OdometryEncoder(r.odom_frame, r.base_frame)
+                              for r in self.robots]
+        # odometry is each robot's pose in its own odometry frame (None: the world frame)
+        self.odom_origins = (None if fleet is None else
+                             np.array([r.odom_origin for r in self.robots], dtype=float))
         self.cmd_subs = [
-            self.create_subscription(cmd_type, f"{name}/cmd_vel",
-                                     lambda data, i=i: self._on_cmd(i, data), RELIABLE,
+            self.create_subscription(conv.twist_type(r.stamped), r.cmd_vel_topic,
+                                     lambda data, i=i: self._on_cmd(i, data),
+                                     QoSProfile(depth=10, reliability=r.cmd_vel_reliability),
                                      raw=True)
-            for i, name in enumerate(self.names)]
+            for i, r in enumerate(self.robots)]
+        self.pose_pubs = [(i, self.create_publisher(_pose_cov_type(), r.pose_topic, RELIABLE))
+                          for i, r in enumerate(self.robots) if r.pose_topic]
         self.goal_subs = [
             self.create_subscription(_goal_type(), f"{name}/goal_pose",
                                      lambda msg, i=i: self._on_goal(i, msg), RELIABLE)
             for i, name in enumerate(self.names)]
-        self.poses_pub = (self.create_publisher(_pose_array_type(), "/robot_poses", RELIABLE)
+        poses_topic = fleet.poses_topic if fleet is not None else ROBOT_POSES_TOPIC
+        self.poses_pub = (self.create_publisher(_pose_array_type(), poses_topic, RELIABLE)
                           if p["publish_robot_poses"] else None)
         self.obstacles_pub = self.create_publisher(_marker_array_type(), "/obstacles", LATCHED)
         self.obstacles_pub.publish(conv.obstacles_to_markers(
@@ -175,7 +231,9 @@ class SimulatorNode(Rejections, Node):
         self.get_logger().info(
             f"scenario {s.name!r} ({s.source}): {n} robots, step {self.dt} s, "
             f"{'lockstep' if self.lockstep else f'real-time factor {self.rtf:g}'}, "
-            f"cmd_vel {cmd_type.__name__}")
+            f"cmd_vel {'/'.join(sorted({_command_name(r.stamped) for r in self.robots}))}"
+            + (f", fleet {fleet.source} (poses: {fleet.pose_source})" if fleet is not None
+               else ""))
 
     # -- simulated lidar ------------------------------------------------------------------
 
@@ -259,9 +317,9 @@ class SimulatorNode(Rejections, Node):
 
     def _on_cmd(self, i: int, data: bytes) -> None:
         try:
-            v, w, stamp = conv.command_from_cdr(data, self.stamped)
+            v, w, stamp = conv.command_from_cdr(data, self.robots[i].stamped)
         except conv.BadMessage as exc:
-            self._reject(f"{self.names[i]}/cmd_vel", str(exc))
+            self._reject(self.robots[i].cmd_vel_topic, str(exc))
             return
         self.cmd_v[i] = v
         self.cmd_w[i] = w
@@ -334,11 +392,15 @@ class SimulatorNode(Rejections, Node):
         pose, v, w = self.base.pose, self.base.v, self.base.w
         if self.scan_pubs and k % self.scan_every == 0:
             self._publish_scans(pose, t_ns)
+        for i, pub in self.pose_pubs:
+            pub.publish(conv.make_pose_with_covariance(
+                float(pose[i, 0]), float(pose[i, 1]), float(pose[i, 2]), self.frame, t_ns))
         if self.poses_pub is not None:
             self.poses_pub.publish(conv.pose_array_cdr(pose, t_ns, self.frame))
-        _, _, qz, qw = yaw_to_quaternion(pose[:, 2])
-        rows = zip(self.odom_pubs, self.odom_encoders, pose[:, 0].tolist(),
-                   pose[:, 1].tolist(), qz.tolist(), qw.tolist(), v.tolist(), w.tolist(),
+        odom = pose if self.odom_origins is None else se2.relative(self.odom_origins, pose)
+        _, _, qz, qw = yaw_to_quaternion(odom[:, 2])
+        rows = zip(self.odom_pubs, self.odom_encoders, odom[:, 0].tolist(),
+                   odom[:, 1].tolist(), qz.tolist(), qw.tolist(), v.tolist(), w.tolist(),
                    strict=True)
         for pub, enc, x, y, z_, w_, vv, ww in rows:
             pub.publish(enc.encode(t_ns, x, y, z_, w_, vv, ww))
@@ -410,6 +472,10 @@ class SimulatorNode(Rejections, Node):
                          goals=self.goals, boosts=boosts)
 
 
+def _command_name(stamped: bool) -> str:
+    return "TwistStamped" if stamped else "Twist"
+
+
 def _clock_type():
     from rosgraph_msgs.msg import Clock as ClockMsg
 
@@ -426,6 +492,12 @@ def _goal_type():
     from geometry_msgs.msg import PoseStamped
 
     return PoseStamped
+
+
+def _pose_cov_type():
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+
+    return PoseWithCovarianceStamped
 
 
 def _pose_array_type():

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -272,7 +273,14 @@ robots:
                                   lambda m: cmds.append((m.linear.x, m.angular.z)), reliable())
         assert ros.wait(lambda: odom_pub.get_subscription_count() > 0, timeout=30), \
             planner.report()
-        timer = probe.create_timer(0.05, lambda: odom_pub.publish(odometry(0.0, 0.0, 0.0)))
+        # the neighbour is heard too: a planner never drives past a robot it has not heard
+        beta_pub = probe.create_publisher(Odometry, "/beta/odom", reliable())
+
+        def publish() -> None:
+            odom_pub.publish(odometry(0.0, 0.0, 0.0))
+            beta_pub.publish(odometry(0.0, 30.0, 0.0))
+
+        timer = probe.create_timer(0.05, publish)
         # heading 0, goal straight up (+y, the scenario's alpha goal): turn left, v ~ 0
         assert ros.wait(lambda: len(cmds) > 5 and cmds[-1][1] > 1.0, timeout=20), (
             cmds[-5:], planner.report())
@@ -365,3 +373,78 @@ def test_sim_hosts_each_node_spec_as_specified(tmp_path) -> None:
         for node in hosted:
             node.destroy_node()
         rclpy.shutdown()
+
+
+# -- the simulator publishing a fleet's pose sources ---------------------------------------
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("example", ["nav2", "mocap", "diff_drive"])
+def test_simulator_publishes_what_a_fleet_would(procs, tmp_path, example) -> None:
+    """``sim -p fleet:=FILE`` (the bare simulator): nav2: ``/NAME/amcl_pose``
+    (PoseWithCovarianceStamped in ``map``) stamped like each odometry sample; mocap: one
+    PoseArray in ``map``, best effort for a tracker's subscribers; diff_drive: TwistStamped
+    in, odometry on ``/NAME/diff_drive_controller/odom`` in ``NAME/odom`` starting at
+    (0, 0, 0), i.e. relative to the robot's ``odom_origin``."""
+    import math
+
+    from geometry_msgs.msg import PoseArray, PoseWithCovarianceStamped, Twist, TwistStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from apf_multi.fleet import load_fleet
+
+    path = REPO / "config" / "fleets" / f"{example}.yaml"
+    fleet = load_fleet(path)
+    ros = Ros()
+    try:
+        probe = ros.node("fleet_probe")
+        odom: dict[str, list] = {r.name: [] for r in fleet.robots}
+        poses: dict[str, list] = {r.name: [] for r in fleet.robots}
+        tracked: list = []
+        for r in fleet.robots:
+            probe.create_subscription(Odometry, r.odom_topic,
+                                      lambda m, n=r.name: odom[n].append(m), reliable(100))
+            if fleet.pose_source == "localization":
+                probe.create_subscription(PoseWithCovarianceStamped, r.pose_topic,
+                                          lambda m, n=r.name: poses[n].append(m), reliable(100))
+        if fleet.pose_source == "mocap":
+            probe.create_subscription(PoseArray, fleet.poses_topic, tracked.append,
+                                      QoSProfile(depth=100,
+                                                 reliability=ReliabilityPolicy.BEST_EFFORT))
+        commands = [probe.create_publisher(TwistStamped if r.stamped else Twist,
+                                           r.cmd_vel_topic, reliable()) for r in fleet.robots]
+        sim = procs([sys.executable, "-m", "apf_multi.nodes.bringup", *_ros_args(
+            fleet=path, planners=False, supervisor=False, record=False, exit_when_done=False,
+            cmd_timeout=0.0, real_time_factor=2.0)], dict(os.environ), "sim")
+        assert ros.wait(lambda: all(len(v) >= 5 for v in odom.values()), 60), sim.report()
+        assert all(pub.get_subscription_count() > 0 for pub in commands)
+        ros.spin_for(0.3)
+    finally:
+        ros.close()
+    for r in fleet.robots:
+        first = odom[r.name][0]
+        assert first.header.frame_id == r.odom_frame, first.header
+        assert first.child_frame_id == r.base_frame, first.child_frame_id
+        p = first.pose.pose.position
+        if example == "diff_drive":  # each base starts at (0, 0, 0) of its own odom frame
+            assert math.hypot(p.x, p.y) < 1e-9, (r.name, p)
+        else:
+            start = fleet.scenario.starts[fleet.names.index(r.name)]
+            assert math.hypot(p.x - start[0], p.y - start[1]) < 1e-9, (r.name, p, start)
+        stamps = {_ns(m.header.stamp) for m in odom[r.name]}
+        if fleet.pose_source == "localization":
+            got = poses[r.name]
+            assert got and all(m.header.frame_id == fleet.frame for m in got)
+            # stamped like the odometry (the last few may not have their odometry here yet)
+            assert len(got) >= 3 and {_ns(m.header.stamp) for m in got[:-3]} <= stamps
+        else:
+            assert not poses[r.name]
+    if fleet.pose_source == "mocap":
+        assert tracked and all(m.header.frame_id == fleet.frame
+                               and len(m.poses) == len(fleet.robots) for m in tracked)
+    assert sim.interrupt(20) == 0, sim.report()
+
+
+def _ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec

@@ -93,7 +93,7 @@ def test_symlink_install_keeps_the_ros_names(tmp_path) -> None:
 
 def test_config_and_launch_files_are_installed(colcon_prefix) -> None:
     share = colcon_prefix.prefix / 'share' / PACKAGE
-    for sub, pattern in (('config', '*.yaml'), ('launch', '*.py')):
+    for sub, pattern in (('config', '*.yaml'), ('config/fleets', '*.yaml'), ('launch', '*.py')):
         source = sorted(p.name for p in (REPO / sub).glob(pattern))
         installed = sorted(p.name for p in (share / sub).glob(pattern))
         assert installed == source, f'share/{PACKAGE}/{sub}/{pattern} differs from {sub}/'

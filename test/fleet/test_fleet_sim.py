@@ -1,0 +1,90 @@
+"""The nav2 and mocap fleet examples, lockstep, on the project's simulator (real processes).
+
+config/fleets/nav2.yaml (poses from AMCL-style ``/NAME/amcl_pose``, PoseWithCovarianceStamped
+in ``map``, speeds from ``/NAME/odom``) and config/fleets/mocap.yaml (one PoseArray from a
+tracker on ``/robot_poses`` in ``map``, best effort): the simulator publishes those message
+types (``sim -p fleet:=FILE``), each planner and the supervisor read the same fleet file, the
+recorder records the fleet's topics. The processes are the graph's node specs
+(:func:`apf_multi.nodes.graph.node_specs` with the fleet), each started as its own
+executable. Every robot arrives, no two robots touch, and the run equals the headless
+runner's on the fleet's scenario within a step; the bag has every pose message.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "nodes"))
+
+from nodes_util import REPO, procs  # noqa: E402, F401  (procs: a pytest fixture)
+
+pytestmark = pytest.mark.ros
+
+BIN = Path(sys.executable).parent
+EXAMPLES = ["nav2", "mocap"]
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("example", EXAMPLES)
+def test_fleet_example_runs_lockstep_on_the_simulator(procs, tmp_path,  # noqa: F811
+                                                      example) -> None:
+    from test_recorder import bag_counts
+
+    from apf_multi.core.metrics import summarize
+    from apf_multi.core.runner import run
+    from apf_multi.fleet import load_fleet
+    from apf_multi.nodes.graph import GraphOptions, fleet_topics, node_specs
+
+    path = REPO / "config" / "fleets" / f"{example}.yaml"
+    fleet = load_fleet(path)
+    options = GraphOptions.from_parameters({"fleet": str(path), "real_time_factor": 0.0,
+                                            "bag_dir": str(tmp_path / "bag")})
+    specs = node_specs(fleet.scenario, options, fleet)
+    assert [s.executable for s in specs] == ["sim", "planner", "planner", "planner",
+                                             "supervisor", "recorder"]
+    summary_file = tmp_path / "summary.json"
+    started = {}
+    for i, spec in enumerate(specs):
+        cmd = [str(BIN / f"apf-multi-{spec.executable}"), *spec.ros_arguments()]
+        if spec.executable == "sim":
+            cmd += ["-p", f"summary_file:={summary_file}", "-p", "startup_timeout:=120.0"]
+        started[f"{spec.executable}{spec.namespace.replace('/', '_')}_{i}"] = procs(
+            cmd, _env(), f"{spec.executable}_{i}")
+    sim = next(p for name, p in started.items() if name.startswith("sim"))
+    report = lambda: "\n".join(p.report() for p in started.values())  # noqa: E731
+    assert sim.wait(240) == 0, report()
+    got = json.loads(summary_file.read_text())
+    assert got["ros"]["lockstep_timeouts"] == 0 and not got["ros"]["rejected"], report()
+    assert all(r["reached"] for r in got["robots"].values()), (got["robots"], report())
+    assert got["collisions"] == 0 and got["min_separation"] > 0, got
+
+    headless = run(fleet.scenario)
+    want = summarize(headless.trace, fleet.scenario, headless.supervisor,
+                     headless.wall_time, boosts=headless.boosts).to_dict()
+    for name, robot in want["robots"].items():
+        assert robot["reached"], (name, robot)
+        assert abs(got["robots"][name]["time_to_goal"] - robot["time_to_goal"]) <= (
+            fleet.scenario.step + 1e-9), (name, got["robots"][name], robot,
+                                          {k: (got[k], want[k]) for k in ("boosts", "sim_time")})
+
+    for p in started.values():  # the planners, the supervisor, the recorder: Ctrl-C
+        assert p.interrupt(timeout=20) == 0, p.report()
+    assert (tmp_path / "bag" / "metadata.yaml").is_file(), report()
+    counts = bag_counts(tmp_path / "bag")  # three readers agree
+    samples = round(got["sim_time"] / fleet.scenario.step) + 1
+    pose_topics = ([r.pose_topic for r in fleet.robots] if example == "nav2"
+                   else [fleet.poses_topic])
+    for topic in pose_topics:
+        assert counts.get(topic) == samples, (topic, counts)
+    assert set(counts) <= set(fleet_topics(fleet)), counts
