@@ -32,6 +32,9 @@ trace_file         ''        save the simulator's Trace (.npz, or .csv)
 scan               false     simulator publishes /NAME/scan (LaserScan, one per step) and
                              the planners take their obstacles from it, not /obstacles;
                              the recorder records the scans
+fleet              ''        a fleet file instead of a scenario: the simulator publishes
+                             its robots' topics, frames and pose source; planners and
+                             supervisor read it; the recorder records its topics
 ================== ========= ===============================================================
 
 Anything else (gains, timeouts, ...) goes to the hosted nodes by name, e.g.

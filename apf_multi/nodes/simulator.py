@@ -30,6 +30,15 @@ odometry: ``scan_beams`` beams over 360 deg from -pi relative to the heading, fr
 surface or other robot disc (:func:`apf_multi.core.scan.simulate_scans`), +inf (REP 117)
 beyond ``scan_range_max``, as Stage's ranger does.
 
+With ``fleet`` (a fleet file, :mod:`apf_multi.fleet`) it simulates that fleet's robots
+as they would appear: each robot's odometry on its fleet topic, in its odometry frame
+relative to its ``odom_origin`` (child: its base frame), its commands on its cmd_vel topic
+(Twist or TwistStamped, the file's reliability), and the fleet's pose source in the fleet
+frame, stamped like that sample's odometry and published before it: ``localization``, one
+geometry_msgs/PoseWithCovarianceStamped per robot on its pose topic (as AMCL's
+``amcl_pose``); ``mocap``, the PoseArray on the poses topic. Goals, obstacles and
+``/robot_poses`` are in the fleet frame.
+
 Before the first sample it waits (at most ``startup_timeout`` wall seconds) until every
 ``odom`` has a subscriber and every ``cmd_vel`` a publisher, so no planner misses sample 0.
 """
