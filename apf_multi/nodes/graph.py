@@ -29,7 +29,18 @@ from apf_multi.core import strategies
 from apf_multi.core.scenario import Scenario
 from apf_multi.fleet.fleetfile import FleetConfig
 from apf_multi.nodes.params import Param
-from apf_multi.wire.names import CLOCK_TOPIC, OBSTACLES_TOPIC, STATUS_TOPIC
+from apf_multi.wire.names import (
+    CLOCK,
+    CLOCK_TOPIC,
+    DIAGNOSTIC_ARRAY,
+    MARKER_ARRAY,
+    OBSTACLES_TOPIC,
+    ODOMETRY,
+    POSE_ARRAY,
+    STATUS_TOPIC,
+    TWIST,
+    TWIST_STAMPED,
+)
 
 ParamValue = bool | int | float | str | list[str]
 
@@ -244,24 +255,28 @@ def fleet_node_specs(fleet: FleetConfig, o: GraphOptions) -> list[NodeSpec]:
         specs.append(NodeSpec("supervisor", "supervisor", parameters=timed))
     if o.record:
         bag: dict[str, ParamValue] = {"bag_dir": o.bag_dir} if o.bag_dir else {}
-        specs.append(NodeSpec("recorder", "recorder", parameters=bag | {
-            "use_sim_time": o.use_sim_time, "topics": fleet_topics(fleet)}))
+        specs.append(NodeSpec("recorder", "recorder", parameters=bag | timed))
     return specs
 
 
-def fleet_topics(fleet: FleetConfig) -> list[str]:
-    """What a run of ``fleet`` carries: /clock, /obstacles, the supervisor's status and
-    per robot odometry, cmd_vel (and the master's cmd_vel_nav when the supervisor filters
-    it), the localization pose or the one PoseArray of the pose source."""
-    topics = [CLOCK_TOPIC, OBSTACLES_TOPIC, STATUS_TOPIC]
+POSE_WITH_COVARIANCE = "geometry_msgs/msg/PoseWithCovarianceStamped"
+
+
+def fleet_topics(fleet: FleetConfig) -> dict[str, str]:
+    """What a run of ``fleet`` carries, topic -> message type: /clock, /obstacles, the
+    supervisor's status and per robot odometry, cmd_vel (and the master's cmd_vel_nav when
+    the supervisor filters it: the master's command type), the localization pose or the one
+    PoseArray of the pose source. The recorder's ``fleet`` parameter records these."""
+    topics = {CLOCK_TOPIC: CLOCK, OBSTACLES_TOPIC: MARKER_ARRAY, STATUS_TOPIC: DIAGNOSTIC_ARRAY}
     for r in fleet.robots:
-        topics += [r.odom_topic, r.cmd_vel_topic]
-        if fleet.planner_output(r.name) != r.cmd_vel_topic:
-            topics.append(fleet.planner_output(r.name))
+        command = TWIST_STAMPED if r.stamped else TWIST
+        topics[r.odom_topic] = ODOMETRY
+        topics[r.cmd_vel_topic] = command
+        topics[fleet.planner_output(r.name)] = command
         if fleet.pose_source == "localization":
-            topics.append(r.pose_topic)
+            topics[r.pose_topic] = POSE_WITH_COVARIANCE
     if fleet.pose_source == "mocap":
-        topics.append(fleet.poses_topic)
+        topics[fleet.poses_topic] = POSE_ARRAY
     return topics
 
 

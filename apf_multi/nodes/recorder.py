@@ -8,6 +8,10 @@ deserialize/serialize round trip). What is recorded:
   ``/supervisor/status`` and ``/clock`` (and every ``/NAME/scan`` with ``scan:=true``, as
   ``sim scan:=true`` sets it); the scenario text goes into the bag's
   ``custom_data`` (and the ``apf_multi`` MCAP metadata record) with ``supervisor``;
+* from the ``fleet`` parameter (a fleet file, :mod:`apf_multi.fleet`): its topics with their
+  types (:func:`apf_multi.nodes.graph.fleet_topics`: odometry, cmd_vel, the master's
+  cmd_vel_nav, the localization poses or the tracker's PoseArray, /clock, /obstacles, the
+  supervisor's status); no scenario goes into ``custom_data``;
 * or exactly the ``topics`` parameter (a list of names), if given.
 
 Types: known topics are subscribed at once with their conventional type (cmd_vel: Twist, or
@@ -155,6 +159,7 @@ class RecorderNode(Node):
         self.failure: str | None = None  # why recording stopped early (disk full, ...)
         self._topics: dict[str, _Recorded] = {}
         scenario_file = str(self.declare_parameter("scenario", scenario_path or "").value)
+        fleet_file = str(self.declare_parameter("fleet", "").value)
         out_dir = str(self.declare_parameter("bag_dir", bag_dir or "bags/").value)
         if topics:
             explicit = list(self.declare_parameter("topics", list(topics)).value or [])
@@ -169,18 +174,25 @@ class RecorderNode(Node):
                                                  float(discovery_period)).value)
 
         scenario = None
-        if scenario_file:
+        fleet_specs: list[TopicSpec] = []
+        if fleet_file:
+            from apf_multi.fleet import load_fleet
+            from apf_multi.nodes.graph import fleet_topics
+
+            fleet_specs = [TopicSpec(t, msgtype, t in LATCHED_TOPICS)
+                           for t, msgtype in fleet_topics(load_fleet(fleet_file)).items()]
+        elif scenario_file:
             from apf_multi.core.scenario import load_scenario
 
             scenario = load_scenario(scenario_file)
         default_sup = scenario.supervisor.enabled if scenario is not None else False
         use_sup = bool(self.declare_parameter(
             "supervisor", default_sup if supervisor is None else bool(supervisor)).value)
-        if scenario is None and not explicit:
-            raise UsageError("recorder: give a scenario file (parameter scenario) or a list of "
-                             "topics (parameter topics)")
+        if scenario is None and not fleet_specs and not explicit:
+            raise UsageError("recorder: give a scenario file (parameter scenario), a fleet "
+                             "file (parameter fleet) or a list of topics (parameter topics)")
 
-        known: dict[str, TopicSpec] = {}
+        known: dict[str, TopicSpec] = {s.topic: s for s in fleet_specs}
         if scenario is not None:
             master = scenario.master_index
             known = {s.topic: s for s in scenario_topics(
@@ -189,7 +201,8 @@ class RecorderNode(Node):
         specs = ([known.get(t, TopicSpec(t, None, t in LATCHED_TOPICS)) for t in
                   (self.resolve_topic_name(t) for t in explicit)] if explicit
                  else list(known.values()))
-        name = scenario.name if scenario is not None else "recording"
+        name = scenario.name if scenario is not None else (
+            Path(fleet_file).stem if fleet_file else "recording")
         custom = (run_custom_data(scenario.text, use_sup, scenario.name)
                   if scenario is not None else {})
         self.bag_path: Path = resolve_bag_path(out_dir, name)

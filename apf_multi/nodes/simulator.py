@@ -401,9 +401,6 @@ class SimulatorNode(Rejections, Node):
         pose, v, w = self.base.pose, self.base.v, self.base.w
         if self.scan_pubs and k % self.scan_every == 0:
             self._publish_scans(pose, t_ns)
-        for i, pub in self.pose_pubs:
-            pub.publish(conv.make_pose_with_covariance(
-                float(pose[i, 0]), float(pose[i, 1]), float(pose[i, 2]), self.frame, t_ns))
         if self.poses_pub is not None:
             self.poses_pub.publish(conv.pose_array_cdr(pose, t_ns, self.frame))
         odom = pose if self.odom_origins is None else se2.relative(self.odom_origins, pose)
@@ -413,6 +410,9 @@ class SimulatorNode(Rejections, Node):
                    strict=True)
         for pub, enc, x, y, z_, w_, vv, ww in rows:
             pub.publish(enc.encode(t_ns, x, y, z_, w_, vv, ww))
+        for i, pub in self.pose_pubs:
+            pub.publish(conv.make_pose_with_covariance(
+                float(pose[i, 0]), float(pose[i, 1]), float(pose[i, 2]), self.frame, t_ns))
         self._sample_wall = time.monotonic()
         self.answered[:] = False
         self._check_end()
