@@ -163,37 +163,42 @@ def ros_session(argv: Sequence[str] | None, context: Any = None) -> Iterator[Sto
 
 
 HALT_ACK_TIMEOUT = 0.5
-"""Wall seconds :func:`halt` waits for reliable subscribers to acknowledge the zero."""
+"""Wall seconds :func:`halt` waits for reliable subscribers to acknowledge what was sent."""
 
 
 def halt(nodes: Sequence[Any], timeout: float = HALT_ACK_TIMEOUT) -> int:
     """Send one zero command on every velocity-command publisher of ``nodes``
-    (``geometry_msgs/Twist`` or ``TwistStamped``, stamped with the node's clock now) and wait
-    up to ``timeout`` for reliable subscribers to have it; returns how many were sent.
+    (``geometry_msgs/Twist`` or ``TwistStamped``, stamped with the node's clock now), then
+    wait up to ``timeout`` in all until every reliable subscriber has acknowledged everything
+    the nodes published; returns how many zeros were sent.
 
     Called by the executables after the spin loop ends (Ctrl-C, SIGTERM, a finished run), so
-    the last command a robot sees from this process is a stop: a base keeps its last command
-    until its own watchdog fires (0.5 s on diff_drive_controller, 5 s on Stage).
+    the last command a robot sees from this process is a stop (a base keeps its last command
+    until its own watchdog fires: 0.5 s on diff_drive_controller, 5 s on Stage), and the last
+    messages (a simulator's final sample) reach other processes (a recorder) before the
+    writers are destroyed.
     """
     from geometry_msgs.msg import Twist, TwistStamped
     from rclpy.duration import Duration
 
-    sent = []
+    sent = 0
+    publishers = []
     for node in nodes:
         if not node.context.ok():
             continue
         for pub in list(node.publishers):
+            publishers.append(pub)
             if pub.msg_type not in (Twist, TwistStamped):
                 continue
             msg = pub.msg_type()
             if isinstance(msg, TwistStamped):
                 msg.header.stamp = node.get_clock().now().to_msg()
             pub.publish(msg)
-            sent.append(pub)
+            sent += 1
     deadline = time.monotonic() + timeout
-    for pub in sent:
+    for pub in publishers:
         pub.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
-    return len(sent)
+    return sent
 
 
 def run_main(build: Callable[[], Sequence[Any]], argv: Sequence[str] | None,

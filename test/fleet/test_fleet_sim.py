@@ -4,10 +4,11 @@ config/fleets/nav2.yaml (poses from AMCL-style ``/NAME/amcl_pose``, PoseWithCova
 in ``map``, speeds from ``/NAME/odom``) and config/fleets/mocap.yaml (one PoseArray from a
 tracker on ``/robot_poses`` in ``map``, best effort): the simulator publishes those message
 types (``sim -p fleet:=FILE``), each planner and the supervisor read the same fleet file, the
-recorder (``-p fleet:=FILE``) records the fleet's topics. The processes are the graph's node specs
-(:func:`apf_multi.nodes.graph.node_specs` with the fleet), each started as its own
-executable. Every robot arrives, no two robots touch, and the run equals the headless
-runner's on the fleet's scenario within a step; the bag has every pose message.
+recorder (``-p fleet:=FILE``, hosted by ``sim``) records the fleet's topics. The other
+processes are the graph's node specs (:func:`apf_multi.nodes.graph.node_specs` with the
+fleet), each started as its own executable. Every robot arrives, no two robots touch, and
+the run equals the headless runner's on the fleet's scenario within a step; the bag has
+every pose message.
 """
 
 from __future__ import annotations
@@ -15,7 +16,6 @@ from __future__ import annotations
 import json
 import os
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -28,15 +28,6 @@ pytestmark = pytest.mark.ros
 
 BIN = Path(sys.executable).parent
 EXAMPLES = ["nav2", "mocap"]
-
-
-def _wait(condition, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.05)
-    return True
 
 
 def _env() -> dict[str, str]:
@@ -65,17 +56,15 @@ def test_fleet_example_runs_lockstep_on_the_simulator(procs, tmp_path,  # noqa: 
                                              "supervisor", "recorder"]
     summary_file = tmp_path / "summary.json"
     started = {}
-    # the recorder first (as one starts `ros2 bag record` before a run): it subscribes to
-    # the fleet's topics with their types at once, before the first sample goes out
-    for spec in sorted(specs, key=lambda s: s.executable != "recorder"):
+    for spec in specs:
+        if spec.executable == "recorder":
+            continue  # hosted by sim below: matched to the simulator before sample 0
         cmd = [str(BIN / f"apf-multi-{spec.executable}"), *spec.ros_arguments()]
         if spec.executable == "sim":
-            cmd += ["-p", f"summary_file:={summary_file}", "-p", "startup_timeout:=120.0"]
+            cmd += ["-p", f"summary_file:={summary_file}", "-p", "startup_timeout:=120.0",
+                    "-p", "record:=true", "-p", f"bag_dir:={tmp_path / 'bag'}"]
         name = f"{spec.executable}{spec.namespace.replace('/', '_')}"
         started[name] = procs(cmd, _env(), name)
-        if spec.executable == "recorder":
-            rec = started[name]
-            assert _wait(lambda rec=rec: "recording" in rec.stderr, 30), rec.report()
     sim = started["sim"]
     report = lambda: "\n".join(p.report() for p in started.values())  # noqa: E731
     assert sim.wait(240) == 0, report()
