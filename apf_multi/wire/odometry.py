@@ -82,6 +82,11 @@ class OdometryBatch:
     twist: F64  # (n, 6): linear x y z, angular x y z
     ok: Mask
 
+    @classmethod
+    def zeros(cls, n: int) -> OdometryBatch:
+        """``n`` rows not decoded (yet)."""
+        return cls(np.zeros(n, np.int64), np.zeros((n, 7)), np.zeros((n, 6)), np.zeros(n, bool))
+
     @property
     def position(self) -> F64:
         return self.pose[:, :3]
@@ -200,10 +205,9 @@ def decode_batch(buf: U8, starts: ArrayLike, lengths: ArrayLike) -> OdometryBatc
     s = np.asarray(starts, dtype=np.int64)
     n_ = np.asarray(lengths, dtype=np.int64)
     n = len(s)
-    out = OdometryBatch(np.zeros(n, np.int64), np.zeros((n, 7)), np.zeros((n, 6)),
-                        np.zeros(n, bool))
     if n == 0:
-        return out
+        return OdometryBatch.zeros(0)
+    out: OdometryBatch | None = None
     little, big, heads = batch_heads(buf, s, n_)
     for order, rows in (("<", little), (">", big)):
         if not rows.any():
@@ -218,8 +222,10 @@ def decode_batch(buf: U8, starts: ArrayLike, lengths: ArrayLike) -> OdometryBatc
         if ok.all():  # the usual case: every message little-endian and well formed
             return OdometryBatch(stamp, pose.astype(np.float64, copy=False),
                                  twist.astype(np.float64, copy=False), ok)
+        if out is None:  # rows of both orders, or refused rows: zeros where not decoded
+            out = OdometryBatch.zeros(n)
         out.stamp_ns[ok] = stamp[ok]
         out.pose[ok] = pose[ok]
         out.twist[ok] = twist[ok]
         out.ok |= ok
-    return out
+    return OdometryBatch.zeros(n) if out is None else out  # None: no plain CDR at all

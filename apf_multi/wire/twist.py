@@ -45,6 +45,11 @@ class TwistBatch:
     twist: F64  # (n, 6): linear x y z, angular x y z
     ok: Mask
 
+    @classmethod
+    def zeros(cls, n: int) -> TwistBatch:
+        """``n`` rows not decoded (yet)."""
+        return cls(np.zeros(n, np.int64), np.zeros((n, 6)), np.zeros(n, bool))
+
     @property
     def linear(self) -> F64:
         return self.twist[:, :3]
@@ -144,9 +149,9 @@ def decode_batch(buf: U8, starts: ArrayLike, lengths: ArrayLike, stamped: bool
     s = np.asarray(starts, dtype=np.int64)
     n_ = np.asarray(lengths, dtype=np.int64)
     n = len(s)
-    out = TwistBatch(np.zeros(n, np.int64), np.zeros((n, 6)), np.zeros(n, bool))
     if n == 0:
-        return out
+        return TwistBatch.zeros(0)
+    out: TwistBatch | None = None
     little, big, heads = batch_heads(buf, s, n_)
     for order, rows in (("<", little), (">", big)):
         if not rows.any():
@@ -160,7 +165,9 @@ def decode_batch(buf: U8, starts: ArrayLike, lengths: ArrayLike, stamped: bool
         vals = take(buf, s + HEADER_SIZE + rel, ok, TWIST_SIZE, order + "f8")
         if ok.all():
             return TwistBatch(stamp, vals.astype(np.float64, copy=False), ok)
+        if out is None:  # rows of both orders, or refused rows: zeros where not decoded
+            out = TwistBatch.zeros(n)
         out.stamp_ns[ok] = stamp[ok]
         out.twist[ok] = vals[ok]
         out.ok |= ok
-    return out
+    return TwistBatch.zeros(n) if out is None else out  # None: no plain CDR at all
