@@ -5,11 +5,13 @@ a bare sqlite3 ``.db3``) and returns a :class:`Source`:
 
 * :class:`McapSource` - the fast path, for indexed MCAP files (chunked, uncompressed or
   zstd / lz4 chunks, as rosbag2, rosbags and ``mcap``'s writers make them, whatever the chunk
-  size): ``mcap``'s reader gives the summary (channels, schemas, counts, chunk indexes,
-  metadata) once per file; each chunk is decompressed once into one buffer per group of
-  chunks and the records of all chunks of a group are walked in lockstep with numpy (one
-  vector step per record position, not one Python step per message), so a bag chunked every
-  0.5 s costs about what a bag of 1 MiB chunks costs;
+  size): the summary (channels, schemas, counts, chunk indexes, metadata) is read once per
+  file with ``struct``; the chunks' Message Index records of the wanted channels give every
+  message's place, all chunks at once, with numpy (files without them: the records of a
+  group's chunks are walked in lockstep, one vector step per record position); the chunks
+  are decompressed, a group of them (:data:`GROUP_BYTES`) at a time, into one reused buffer,
+  so there is no Python step per message, and a bag chunked every 0.5 s costs about what a
+  bag of 1 MiB chunks costs;
 * :class:`RosbagsSource` - the generic path (sqlite3, rosbag2 file/message compression,
   unindexed or unsummarised MCAP): ``rosbags.highlevel.AnyReader``, raw bytes batched.
 
@@ -418,9 +420,6 @@ def _decompress(raw: memoryview, compression: str, size: int) -> bytes | memoryv
 
         return bytes(lz4.frame.decompress(raw))
     raise BagError(f"unsupported MCAP chunk compression {compression!r}")
-
-
-_CHUNK_HEAD = struct.Struct("<BQQQQIi")  # opcode, length, start, end, size, crc, comp len
 
 
 def _decompress_zstd_group(mm: mmap.mmap, index: McapIndex, group: I64, buf: U8
