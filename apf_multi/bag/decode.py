@@ -90,7 +90,8 @@ def _fallback(source: Source, batch: Batch, cols: Columns, ok: np.ndarray,
 
 
 RawMessages = dict[str, list[tuple[int, bytes]]]
-_MAX_PRESIZED_ROWS = 1 << 24  # a bag's message count presizes a topic's arrays up to this
+_MAX_PRESIZED_ROWS = 1 << 20  # a topic's arrays are presized by its message count up to this
+# (a summary that lies costs no more than that; a longer topic grows by doubling)
 
 
 class _TopicColumns:
