@@ -24,10 +24,11 @@ in what the bag lacks:
   to the whole run;
 * **supervisor**: the bag's ``apf_multi.supervisor`` custom_data, else the ``enabled`` key of
   its last ``/supervisor/status``, else the scenario's setting, else unknown;
-* **boosts**: the number of master ``/MASTER/cmd_vel`` messages whose ``linear.x`` differs
-  from the matching ``/MASTER/cmd_vel_nav`` (matched by recording order); with several
-  robots' ``cmd_vel_nav`` (a strategy boosting every robot) the samples at which any
-  differs, as ``apf-multi run`` counts. Without those topics, the last ``boosts`` of
+* **boosts**: the number of master ``/MASTER/cmd_vel`` messages whose ``linear.x`` exceeds
+  that of the matching ``/MASTER/cmd_vel_nav`` (matched by recording order: the strategy
+  raised the planner's speed; a command below it, a governor's cap, is no boost); with
+  several robots' ``cmd_vel_nav`` (a strategy boosting every robot) the samples at which
+  any exceeds, as ``apf-multi run`` counts. Without those topics, the last ``boosts`` of
   ``/supervisor/status``; without that, null, with the reason;
 * **radii, speed limits, stuck rule**: the scenario's; without one, radii are unknown (so
   separations are centre distances and collisions / clearances null), v_max is each
@@ -524,7 +525,8 @@ def _attach_commands(trace: Trace, stamps: IntArray, names: list[str],
         pairs.append(name)
         n = min(len(nav), len(cmd))
         a, b = cmd.linear[:n, 0], nav.linear[:n, 0]
-        differs = (a != b) & ~(np.isnan(a) & np.isnan(b))
+        # a boost RAISES the planner's speed; a command below it (a governor's cap) is none
+        differs = a > b
         differing += int(np.count_nonzero(differs))
         if trace.v_nav is not None:
             trace.v_nav[:, i] = _place(nav.linear[:, 0], nav.msgtype, nav.stamp_ns, stamps)
@@ -533,7 +535,7 @@ def _attach_commands(trace: Trace, stamps: IntArray, names: list[str],
     trace.boosted = flags
     if pairs:
         topics = ", ".join(f"{cmd_vel_nav_topic(n)} vs {cmd_vel_topic(n)}" for n in pairs)
-        # one robot: its differing messages; several: samples with any boost (`run`'s count)
+        # one robot: its raised messages; several: samples with any boost (`run`'s count)
         return (differing if len(pairs) == 1 else int(flags.sum())), f"bag {topics}"
     if status is not None and status.get("boosts", "").isdigit():
         return int(status["boosts"]), f"bag {STATUS_TOPIC} (the last boosts)"

@@ -61,7 +61,13 @@ def _check_trace(rec: R.RecordedRun, result) -> None:
     assert np.array_equal(rec.goals, result.scenario.goals)
     last = len(ref.t) - 1
     assert np.array_equal(tr.v_cmd[:last], ref.v_cmd[:last])
-    assert np.array_equal(tr.v_nav[:last], ref.v_nav[:last])
+    # the planner's speed before the strategy is in the bag for the master only (its
+    # /MASTER/cmd_vel_nav); another robot's (before a governor capped it, say) is not, so
+    # there the bag's v_nav is what was sent
+    m = result.scenario.master_index
+    assert np.array_equal(tr.v_nav[:last, m], ref.v_nav[:last, m])
+    others = [i for i in range(len(tr.names)) if i != m]
+    assert np.array_equal(tr.v_nav[:last, others], tr.v_cmd[:last, others])
 
 
 @pytest.mark.parametrize("fixture", ["tiny", "deadlock"])
