@@ -40,7 +40,6 @@ REPO = HERE.parents[1]
 FLEET = REPO / "config" / "fleets" / "diff_drive.yaml"
 README_MARKER = "<!-- real-robot-commands -->"
 RUN_LIMIT = 60.0  # wall s for the fleet to arrive (headless: about 19 s of driving)
-QOS_DISCOVERY_BOUND = 5.0  # s: the incompatible-QoS event waits for DDS discovery
 LOG_TIME = re.compile(r"^\[(\w+)\] \[(\d+\.\d+)\] \[([^\]]+)\]: (.*)$")
 
 
@@ -296,6 +295,11 @@ def test_killed_base_stops_its_neighbours_and_they_go_on_after_restart(
 
 def test_best_effort_master_odometry_is_reported_by_the_supervisor_within_2_s(
         ros, procs, tmp_path) -> None:
+    """Times are the supervisor's own (its log lines' and its status messages' stamps),
+    so a loaded machine delaying process start or DDS discovery does not count: within 2 s
+    of being up it says there is no master odometry (log and status); the incompatible-QoS
+    event comes when discovery matches the two endpoints (not in the node's hands), and
+    from then on the status and /diagnostics carry it."""
     run = Fleet(procs, tmp_path)
     probe = Probe(run.fleet)
     probe.attach(ros.node("fleet_probe_qos"))
@@ -303,32 +307,40 @@ def test_best_effort_master_odometry_is_reported_by_the_supervisor_within_2_s(
     topic = run.fleet.master.odom_topic
     base = run.start_base(master, "--odom-qos", "best_effort")
     # the base is up (its odometry publisher exists) before the supervisor starts
-    assert ros.wait(lambda: "stand-in" in base.stderr, timeout=20), base.report()
+    assert ros.wait(lambda: "stand-in" in base.stderr, timeout=30), base.report()
     sup = run.start_supervisor()
-    assert ros.wait(lambda: any("RELIABILITY" in m and topic in m
-                                for _, _, _, m in log_lines(sup.stderr))
-                    and any("no master odometry" in m for _, _, _, m in log_lines(sup.stderr))
+
+    def seen() -> str:
+        return (f"statuses (stamp, level, message): {[s[:3] for s in probe.status[-6:]]}\n"
+                f"diagnostics: {probe.diagnostics[-6:]}\n{sup.report()}")
+
+    def logged(text: str) -> list[tuple[float, str]]:
+        return [(t, m) for t, _, _, m in log_lines(sup.stderr) if text in m]
+
+    assert ros.wait(lambda: logged(f"master {master}: ") and logged("no master odometry")
                     and any("no master odometry" in s[2] for s in probe.status),
-                    timeout=20), (probe.status[-2:], sup.report())
-    lines = log_lines(sup.stderr)
-    t0 = lines[0][0]  # the supervisor's first line: it is up
-    qos = next(t for t, sev, _, m in lines if "RELIABILITY" in m and topic in m)
-    silent = next(t for t, sev, _, m in lines if "no master odometry" in m)
+                    timeout=30), ("the supervisor never said it has no master odometry",
+                                  seen())
+    up = logged(f"master {master}: ")[0][0]  # its start-up line: configured, spinning next
+    silent = logged("no master odometry")[0][0]
     first_status = next(t for t, _, m, _ in probe.status if "no master odometry" in m)
-    # never silent: within 2 s the log and the status say there is no master odometry (its
-    # `silence`, 1 s); the QoS event naming the policy comes when DDS discovery has matched
-    # the two endpoints (0.0 - 2.3 s after start measured on the loaded 2-core CI machine)
-    assert silent - t0 <= 2.0 and first_status - t0 <= 2.0, (silent - t0, first_status - t0)
-    assert qos - t0 <= QOS_DISCOVERY_BOUND, (qos - t0, lines[:6])
-    warned = next(m for t, sev, _, m in lines if "RELIABILITY" in m and topic in m)
-    assert "best_effort" in warned, warned  # names the publisher's offer
-    assert ros.wait(lambda: any(lv == 2 and "incompatible QoS" in m and topic in m
-                                for _, lv, m, _ in probe.status), timeout=3), probe.status[-3:]
+    assert silent - up <= 2.0 and first_status - up <= 2.0, \
+        (f"said {silent - up:.2f} s (log) / {first_status - up:.2f} s (status) after it was "
+         "up, not within 2 s", seen())
+    assert ros.wait(lambda: logged("RELIABILITY") and any(
+        lv == 2 and "incompatible QoS" in m and topic in m for _, lv, m, _ in probe.status),
+        timeout=30), ("no incompatible-QoS report", seen())
+    qos, warned = logged("RELIABILITY")[0]
+    assert topic in warned and "best_effort" in warned, warned  # topic, policy, the offer
+    qos_status = next(t for t, lv, m, _ in probe.status if lv == 2 and "incompatible QoS" in m)
+    assert qos_status - qos <= 2.0, (f"status carried the QoS event {qos_status - qos:.2f} s "
+                                     "after it was logged", seen())
     assert ros.wait(lambda: any(n == "supervisor: qos" and lv == 2
-                                for _, n, lv, _ in probe.diagnostics), timeout=3), \
-        probe.diagnostics[-5:]
-    print(f"QoS event logged {qos - t0:.2f} s, 'no master odometry' {silent - t0:.2f} s, "
-          f"status {first_status - t0:.2f} s after the supervisor's first line")
+                                for _, n, lv, _ in probe.diagnostics), timeout=10), \
+        ("no ERROR 'supervisor: qos' on /diagnostics", seen())
+    print(f"up -> 'no master odometry' {silent - up:.2f} s (status {first_status - up:.2f} "
+          f"s); QoS event {qos - up:.2f} s after up (discovery), on the status "
+          f"{qos_status - qos:.2f} s later")
 
 
 # -- README's commands, literally ---------------------------------------------------------
