@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -272,7 +273,14 @@ robots:
                                   lambda m: cmds.append((m.linear.x, m.angular.z)), reliable())
         assert ros.wait(lambda: odom_pub.get_subscription_count() > 0, timeout=30), \
             planner.report()
-        timer = probe.create_timer(0.05, lambda: odom_pub.publish(odometry(0.0, 0.0, 0.0)))
+        # the neighbour is heard too: a planner never drives past a robot it has not heard
+        beta_pub = probe.create_publisher(Odometry, "/beta/odom", reliable())
+
+        def publish() -> None:
+            odom_pub.publish(odometry(0.0, 0.0, 0.0))
+            beta_pub.publish(odometry(0.0, 30.0, 0.0))
+
+        timer = probe.create_timer(0.05, publish)
         # heading 0, goal straight up (+y, the scenario's alpha goal): turn left, v ~ 0
         assert ros.wait(lambda: len(cmds) > 5 and cmds[-1][1] > 1.0, timeout=20), (
             cmds[-5:], planner.report())
@@ -289,3 +297,154 @@ robots:
     finally:
         ros.close()
     assert planner.interrupt(timeout=20) == 0, planner.report()
+
+
+# -- one description of the graph (NodeSpec) for `sim` and the launch file ------------------
+
+LAUNCH_ARGS = {"scenario": str(CASE2), "real_time_factor": "0.0", "supervisor": "true",
+               "record": "true", "cmd_vel_stamped": "false", "simulator": "true",
+               "control_rate": "20.0"}
+
+
+def _launch_module():
+    """launch/apf_multi.launch.py imported as it is (no launch package here: its launch
+    imports are guarded, the spec builder needs none)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("apf_multi_launch_plain",
+                                                  REPO / "launch" / "apf_multi.launch.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_launch_file_starts_the_node_specs_of_sim() -> None:
+    """The launch file's nodes are :func:`node_specs` of its arguments: the same planner
+    wiring as ``sim`` hosts (strategy, lockstep, the master's cmd_vel_nav, /robot_poses)."""
+    from apf_multi.core.scenario import load_scenario
+    from apf_multi.nodes.graph import GraphOptions, node_specs
+
+    specs = _launch_module().node_specs_for(LAUNCH_ARGS)
+    scenario = load_scenario(CASE2)
+    options = GraphOptions.from_text(LAUNCH_ARGS, exit_when_done=False)
+    assert specs == node_specs(scenario, options)
+    assert [(s.executable, s.name, s.namespace) for s in specs] == [
+        ("sim", None, ""), ("planner", "planner", "/robot1"), ("planner", "planner", "/robot2"),
+        ("supervisor", "supervisor", ""), ("recorder", "recorder", "")]
+    sim, planner1, planner2 = specs[:3]
+    assert sim.parameters["planners"] is False and sim.parameters["real_time_factor"] == 0.0
+    assert planner1.parameters["cmd_vel_topic"] == "cmd_vel_nav"  # robot1 is the master
+    assert planner2.parameters["cmd_vel_topic"] == "cmd_vel"
+    assert all(p.parameters["lockstep"] and p.parameters["robot_poses_topic"] == "/robot_poses"
+               and p.parameters["use_sim_time"] for p in (planner1, planner2))
+    real = _launch_module().node_specs_for(LAUNCH_ARGS | {"simulator": "false"})
+    assert [s.executable for s in real] == ["planner", "planner", "supervisor", "recorder"]
+    assert not any(s.parameters["use_sim_time"] or s.parameters.get("robot_poses_topic")
+                   for s in real)
+
+
+@pytest.mark.timeout(60)
+def test_sim_hosts_each_node_spec_as_specified(tmp_path) -> None:
+    """``sim`` in one process: one node per spec, with the spec's name, namespace and every
+    parameter value (the simulator: :func:`simulator_parameters` of its spec)."""
+    import rclpy
+
+    from apf_multi.core.scenario import load_scenario
+    from apf_multi.nodes.bringup import host
+    from apf_multi.nodes.graph import GraphOptions, node_specs, simulator_parameters
+
+    scenario = load_scenario(CASE2)
+    options = GraphOptions.from_parameters({"scenario": str(CASE2), "real_time_factor": 0.0,
+                                            "bag_dir": str(tmp_path / "bag")})
+    rclpy.init(args=[])  # host() makes its nodes on the default context, as sim does
+    hosted = []
+    try:
+        for spec in node_specs(scenario, options):
+            node = host(spec, scenario)
+            hosted.append(node)
+            want = (simulator_parameters(spec, scenario) if spec.executable == "sim"
+                    else spec.parameters)
+            assert node.get_name() == (spec.name or "simulator")
+            assert node.get_namespace() == (spec.namespace or "/")
+            for key, value in want.items():
+                assert node.get_parameter(key).value == value, (spec.executable, key)
+        assert len(hosted) == 5
+    finally:
+        for node in hosted:
+            node.destroy_node()
+        rclpy.shutdown()
+
+
+# -- the simulator publishing a fleet's pose sources ---------------------------------------
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("example", ["nav2", "mocap", "diff_drive"])
+def test_simulator_publishes_what_a_fleet_would(procs, tmp_path, example) -> None:
+    """``sim -p fleet:=FILE`` (the bare simulator): nav2: ``/NAME/amcl_pose``
+    (PoseWithCovarianceStamped in ``map``) stamped like each odometry sample; mocap: one
+    PoseArray in ``map``, best effort for a tracker's subscribers; diff_drive: TwistStamped
+    in, odometry on ``/NAME/diff_drive_controller/odom`` in ``NAME/odom`` starting at
+    (0, 0, 0), i.e. relative to the robot's ``odom_origin``."""
+    import math
+
+    from geometry_msgs.msg import PoseArray, PoseWithCovarianceStamped, Twist, TwistStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from apf_multi.fleet import load_fleet
+
+    path = REPO / "config" / "fleets" / f"{example}.yaml"
+    fleet = load_fleet(path)
+    ros = Ros()
+    try:
+        probe = ros.node("fleet_probe")
+        odom: dict[str, list] = {r.name: [] for r in fleet.robots}
+        poses: dict[str, list] = {r.name: [] for r in fleet.robots}
+        tracked: list = []
+        for r in fleet.robots:
+            probe.create_subscription(Odometry, r.odom_topic,
+                                      lambda m, n=r.name: odom[n].append(m), reliable(100))
+            if fleet.pose_source == "localization":
+                probe.create_subscription(PoseWithCovarianceStamped, r.pose_topic,
+                                          lambda m, n=r.name: poses[n].append(m), reliable(100))
+        if fleet.pose_source == "mocap":
+            probe.create_subscription(PoseArray, fleet.poses_topic, tracked.append,
+                                      QoSProfile(depth=100,
+                                                 reliability=ReliabilityPolicy.BEST_EFFORT))
+        commands = [probe.create_publisher(TwistStamped if r.stamped else Twist,
+                                           r.cmd_vel_topic, reliable()) for r in fleet.robots]
+        sim = procs([sys.executable, "-m", "apf_multi.nodes.bringup", *_ros_args(
+            fleet=path, planners=False, supervisor=False, record=False, exit_when_done=False,
+            cmd_timeout=0.0, real_time_factor=2.0)], dict(os.environ), "sim")
+        assert ros.wait(lambda: all(len(v) >= 5 for v in odom.values()), 60), sim.report()
+        assert all(pub.get_subscription_count() > 0 for pub in commands)
+        ros.spin_for(0.3)
+    finally:
+        ros.close()
+    for r in fleet.robots:
+        first = odom[r.name][0]
+        assert first.header.frame_id == r.odom_frame, first.header
+        assert first.child_frame_id == r.base_frame, first.child_frame_id
+        p = first.pose.pose.position
+        if example == "diff_drive":  # each base starts at (0, 0, 0) of its own odom frame
+            assert math.hypot(p.x, p.y) < 1e-9, (r.name, p)
+        else:
+            start = fleet.scenario.starts[fleet.names.index(r.name)]
+            assert math.hypot(p.x - start[0], p.y - start[1]) < 1e-9, (r.name, p, start)
+        stamps = {_ns(m.header.stamp) for m in odom[r.name]}
+        if fleet.pose_source == "localization":
+            got = poses[r.name]
+            assert got and all(m.header.frame_id == fleet.frame for m in got)
+            # stamped like the odometry (the last few may not have their odometry here yet)
+            assert len(got) >= 3 and {_ns(m.header.stamp) for m in got[:-3]} <= stamps
+        else:
+            assert not poses[r.name]
+    if fleet.pose_source == "mocap":
+        assert tracked and all(m.header.frame_id == fleet.frame
+                               and len(m.poses) == len(fleet.robots) for m in tracked)
+    assert sim.interrupt(20) == 0, sim.report()
+
+
+def _ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
