@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 import struct
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -56,6 +57,7 @@ from apf_multi.fleet.supervisor import (
     Placement,
     SupervisorConfig,
     SupervisorLogic,
+    governor_for,
     output_stamp,
 )
 from apf_multi.nodes import Rejections
@@ -77,6 +79,7 @@ from apf_multi.wire.poses import decode_pose_array, decode_pose_stamped
 from apf_multi.wire.twist import CommandEncoder
 
 CHECK_PERIOD = 0.1  # s, wall: how often the inputs' silence is looked at
+REJECTED_RECENT = 10.0  # s, wall: rejected input this recent makes /diagnostics WARN
 
 
 @dataclass(frozen=True)
@@ -184,6 +187,7 @@ class SupervisorNode(Managed, Rejections, Node):
         self._wire_up()
         self.logic: SupervisorLogic | None = None
         self._entities: list[Any] = []
+        self._last_rejected = -math.inf
         self._init_rejections()
         self._init_managed(bool(head[MANAGED_PARAM]))
 
@@ -246,7 +250,8 @@ class SupervisorNode(Managed, Rejections, Node):
             progress_window=p["progress_window"], silence=p["silence"],
             pose_topic=pose_topic,
             pose_kind="odometry" if self.pose_source == "odom" else "pose",
-            input_topic=self.input_topic, output_topic=self.output_topic, relay=self.relay)
+            input_topic=self.input_topic, output_topic=self.output_topic, relay=self.relay,
+            governor=governor_for(self.scenario, self.names))
 
     # -- lifecycle ------------------------------------------------------------------------
 
@@ -283,13 +288,14 @@ class SupervisorNode(Managed, Rejections, Node):
                     lambda data, i=i: self._on_pose(i, data), w.pose_qos, raw=True))
             add(self.create_subscription(PoseStamped, f"/{self.names[i]}/goal_pose",
                                          lambda msg, i=i: self._on_goal(i, msg),
-                                         conv_reliable()))
+                                         _reliable()))
         if self.pose_source == "mocap":
             add(self.qos.create_subscription(PoseArray, self.poses_topic, self._on_poses,
                                              self.poses_qos, raw=True))
         self.status_msg_type = conv.status_type()
+        # transient local: a monitor started later still gets the current status at once
         self.status_pub = self.create_publisher(self.status_msg_type, self.p["status_topic"],
-                                                conv_reliable())
+                                                _reliable(latched=True))
         add(self.status_pub)
         add(self.create_timer(1.0 / self.p["status_rate"], self.publish_status))
         add(self.create_timer(CHECK_PERIOD, self._check, clock=steady))
@@ -413,7 +419,7 @@ class SupervisorNode(Managed, Rejections, Node):
             logic.on_speed(i, o.v)
             return
         self._pose_result(i, w.odom_topic,
-                          logic.on_odom(i, placed[0], placed[1], o.v, o.stamp_ns))
+                          logic.on_odom(i, placed[0], placed[1], o.v, o.stamp_ns, placed[2]))
 
     def _on_pose(self, i: int, data: bytes) -> None:
         """Localization: PoseWithCovarianceStamped (its pose laid out as PoseStamped's): a
@@ -446,8 +452,8 @@ class SupervisorNode(Managed, Rejections, Node):
             logic.reject(self.mi, str(exc))
             return
         for i, row in enumerate(self.pose_rows):
-            self._pose_result(i, self.poses_topic,
-                              logic.on_pose(i, float(pose[row, 0]), float(pose[row, 1]), stamp))
+            self._pose_result(i, self.poses_topic, logic.on_pose(
+                i, float(pose[row, 0]), float(pose[row, 1]), stamp, float(pose[row, 2])))
 
     def _pose_result(self, i: int, topic: str, reason: str | None) -> None:
         logic = self.logic
@@ -474,17 +480,17 @@ class SupervisorNode(Managed, Rejections, Node):
         if logic is None:
             return
         try:
-            v, _, stamp = conv.command_from_cdr(data, self.stamped)
+            v, w, stamp = conv.command_from_cdr(data, self.stamped)
         except conv.BadMessage as exc:
             self._reject(self.input_topic, str(exc))
             return
-        decision = logic.on_command(v, stamp)
+        decision = logic.on_command(v, stamp, w)
         if not self.active:  # a managed node that is inactive: the base stays stopped
             out = self.zero.encode(0.0, 0.0, self._now_ns())
         else:
             # the planner's message itself, its linear speed replaced when boosted
-            out = conv.set_command_cdr(data, self.stamped, decision.v) if decision.boosted \
-                else data
+            out = conv.set_command_cdr(data, self.stamped, decision.v) \
+                if decision.v != v else data
             if self.stamped:
                 out = restamp(out, output_stamp(stamp, self._now_ns(), self.sim_time))
         self._open_output().publish(out)
@@ -494,9 +500,12 @@ class SupervisorNode(Managed, Rejections, Node):
             self.publish_status()
 
     def _check(self) -> None:
-        if self.logic is not None and self.logic.check():
+        if self.logic is None:
+            return
+        changed = self.logic.check()
+        self._flush()  # the log says it first, then the status
+        if changed:
             self.publish_status()
-        self._flush()
 
     def _flush(self) -> None:
         """Log what the logic has to say."""
@@ -585,16 +594,26 @@ class SupervisorNode(Managed, Rejections, Node):
                               Level.OK if self.active else Level.WARN, self.lifecycle_state,
                               self.master, state=self.lifecycle_state))
         if self.rejected:
-            out.append(status(f"{self.get_name()}: rejected input", Level.WARN,
-                              f"{sum(self.rejected.values())} message(s) rejected", self.master,
+            recent = time.monotonic() - self._last_rejected <= REJECTED_RECENT
+            out.append(status(f"{self.get_name()}: rejected input",
+                              Level.WARN if recent else Level.OK,
+                              f"{sum(self.rejected.values())} message(s) rejected so far"
+                              + (f", the last {REJECTED_RECENT:g} s ago or less" if recent
+                                 else ""), self.master,
                               **{k: v for k, v in self.rejected.items()}))
         return out
 
+    def _reject(self, topic: str, reason: str) -> None:
+        super()._reject(topic, reason)
+        self._last_rejected = time.monotonic()
 
-def conv_reliable() -> Any:
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+def _reliable(latched: bool = False) -> Any:
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                      else DurabilityPolicy.VOLATILE)
 
 
 def restamp(data: bytes, stamp_ns: int) -> bytes:
