@@ -37,9 +37,27 @@ class Limits:
     alpha_max: FloatArray
 
 
+_TWO_PI = 2.0 * np.pi
+WRAP_BY_PARTS = 64
+"""From this many angles up, :func:`wrap_angle` takes the floating modulo by parts: it is
+slow, and within two turns of the range it is one exact step (``fmod`` of a number smaller
+than the divisor is the number; Sterbenz: ``x - 2 pi`` is exact for ``x`` in ``[2 pi,
+4 pi)``), so the result is the same to the bit."""
+
+
 def wrap_angle(angle: FloatArray) -> FloatArray:
     """Wrap to [-pi, pi)."""
-    return (angle + np.pi) % (2.0 * np.pi) - np.pi
+    shifted = angle + np.pi
+    if np.size(shifted) < WRAP_BY_PARTS:
+        small: FloatArray = shifted % _TWO_PI - np.pi
+        return small
+    low, high = shifted < 0.0, shifted >= _TWO_PI
+    wrapped = np.where(low, shifted + _TWO_PI, np.where(high, shifted - _TWO_PI, shifted))
+    far = (shifted < -_TWO_PI) | (shifted >= 2.0 * _TWO_PI)
+    if far.any():
+        wrapped[far] = shifted[far] % _TWO_PI
+    out: FloatArray = wrapped - np.pi
+    return out
 
 
 def force_to_command(

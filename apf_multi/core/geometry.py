@@ -226,12 +226,11 @@ def obstacle_pairs(
     Bounding circles prune the pairs first, so only nearby obstacles are measured exactly.
     """
     if obstacles.count == 0 or len(positions) == 0:
-        empty = np.zeros(0, dtype=np.int64)
-        return ObstaclePairs(empty, empty, np.zeros(0), np.zeros((0, 2)))
+        return _NO_PAIRS
     caps = obstacles.capsules
-    delta = positions[:, None, :] - caps.centroid[None, :, :]
-    near = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2) - caps.bound[None, :] - radii[:, None]
-    robot, obstacle = np.nonzero(near <= cutoff)
+    robot, obstacle = _near_pairs(positions, radii, caps, cutoff)
+    if not len(robot):
+        return _NO_PAIRS
     surface, normal = surface_distance(as_complex(positions[robot])[:, None],
                                        *caps.take(obstacle))
     clearance = surface - radii[robot]
@@ -239,6 +238,38 @@ def obstacle_pairs(
     normal = normal[keep]
     return ObstaclePairs(robot[keep], obstacle[keep], clearance[keep],
                          np.column_stack([normal.real, normal.imag]))
+
+
+_EMPTY_INDEX = np.zeros(0, dtype=np.int64)
+_NO_PAIRS = ObstaclePairs(_EMPTY_INDEX, _EMPTY_INDEX, np.zeros(0), np.zeros((0, 2)))
+for _array in (_NO_PAIRS.robot, _NO_PAIRS.clearance, _NO_PAIRS.normal):
+    _array.flags.writeable = False
+
+GRID_PAIRS = 4096
+"""Above this many robot x obstacle pairs (and a finite cut-off), a grid over the bounding
+circles finds the candidate pairs instead of measuring every one."""
+
+
+def _near_pairs(positions: FloatArray, radii: FloatArray, caps: Capsules, cutoff: float
+                ) -> tuple[IntArray, IntArray]:
+    """The (robot, obstacle) pairs whose bounding circles come within ``cutoff``, in
+    row-major order (robot, then obstacle: the order every sum over them runs in)."""
+    n, o = len(positions), len(caps.bound)
+    if n * o <= GRID_PAIRS or not np.isfinite(cutoff):
+        delta = positions[:, None, :] - caps.centroid[None, :, :]
+        near = (np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2) - caps.bound[None, :]
+                - radii[:, None])
+        robot, obstacle = np.nonzero(near <= cutoff)
+        return robot, obstacle
+    # a pair within the cut-off has its centres at most `reach` apart: adjacent cells
+    reach = cutoff + float(caps.bound.max()) + float(radii.max())
+    robot, obstacle = grid_cross_pairs(positions, caps.centroid, reach * (1.0 + 1e-9) + 1e-9)
+    delta = positions[robot] - caps.centroid[obstacle]
+    near = np.sqrt(delta[:, 0] ** 2 + delta[:, 1] ** 2) - caps.bound[obstacle] - radii[robot]
+    keep = near <= cutoff
+    robot, obstacle = robot[keep], obstacle[keep]
+    order = np.argsort(robot * o + obstacle)
+    return robot[order], obstacle[order]
 
 
 def surface_distance(
@@ -320,31 +351,65 @@ def robot_pairs(positions: FloatArray, radii: FloatArray, cutoff: float) -> Robo
 _HALF_NEIGHBOURHOOD = ((0, 0), (1, -1), (1, 0), (1, 1), (0, 1))
 
 
+def _cell_keys(points: FloatArray, cell: float) -> tuple[IntArray, int]:
+    """Grid cell keys of ``points`` (side ``cell``) and the stride between columns (one
+    empty cell of margin on every side, so neighbour keys never wrap)."""
+    ij = np.floor(points / cell).astype(np.int64)
+    ij -= ij.min(axis=0) - 1
+    stride = int(ij[:, 1].max()) + 3
+    return ij[:, 0] * stride + ij[:, 1], stride
+
+
+def _in_cells(target: IntArray, by_target: IntArray, sorted_key: IntArray, order: IntArray,
+              span: int = 0) -> tuple[IntArray, IntArray]:
+    """For each query ``i``, the points whose cell key is in ``target[i] .. target[i] +
+    span``: ``(query, point)`` index pairs, queries in index order (``order`` sorts the
+    points' keys into ``sorted_key``; ``by_target`` sorts the targets: searching them in
+    order is several times faster than in any order)."""
+    start = np.empty(len(target), dtype=np.int64)
+    stop = np.empty(len(target), dtype=np.int64)
+    queries = target[by_target]
+    start[by_target] = np.searchsorted(sorted_key, queries, side="left")
+    stop[by_target] = np.searchsorted(sorted_key, queries + span if span else queries,
+                                      side="right")
+    counts = stop - start
+    total = int(counts.sum())
+    if total == 0:
+        return _EMPTY_INDEX, _EMPTY_INDEX
+    owner = np.repeat(np.arange(len(target)), counts)
+    offsets = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+    return owner, order[np.repeat(start, counts) + offsets]
+
+
+def grid_cross_pairs(points: FloatArray, centers: FloatArray, cell: float
+                     ) -> tuple[IntArray, IntArray]:
+    """Pairs ``(point, center)`` in the same or adjacent grid cells of side ``cell`` (each
+    once, in no particular order). The three cells of a column next to each other have
+    consecutive keys: one key range per column."""
+    keys, stride = _cell_keys(np.concatenate([points, centers]), cell)
+    point_key, center_key = keys[: len(points)], keys[len(points):]
+    order = np.argsort(center_key, kind="stable")
+    sorted_key = center_key[order]
+    by_key = np.argsort(point_key, kind="stable")
+    found = [_in_cells(point_key + dx * stride - 1, by_key, sorted_key, order, span=2)
+             for dx in (-1, 0, 1)]
+    return (np.concatenate([f[0] for f in found]), np.concatenate([f[1] for f in found]))
+
+
 def grid_candidate_pairs(positions: FloatArray, cell: float) -> tuple[IntArray, IntArray]:
     """Pairs ``i != j`` of points in the same or adjacent grid cells of side ``cell``.
 
     Points are sorted by cell key; each point looks up the index range of five neighbour
     cells (half of the 3x3 block, so each pair appears once) with ``searchsorted``.
     """
-    n = len(positions)
-    ij = np.floor(positions / cell).astype(np.int64)
-    ij -= ij.min(axis=0) - 1
-    stride = int(ij[:, 1].max()) + 3
-    key = ij[:, 0] * stride + ij[:, 1]
+    key, stride = _cell_keys(positions, cell)
     order = np.argsort(key, kind="stable")
     sorted_key = key[order]
     firsts, seconds = [], []
     for dx, dy in _HALF_NEIGHBOURHOOD:
-        target = key + dx * stride + dy
-        start = np.searchsorted(sorted_key, target, side="left")
-        stop = np.searchsorted(sorted_key, target, side="right")
-        counts = stop - start
-        total = int(counts.sum())
-        if total == 0:
+        owner, other = _in_cells(key + dx * stride + dy, order, sorted_key, order)
+        if not len(owner):
             continue
-        owner = np.repeat(np.arange(n), counts)
-        offsets = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
-        other = order[np.repeat(start, counts) + offsets]
         if dx == 0 and dy == 0:
             keep = owner < other
             owner, other = owner[keep], other[keep]

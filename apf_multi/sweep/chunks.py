@@ -45,7 +45,7 @@ Row = dict[str, str]
 RunKey = tuple[str, str, str, str]
 """(family, n, strategy, seed) as text: what identifies a run in ``results.csv``."""
 
-MAX_CHUNK_SEEDS = 16
+MAX_CHUNK_SEEDS = 64
 """Upper bound on the seeds of one chunk (a chunk of the door family is ~1 s of work)."""
 
 

@@ -58,3 +58,24 @@ def test_unicycle_integrates_a_circle():
         pose = integrate_unicycle(pose, np.array([1.0]), np.array([1.0]), 2 * np.pi / 1000)
     assert np.allclose(pose[0, :2], 0.0, atol=1e-5)
     assert abs(wrap_angle(pose[0, 2])) < 1e-9
+
+
+def test_wrap_angle_by_parts_is_the_plain_modulo_to_the_bit():
+    """Large arrays take the modulo by parts (exact within two turns); every value, sign of
+    zero, NaN and infinity equal the plain ``(a + pi) % 2pi - pi``."""
+    import warnings
+
+    from apf_multi.core.control import WRAP_BY_PARTS, wrap_angle
+
+    rng = np.random.default_rng(0)
+    edges = [-np.pi, np.pi, 0.0, -0.0, -3 * np.pi, 3 * np.pi, np.nextafter(-np.pi, 0.0),
+             np.nextafter(np.pi, 4.0), np.nextafter(3 * np.pi, 0.0), -1e-300, np.nan, np.inf]
+    for scale in (0.5, 1.0, 3.0, 7.0, 1e6):
+        x = np.concatenate([rng.uniform(-scale * np.pi, scale * np.pi, 5000), edges])
+        assert x.size >= WRAP_BY_PARTS
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # inf % 2pi is NaN, both ways
+            want = (x + np.pi) % (2.0 * np.pi) - np.pi
+            got = wrap_angle(x)
+        assert np.array_equal(got, want, equal_nan=True)
+        assert np.array_equal(np.signbit(got), np.signbit(want))

@@ -179,3 +179,29 @@ def test_potential_grid_shape_and_minimum_at_goal():
     assert u.shape == (33, 41)
     iy, ix = np.unravel_index(np.argmin(u), u.shape)
     assert (xs[ix], ys[iy]) == (2.0, 2.0)
+
+
+def test_obstacle_pairs_through_the_grid_equal_the_dense_pass(monkeypatch):
+    """Many robots x obstacles find candidates on a grid of bounding circles; the pairs, in
+    the same order, and their clearances and normals equal the dense pass's to the bit."""
+    from apf_multi.core import geometry
+    from apf_multi.core.geometry import Obstacles, box_polygon, obstacle_pairs
+
+    rng = np.random.default_rng(3)
+    for _ in range(8):
+        n, m, side = int(rng.integers(100, 800)), int(rng.integers(20, 200)), 150.0
+        pos, radii = rng.uniform(0, side, (n, 2)), rng.uniform(0.1, 1.0, n)
+        circles = [((float(x), float(y)), float(r)) for x, y, r in
+                   zip(*rng.uniform(0, side, (2, m // 2)), rng.uniform(0.2, 3, m // 2),
+                       strict=True)]
+        boxes = [box_polygon(tuple(rng.uniform(0, side, 2)), tuple(rng.uniform(0.5, 6, 2)),
+                             float(rng.uniform(0, 3))) for _ in range(m - m // 2)]
+        obstacles, cutoff = Obstacles.build(circles, boxes), float(rng.uniform(0.1, 8.0))
+        assert n * m > geometry.GRID_PAIRS
+        grid = obstacle_pairs(pos, radii, obstacles, cutoff)
+        with monkeypatch.context() as patch:
+            patch.setattr(geometry, "GRID_PAIRS", 10**12)
+            dense = obstacle_pairs(pos, radii, obstacles, cutoff)
+        assert len(dense.robot) > 0
+        for name in ("robot", "obstacle", "clearance", "normal"):
+            assert np.array_equal(getattr(grid, name), getattr(dense, name)), name
