@@ -3,7 +3,13 @@
 1. vectorized forces vs. a per-pair loop written the textbook way, 50 robots x 50 obstacles;
 2. headless case 2: simulated seconds per wall-clock second;
 3. large fleets in random clutter at a 0.02 s step: 200 robots x 100 obstacles and
-   1000 robots x 200 obstacles, in multiples of real time.
+   1000 robots x 200 obstacles, in multiples of real time;
+4. a sweep's runs (door family, 2 robots, 32 seeds, strategy ``none``): stepped together
+   by :func:`~apf_multi.core.runner.run_batch` against one after the other with
+   :func:`~apf_multi.core.runner.run` (the traces are checked equal to the bit).
+
+Targets are issue 13's (case 2 at 2000x real time, 1000 robots x 200 obstacles at 20x); a
+row below its target says so. The ir-sim comparison is ``benchmarks/bench_sweep.py``'s.
 
 Run: ``python benchmarks/bench_core.py`` (``--quick`` for fewer repetitions).
 """
@@ -19,9 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
+from apf_multi.core.families import generate
 from apf_multi.core.fields import Gains, forces
 from apf_multi.core.geometry import Obstacles, box_polygon
-from apf_multi.core.runner import run
+from apf_multi.core.runner import run, run_batch
 from apf_multi.core.scenario import load_scenario, parse_scenario
 
 REPO = Path(__file__).resolve().parents[1]
@@ -148,23 +155,42 @@ def main() -> None:
                    key=lambda r: r.wall_time)
         sim = float(best.trace.t[-1])
         rows.append((f"headless case 2, supervisor {'on' if sup else 'off'}: sim / wall",
-                     f"{sim:.1f} s / {best.wall_time:.3f} s", sim / best.wall_time, 500.0))
+                     f"{sim:.1f} s / {best.wall_time:.3f} s", sim / best.wall_time, 2000.0))
 
     # 3. large fleets in clutter at 0.02 s
-    for n_r, n_o, target, steps in ((200, 100, 20.0, 500), (1000, 200, 2.0, 100)):
+    for n_r, n_o, target, steps in ((200, 100, 20.0, 500), (1000, 200, 20.0, 250)):
         scenario = parse_scenario(clutter(n_r, n_o, seed=7, step=0.02, duration=steps * 0.02))
-        result = run(scenario, stop_when_arrived=False)
+        result = min((run(scenario, stop_when_arrived=False) for _ in range(max(1, reps // 2))),
+                     key=lambda r: r.wall_time)
         sim = float(result.trace.t[-1])
         rows.append((f"{n_r} robots x {n_o} obstacles, 0.02 s step: sim / wall",
                      f"{sim:.1f} s / {result.wall_time:.3f} s", sim / result.wall_time, target))
 
+    # 4. a sweep's runs, batched against one by one (best of a few; the same traces)
+    scenarios = [parse_scenario(generate("door", seed=seed, strategy="none"))
+                 for seed in range(32)]
+    t_alone = t_batch = math.inf
+    for _ in range(max(1, reps // 2)):
+        t0 = time.perf_counter()
+        alone = [run(s, stop_on_deadlock=10.0) for s in scenarios]
+        t_alone = min(t_alone, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        batched = run_batch(scenarios, stop_on_deadlock=10.0)
+        t_batch = min(t_batch, time.perf_counter() - t0)
+    for a, b in zip(alone, batched, strict=True):
+        assert np.array_equal(a.trace.pose, b.trace.pose), "batched and alone runs differ"
+    steps = sum(len(r.trace.t) for r in alone)
+    rows.append(("door, 32 seeds, none: one by one / batched (run_batch)",
+                 f"{t_alone:.2f} s / {t_batch:.2f} s ({steps} steps)", t_alone / t_batch, 1.0))
+
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, numpy {np.__version__}")
-    print(f"| {'measure':62s} | {'times':24s} | ratio | target |")
-    print(f"|{'-' * 64}|{'-' * 26}|------:|-------:|")
+    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"| {'measure':62s} | {'times':32s} | ratio | target |")
+    print(f"|{'-' * 64}|{'-' * 34}|------:|-------:|")
     for name, times, ratio, target in rows:
         mark = "" if ratio >= target else " (below target)"
-        print(f"| {name:62s} | {times:24s} | {ratio:5.0f}x | {target:5.0f}x |{mark}")
+        print(f"| {name:62s} | {times:32s} | {ratio:5.1f}x | {target:5.0f}x |{mark}")
 
 
 if __name__ == "__main__":
