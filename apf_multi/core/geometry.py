@@ -272,6 +272,14 @@ def _near_pairs(positions: FloatArray, radii: FloatArray, caps: Capsules, cutoff
     return robot[order], obstacle[order]
 
 
+@lru_cache(maxsize=256)
+def _row_starts(rows: int, k: int) -> IntArray:
+    """Flat index of the first element of each row of ``k`` (read only, shared)."""
+    out = np.arange(rows) * k
+    out.flags.writeable = False
+    return out
+
+
 def surface_distance(
     p: ComplexArray,
     start: ComplexArray,
@@ -296,10 +304,10 @@ def surface_distance(
     if k == 1:
         best, d = diff[..., 0], dist[..., 0]
     else:
-        flat = np.argmin(dist.reshape(-1, k), axis=1)
-        flat += np.arange(flat.size) * k
-        best = diff.reshape(-1)[flat].reshape(dist.shape[:-1])
-        d = dist.reshape(-1)[flat].reshape(dist.shape[:-1])
+        nearest = dist.argmin(axis=-1)
+        flat = nearest.reshape(-1) + _row_starts(nearest.size, k)
+        best = diff.reshape(-1)[flat].reshape(nearest.shape)
+        d = dist.reshape(-1)[flat].reshape(nearest.shape)
     sign = np.where((prod.imag + inside_pad).min(axis=-1) >= 0.0, -1.0, 1.0)
     return sign * d - radius, best * (sign / np.maximum(d, _EPS))
 

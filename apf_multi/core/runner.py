@@ -339,22 +339,36 @@ class Simulation:
         return self.batch.trace(0)
 
 
+_Group = tuple[list[int] | None, Obstacles | ObstacleStack, Gains]
+"""Runs planned in one pass (None: every run of the batch), what they plan with."""
+
+
 class _Planner:
     """The field's pass over the runs of a batch: runs whose obstacles stack and whose gains
-    are equal share one dense pass; any other run (or a batch of one) is planned alone."""
+    are equal share one dense pass; any other run (or a batch of one) is planned alone.
+    The grouping is kept while every run plans with the same objects as the step before."""
 
     def __init__(self) -> None:
-        self._stacks: dict[tuple[int, ...], tuple[list[Obstacles], ObstacleStack]] = {}
+        self._seen: tuple[int, ...] = ()
+        self._groups: list[_Group] = []
+        self._keep: list[object] = []  # the objects whose ids _seen holds
 
-    def stacked(self, obstacles: list[Obstacles]) -> ObstacleStack:
-        key = tuple(id(o) for o in obstacles)
-        hit = self._stacks.get(key)
-        if hit is None:
-            if len(self._stacks) > 64:
-                self._stacks.clear()
-            hit = (obstacles, ObstacleStack.of(obstacles))  # keeps the objects (their ids)
-            self._stacks[key] = hit
-        return hit[1]
+    def _plan(self, preps: list[tuple[Obstacles, Gains, ComplexArray | None]], n: int
+              ) -> list[_Group]:
+        by_key: dict[tuple[Any, ...], list[int]] = {}
+        for j, (obstacles, gains, _) in enumerate(preps):
+            dense = n <= DENSE_ROBOT_LIMIT and n * obstacles.elements <= DENSE_ELEMENTS
+            key = (stack_key(obstacles), gains) if dense else ("alone", j)
+            by_key.setdefault(key, []).append(j)
+        groups: list[_Group] = []
+        for key, rows in by_key.items():
+            first_obstacles, gains = preps[rows[0]][0], preps[rows[0]][1]
+            if key[0] == "alone":
+                groups.append((rows, first_obstacles, gains))
+            else:
+                stack = ObstacleStack.of([preps[j][0] for j in rows])
+                groups.append((None if len(rows) == len(preps) else rows, stack, gains))
+        return groups
 
     def forces(self, seen: FloatArray, goals: FloatArray, radii: FloatArray,
                preps: list[tuple[Obstacles, Gains, ComplexArray | None]]) -> ComplexArray:
@@ -363,30 +377,28 @@ class _Planner:
         if runs == 1:
             obstacles, gains, extra = preps[0]
             return _field(seen[0], goals[0], radii[0], obstacles, gains, extra)[None]
-        groups: dict[tuple[Any, ...], list[int]] = {}
-        for j, (obstacles, gains, _) in enumerate(preps):
-            dense = (n <= DENSE_ROBOT_LIMIT
-                     and n * obstacles.elements <= DENSE_ELEMENTS)
-            key = (stack_key(obstacles), gains) if dense else ("alone", j)
-            groups.setdefault(key, []).append(j)
-        force = np.empty((runs, n), dtype=complex)
-        for key, rows in groups.items():
-            if key[0] == "alone":
-                (j,) = rows
-                obstacles, gains, extra = preps[j]
-                force[j] = _field(seen[j], goals[j], radii[j], obstacles, gains, extra)
-                continue
-            gains = preps[rows[0]][1]
-            if len(rows) == runs:
-                at: slice | list[int] = slice(None)
-            else:
-                at = rows
-            stack = self.stacked([preps[j][0] for j in rows])
-            force[at] = _field(seen[at], goals[at], radii[at], stack, gains, None)
-            for j in rows:
-                extra = preps[j][2]
-                if extra is not None:
-                    force[j] = force[j] + extra
+        ids = tuple(id(x) for prep in preps for x in prep[:2])
+        if ids != self._seen:
+            self._groups = self._plan(preps, n)
+            self._seen, self._keep = ids, [x for prep in preps for x in prep[:2]]
+        if len(self._groups) == 1 and self._groups[0][0] is None:
+            _, stack, gains = self._groups[0]
+            force = _field(seen, goals, radii, stack, gains, None)
+        else:
+            force = np.empty((runs, n), dtype=complex)
+            for rows, group_obstacles, group_gains in self._groups:
+                if isinstance(group_obstacles, Obstacles):  # alone: as run() plans it
+                    (j,) = rows or (0,)
+                    force[j] = _field(seen[j], goals[j], radii[j], group_obstacles,
+                                      group_gains, None)
+                else:
+                    at = slice(None) if rows is None else rows
+                    force[at] = _field(seen[at], goals[at], radii[at], group_obstacles,
+                                       group_gains, None)
+        for j, prep in enumerate(preps):
+            extra = prep[2]
+            if extra is not None:
+                force[j] = force[j] + extra
         return force
 
 
@@ -466,8 +478,9 @@ def _lockstep(scenarios: list[Scenario], supervisor: bool | None, max_steps: int
         v_nav = v.copy()
         boosted = np.zeros(len(live), dtype=bool)
         for j, f in enumerate(live):
-            boosted[j] = bool(np.count_nonzero(f.finish(v[j], w[j], seen[j], distance[j],
-                                                        active[j])))
+            before = f.boosts
+            f.finish(v[j], w[j], seen[j], distance[j], active[j])
+            boosted[j] = f.boosts != before
         sim.step(v, w, v_nav, boosted)
         finish_ended()
     return [r for r in results if r is not None]
