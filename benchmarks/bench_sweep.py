@@ -9,7 +9,8 @@ the headless core against ir-sim. A script that prints ratios, not a timed test.
    with the code of commit ``--old`` (``git archive`` into a temporary folder, imported
    through ``PYTHONPATH``, same venv and dependencies) and with this checkout's, each in a
    fresh process into a fresh folder; runs/s of each, the ratio (current / old; the target
-   of issue 13 is >= 10), and whether the rows agree (every column but ``wall_time``).
+   of issue 13 is >= 10; also in CPU seconds of the process and its workers, steadier on a
+   loaded machine), and whether the rows agree (every column but ``wall_time``).
 2. **engines**: the current code on the local pool and on a Dask ``LocalCluster`` with the
    same worker processes (one thread each, on 127.0.0.1), same sweep: which is faster here.
 3. **headless core vs ir-sim** (2.12.0, installed by this script into its own venv, not a
@@ -32,6 +33,7 @@ import csv
 import json
 import os
 import platform
+import resource
 import subprocess
 import sys
 import tarfile
@@ -109,17 +111,26 @@ def differing_columns(a: Path, b: Path) -> dict[str, int]:
     return dict(sorted(counts.items(), key=lambda kv: -kv[1]))
 
 
-def cli_sweep(code: Path, family: str, seeds: int, workers: int, out: Path) -> float:
-    """Wall time of ``apf-multi sweep`` with the code under ``code`` (a fresh process)."""
+def children_cpu() -> float:
+    """CPU seconds (user + system) of every finished child process so far (a sweep's pool
+    workers are counted in its own process once it has waited for them)."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def cli_sweep(code: Path, family: str, seeds: int, workers: int, out: Path
+              ) -> tuple[float, float]:
+    """Wall time and CPU seconds (the process and its workers) of ``apf-multi sweep`` with
+    the code under ``code`` (a fresh process)."""
     cmd = [sys.executable, "-m", "apf_multi.cli", "sweep", family, "--strategies", "all",
            "--seeds", str(seeds), "--workers", str(workers), "--out", str(out)]
-    began = time.perf_counter()
+    cpu0, began = children_cpu(), time.perf_counter()
     proc = subprocess.run(cmd, env=env_for(code), capture_output=True, text=True,
                           cwd=out.parent)
-    wall = time.perf_counter() - began
+    wall, cpu = time.perf_counter() - began, children_cpu() - cpu0
     if proc.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
-    return wall
+    return wall, cpu
 
 
 # ---------------------------------------------------------------------------------------
@@ -135,22 +146,26 @@ def old_vs_current(args: argparse.Namespace, tmp: Path, old_code: Path) -> None:
     if not imported["old"].startswith(str(old_code)):
         raise SystemExit("the old code is not the one imported: " + imported["old"])
     best: dict[str, float] = {}
+    best_cpu: dict[str, float] = {}
     outs: dict[str, Path] = {}
     for i in range(args.repeat):
         for name, code in (("old", old_code), ("current", REPO)):
             out = tmp / f"sweep_{name}_{i}" / "out"
             out.parent.mkdir()
-            wall = cli_sweep(code, args.family, args.seeds, args.workers, out)
+            wall, cpu = cli_sweep(code, args.family, args.seeds, args.workers, out)
             runs = len(rows_of(out))
             print(f"   {name:8s} run {i + 1}: {runs} runs in {wall:6.1f} s = "
-                  f"{runs / wall:6.2f} runs/s   (load {load()})")
+                  f"{runs / wall:6.2f} runs/s, {cpu:6.1f} CPU s   (load {load()})")
             if wall < best.get(name, float("inf")):
                 best[name], outs[name] = wall, out
+            best_cpu[name] = min(best_cpu.get(name, float("inf")), cpu)
     same = rows_of(outs["old"]) == rows_of(outs["current"])
     differ = differing_columns(outs["old"], outs["current"])
     runs = len(rows_of(outs["current"]))
     print(f"   old {runs / best['old']:.2f} runs/s, current {runs / best['current']:.2f} "
-          f"runs/s: current / old = {best['old'] / best['current']:.2f}x (target >= 10x)")
+          f"runs/s: current / old = {best['old'] / best['current']:.2f}x wall (target >= 10x),"
+          f" {best_cpu['old'] / best_cpu['current']:.2f}x CPU seconds (the steadier figure on"
+          f" a loaded machine)")
     print(f"   rows equal (all columns but wall_time): {'yes' if same else 'NO'}"
           + ("" if same else " (rows differing per column: "
              + ", ".join(f"{c} {k}" for c, k in differ.items()) + ")"))
