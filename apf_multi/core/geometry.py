@@ -67,7 +67,7 @@ class Obstacles:
 
     @property
     def count(self) -> int:
-        return self.n_circles + self.n_polygons
+        return self._cached("_count", lambda: self.n_circles + self.n_polygons)
 
     def polygons(self) -> list[FloatArray]:
         """The polygons without padding, for drawing and messages."""
@@ -237,7 +237,7 @@ def obstacle_pairs(
     keep = clearance <= cutoff
     normal = normal[keep]
     return ObstaclePairs(robot[keep], obstacle[keep], clearance[keep],
-                         np.column_stack([normal.real, normal.imag]))
+                         np.ascontiguousarray(normal).view(np.float64).reshape(-1, 2))
 
 
 _EMPTY_INDEX = np.zeros(0, dtype=np.int64)
