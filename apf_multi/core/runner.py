@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from apf_multi.core.control import Limits, limit_command
-from apf_multi.core.fields import DENSE_ELEMENTS, Gains
+from apf_multi.core.fields import DENSE_ELEMENTS, Gains, field_force
 from apf_multi.core.fleet import FleetController, field_command, goal_distances, observe
 from apf_multi.core.geometry import DENSE_ROBOT_LIMIT, Obstacles, ObstacleStack, stack_key
 from apf_multi.core.kinematics import integrate_unicycle
@@ -129,6 +129,7 @@ class BatchSimulation:
         self.steps: IntArray = np.array([
             int(round(s.duration / self.dt)) if steps is None else steps
             for s in self.scenarios], dtype=np.int64)
+        self._shortest = int(self.steps.min())  # every run records up to this sample
         self.goals: FloatArray = np.stack([s.goals for s in self.scenarios]).astype(float)
         self.tol: FloatArray = np.array([[s.control.goal_tolerance] for s in self.scenarios])
         self.base = Base(np.stack([s.starts for s in self.scenarios]),
@@ -144,6 +145,9 @@ class BatchSimulation:
         self.recorder = TraceRecorder(first.names, v_nav=record_nav, runs=runs)
         self.k = 0
         self._deadlocked: BoolArray = np.zeros(runs, dtype=bool)
+        self._no_runs: BoolArray = np.zeros(0, dtype=bool)
+        self._watched: FloatArray = (self.deadlock.detector.slow_since
+                                     if self.deadlock is not None else np.zeros(0))
         self.ended: BoolArray = np.zeros(runs, dtype=bool)
         self._arrived = self._over = self.ended
         self.distance = goal_distances(self.base.pose, self.goals)
@@ -183,24 +187,28 @@ class BatchSimulation:
              boosted: bool | BoolArray = False) -> None:
         """Apply the commands ``(B, N)`` answering the current sample for one step, take the
         next. ``boosted``: per run, did the strategy raise some robot's command?"""
-        rec = self.k <= self.steps
-        if rec.all():
-            self.recorder.command(v, w, v_nav, boosted, self._slots(rec))
-        elif rec.any():
-            self.recorder.command(v[rec], w[rec], None if v_nav is None else v_nav[rec],
-                                  np.broadcast_to(boosted, rec.shape)[rec], self._slots(rec))
+        if self.k <= self._shortest:  # every run records this sample
+            self.recorder.command(v, w, v_nav, boosted, None if self._all_slots else self.slots)
+        else:
+            rec = self.k <= self.steps
+            if rec.any():
+                self.recorder.command(v[rec], w[rec], None if v_nav is None else v_nav[rec],
+                                      np.broadcast_to(boosted, rec.shape)[rec],
+                                      self._slots(rec))
         self.base.step(v, w, self.dt)
         self.k += 1
         self._sample()
 
     def _sample(self) -> None:
         base, k = self.base, self.k
-        rec = k <= self.steps
-        if rec.all():
-            self.recorder.add(k * self.dt, base.pose, base.v, base.w, self._slots(rec))
-        elif rec.any():
-            self.recorder.add(k * self.dt, base.pose[rec], base.v[rec], base.w[rec],
-                              self._slots(rec))
+        if k <= self._shortest:  # every run records this sample
+            self.recorder.add(k * self.dt, base.pose, base.v, base.w,
+                              None if self._all_slots else self.slots)
+        else:
+            rec = k <= self.steps
+            if rec.any():
+                self.recorder.add(k * self.dt, base.pose[rec], base.v[rec], base.w[rec],
+                                  self._slots(rec))
         self.distance = goal_distances(base.pose, self.goals)
         self.active &= self.distance > self.tol
         self._update_ends()
@@ -208,28 +216,37 @@ class BatchSimulation:
     def _update_ends(self, feed: bool = True) -> None:
         """Which runs are over at this sample (``feed``: a new sample for the deadlock
         watch, of the runs not over otherwise; without one its last verdict stands)."""
+        none = self._none()
         arrived: BoolArray = (np.asarray(~self.active.any(axis=-1)) if self.stop_when_arrived
-                              else self._none())
-        over = self.k >= self.steps
-        ended = arrived | over
+                              else none)
+        over: BoolArray = (np.asarray(self.k >= self.steps) if self.k >= self._shortest
+                           else none)
+        ended: BoolArray = arrived | over if self.k >= self._shortest else arrived
+        any_ended = bool(ended.any())
         if self.deadlock is not None:
-            fed = ~ended
-            if feed and fed.any():
-                if fed.all():
-                    self._deadlocked = self.deadlock.update(self.t, self.base.v,
-                                                            self.distance, self.active)
+            if feed and (not any_ended or not ended.all()):
+                verdict = self.deadlock.update(self.t, self.base.v, self.distance,
+                                               self.active)
+                if not any_ended:
+                    self._deadlocked = verdict
                 else:  # the runs that ended otherwise keep their watch as it was
-                    detector = self.deadlock.detector
-                    before = detector.slow_since
-                    verdict = self.deadlock.update(self.t, self.base.v, self.distance,
-                                                   self.active)
-                    detector.slow_since = np.where(fed[:, None], detector.slow_since, before)
+                    detector, fed = self.deadlock.detector, ~ended
+                    detector.slow_since = np.where(fed[:, None], detector.slow_since,
+                                                   self._watched)
                     self._deadlocked = np.where(fed, verdict, self._deadlocked)
-            ended = ended | self._deadlocked
-        self._arrived, self._over, self.ended = arrived, over, np.asarray(ended)
+                self._watched = self.deadlock.detector.slow_since
+            if self._deadlocked.any():
+                ended = ended | self._deadlocked
+                any_ended = True
+        self._arrived, self._over, self.ended = arrived, over, ended
+        self.any_ended = any_ended
 
     def _none(self) -> BoolArray:
-        return np.zeros(len(self.slots), dtype=bool)
+        """No run (a shared all-False mask: never written)."""
+        if len(self._no_runs) != len(self.slots):
+            self._no_runs = np.zeros(len(self.slots), dtype=bool)
+            self._no_runs.flags.writeable = False
+        return self._no_runs
 
     def drop(self, keep: BoolArray) -> None:
         """Only the runs ``keep`` stay in the batch (the others' traces stay readable)."""
@@ -240,6 +257,7 @@ class BatchSimulation:
         base.pose, base.v, base.w = base.pose[keep], base.v[keep], base.w[keep]
         base.limits = _take_limits(base.limits, keep)
         self.slots, self.steps = self.slots[keep], self.steps[keep]
+        self._shortest = int(self.steps.min()) if len(self.steps) else 0
         self.goals, self.tol = self.goals[keep], self.tol[keep]
         self.active, self.distance = self.active[keep], self.distance[keep]
         self._deadlocked, self.ended = self._deadlocked[keep], self.ended[keep]
@@ -247,6 +265,7 @@ class BatchSimulation:
         if self.deadlock is not None:
             detector = self.deadlock.detector
             detector.slow_since = detector.slow_since[keep]
+            self._watched = detector.slow_since
             detector.v_max = detector.v_max[keep]
             detector.d_min = np.asarray(detector.d_min)[keep]
 
@@ -405,8 +424,6 @@ class _Planner:
 def _field(seen: FloatArray, goals: FloatArray, radii: FloatArray,
            obstacles: Obstacles | ObstacleStack, gains: Gains,
            extra: ComplexArray | None) -> ComplexArray:
-    from apf_multi.core.fields import field_force
-
     force = field_force(seen[..., :2], goals, radii, obstacles, gains)
     if extra is not None:
         force = force + extra
@@ -454,7 +471,7 @@ def _lockstep(scenarios: list[Scenario], supervisor: bool | None, max_steps: int
 
     def finish_ended() -> None:
         nonlocal radii, limits, live
-        if not sim.ended.any():
+        if not sim.any_ended:
             return
         wall = (time.perf_counter() - began) * share
         for j in np.flatnonzero(sim.ended):

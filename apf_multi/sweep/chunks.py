@@ -46,7 +46,10 @@ RunKey = tuple[str, str, str, str]
 """(family, n, strategy, seed) as text: what identifies a run in ``results.csv``."""
 
 MAX_CHUNK_SEEDS = 64
-"""Upper bound on the seeds of one chunk (a chunk of the door family is ~1 s of work)."""
+"""Upper bound on the seeds of one chunk. A chunk's runs step together as one batch
+(:func:`apf_multi.core.runner.run_batch`), and a batch of 64 costs about half as much per
+run as one of 16 (2-robot door runs); a full chunk of the door family is then about 0.5 s
+(``none``) to 10 s (``vortex_follow``) of one core's work here."""
 
 
 def strategy_names() -> tuple[str, ...]:
