@@ -3,13 +3,16 @@
 1. vectorized forces vs. a per-pair loop written the textbook way, 50 robots x 50 obstacles;
 2. headless case 2: simulated seconds per wall-clock second;
 3. large fleets in random clutter at a 0.02 s step: 200 robots x 100 obstacles and
-   1000 robots x 200 obstacles, in multiples of real time;
+   1000 robots x 200 obstacles, in multiples of real time, with the braking governor on (the
+   default of every strategy) and off (the field, control and base alone);
 4. a sweep's runs (door family, 2 robots, 32 seeds, strategy ``none``): stepped together
    by :func:`~apf_multi.core.runner.run_batch` against one after the other with
    :func:`~apf_multi.core.runner.run` (the traces are checked equal to the bit).
 
 Targets are issue 13's (case 2 at 2000x real time, 1000 robots x 200 obstacles at 20x); a
-row below its target says so. The ir-sim comparison is ``benchmarks/bench_sweep.py``'s.
+row below its target says so. Each row also gives the ratio in CPU seconds of this process
+("by CPU"), the steadier figure on a loaded machine. The ir-sim comparison is
+``benchmarks/bench_sweep.py``'s.
 
 Run: ``python benchmarks/bench_core.py`` (``--quick`` for fewer repetitions).
 """
@@ -84,7 +87,8 @@ def textbook_forces(pos, goals, radii, circles, polygons, gains: Gains) -> np.nd
     return out
 
 
-def clutter(n_robots: int, n_obstacles: int, seed: int, step: float, duration: float) -> dict:
+def clutter(n_robots: int, n_obstacles: int, seed: int, step: float, duration: float,
+            governor: bool = True) -> dict:
     """A random-clutter scenario: robots on a grid swap to shuffled goals among obstacles."""
     rng = np.random.default_rng(seed)
     side = math.sqrt((n_robots + n_obstacles) * 60.0)
@@ -108,7 +112,16 @@ def clutter(n_robots: int, n_obstacles: int, seed: int, step: float, duration: f
             "gains": {"rho0_obstacle": 1.0, "rho0_robot": 1.5, "eta_obstacle": 20.0,
                       "eta_robot": 20.0},
             "defaults": {"radius": 0.5, "v_max": 1.0},
-            "robots": robots, "obstacles": obstacles}
+            "robots": robots, "obstacles": obstacles,
+            "supervisor": {"enabled": False, "governor": governor}}
+
+
+def timed_run(scenario, **kwargs):
+    """A run and the CPU seconds of this process it took (steadier than wall time on a
+    loaded machine)."""
+    cpu0 = time.process_time()
+    result = run(scenario, **kwargs)
+    return result, time.process_time() - cpu0
 
 
 def best_of(repeats: int, func) -> float:
@@ -145,52 +158,63 @@ def main() -> None:
                                                    obstacles.polygons(), gains))
     t_vec = best_of(reps * 20, lambda: forces(pos, goals, radii, obstacles, gains))
     rows.append(("forces 50 robots x 50 obstacles: textbook loop / vectorized",
-                 f"{t_loop * 1e3:.1f} ms / {t_vec * 1e3:.3f} ms", t_loop / t_vec, 30.0))
+                 f"{t_loop * 1e3:.1f} ms / {t_vec * 1e3:.3f} ms", t_loop / t_vec, 30.0, None))
 
     # 2. headless case 2 (supervisor on and off): a run takes 0.1-0.4 s, so the best of 3x as
     # many repetitions (timeit's estimator: the run least disturbed by other load)
     for sup in (False, True):
         scenario = load_scenario(REPO / "config" / "case2.yaml")
-        best = min((run(scenario, supervisor=sup) for _ in range(3 * reps)),
-                   key=lambda r: r.wall_time)
+        best, cpu = min((timed_run(scenario, supervisor=sup) for _ in range(3 * reps)),
+                        key=lambda rc: rc[0].wall_time)
         sim = float(best.trace.t[-1])
         rows.append((f"headless case 2, supervisor {'on' if sup else 'off'}: sim / wall",
-                     f"{sim:.1f} s / {best.wall_time:.3f} s", sim / best.wall_time, 2000.0))
+                     f"{sim:.1f} s / {best.wall_time:.3f} s (CPU {cpu:.3f} s)",
+                     sim / best.wall_time, 2000.0, sim / cpu))
 
     # 3. large fleets in clutter at 0.02 s
-    for n_r, n_o, target, steps in ((200, 100, 20.0, 500), (1000, 200, 20.0, 250)):
-        scenario = parse_scenario(clutter(n_r, n_o, seed=7, step=0.02, duration=steps * 0.02))
-        result = min((run(scenario, stop_when_arrived=False) for _ in range(max(1, reps // 2))),
-                     key=lambda r: r.wall_time)
+    for n_r, n_o, target, steps, governor in ((200, 100, 20.0, 500, True),
+                                              (200, 100, 20.0, 500, False),
+                                              (1000, 200, 20.0, 100, True),
+                                              (1000, 200, 20.0, 250, False)):
+        scenario = parse_scenario(clutter(n_r, n_o, seed=7, step=0.02, duration=steps * 0.02,
+                                          governor=governor))
+        result, cpu = min((timed_run(scenario, stop_when_arrived=False)
+                           for _ in range(max(1, reps // 2))), key=lambda rc: rc[0].wall_time)
         sim = float(result.trace.t[-1])
-        rows.append((f"{n_r} robots x {n_o} obstacles, 0.02 s step: sim / wall",
-                     f"{sim:.1f} s / {result.wall_time:.3f} s", sim / result.wall_time, target))
+        rows.append((f"{n_r} robots x {n_o} obstacles, governor {'on' if governor else 'off'}"
+                     ": sim / wall",
+                     f"{sim:.1f} s / {result.wall_time:.3f} s (CPU {cpu:.3f} s)",
+                     sim / result.wall_time, target, sim / cpu))
 
     # 4. a sweep's runs, batched against one by one (best of a few; the same traces)
     scenarios = [parse_scenario(generate("door", seed=seed, strategy="none"))
                  for seed in range(32)]
-    t_alone = t_batch = math.inf
+    t_alone = t_batch = c_alone = c_batch = math.inf
     for _ in range(max(1, reps // 2)):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         alone = [run(s, stop_on_deadlock=10.0) for s in scenarios]
-        t_alone = min(t_alone, time.perf_counter() - t0)
-        t0 = time.perf_counter()
+        t_alone, c_alone = (min(t_alone, time.perf_counter() - t0),
+                            min(c_alone, time.process_time() - c0))
+        t0, c0 = time.perf_counter(), time.process_time()
         batched = run_batch(scenarios, stop_on_deadlock=10.0)
-        t_batch = min(t_batch, time.perf_counter() - t0)
+        t_batch, c_batch = (min(t_batch, time.perf_counter() - t0),
+                            min(c_batch, time.process_time() - c0))
     for a, b in zip(alone, batched, strict=True):
         assert np.array_equal(a.trace.pose, b.trace.pose), "batched and alone runs differ"
     steps = sum(len(r.trace.t) for r in alone)
     rows.append(("door, 32 seeds, none: one by one / batched (run_batch)",
-                 f"{t_alone:.2f} s / {t_batch:.2f} s ({steps} steps)", t_alone / t_batch, 1.0))
+                 f"{t_alone:.2f} s / {t_batch:.2f} s ({steps} steps)", t_alone / t_batch, 1.0,
+                 c_alone / c_batch))
 
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, numpy {np.__version__}")
     print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    print(f"| {'measure':62s} | {'times':32s} | ratio | target |")
-    print(f"|{'-' * 64}|{'-' * 34}|------:|-------:|")
-    for name, times, ratio, target in rows:
+    print(f"| {'measure':62s} | {'times':46s} | ratio | by CPU | target |")
+    print(f"|{'-' * 64}|{'-' * 48}|------:|-------:|-------:|")
+    for name, times, ratio, target, by_cpu in rows:
         mark = "" if ratio >= target else " (below target)"
-        print(f"| {name:62s} | {times:32s} | {ratio:5.1f}x | {target:5.0f}x |{mark}")
+        cpu = "" if by_cpu is None else f"{by_cpu:5.1f}x"
+        print(f"| {name:62s} | {times:46s} | {ratio:5.1f}x | {cpu:>6s} | {target:5.0f}x |{mark}")
 
 
 if __name__ == "__main__":
