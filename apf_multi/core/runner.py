@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from apf_multi.core.control import Limits, limit_command
-from apf_multi.core.fields import DENSE_ELEMENTS, Gains
+from apf_multi.core.fields import DENSE_ELEMENTS, Gains, field_force
 from apf_multi.core.fleet import FleetController, field_command, goal_distances, observe
 from apf_multi.core.geometry import DENSE_ROBOT_LIMIT, Obstacles, ObstacleStack, stack_key
 from apf_multi.core.kinematics import integrate_unicycle
@@ -129,6 +129,7 @@ class BatchSimulation:
         self.steps: IntArray = np.array([
             int(round(s.duration / self.dt)) if steps is None else steps
             for s in self.scenarios], dtype=np.int64)
+        self._shortest = int(self.steps.min())  # every run records up to this sample
         self.goals: FloatArray = np.stack([s.goals for s in self.scenarios]).astype(float)
         self.tol: FloatArray = np.array([[s.control.goal_tolerance] for s in self.scenarios])
         self.base = Base(np.stack([s.starts for s in self.scenarios]),
@@ -144,6 +145,9 @@ class BatchSimulation:
         self.recorder = TraceRecorder(first.names, v_nav=record_nav, runs=runs)
         self.k = 0
         self._deadlocked: BoolArray = np.zeros(runs, dtype=bool)
+        self._no_runs: BoolArray = np.zeros(0, dtype=bool)
+        self._watched: FloatArray = (self.deadlock.detector.slow_since
+                                     if self.deadlock is not None else np.zeros(0))
         self.ended: BoolArray = np.zeros(runs, dtype=bool)
         self._arrived = self._over = self.ended
         self.distance = goal_distances(self.base.pose, self.goals)
@@ -183,24 +187,28 @@ class BatchSimulation:
              boosted: bool | BoolArray = False) -> None:
         """Apply the commands ``(B, N)`` answering the current sample for one step, take the
         next. ``boosted``: per run, did the strategy raise some robot's command?"""
-        rec = self.k <= self.steps
-        if rec.all():
-            self.recorder.command(v, w, v_nav, boosted, self._slots(rec))
-        elif rec.any():
-            self.recorder.command(v[rec], w[rec], None if v_nav is None else v_nav[rec],
-                                  np.broadcast_to(boosted, rec.shape)[rec], self._slots(rec))
+        if self.k <= self._shortest:  # every run records this sample
+            self.recorder.command(v, w, v_nav, boosted, None if self._all_slots else self.slots)
+        else:
+            rec = self.k <= self.steps
+            if rec.any():
+                self.recorder.command(v[rec], w[rec], None if v_nav is None else v_nav[rec],
+                                      np.broadcast_to(boosted, rec.shape)[rec],
+                                      self._slots(rec))
         self.base.step(v, w, self.dt)
         self.k += 1
         self._sample()
 
     def _sample(self) -> None:
         base, k = self.base, self.k
-        rec = k <= self.steps
-        if rec.all():
-            self.recorder.add(k * self.dt, base.pose, base.v, base.w, self._slots(rec))
-        elif rec.any():
-            self.recorder.add(k * self.dt, base.pose[rec], base.v[rec], base.w[rec],
-                              self._slots(rec))
+        if k <= self._shortest:  # every run records this sample
+            self.recorder.add(k * self.dt, base.pose, base.v, base.w,
+                              None if self._all_slots else self.slots)
+        else:
+            rec = k <= self.steps
+            if rec.any():
+                self.recorder.add(k * self.dt, base.pose[rec], base.v[rec], base.w[rec],
+                                  self._slots(rec))
         self.distance = goal_distances(base.pose, self.goals)
         self.active &= self.distance > self.tol
         self._update_ends()
@@ -208,28 +216,37 @@ class BatchSimulation:
     def _update_ends(self, feed: bool = True) -> None:
         """Which runs are over at this sample (``feed``: a new sample for the deadlock
         watch, of the runs not over otherwise; without one its last verdict stands)."""
+        none = self._none()
         arrived: BoolArray = (np.asarray(~self.active.any(axis=-1)) if self.stop_when_arrived
-                              else self._none())
-        over = self.k >= self.steps
-        ended = arrived | over
+                              else none)
+        over: BoolArray = (np.asarray(self.k >= self.steps) if self.k >= self._shortest
+                           else none)
+        ended: BoolArray = arrived | over if self.k >= self._shortest else arrived
+        any_ended = bool(ended.any())
         if self.deadlock is not None:
-            fed = ~ended
-            if feed and fed.any():
-                if fed.all():
-                    self._deadlocked = self.deadlock.update(self.t, self.base.v,
-                                                            self.distance, self.active)
+            if feed and (not any_ended or not ended.all()):
+                verdict = self.deadlock.update(self.t, self.base.v, self.distance,
+                                               self.active)
+                if not any_ended:
+                    self._deadlocked = verdict
                 else:  # the runs that ended otherwise keep their watch as it was
-                    detector = self.deadlock.detector
-                    before = detector.slow_since
-                    verdict = self.deadlock.update(self.t, self.base.v, self.distance,
-                                                   self.active)
-                    detector.slow_since = np.where(fed[:, None], detector.slow_since, before)
+                    detector, fed = self.deadlock.detector, ~ended
+                    detector.slow_since = np.where(fed[:, None], detector.slow_since,
+                                                   self._watched)
                     self._deadlocked = np.where(fed, verdict, self._deadlocked)
-            ended = ended | self._deadlocked
-        self._arrived, self._over, self.ended = arrived, over, np.asarray(ended)
+                self._watched = self.deadlock.detector.slow_since
+            if self._deadlocked.any():
+                ended = ended | self._deadlocked
+                any_ended = True
+        self._arrived, self._over, self.ended = arrived, over, ended
+        self.any_ended = any_ended
 
     def _none(self) -> BoolArray:
-        return np.zeros(len(self.slots), dtype=bool)
+        """No run (a shared all-False mask: never written)."""
+        if len(self._no_runs) != len(self.slots):
+            self._no_runs = np.zeros(len(self.slots), dtype=bool)
+            self._no_runs.flags.writeable = False
+        return self._no_runs
 
     def drop(self, keep: BoolArray) -> None:
         """Only the runs ``keep`` stay in the batch (the others' traces stay readable)."""
@@ -240,6 +257,7 @@ class BatchSimulation:
         base.pose, base.v, base.w = base.pose[keep], base.v[keep], base.w[keep]
         base.limits = _take_limits(base.limits, keep)
         self.slots, self.steps = self.slots[keep], self.steps[keep]
+        self._shortest = int(self.steps.min()) if len(self.steps) else 0
         self.goals, self.tol = self.goals[keep], self.tol[keep]
         self.active, self.distance = self.active[keep], self.distance[keep]
         self._deadlocked, self.ended = self._deadlocked[keep], self.ended[keep]
@@ -247,6 +265,7 @@ class BatchSimulation:
         if self.deadlock is not None:
             detector = self.deadlock.detector
             detector.slow_since = detector.slow_since[keep]
+            self._watched = detector.slow_since
             detector.v_max = detector.v_max[keep]
             detector.d_min = np.asarray(detector.d_min)[keep]
 
@@ -339,22 +358,36 @@ class Simulation:
         return self.batch.trace(0)
 
 
+_Group = tuple[list[int] | None, Obstacles | ObstacleStack, Gains]
+"""Runs planned in one pass (None: every run of the batch), what they plan with."""
+
+
 class _Planner:
     """The field's pass over the runs of a batch: runs whose obstacles stack and whose gains
-    are equal share one dense pass; any other run (or a batch of one) is planned alone."""
+    are equal share one dense pass; any other run (or a batch of one) is planned alone.
+    The grouping is kept while every run plans with the same objects as the step before."""
 
     def __init__(self) -> None:
-        self._stacks: dict[tuple[int, ...], tuple[list[Obstacles], ObstacleStack]] = {}
+        self._seen: tuple[int, ...] = ()
+        self._groups: list[_Group] = []
+        self._keep: list[object] = []  # the objects whose ids _seen holds
 
-    def stacked(self, obstacles: list[Obstacles]) -> ObstacleStack:
-        key = tuple(id(o) for o in obstacles)
-        hit = self._stacks.get(key)
-        if hit is None:
-            if len(self._stacks) > 64:
-                self._stacks.clear()
-            hit = (obstacles, ObstacleStack.of(obstacles))  # keeps the objects (their ids)
-            self._stacks[key] = hit
-        return hit[1]
+    def _plan(self, preps: list[tuple[Obstacles, Gains, ComplexArray | None]], n: int
+              ) -> list[_Group]:
+        by_key: dict[tuple[Any, ...], list[int]] = {}
+        for j, (obstacles, gains, _) in enumerate(preps):
+            dense = n <= DENSE_ROBOT_LIMIT and n * obstacles.elements <= DENSE_ELEMENTS
+            key = (stack_key(obstacles), gains) if dense else ("alone", j)
+            by_key.setdefault(key, []).append(j)
+        groups: list[_Group] = []
+        for key, rows in by_key.items():
+            first_obstacles, gains = preps[rows[0]][0], preps[rows[0]][1]
+            if key[0] == "alone":
+                groups.append((rows, first_obstacles, gains))
+            else:
+                stack = ObstacleStack.of([preps[j][0] for j in rows])
+                groups.append((None if len(rows) == len(preps) else rows, stack, gains))
+        return groups
 
     def forces(self, seen: FloatArray, goals: FloatArray, radii: FloatArray,
                preps: list[tuple[Obstacles, Gains, ComplexArray | None]]) -> ComplexArray:
@@ -363,38 +396,34 @@ class _Planner:
         if runs == 1:
             obstacles, gains, extra = preps[0]
             return _field(seen[0], goals[0], radii[0], obstacles, gains, extra)[None]
-        groups: dict[tuple[Any, ...], list[int]] = {}
-        for j, (obstacles, gains, _) in enumerate(preps):
-            dense = (n <= DENSE_ROBOT_LIMIT
-                     and n * obstacles.elements <= DENSE_ELEMENTS)
-            key = (stack_key(obstacles), gains) if dense else ("alone", j)
-            groups.setdefault(key, []).append(j)
-        force = np.empty((runs, n), dtype=complex)
-        for key, rows in groups.items():
-            if key[0] == "alone":
-                (j,) = rows
-                obstacles, gains, extra = preps[j]
-                force[j] = _field(seen[j], goals[j], radii[j], obstacles, gains, extra)
-                continue
-            gains = preps[rows[0]][1]
-            if len(rows) == runs:
-                at: slice | list[int] = slice(None)
-            else:
-                at = rows
-            stack = self.stacked([preps[j][0] for j in rows])
-            force[at] = _field(seen[at], goals[at], radii[at], stack, gains, None)
-            for j in rows:
-                extra = preps[j][2]
-                if extra is not None:
-                    force[j] = force[j] + extra
+        ids = tuple(id(x) for prep in preps for x in prep[:2])
+        if ids != self._seen:
+            self._groups = self._plan(preps, n)
+            self._seen, self._keep = ids, [x for prep in preps for x in prep[:2]]
+        if len(self._groups) == 1 and self._groups[0][0] is None:
+            _, stack, gains = self._groups[0]
+            force = _field(seen, goals, radii, stack, gains, None)
+        else:
+            force = np.empty((runs, n), dtype=complex)
+            for rows, group_obstacles, group_gains in self._groups:
+                if isinstance(group_obstacles, Obstacles):  # alone: as run() plans it
+                    (j,) = rows or (0,)
+                    force[j] = _field(seen[j], goals[j], radii[j], group_obstacles,
+                                      group_gains, None)
+                else:
+                    at = slice(None) if rows is None else rows
+                    force[at] = _field(seen[at], goals[at], radii[at], group_obstacles,
+                                       group_gains, None)
+        for j, prep in enumerate(preps):
+            extra = prep[2]
+            if extra is not None:
+                force[j] = force[j] + extra
         return force
 
 
 def _field(seen: FloatArray, goals: FloatArray, radii: FloatArray,
            obstacles: Obstacles | ObstacleStack, gains: Gains,
            extra: ComplexArray | None) -> ComplexArray:
-    from apf_multi.core.fields import field_force
-
     force = field_force(seen[..., :2], goals, radii, obstacles, gains)
     if extra is not None:
         force = force + extra
@@ -442,7 +471,7 @@ def _lockstep(scenarios: list[Scenario], supervisor: bool | None, max_steps: int
 
     def finish_ended() -> None:
         nonlocal radii, limits, live
-        if not sim.ended.any():
+        if not sim.any_ended:
             return
         wall = (time.perf_counter() - began) * share
         for j in np.flatnonzero(sim.ended):
@@ -466,8 +495,9 @@ def _lockstep(scenarios: list[Scenario], supervisor: bool | None, max_steps: int
         v_nav = v.copy()
         boosted = np.zeros(len(live), dtype=bool)
         for j, f in enumerate(live):
-            boosted[j] = bool(np.count_nonzero(f.finish(v[j], w[j], seen[j], distance[j],
-                                                        active[j])))
+            before = f.boosts
+            f.finish(v[j], w[j], seen[j], distance[j], active[j])
+            boosted[j] = f.boosts != before
         sim.step(v, w, v_nav, boosted)
         finish_ended()
     return [r for r in results if r is not None]
