@@ -143,3 +143,22 @@ def test_recorder_exits_0(procs, ros, tmp_path) -> None:
     assert ros.wait(lambda: "recording" in rec.stderr.lower(), 30), rec.report()
     _assert_clean(rec, _ctrl_c_twice(rec, 0.05))
     assert (tmp_path / "bag" / "metadata.yaml").is_file(), rec.report()
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("name", ["sim", "planner", "replay"])
+def test_bad_ros_arguments_exit_2_in_one_line(tmp_path, name) -> None:
+    """ROS arguments rcl cannot parse (``-p scenario:=``: no value) are bad input: one
+    line, exit 2, no traceback."""
+    import subprocess
+
+    args = []
+    if name == "replay":
+        from test_replay import write_bag
+
+        write_bag(tmp_path / "bag", steps=10)
+        args = [str(tmp_path / "bag")]
+    proc = subprocess.run([_exe(name), *args, "--ros-args", "-p", "scenario:="], env=_env(),
+                          capture_output=True, text=True, timeout=50)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr and "ROS arguments" in proc.stderr, proc.stderr
