@@ -32,6 +32,8 @@ trace_file         ''        save the simulator's Trace (.npz, or .csv)
 scan               false     simulator publishes /NAME/scan (LaserScan, one per step) and
                              the planners take their obstacles from it, not /obstacles;
                              the recorder records the scans
+startup_wait_for   []        nodes the simulator waits for (subscribed to every odometry)
+                             before the first sample; [] = the graph's recorder, if any
 fleet              ''        a fleet file instead of a scenario: the simulator publishes
                              its robots' topics, frames and pose source; planners and
                              supervisor read it; the recorder records its topics
@@ -198,7 +200,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                or (sim is not None and sim.finished))
                     # read now: during the drain the lockstep planners answer the last sample,
                     # one strategy step more than the run had
-                    final = _escape_state(nodes, sim)
+                    final = _escape_state(nodes, sim) if sim is not None else None
                     if nodes.get("recorder") is not None:
                         # the last samples are still queued for the recorder: let it take them
                         spin_until(executor, lambda: False, timeout=DRAIN_TIME, poll=0.05)

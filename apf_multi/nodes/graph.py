@@ -107,6 +107,9 @@ GRAPH_PARAMS = [
     Param("bag_dir", "", "recorder: where bags go ('' = its default, bags/)", read_only=True),
     Param("scan", False, "simulate a LaserScan per robot and let the planners take their "
           "obstacles from it (not from /obstacles)", read_only=True),
+    Param("startup_wait_for", [], "simulator: nodes that must subscribe to every odometry "
+          "before the first sample (default: the graph's recorder, when it records)",
+          read_only=True, type_="string_array"),
     Param("fleet", "", "fleet file (config/fleets/*.yaml) instead of a scenario: the "
           "simulator publishes what its robots would (topics, frames, pose source), the "
           "planners and the supervisor read it, the recorder records its topics",
@@ -135,6 +138,7 @@ class GraphOptions:
     cmd_timeout: float
     bag_dir: str
     scan: bool
+    startup_wait_for: list[str]
     fleet: str
     use_sim_time: bool = True
 
@@ -196,6 +200,20 @@ SIMULATOR_KEYS = ("scenario", "cmd_vel_stamped", "real_time_factor", "exit_when_
                   "robot_poses", "lockstep_timeout", "cmd_timeout", "scan", "fleet")
 """The options the simulator's spec carries."""
 
+RECORDER = "recorder"
+"""The recorder node's name (relative: in the simulator's namespace): the simulator waits
+for it before the first sample."""
+
+
+def _simulator_spec(o: GraphOptions) -> NodeSpec:
+    """The bare simulator (``sim`` with its other nodes off); it waits for the graph's
+    recorder, so a recorder in its own process has every sample."""
+    values: dict[str, ParamValue] = {k: getattr(o, k) for k in SIMULATOR_KEYS}
+    wait = list(o.startup_wait_for) or ([RECORDER] if o.record else [])
+    # an empty list is left out: in a parameters file or -p, rcl types [] a byte array
+    return NodeSpec("sim", None, parameters=values | SIMULATOR_ONLY
+                    | ({"startup_wait_for": wait} if wait else {}))
+
 
 def node_specs(scenario: Scenario, o: GraphOptions,
                fleet: FleetConfig | None = None) -> list[NodeSpec]:
@@ -211,8 +229,7 @@ def node_specs(scenario: Scenario, o: GraphOptions,
     clocked = common | {"use_sim_time": o.use_sim_time}
     specs: list[NodeSpec] = []
     if o.simulator:
-        values = {k: getattr(o, k) for k in SIMULATOR_KEYS}
-        specs.append(NodeSpec("sim", None, parameters=values | SIMULATOR_ONLY))
+        specs.append(_simulator_spec(o))
     if o.planners:
         # scan: the planners take their obstacles from the simulated scans, reliable
         # (nothing may be lost in lockstep)
@@ -245,8 +262,7 @@ def fleet_node_specs(fleet: FleetConfig, o: GraphOptions) -> list[NodeSpec]:
     timed: dict[str, ParamValue] = {"fleet": o.fleet, "use_sim_time": o.use_sim_time}
     specs: list[NodeSpec] = []
     if o.simulator:
-        values = {k: getattr(o, k) for k in SIMULATOR_KEYS}
-        specs.append(NodeSpec("sim", None, parameters=values | SIMULATOR_ONLY))
+        specs.append(_simulator_spec(o))
     if o.planners:
         specs += [NodeSpec("planner", "planner", f"/{name}", timed | {
             "lockstep": o.lockstep, "control_rate": float(o.control_rate)})
@@ -291,6 +307,8 @@ def simulator_parameters(spec: NodeSpec, scenario: Scenario) -> dict[str, ParamV
         "publish_robot_poses": p["robot_poses"],
         "lockstep_timeout": float(p["lockstep_timeout"]),
         "cmd_timeout": float(p["cmd_timeout"]), "fleet": p["fleet"]}
+    if p.get("startup_wait_for"):  # (an empty list would be typed a byte array)
+        out["startup_wait_for"] = list(p["startup_wait_for"])
     if p["scan"]:
         # one scan per step, so a lockstep planner answers every sample with its scan
         out |= {"publish_scan": True, "scan_rate": 1.0 / scenario.step}

@@ -81,6 +81,11 @@ PARAMS = [
           "command before stepping anyway", lo=0.0, hi=3600.0, positive=True),
     Param("startup_timeout", 30.0, "wall seconds to wait for every robot's planner before "
           "the first sample (0 = do not wait)", lo=0.0, hi=3600.0, read_only=True),
+    Param("startup_wait_for", [], "nodes (e.g. /recorder; a relative name is in this "
+          "node's namespace) that must also "
+          "subscribe to every robot's odometry before the first sample (a recorder in its "
+          "own process would miss the first samples otherwise)", read_only=True,
+          type_="string_array"),
     Param("startup_settle", 0.25, "wall seconds between 'every planner matched' and the "
           "first sample (lets both ends of each connection finish matching)", lo=0.0,
           hi=60.0, read_only=True),
@@ -198,6 +203,9 @@ class SimulatorNode(Rejections, Node):
         self._created = time.monotonic()
         self.startup_timeout = float(p["startup_timeout"])
         self.startup_settle = float(p["startup_settle"])
+        namespace = self.get_namespace().rstrip("/")
+        self.wait_for = [n if n.startswith("/") else f"{namespace}/{n}"
+                         for n in map(str, p["startup_wait_for"])]
         self._setup_scans(p)
 
         self.clock_pub = self.create_publisher(_clock_type(), "/clock", RELIABLE)
@@ -287,9 +295,20 @@ class SimulatorNode(Rejections, Node):
     # -- start-up -------------------------------------------------------------------------
 
     def graph_ready(self) -> bool:
-        """Every robot's odometry has a matched subscriber and cmd_vel a matched publisher."""
+        """Every robot's odometry has a matched subscriber and cmd_vel a matched publisher,
+        and every ``startup_wait_for`` node subscribes to every odometry."""
         return (all(pub.get_subscription_count() > 0 for pub in self.odom_pubs)
-                and all(sub.get_publisher_count() > 0 for sub in self.cmd_subs))
+                and all(sub.get_publisher_count() > 0 for sub in self.cmd_subs)
+                and not self.absent_nodes())
+
+    def absent_nodes(self) -> list[str]:
+        """The ``startup_wait_for`` nodes not (yet) subscribed to every robot's odometry."""
+        if not self.wait_for:
+            return []
+        subscribed = [{f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                       for i in self.get_subscriptions_info_by_topic(pub.topic_name)}
+                      for pub in self.odom_pubs]
+        return [n for n in self.wait_for if not all(n in names for names in subscribed)]
 
     def _try_start(self) -> None:
         now = time.monotonic()
@@ -306,8 +325,10 @@ class SimulatorNode(Rejections, Node):
             missing = [name for name, pub, sub in zip(self.names, self.odom_pubs,
                                                       self.cmd_subs, strict=True)
                        if pub.get_subscription_count() == 0 or sub.get_publisher_count() == 0]
+            absent = self.absent_nodes()
             self.get_logger().warning(
-                f"starting without planners for {', '.join(missing)} after "
+                f"starting without planners for {', '.join(missing) or '-'}"
+                f"{' and without ' + ', '.join(absent) if absent else ''} after "
                 f"{self.startup_timeout:g} s (startup_timeout)")
         self._start_timer.cancel()
         self.destroy_timer(self._start_timer)

@@ -15,6 +15,7 @@ import importlib.util
 import os
 import signal
 import sys
+import time
 import types
 from pathlib import Path
 
@@ -111,9 +112,15 @@ def test_launch_file_runs_case2_as_separate_processes(colcon_prefix, procs, ros,
         env[key] = os.environ[key]
     env.pop("ROS_STATIC_PEERS", None)
     env["PYTHONUNBUFFERED"] = "1"
-    started = [procs(_command(colcon_prefix, n, tmp_path, i), env,
-                     f"{n.kwargs['executable']}_{i}", cwd=tmp_path)
-               for i, n in enumerate(nodes)]
+    # the recorder last and late (as a slow process may come up): the simulator must wait
+    # for it (startup_wait_for), or the bag misses the first samples
+    order = sorted(range(len(nodes)), key=lambda i: nodes[i].kwargs["executable"] == "recorder")
+    started = []
+    for i in order:
+        if nodes[i].kwargs["executable"] == "recorder":
+            time.sleep(3.0)
+        started.append(procs(_command(colcon_prefix, nodes[i], tmp_path, i), env,
+                             f"{nodes[i].kwargs['executable']}_{i}", cwd=tmp_path))
 
     scenario = load_scenario(case2)
     position = np.full((len(scenario.names), 2), np.nan)
@@ -133,6 +140,9 @@ def test_launch_file_runs_case2_as_separate_processes(colcon_prefix, procs, ros,
 
     bags = list((tmp_path / "bags").glob("case2_*"))
     assert len(bags) == 1, list(tmp_path.iterdir())
+    # the recorder is a process of its own; the simulator waited for it (startup_wait_for),
+    # so the bag starts at sample 0
+    assert _first_odometry_stamps(bags[0]) == {f"/{n}/odom": 0 for n in scenario.names}
     _, got = analyze_bag(bags[0], progress=False)
     want = run(scenario).trace
     step = scenario.step
@@ -143,6 +153,20 @@ def test_launch_file_runs_case2_as_separate_processes(colcon_prefix, procs, ros,
         assert robot["reached"], got["robots"]
         assert abs(robot["time_to_goal"] - reached_at) <= 2 * step + 1e-9, (name, robot)
     assert got["collisions"] == 0 and got["boosts"] > 0, got
+
+
+def _first_odometry_stamps(bag: Path) -> dict[str, int]:
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    first: dict[str, int] = {}
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        odom = [c for c in reader.connections if c.topic.endswith("/odom")]
+        for conn, _, raw in reader.messages(connections=odom):
+            stamp = reader.deserialize(raw, conn.msgtype).header.stamp
+            ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+            first[conn.topic] = min(first.get(conn.topic, ns), ns)
+    return first
 
 
 def test_launch_file_gives_planner_strategies_to_the_planners(tmp_path, monkeypatch) -> None:
