@@ -9,8 +9,9 @@ Every strategy change is judged here, on geometry nobody tuned for.
     python benchmarks/bench_heldout.py [--strategies a,b|all] [--scenes GLOB] [--workers N]
                                        [--json FILE]
 
-prints one row per scene and strategy: robots arrived, collisions, deadlocks (groups stuck
-together), when the last robot arrived, and the wall time (under load: not a timing).
+prints one row per scene and strategy (``paper-ungoverned``: ``paper`` with ``governor:
+false``, the paper's rule as written; the others with the braking governor, the default):
+robots arrived, collisions, deadlocks (groups stuck together).
 """
 
 from __future__ import annotations
@@ -37,13 +38,15 @@ def scene_paths(pattern: str = "*") -> list[Path]:
 
 
 def strategy_names() -> list[str]:
-    from apf_multi.core import strategies
+    """The sweep's labels: every registered strategy (governor on) and paper-ungoverned."""
+    from apf_multi.sweep import strategy_names as labels
 
-    return list(strategies.names())
+    return list(labels())
 
 
 def run_scene(job: tuple[str, str]) -> dict:
     """One scene under one strategy (``none``: supervisor off) -> its outcome."""
+    from apf_multi.core.families import strategy_label
     from apf_multi.core.metrics import summarize
     from apf_multi.core.runner import run
     from apf_multi.core.scenario import load_scenario
@@ -52,8 +55,9 @@ def run_scene(job: tuple[str, str]) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         s = load_scenario(path)
-    s = replace(s, supervisor=replace(s.supervisor, strategy=strategy,
-                                      enabled=strategy != "none"))
+    name, governor = strategy_label(strategy)
+    s = replace(s, supervisor=replace(s.supervisor, strategy=name, enabled=name != "none",
+                                      values={**s.supervisor.values, "governor": governor}))
     began = time.perf_counter()
     r = run(s)
     m = summarize(r.trace, s, r.supervisor, r.wall_time).to_dict()

@@ -12,11 +12,11 @@ from pathlib import Path
 import pytest
 
 from apf_multi.core.scenario import load_scenario
-from apf_multi.core.strategies import names as strategy_names
 from apf_multi.sweep import (
     COLUMNS,
     mean_interval,
     read_results,
+    strategy_names,
     summarize_rows,
     t_quantile,
     wilson_interval,
@@ -184,7 +184,7 @@ def test_interrupt_keeps_finished_runs_and_resume_completes(tmp_path):
     assert proc.returncode == 130, err
     assert "interrupted" in err and "resume" in err
     kept = read_results(results)
-    total = 16 * len(strategy_names())  # every strategy x 16 seeds
+    total = 16 * len(strategy_names())  # every strategy (and paper-ungoverned) x 16 seeds
     assert 1 <= len(kept) < total
     assert (out / "results.md").exists()  # the report covers what finished
     done = set(keys(kept))

@@ -45,10 +45,13 @@ MAX_CHUNK_SEEDS = 16
 
 
 def strategy_names() -> tuple[str, ...]:
-    """Every escape strategy a sweep can run, in report order."""
+    """Every escape strategy a sweep can run, in report order: each registered strategy
+    (with the braking governor, the default) and ``paper-ungoverned``, the paper's algorithm
+    as the paper states it (:func:`apf_multi.core.families.strategy_label`)."""
+    from apf_multi.core.families import UNGOVERNED
     from apf_multi.core.strategies import names
 
-    return tuple(names())
+    return ("paper" + UNGOVERNED, *names())
 
 
 def run_key(row: Row) -> RunKey:

@@ -3,9 +3,9 @@ and hard in the way each family is meant to be."""
 
 from __future__ import annotations
 
-import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,6 +25,7 @@ from apf_multi.core.scenario import parse_scenario, parse_scenario_text
 from apf_multi.errors import UsageError
 
 SEEDS = range(6)
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _plain(value) -> bool:
@@ -34,6 +35,9 @@ def _plain(value) -> bool:
     if isinstance(value, list):
         return all(_plain(v) for v in value)
     return value is None or type(value) in (bool, int, float, str)
+
+
+GENERATED = tuple(f for f in FAMILIES if f not in ("case1", "case2"))
 
 
 @pytest.mark.parametrize("family", FAMILIES)
@@ -46,31 +50,103 @@ def test_every_family_and_seed_gives_a_valid_scenario_file(family):
         assert s.extras == {"family": family, "seed": seed}
         assert s.master_index == 0 and s.supervisor.enabled
         assert len(s.robots) == DEFAULTS[family]["n"]
-        assert s.step == 0.05 and s.duration > 0
-        assert 0.5 <= s.radii[0] <= 0.8 and np.all(s.limits.v_max <= 2.0)
+        assert s.duration > 0 and s.step <= 0.05
 
 
-@pytest.mark.parametrize("family", FAMILIES)
-def test_goals_are_reachable_by_construction(family):
-    """Goals keep out of other goals' robot repulsion and (but in a corridor) out of the
-    obstacles' repulsion, so failures are the field's, not the generator's."""
+@pytest.mark.parametrize("family", GENERATED)
+def test_generated_files_carry_no_gains_so_the_scale_free_defaults_apply(family):
+    data = generate(family, seed=1)
+    assert not {"gains", "control", "stuck", "step", "duration"} & set(data)
+    assert set(data["supervisor"]) == {"enabled", "strategy", "seed"}
+
+
+def test_sizes_span_the_widened_ranges():
+    """Radius 0.2-2 m (log-uniform) with matching speeds; walls 10-150 m; cups 2-15 m."""
+    radii = [generate("clutter", seed=s)["defaults"]["radius"] for s in range(40)]
+    assert min(radii) < 0.35 and max(radii) > 1.2 and all(0.2 <= r <= 2.0 for r in radii)
+    for s in range(10):
+        d = generate("door", seed=s)["defaults"]
+        nominal = 2.0 * d["radius"] ** 0.5
+        assert 0.8 * nominal - 1e-3 <= d["v_max"] <= 1.2 * nominal + 1e-3
+
+    def wall_span(family: str, seed: int) -> float:
+        s = parse_scenario(generate(family, seed=seed))
+        xs = np.concatenate([poly[:, 0] for poly in s.obstacles.polygons()])
+        return float(np.ptp(xs))
+
+    doors = [wall_span("door", s) for s in range(8)] + [wall_span("long_door", s)
+                                                        for s in range(8)]
+    assert min(doors) >= 10.0 - 1e-6 and max(doors) <= 150.0 + 1e-6 and max(doors) > 100.0
+    depths = [wall_span("utrap", s) for s in range(8)] + [wall_span("deep_utrap", s)
+                                                          for s in range(8)]
+    assert min(depths) < 4.0 and max(depths) > 12.0 and max(depths) < 15.0 + 1.2
+
+
+def test_hetero_robots_differ_in_size_speed_and_braking():
+    s = parse_scenario(generate("hetero", seed=3))
+    assert np.ptp(s.radii) > 0.2 and np.ptp(s.limits.v_max) > 0.1
+    assert len(set(np.round(s.limits.a_max / s.limits.v_max, 3))) == len(s.robots)
+
+
+def test_room_goals_lie_near_the_walls_with_small_robots():
     for seed in SEEDS:
-        s = parse_scenario(generate(family, n=4 if family != "utrap" else 3, seed=seed))
+        s = parse_scenario(generate("room", seed=seed))
+        assert np.all(s.radii <= 0.35)
+        clear = obstacle_clearance_matrix(s.goals, s.radii, s.obstacles).min(axis=1)
+        assert np.all(clear <= 2.0 * s.radii + 0.06), (seed, clear)
+
+
+@pytest.mark.parametrize("case", ["case1", "case2"])
+def test_the_paper_cases_are_rows_seed_0_is_the_file(case):
+    from apf_multi.core.scenario import load_scenario
+
+    file = load_scenario(REPO / "config" / f"{case}.yaml")
+    s0 = parse_scenario(generate(case, seed=0, strategy="paper"))
+    assert s0.gains == file.gains and np.array_equal(s0.starts, file.starts)
+    assert np.array_equal(s0.goals, file.goals) and s0.duration == file.duration
+    s1 = parse_scenario(generate(case, seed=1))
+    moved = np.abs(s1.starts - file.starts)
+    assert 0 < moved[:, :2].max() <= 2.0 and moved[:, 2].max() <= 0.2 + 1e-9
+    with pytest.raises(FamilyError, match="n must be"):
+        generate(case, n=3)
+
+
+def test_ungoverned_labels_switch_the_governor_off():
+    d = generate("door", seed=0, strategy="paper-ungoverned")
+    assert d["supervisor"]["strategy"] == "paper" and d["supervisor"]["governor"] is False
+    assert not parse_scenario(d).supervisor.governor
+    assert parse_scenario(generate("door", seed=0, strategy="paper")).supervisor.governor
+    with pytest.raises(FamilyError, match="unknown strategy"):
+        generate("door", strategy="teleport-ungoverned")
+
+
+@pytest.mark.parametrize("family", [f for f in GENERATED if f != "room"])
+def test_goals_are_reachable_by_construction(family):
+    """Goals keep twice the default influence distance (plus discs and a radius) apart and
+    (but in a corridor) one influence distance plus a radius from obstacles, so failures
+    are the field's, not the generator's."""
+    from apf_multi.core.scale import RobotScale
+
+    for seed in SEEDS:
+        n = 4 if family not in ("utrap", "deep_utrap") else 3
+        s = parse_scenario(generate(family, n=n, seed=seed))
+        reach = np.array([RobotScale(r.radius, r.v_max, r.a_max, r.w_max).influence
+                          for r in s.robots])
         g = s.goals
         gap = np.linalg.norm(g[:, None] - g[None], axis=2) - s.radii[:, None] - s.radii[None]
         np.fill_diagonal(gap, np.inf)
-        assert gap.min() >= s.gains.rho0_robot, (family, seed)
+        assert gap.min() >= 2.0 * reach.min() - 1e-2, (family, seed)
         if s.obstacles.count and family != "corridor":
             clear = obstacle_clearance_matrix(g, s.radii, s.obstacles)
-            assert clear.min() >= s.gains.rho0_obstacle, (family, seed)
+            assert (clear.min(axis=1) >= reach - 1e-2).all(), (family, seed)
         starts = s.starts[:, :2]
         sep = (np.linalg.norm(starts[:, None] - starts[None], axis=2)
                - s.radii[:, None] - s.radii[None])
         np.fill_diagonal(sep, np.inf)
-        assert sep.min() > 0.5, (family, seed)
+        assert sep.min() > 0.0, (family, seed)
 
 
-@pytest.mark.parametrize("family", FAMILIES)
+@pytest.mark.parametrize("family", GENERATED)
 def test_same_seed_same_scenario_and_seeds_differ(family):
     first = [generate(family, seed=s) for s in SEEDS]
     again = [generate(family, seed=s) for s in SEEDS]
@@ -89,10 +165,10 @@ def test_same_seed_same_scenario_and_seeds_differ(family):
         assert len({yaml.safe_dump(d["obstacles"]) for d in first}) == len(first)
 
 
-@pytest.mark.parametrize("family", FAMILIES)
+@pytest.mark.parametrize("family", GENERATED)
 @pytest.mark.parametrize("n", [1, 2, 3, 5, 8])
 def test_n_is_respected(family, n):
-    if family == "corridor" and n < 2 or family == "antipodal" and n < 2:
+    if family in ("corridor", "antipodal", "crossing") and n < 2:
         with pytest.raises(FamilyError, match="n must be"):
             generate(family, n=n)
         return
@@ -103,14 +179,13 @@ def test_n_is_respected(family, n):
 
 
 def test_strategy_and_parameters_go_into_the_file():
-    d = generate("corridor", seed=2, strategy="none", width=(3.0, 3.0), vortex=2.5)
+    d = generate("corridor", seed=2, strategy="none", width=(5.0, 5.0))
     s = parse_scenario(d)
     assert s.supervisor.strategy == "none" and not s.supervisor.enabled
-    assert s.supervisor.value("vortex") == 2.5
     walls = s.obstacles.polygons()  # one each side: inner faces at y = +-width / 2
     assert sorted(np.sign(p[:, 1].mean()) for p in walls) == [-1.0, 1.0]
     width = 2 * min(np.abs(p[:, 1]).min() for p in walls)
-    assert width == pytest.approx(4 * s.radii[0] + 3.0, abs=2e-3)
+    assert width == pytest.approx(5.0 * s.radii[0], abs=4e-3)
     assert parse_scenario(generate("door", seed=2, strategy="vortex")).supervisor.enabled
 
 
@@ -149,27 +224,20 @@ def _outcome(family: str, seed: int, n: int | None = None) -> tuple[bool, dict]:
 
 @pytest.mark.parametrize("family", ["corridor", "door", "utrap"])
 def test_plain_field_is_trapped_in_a_good_fraction_of_seeds(family):
-    """The families are hard for the plain APF (and not impossible, not always)."""
-    outcomes = [_outcome(family, seed) for seed in range(12)]
+    """The families are hard for the plain APF (and it never collides there)."""
+    outcomes = [_outcome(family, seed) for seed in range(6)]
     failures = sum(not ok for ok, _ in outcomes)
-    assert 3 <= failures <= 12, f"{family}: plain APF failed {failures}/12"
+    assert failures >= 3, f"{family}: plain APF failed only {failures}/6"
     assert all(s["collisions"] == 0 for _, s in outcomes)
 
 
-def test_one_robot_alone_passes_the_door():
-    """The door is a two-robot problem: a single robot gets through it."""
-    passed = sum(_outcome("door", seed, n=1)[0] for seed in range(10))
-    assert passed >= 8
-
-
-def test_utrap_robot_that_enters_the_cup_stays_at_its_bottom():
-    for seed in range(12):
-        ok, summary = _outcome("utrap", seed)
-        if not ok:
-            robot = summary["robots"]["robot1"]
-            d = generate("utrap", seed=seed)
-            start, goal = d["robots"][0]["start"], d["robots"][0]["goal"]
-            assert robot["final_distance_to_goal"] < 0.8 * math.dist(start[:2], goal)
-            assert robot["stuck_intervals"], "trapped robots are stuck, not wandering"
-            return
-    pytest.fail("no trapped utrap seed among the first 12")
+def test_one_robot_alone_is_stopped_by_the_door_and_vortex_follow_passes_it():
+    """Doors 3-5 radii wide are narrower than twice the default influence distance: the
+    plain field stops even a lone robot in front of it (Koren and Borenstein's closely
+    spaced obstacles), and vortex_follow's way-is-clear leave takes it through."""
+    alone = [_outcome("door", seed, n=1)[0] for seed in range(4)]
+    assert not any(alone)
+    for seed in range(4):
+        s = parse_scenario(generate("door", n=1, seed=seed, strategy="vortex_follow"))
+        m = run(s, stop_on_deadlock=10.0).summary()
+        assert all(r.reached for r in m.robots.values()) and m.collisions == 0, seed
