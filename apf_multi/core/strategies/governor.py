@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from apf_multi.core.geometry import Obstacles, obstacle_pairs
-from apf_multi.core.types import BoolArray, FloatArray
+from apf_multi.core.geometry import DENSE_ROBOT_LIMIT, Obstacles, obstacle_pairs, robot_pairs
+from apf_multi.core.types import BoolArray, FloatArray, IntArray
 
 if TYPE_CHECKING:
     from apf_multi.core.strategies.base import StrategyParams
@@ -68,7 +68,9 @@ def govern(v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: FloatArray
         cap = np.where(toward > 1e-6, np.sqrt(2.0 * a[near.robot] * room
                                               / np.maximum(toward, 1e-6)), np.inf)
         np.minimum.at(limit, near.robot, cap)
-    if len(pose) > 1:
+    if len(pose) > DENSE_ROBOT_LIMIT:
+        _cap_near_robots(limit, pos, radii, rows, theta, turn, a, margin, reach)
+    elif len(pose) > 1:
         delta = pos[None, :, :] - pos[rows][:, None, :]  # from each governed robot
         dist = np.linalg.norm(delta, axis=2)
         gap = dist - radii[rows][:, None] - radii[None, :]
@@ -80,6 +82,33 @@ def govern(v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: FloatArray
                                               / np.maximum(toward, 1e-6)), np.inf)
         limit = np.minimum(limit, cap.min(axis=1))
     v[rows] = np.minimum(v[rows], limit)
+
+
+def _cap_near_robots(limit: FloatArray, pos: FloatArray, radii: FloatArray, rows: IntArray,
+                     theta: FloatArray, turn: FloatArray, a: FloatArray, margin: float,
+                     reach: float) -> None:
+    """The robot part of :func:`govern` for a large fleet, in place on ``limit``: only the
+    pairs whose gap is within twice the braking reach (a grid finds them), so a step costs
+    O(N) rather than O(N^2). Exactly the dense result: a pair farther apart leaves at least
+    ``reach - margin >= v^2 / 2 a_max`` of room to each robot, so its cap is above ``v``
+    and cannot bind (the cut-off has a relative 1e-9 to spare for rounding); the pairs kept
+    are computed with the dense block's expressions, and a minimum is exact in any order."""
+    near = robot_pairs(pos, radii, 2.0 * reach * (1.0 + 1e-9) + 1e-9)
+    slot = np.full(len(pos), -1, dtype=np.int64)
+    slot[rows] = np.arange(len(rows))
+    mine = np.concatenate([near.i, near.j])
+    other = np.concatenate([near.j, near.i])
+    keep = slot[mine] >= 0
+    mine, other = mine[keep], other[keep]
+    k = slot[mine]
+    delta = pos[other] - pos[mine]
+    dist = np.linalg.norm(delta, axis=1)
+    gap = dist - radii[mine] - radii[other]
+    toward = _worst_toward(theta[k], turn[k], np.arctan2(delta[:, 1], delta[:, 0]))
+    room = np.maximum(gap / 2.0 - margin, 0.0)
+    cap = np.where(toward > 1e-6, np.sqrt(2.0 * a[k] * room / np.maximum(toward, 1e-6)),
+                   np.inf)
+    np.minimum.at(limit, k, cap)
 
 
 def apply(params: StrategyParams, v: FloatArray, w: FloatArray, pose: FloatArray,
