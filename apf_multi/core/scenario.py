@@ -220,21 +220,32 @@ class _Checker:
         return cls(**{**(defaults or {}), **values})
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file."""
-    path = Path(path)
+def read_scenario_file(path: str | Path) -> str:
+    """The text of a scenario-format file (scenario or fleet file); ScenarioError naming the
+    file when it is missing or unreadable."""
     source = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        return Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScenarioError(source, "file", "does not exist") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(source, "file", f"cannot be read ({exc})") from None
-    scenario = parse_scenario_text(text, source, default_name=path.stem)
+
+
+def with_feasibility_warnings(scenario: Scenario, source: str) -> Scenario:
+    """The scenario carrying its load-time warnings, each also issued as a ScenarioWarning
+    naming ``source`` (what ``apf-multi run`` prints)."""
     found = feasibility_warnings(scenario)
     for message in found:
-        warnings.warn(f"{source}: {message}", ScenarioWarning, stacklevel=2)
+        warnings.warn(f"{source}: {message}", ScenarioWarning, stacklevel=3)
     return replace(scenario, warnings=found)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file."""
+    text = read_scenario_file(path)
+    scenario = parse_scenario_text(text, str(path), default_name=Path(path).stem)
+    return with_feasibility_warnings(scenario, str(path))
 
 
 def feasibility_warnings(s: Scenario) -> tuple[str, ...]:

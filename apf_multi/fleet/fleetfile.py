@@ -41,13 +41,11 @@ the master's command type; the supervisor reads that and publishes on the master
 from __future__ import annotations
 
 import re
-import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal, cast, get_args
 
 from apf_multi.core import strategies
-from apf_multi.core.feasibility import ScenarioWarning
 from apf_multi.core.scenario import (
     _TOP_KEYS as SCENARIO_KEYS,
 )
@@ -55,9 +53,10 @@ from apf_multi.core.scenario import (
     Scenario,
     ScenarioError,
     _Checker,
-    feasibility_warnings,
     load_yaml_text,
     parse_scenario,
+    read_scenario_file,
+    with_feasibility_warnings,
 )
 from apf_multi.wire.names import cmd_vel_nav_topic
 
@@ -181,19 +180,8 @@ class FleetConfig:
 
 def load_fleet(path: str | Path) -> FleetConfig:
     """Read and validate a fleet file (ScenarioError: ``file: field: reason``)."""
-    path = Path(path)
-    source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ScenarioError(source, "file", "does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(source, "file", f"cannot be read ({exc})") from None
-    fleet = parse_fleet_text(text, source, default_name=path.stem)
-    found = feasibility_warnings(fleet.scenario)
-    for message in found:
-        warnings.warn(f"{source}: {message}", ScenarioWarning, stacklevel=2)
-    return replace(fleet, scenario=replace(fleet.scenario, warnings=found))
+    fleet = parse_fleet_text(read_scenario_file(path), str(path), default_name=Path(path).stem)
+    return replace(fleet, scenario=with_feasibility_warnings(fleet.scenario, str(path)))
 
 
 def parse_fleet_text(text: str, source: str = "<fleet>", default_name: str = "fleet"
