@@ -41,7 +41,7 @@ def _default_scenario() -> str:
 
 
 LAUNCH_ARGUMENTS = ("scenario", "real_time_factor", "supervisor", "record", "cmd_vel_stamped",
-                    "simulator", "control_rate")
+                    "simulator", "control_rate", "lockstep_timeout")
 """The ``sim`` parameters (apf_multi.nodes.graph.GRAPH_PARAMS) offered as launch arguments,
 with the same defaults and descriptions."""
 

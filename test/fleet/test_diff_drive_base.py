@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import math
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -80,9 +79,8 @@ def test_the_process_speaks_the_controllers_topics_and_frames(ros, procs, tmp_pa
         msg.twist.linear.x = v
         pub.publish(msg)
 
-    end = time.monotonic() + 1.0
-    while time.monotonic() < end:  # 1 s of fresh commands at 20 Hz
-        command(0.4, 0.0)
+    for _ in range(20):  # 20 fresh commands at ~20 Hz (a count, not a time: a slow loop
+        command(0.4, 0.0)  # under load sends fewer in 1 s, and each is still fresh)
         ros.spin_for(0.05)
     assert ros.wait(lambda: odom[-1].twist.twist.linear.x == 0.4, 2)
     for _ in range(10):  # 0.6 s old: ignored; the base brakes 0.5 s after the last good one

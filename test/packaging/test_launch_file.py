@@ -102,7 +102,11 @@ def test_launch_file_runs_case2_as_separate_processes(colcon_prefix, procs, ros,
     opaque = [e for e in entities if type(e).__name__ == "OpaqueFunction"]
     assert len(opaque) == 1
     case2 = REPO / "config" / "case2.yaml"
-    context = declared | {"scenario": str(case2), "real_time_factor": "0.0"}
+    # lockstep, and a lockstep wait long enough for five processes starting on a loaded
+    # machine: past it the simulator steps without a late planner, and the run is no longer
+    # the headless one (the comparison below)
+    context = declared | {"scenario": str(case2), "real_time_factor": "0.0",
+                          "lockstep_timeout": "30.0"}
     nodes = opaque[0].kwargs["function"](context)
     kinds = sorted(n.kwargs["executable"] for n in nodes)
     assert kinds == ["planner", "planner", "recorder", "sim", "supervisor"], kinds
@@ -182,7 +186,7 @@ def test_launch_file_gives_planner_strategies_to_the_planners(tmp_path, monkeypa
     module = _load(REPO / "launch" / LAUNCH_FILE)
     context = {"scenario": str(path), "real_time_factor": "0.0", "supervisor": "true",
                "record": "false", "cmd_vel_stamped": "false", "simulator": "true",
-               "control_rate": "20.0"}
+               "control_rate": "20.0", "lockstep_timeout": "2.0"}
     nodes = module._nodes(context)
     planners = [n for n in nodes if n.kwargs["executable"] == "planner"]
     assert sorted(n.kwargs["executable"] for n in nodes) == ["planner", "planner", "sim"]
