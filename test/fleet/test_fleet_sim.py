@@ -61,7 +61,10 @@ def test_fleet_example_runs_lockstep_on_the_simulator(procs, tmp_path,  # noqa: 
             continue  # hosted by sim below: matched to the simulator before sample 0
         cmd = [str(BIN / f"apf-multi-{spec.executable}"), *spec.ros_arguments()]
         if spec.executable == "sim":
+            # lockstep_timeout 30 s: the first sample waits for every process to come up on a
+            # loaded machine (at 2 s, a slow start stepped robot1 without its answer once)
             cmd += ["-p", f"summary_file:={summary_file}", "-p", "startup_timeout:=120.0",
+                    "-p", "lockstep_timeout:=30.0",
                     "-p", "record:=true", "-p", f"bag_dir:={tmp_path / 'bag'}"]
         name = f"{spec.executable}{spec.namespace.replace('/', '_')}"
         started[name] = procs(cmd, _env(), name)
