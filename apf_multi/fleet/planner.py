@@ -277,6 +277,12 @@ class PlannerLogic:
                 if s is not stream:
                     s.forget()
             self.pending = None
+        last = self.last_command
+        if own and c.lockstep and last is not None and last.stamp_ns == odom.stamp_ns:
+            # the sample answered already, again: the simulator publishes a sample again to
+            # a robot whose answer it did not get (lost on a connection still matching);
+            # the same answer again, nothing computed twice (strategy state steps once)
+            return self._emit(last)
         self.raw[i] = (odom.x, odom.y, odom.yaw)
         self.history[i].append((odom.stamp_ns, odom.x, odom.y, odom.yaw))
         pending = self.fix_pending[i]

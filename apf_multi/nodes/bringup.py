@@ -24,6 +24,7 @@ robot_poses        true      planners read /robot_poses instead of N-1 odometry 
 control_rate       20.0      planner commands per second (not in lockstep)
 exit_when_done     true      end when every robot is at its goal or at the duration
 lockstep_timeout   2.0       wall s the lockstep simulator waits for a command
+lockstep_resend    1.0       wall s before it sends the sample again to who did not answer
 cmd_timeout        0.5       sim s without a command before a robot stops
 executor           events    events (rclpy.experimental.EventsExecutor) or single
 bag_dir            ''        recorder: bag folder or parent ('' = its default, bags/)
@@ -245,6 +246,7 @@ def _report(bring, nodes: dict[str, Any], sim, wall: float,
     summary["ros"] = {
         "lockstep": sim.lockstep, "real_time_factor": sim.measured_rtf(),
         "steps": sim.k, "lockstep_timeouts": sim.lockstep_timeouts,
+        "lockstep_resends": sim.lockstep_resends,
         "command_rate": float(sim.cmd_count.min() / sim.sim_time) if sim.sim_time else 0.0,
         "finish_reason": sim.finish_reason or "interrupted",
         "rejected": dict(sim.rejected),

@@ -103,6 +103,9 @@ GRAPH_PARAMS = [
     Param("exit_when_done", True, "end when every robot is done", read_only=True),
     Param("lockstep_timeout", 2.0, "lockstep wait (wall s)", lo=0.0, hi=3600.0,
           positive=True, read_only=True),
+    Param("lockstep_resend", 1.0, "lockstep: wall s without an answer before the sample is "
+          "published again to the robots that did not answer; 0 = never", lo=0.0,
+          hi=3600.0, read_only=True),
     Param("cmd_timeout", 0.5, "watchdog (sim s), 0 = off", lo=0.0, hi=3600.0, read_only=True),
     Param("bag_dir", "", "recorder: where bags go ('' = its default, bags/)", read_only=True),
     Param("scan", False, "simulate a LaserScan per robot and let the planners take their "
@@ -135,6 +138,7 @@ class GraphOptions:
     control_rate: float
     exit_when_done: bool
     lockstep_timeout: float
+    lockstep_resend: float
     cmd_timeout: float
     bag_dir: str
     scan: bool
@@ -197,7 +201,8 @@ SIMULATOR_ONLY = {"simulator": True, "planners": False, "supervisor": False, "re
 """The ``sim`` parameters that make it the bare simulator."""
 
 SIMULATOR_KEYS = ("scenario", "cmd_vel_stamped", "real_time_factor", "exit_when_done",
-                  "robot_poses", "lockstep_timeout", "cmd_timeout", "scan", "fleet")
+                  "robot_poses", "lockstep_timeout", "lockstep_resend", "cmd_timeout", "scan",
+                  "fleet")
 """The options the simulator's spec carries."""
 
 RECORDER = "recorder"
@@ -306,6 +311,7 @@ def simulator_parameters(spec: NodeSpec, scenario: Scenario) -> dict[str, ParamV
         "exit_when_done": p["exit_when_done"],
         "publish_robot_poses": p["robot_poses"],
         "lockstep_timeout": float(p["lockstep_timeout"]),
+        "lockstep_resend": float(p["lockstep_resend"]),
         "cmd_timeout": float(p["cmd_timeout"]), "fleet": p["fleet"]}
     if p.get("startup_wait_for"):  # (an empty list would be typed a byte array)
         out["startup_wait_for"] = list(p["startup_wait_for"])

@@ -45,6 +45,7 @@ Before the first sample it waits (at most ``startup_timeout`` wall seconds) unti
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -79,6 +80,10 @@ PARAMS = [
           hi=1000.0, read_only=True),
     Param("lockstep_timeout", 2.0, "lockstep: wall seconds to wait for every robot's "
           "command before stepping anyway", lo=0.0, hi=3600.0, positive=True),
+    Param("lockstep_resend", 1.0, "lockstep: wall seconds without every answer after which "
+          "the current sample is published again to the robots that have not answered (a "
+          "message lost while a connection was still matching must not stall the run); "
+          "again each period until lockstep_timeout; 0 = never", lo=0.0, hi=3600.0),
     Param("startup_timeout", 30.0, "wall seconds to wait for every robot's planner before "
           "the first sample (0 = do not wait)", lo=0.0, hi=3600.0, read_only=True),
     Param("startup_wait_for", [], "nodes (e.g. /recorder; a relative name is in this "
@@ -147,6 +152,12 @@ def wiring(scenario: Scenario, p: dict, fleet: FleetConfig | None) -> list[Simul
         for r in (fleet.robot(name) for name in scenario.names)]
 
 
+LIVE_PARAMS = {"lockstep_timeout": float, "lockstep_resend": float, "cmd_timeout": float,
+               "exit_when_done": bool}
+"""The parameters that may change while the simulator runs (the node's attribute of the same
+name follows each), with their conversion."""
+
+
 class SimulatorNode(Rejections, Node):
     """The simulator. ``scenario`` (an already loaded Scenario) overrides the parameter;
     ``remappings`` (``(from, to)`` topic names) apply to this node only, as ``-r`` would."""
@@ -171,6 +182,7 @@ class SimulatorNode(Rejections, Node):
         self.rtf = float(p["real_time_factor"])
         self.lockstep = self.rtf == 0.0
         self.lockstep_timeout = float(p["lockstep_timeout"])
+        self.lockstep_resend = float(p["lockstep_resend"])
         self.cmd_timeout = float(p["cmd_timeout"])
         self.exit_when_done = bool(p["exit_when_done"])
         self.names = s.names
@@ -196,6 +208,8 @@ class SimulatorNode(Rejections, Node):
         self.finish_reason = ""
         self._init_rejections()
         self.lockstep_timeouts = 0
+        self.lockstep_resends = 0  # samples published again to robots that had not answered
+        self._resent_at = 0.0  # wall time the current sample was last (re)published
         self._wall_start = 0.0
         self._wall_end: float | None = None
         self._sample_wall = 0.0
@@ -283,14 +297,12 @@ class SimulatorNode(Rejections, Node):
     # -- parameters -----------------------------------------------------------------------
 
     def _on_param(self, name: str, value) -> None:
-        if name == "lockstep_timeout":
-            self.lockstep_timeout = float(value)
-        elif name == "cmd_timeout":
-            self.cmd_timeout = float(value)
-        elif name == "exit_when_done":
-            self.exit_when_done = bool(value)
-            if value and self.started:
-                self._check_end()
+        """A parameter set at run time: the attribute of the same name follows it."""
+        convert = LIVE_PARAMS.get(name)
+        if convert is not None:
+            setattr(self, name, convert(value))
+        if name == "exit_when_done" and value and self.started:
+            self._check_end()
 
     # -- start-up -------------------------------------------------------------------------
 
@@ -335,7 +347,8 @@ class SimulatorNode(Rejections, Node):
         self.started = True
         self._wall_start = time.monotonic()
         if self.lockstep:
-            period = max(0.005, min(0.05, self.lockstep_timeout / 4))
+            period = max(0.005, min(0.05, self.lockstep_timeout / 4,
+                                    self.lockstep_resend / 4 or math.inf))
             self._watch_timer = self.create_timer(period, self._lockstep_watch,
                                                   clock=self._steady)
         else:
@@ -386,14 +399,36 @@ class SimulatorNode(Rejections, Node):
     # -- stepping -------------------------------------------------------------------------
 
     def _lockstep_watch(self) -> None:
-        if self.finished or time.monotonic() - self._sample_wall < self.lockstep_timeout:
+        if self.finished:
             return
-        missing = [self.names[i] for i in np.flatnonzero(~self.answered)]
-        self.lockstep_timeouts += 1
-        self._warn("lockstep", f"lockstep: no answer to t = {self.k * self.dt:.3f} s within "
-                               f"{self.lockstep_timeout:g} s from {', '.join(missing)}; "
-                               f"stepping without them ({self.lockstep_timeouts} so far)")
-        self._advance()
+        now = time.monotonic()
+        if now - self._sample_wall >= self.lockstep_timeout:
+            missing = [self.names[i] for i in np.flatnonzero(~self.answered)]
+            self.lockstep_timeouts += 1
+            self._warn("lockstep", f"lockstep: no answer to t = {self.k * self.dt:.3f} s "
+                                   f"within {self.lockstep_timeout:g} s from "
+                                   f"{', '.join(missing)}; stepping without them "
+                                   f"({self.lockstep_timeouts} so far)")
+            self._advance()
+        elif self.lockstep_resend > 0 and now - self._resent_at >= self.lockstep_resend:
+            self._resend()
+
+    def _resend(self) -> None:
+        """Publish the current sample again to the robots that have not answered it: a
+        reliable message is lost when it is sent before both ends of a new connection have
+        matched (planner -> supervisor, say), and lockstep would otherwise wait for an answer
+        that cannot come. A planner answers a sample it already answered with the same
+        command again (:meth:`apf_multi.fleet.planner.PlannerLogic.on_odometry`), so nothing
+        is computed twice."""
+        missing = np.flatnonzero(~self.answered)
+        self.lockstep_resends += 1
+        self._resent_at = time.monotonic()
+        self._warn("lockstep resend", (
+            f"lockstep: no answer to t = {self.k * self.dt:.3f} s from "
+            f"{', '.join(self.names[i] for i in missing)} after "
+            f"{self._resent_at - self._sample_wall:.1f} s: publishing the sample to them "
+            f"again ({self.lockstep_resends} resends so far)"))
+        self._publish_state(missing)
 
     def _advance(self) -> None:
         """Apply the commands (after the watchdog), step the bases, publish the next sample."""
@@ -415,6 +450,14 @@ class SimulatorNode(Rejections, Node):
     def _publish_sample(self) -> None:
         """Sample k (recorded by the Simulation): /clock, /robot_poses, every odometry;
         check for the end."""
+        self._publish_state(np.arange(self.n))
+        self._sample_wall = self._resent_at = time.monotonic()
+        self.answered[:] = False
+        self._check_end()
+
+    def _publish_state(self, robots: np.ndarray) -> None:
+        """The current sample: /clock, the scans (when due), /robot_poses, and the odometry
+        and localization poses of ``robots`` (indices)."""
         k = self.k
         t_ns = k * self.dt_ns
         self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
@@ -426,17 +469,16 @@ class SimulatorNode(Rejections, Node):
             self.poses_pub.publish(conv.pose_array_cdr(pose, t_ns, self.frame))
         odom = pose if self.odom_origins is None else se2.relative(self.odom_origins, pose)
         _, _, qz, qw = yaw_to_quaternion(odom[:, 2])
-        rows = zip(self.odom_pubs, self.odom_encoders, odom[:, 0].tolist(),
-                   odom[:, 1].tolist(), qz.tolist(), qw.tolist(), v.tolist(), w.tolist(),
-                   strict=True)
-        for pub, enc, x, y, z_, w_, vv, ww in rows:
-            pub.publish(enc.encode(t_ns, x, y, z_, w_, vv, ww))
+        x, y, qz_, qw_, v_, w_ = (a.tolist() for a in (odom[:, 0], odom[:, 1], qz, qw, v, w))
+        for i in robots.tolist():
+            self.odom_pubs[i].publish(self.odom_encoders[i].encode(
+                t_ns, x[i], y[i], qz_[i], qw_[i], v_[i], w_[i]))
+        chosen = set(robots.tolist())
         for i, pub in self.pose_pubs:
-            pub.publish(conv.make_pose_with_covariance(
-                float(pose[i, 0]), float(pose[i, 1]), float(pose[i, 2]), self.frame, t_ns))
-        self._sample_wall = time.monotonic()
-        self.answered[:] = False
-        self._check_end()
+            if i in chosen:
+                pub.publish(conv.make_pose_with_covariance(
+                    float(pose[i, 0]), float(pose[i, 1]), float(pose[i, 2]), self.frame,
+                    t_ns))
 
     def _check_end(self) -> None:
         if self.finished or not self.exit_when_done:

@@ -200,6 +200,24 @@ def test_lockstep_waits_for_every_neighbour_at_the_first_sample_then_only_live_o
     assert cmd is not None and cmd.stamp_ns == S // 10
 
 
+def test_lockstep_sample_sent_again_is_answered_again_without_computing():
+    """The simulator publishes a sample again to a robot whose answer it did not get: the
+    planner sends the same command again and does not step its strategy twice."""
+    logic, clock, _ = make(lockstep=True)
+    logic.on_odometry(1, odom(0, 2.0, 0.5))
+    first = logic.on_odometry(0, odom(0, 0.0))
+    assert first is not None and first.stamp_ns == 0 and first.v > 0
+    computed = []
+    real_command = logic.command
+    logic.command = lambda: computed.append(1) or real_command()  # type: ignore[method-assign]
+    assert logic.on_odometry(1, odom(0, 2.0, 0.5)) is None  # a neighbour's again: no answer
+    again = logic.on_odometry(0, odom(0, 0.0))
+    assert again == first and not computed and logic.commands_sent == 2
+    logic.on_odometry(1, odom(S // 20, 2.0, 0.5))
+    nxt = logic.on_odometry(0, odom(S // 20, 0.01))
+    assert nxt is not None and nxt.stamp_ns == S // 20 and computed == [1]
+
+
 def test_lockstep_command_equals_the_field_row():
     from apf_multi.core.fleet import plan
 

@@ -448,3 +448,47 @@ def test_simulator_publishes_what_a_fleet_would(procs, tmp_path, example) -> Non
 
 def _ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+@pytest.mark.timeout(120)
+def test_lockstep_resends_a_sample_whose_answer_was_lost(tmp_path) -> None:
+    """A command lost between the planner and the base (a connection still matching) does
+    not stall lockstep: the simulator publishes the sample again to that robot, its planner
+    answers with the same command, and the run still equals the headless runner's."""
+    from geometry_msgs.msg import Twist
+    from nodes_util import write_scenario
+    from rclpy.parameter import Parameter
+
+    from apf_multi.nodes.planner import PlannerNode
+    from apf_multi.nodes.simulator import SimulatorNode
+
+    path = write_scenario(tmp_path, "lossy", goal=(4.0, 2.0), duration=20.0)
+    ros = Ros()
+    try:
+        common = [Parameter("scenario", value=str(path))]
+        sim = ros.add(SimulatorNode(context=ros.context, parameter_overrides=common + [
+            Parameter("real_time_factor", value=0.0), Parameter("startup_timeout", value=10.0),
+            Parameter("lockstep_timeout", value=20.0), Parameter("lockstep_resend", value=0.3),
+            Parameter("exit_when_done", value=True)]))
+        ros.add(PlannerNode(namespace="/lossy", context=ros.context, parameter_overrides=common + [
+            Parameter("lockstep", value=True), Parameter("cmd_vel_topic", value="cmd_vel_nav")]))
+        relay = ros.node("lossy_link")
+        out = relay.create_publisher(Twist, "/lossy/cmd_vel", reliable())
+        got: list[Twist] = []
+
+        def forward(msg: Twist) -> None:
+            got.append(msg)
+            if len(got) > 1:  # the first command is lost on the way
+                out.publish(msg)
+
+        relay.create_subscription(Twist, "/lossy/cmd_vel_nav", forward, reliable())
+        assert ros.wait(lambda: sim.finished, timeout=60), (sim.k, len(got))
+        summary = sim.summary(False).to_dict()
+    finally:
+        ros.close()
+    assert sim.lockstep_timeouts == 0 and sim.lockstep_resends >= 1
+    assert got[0].linear.x == got[1].linear.x > 0, "the sample answered again, the same"
+    want = _headless(path)
+    for key, value in want.items():
+        if key not in ("wall_time", "supervisor"):
+            assert summary[key] == value, f"{key}: ROS {summary[key]} vs headless {value}"
