@@ -10,7 +10,9 @@ from typing import Any
 
 def add_parser(sub: Any) -> None:
     p = sub.add_parser("scenario", help="generate a scenario of a family (YAML on stdout)")
-    p.add_argument("family", help="corridor, antipodal, door, utrap or clutter")
+    from apf_multi.core.families import FAMILIES
+
+    p.add_argument("family", help=", ".join(FAMILIES))
     p.add_argument("--n", type=int, default=None, help="number of robots")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--strategy", default=None, help="escape strategy written into the file")
@@ -20,10 +22,6 @@ def add_parser(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from apf_multi.core import families
 
-    typed = getattr(families, "scenario_text", None)
-    if typed is not None:  # the typed entry point (families' owner converts it)
-        text = typed(args.family, n=args.n, seed=args.seed, strategy=args.strategy)
-        sys.stdout.write(text)
-        return 0
-    code: int = families.scenario_command(args)
-    return code
+    sys.stdout.write(families.scenario_text(args.family, n=args.n, seed=args.seed,
+                                            strategy=args.strategy))
+    return 0

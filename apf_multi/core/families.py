@@ -49,9 +49,7 @@ goal's clearance) and twice that apart, starts do not overlap anything.
 
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 import zlib
 from pathlib import Path
 from typing import Any
@@ -581,15 +579,17 @@ def header_for(family: str, n: int, seed: int, strategy: str | None) -> str:
             "Run it: apf-multi run FILE [--no-supervisor] [--json] [--bag DIR]")
 
 
-def scenario_command(args: argparse.Namespace) -> int:
-    """``apf-multi scenario FAMILY --n N --seed S [--strategy X]``: YAML on stdout."""
+def scenario_text(family: str, n: int | None = None, seed: int = 0,
+                  strategy: str | None = None) -> str:
+    """The scenario file ``apf-multi scenario FAMILY --n N --seed S [--strategy X]`` writes:
+    the YAML text with its header, parsed once so a bad file is never handed out.
+
+    Raises :class:`FamilyError` (unknown family or strategy, bad ``n``)."""
     from apf_multi.core.scenario import parse_scenario
 
-    strategy = getattr(args, "strategy", None)
     if strategy is not None:
         strategy_label(strategy)  # a FamilyError naming the known ones
-    data = generate(args.family, n=args.n, seed=args.seed, strategy=strategy)
-    text = to_yaml(data, header_for(args.family, len(data["robots"]), args.seed, strategy))
-    parse_scenario(yaml.safe_load(text), f"<{data['name']}>", text=text)  # never write a bad file
-    sys.stdout.write(text)
-    return 0
+    data = generate(family, n=n, seed=seed, strategy=strategy)
+    text = to_yaml(data, header_for(family, len(data["robots"]), seed, strategy))
+    parse_scenario(yaml.safe_load(text), f"<{data['name']}>", text=text)
+    return text
