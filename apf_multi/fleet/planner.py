@@ -106,12 +106,15 @@ class Pose:
 @dataclass(frozen=True)
 class Command:
     """One command to publish: ``stamp_ns`` the sample it answers (lockstep) or None (stamp
-    with the node's current time); ``reason`` why it is zero ('' when driving)."""
+    with the node's current time); ``reason`` why it is zero ('' when driving). ``repeat``:
+    the answer given already to a sample that came again (lockstep); the node sends it again
+    only when its answer may have been lost (see :meth:`PlannerLogic.on_odometry`)."""
 
     v: float
     w: float
     stamp_ns: int | None = None
     reason: str = ""
+    repeat: bool = False
 
 
 @dataclass(frozen=True)
@@ -279,10 +282,11 @@ class PlannerLogic:
             self.pending = None
         last = self.last_command
         if own and c.lockstep and last is not None and last.stamp_ns == odom.stamp_ns:
-            # the sample answered already, again: the simulator publishes a sample again to
-            # a robot whose answer it did not get (lost on a connection still matching);
-            # the same answer again, nothing computed twice (strategy state steps once)
-            return self._emit(last)
+            # the sample answered already, again: a lockstep simulator publishes a sample
+            # again when an answer did not come (lost on a connection still matching). The
+            # answer given, flagged: nothing is computed twice (strategy state steps once);
+            # the node sends it only if a subscriber matched since (else it got the first)
+            return replace(last, repeat=True)
         self.raw[i] = (odom.x, odom.y, odom.yaw)
         self.history[i].append((odom.stamp_ns, odom.x, odom.y, odom.yaw))
         pending = self.fix_pending[i]

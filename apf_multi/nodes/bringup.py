@@ -24,7 +24,7 @@ robot_poses        true      planners read /robot_poses instead of N-1 odometry 
 control_rate       20.0      planner commands per second (not in lockstep)
 exit_when_done     true      end when every robot is at its goal or at the duration
 lockstep_timeout   2.0       wall s the lockstep simulator waits for a command
-lockstep_resend    1.0       wall s before it sends the sample again to who did not answer
+lockstep_resend    1.0       wall s without every answer before it sends the sample again
 cmd_timeout        0.5       sim s without a command before a robot stops
 executor           events    events (rclpy.experimental.EventsExecutor) or single
 bag_dir            ''        recorder: bag folder or parent ('' = its default, bags/)

@@ -103,9 +103,8 @@ GRAPH_PARAMS = [
     Param("exit_when_done", True, "end when every robot is done", read_only=True),
     Param("lockstep_timeout", 2.0, "lockstep wait (wall s)", lo=0.0, hi=3600.0,
           positive=True, read_only=True),
-    Param("lockstep_resend", 1.0, "lockstep: wall s without an answer before the sample is "
-          "published again to the robots that did not answer; 0 = never", lo=0.0,
-          hi=3600.0, read_only=True),
+    Param("lockstep_resend", 1.0, "lockstep: wall s without every answer before the sample "
+          "is published again; 0 = never", lo=0.0, hi=3600.0, read_only=True),
     Param("cmd_timeout", 0.5, "watchdog (sim s), 0 = off", lo=0.0, hi=3600.0, read_only=True),
     Param("bag_dir", "", "recorder: where bags go ('' = its default, bags/)", read_only=True),
     Param("scan", False, "simulate a LaserScan per robot and let the planners take their "

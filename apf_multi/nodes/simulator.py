@@ -20,8 +20,10 @@ Stepping:
 * ``real_time_factor = 0``, lockstep: after publishing sample k the simulator waits until
   every robot has answered it (TwistStamped: a command stamped with sample k's time; Twist:
   any command received after sample k went out), then steps at once. After
-  ``lockstep_timeout`` wall seconds it steps anyway and says which robots did not answer.
-  The order of one step is the headless runner's, so a lockstep run reproduces it.
+  ``lockstep_timeout`` wall seconds it steps anyway and says which robots did not answer;
+  every ``lockstep_resend`` seconds before that it publishes the sample again (a message
+  lost on a connection still matching). The order of one step is the headless runner's, so
+  a lockstep run reproduces it.
 
 With ``publish_scan`` it also publishes a simulated sensor_msgs/LaserScan per robot on
 ``NAME/scan`` every ``1 / scan_rate`` sim seconds (whole steps), before that sample's
@@ -81,9 +83,9 @@ PARAMS = [
     Param("lockstep_timeout", 2.0, "lockstep: wall seconds to wait for every robot's "
           "command before stepping anyway", lo=0.0, hi=3600.0, positive=True),
     Param("lockstep_resend", 1.0, "lockstep: wall seconds without every answer after which "
-          "the current sample is published again to the robots that have not answered (a "
-          "message lost while a connection was still matching must not stall the run); "
-          "again each period until lockstep_timeout; 0 = never", lo=0.0, hi=3600.0),
+          "the current sample is published again (a message lost while a connection was "
+          "still matching must not stall the run); again each period until "
+          "lockstep_timeout; 0 = never", lo=0.0, hi=3600.0),
     Param("startup_timeout", 30.0, "wall seconds to wait for every robot's planner before "
           "the first sample (0 = do not wait)", lo=0.0, hi=3600.0, read_only=True),
     Param("startup_wait_for", [], "nodes (e.g. /recorder; a relative name is in this "
@@ -208,7 +210,7 @@ class SimulatorNode(Rejections, Node):
         self.finish_reason = ""
         self._init_rejections()
         self.lockstep_timeouts = 0
-        self.lockstep_resends = 0  # samples published again to robots that had not answered
+        self.lockstep_resends = 0  # samples published again for want of an answer
         self._resent_at = 0.0  # wall time the current sample was last (re)published
         self._wall_start = 0.0
         self._wall_end: float | None = None
@@ -414,21 +416,22 @@ class SimulatorNode(Rejections, Node):
             self._resend()
 
     def _resend(self) -> None:
-        """Publish the current sample again to the robots that have not answered it: a
-        reliable message is lost when it is sent before both ends of a new connection have
-        matched (planner -> supervisor, say), and lockstep would otherwise wait for an answer
-        that cannot come. A planner answers a sample it already answered with the same
-        command again (:meth:`apf_multi.fleet.planner.PlannerLogic.on_odometry`), so nothing
-        is computed twice."""
+        """Publish the current sample again: a reliable message is lost when it is sent
+        before both ends of a new connection have matched (a neighbour's odometry, or the
+        planner -> supervisor link, say), and lockstep would otherwise wait for an answer
+        that cannot come. A planner that answered the sample sends its answer again only if
+        a subscriber of its command topic matched since
+        (:meth:`apf_multi.fleet.planner.PlannerLogic.on_odometry`), so nothing is computed
+        twice and no copy is taken for the next sample's answer."""
         missing = np.flatnonzero(~self.answered)
         self.lockstep_resends += 1
         self._resent_at = time.monotonic()
         self._warn("lockstep resend", (
             f"lockstep: no answer to t = {self.k * self.dt:.3f} s from "
             f"{', '.join(self.names[i] for i in missing)} after "
-            f"{self._resent_at - self._sample_wall:.1f} s: publishing the sample to them "
-            f"again ({self.lockstep_resends} resends so far)"))
-        self._publish_state(missing)
+            f"{self._resent_at - self._sample_wall:.1f} s: publishing the sample again "
+            f"({self.lockstep_resends} resends so far)"))
+        self._publish_state()
 
     def _advance(self) -> None:
         """Apply the commands (after the watchdog), step the bases, publish the next sample."""
@@ -450,14 +453,14 @@ class SimulatorNode(Rejections, Node):
     def _publish_sample(self) -> None:
         """Sample k (recorded by the Simulation): /clock, /robot_poses, every odometry;
         check for the end."""
-        self._publish_state(np.arange(self.n))
+        self._publish_state()
         self._sample_wall = self._resent_at = time.monotonic()
         self.answered[:] = False
         self._check_end()
 
-    def _publish_state(self, robots: np.ndarray) -> None:
-        """The current sample: /clock, the scans (when due), /robot_poses, and the odometry
-        and localization poses of ``robots`` (indices)."""
+    def _publish_state(self) -> None:
+        """The current sample: /clock, the scans (when due), /robot_poses, every odometry
+        and localization pose."""
         k = self.k
         t_ns = k * self.dt_ns
         self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
@@ -469,16 +472,14 @@ class SimulatorNode(Rejections, Node):
             self.poses_pub.publish(conv.pose_array_cdr(pose, t_ns, self.frame))
         odom = pose if self.odom_origins is None else se2.relative(self.odom_origins, pose)
         _, _, qz, qw = yaw_to_quaternion(odom[:, 2])
-        x, y, qz_, qw_, v_, w_ = (a.tolist() for a in (odom[:, 0], odom[:, 1], qz, qw, v, w))
-        for i in robots.tolist():
-            self.odom_pubs[i].publish(self.odom_encoders[i].encode(
-                t_ns, x[i], y[i], qz_[i], qw_[i], v_[i], w_[i]))
-        chosen = set(robots.tolist())
+        rows = zip(self.odom_pubs, self.odom_encoders, odom[:, 0].tolist(),
+                   odom[:, 1].tolist(), qz.tolist(), qw.tolist(), v.tolist(), w.tolist(),
+                   strict=True)
+        for pub, enc, x, y, z_, w_, vv, ww in rows:
+            pub.publish(enc.encode(t_ns, x, y, z_, w_, vv, ww))
         for i, pub in self.pose_pubs:
-            if i in chosen:
-                pub.publish(conv.make_pose_with_covariance(
-                    float(pose[i, 0]), float(pose[i, 1]), float(pose[i, 2]), self.frame,
-                    t_ns))
+            pub.publish(conv.make_pose_with_covariance(
+                float(pose[i, 0]), float(pose[i, 1]), float(pose[i, 2]), self.frame, t_ns))
 
     def _check_end(self) -> None:
         if self.finished or not self.exit_when_done:

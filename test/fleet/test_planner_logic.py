@@ -201,8 +201,9 @@ def test_lockstep_waits_for_every_neighbour_at_the_first_sample_then_only_live_o
 
 
 def test_lockstep_sample_sent_again_is_answered_again_without_computing():
-    """The simulator publishes a sample again to a robot whose answer it did not get: the
-    planner sends the same command again and does not step its strategy twice."""
+    """A lockstep simulator publishes a sample again when an answer did not come: the
+    planner offers the answer it gave, flagged a repeat (the node sends it only if it may
+    have been lost), and does not compute or step its strategy twice."""
     logic, clock, _ = make(lockstep=True)
     logic.on_odometry(1, odom(0, 2.0, 0.5))
     first = logic.on_odometry(0, odom(0, 0.0))
@@ -212,7 +213,7 @@ def test_lockstep_sample_sent_again_is_answered_again_without_computing():
     logic.command = lambda: computed.append(1) or real_command()  # type: ignore[method-assign]
     assert logic.on_odometry(1, odom(0, 2.0, 0.5)) is None  # a neighbour's again: no answer
     again = logic.on_odometry(0, odom(0, 0.0))
-    assert again == first and not computed and logic.commands_sent == 2
+    assert again == replace(first, repeat=True) and not computed and logic.commands_sent == 1
     logic.on_odometry(1, odom(S // 20, 2.0, 0.5))
     nxt = logic.on_odometry(0, odom(S // 20, 0.01))
     assert nxt is not None and nxt.stamp_ns == S // 20 and computed == [1]

@@ -452,9 +452,11 @@ def _ns(stamp) -> int:
 
 @pytest.mark.timeout(120)
 def test_lockstep_resends_a_sample_whose_answer_was_lost(tmp_path) -> None:
-    """A command lost between the planner and the base (a connection still matching) does
-    not stall lockstep: the simulator publishes the sample again to that robot, its planner
-    answers with the same command, and the run still equals the headless runner's."""
+    """The CI failure of 2026-12-18: the planner answers the first sample before the node
+    it publishes to has matched, so the answer is lost and lockstep waited for it until
+    lockstep_timeout. Now the simulator publishes the sample again, the planner (a
+    subscriber matched since) sends the same answer again, and the run equals the headless
+    runner's."""
     from geometry_msgs.msg import Twist
     from nodes_util import write_scenario
     from rclpy.parameter import Parameter
@@ -466,28 +468,31 @@ def test_lockstep_resends_a_sample_whose_answer_was_lost(tmp_path) -> None:
     ros = Ros()
     try:
         common = [Parameter("scenario", value=str(path))]
+        link = ros.node("lossy_link")  # the supervisor's place: cmd_vel_nav -> cmd_vel
+        out = link.create_publisher(Twist, "/lossy/cmd_vel", reliable())
         sim = ros.add(SimulatorNode(context=ros.context, parameter_overrides=common + [
             Parameter("real_time_factor", value=0.0), Parameter("startup_timeout", value=10.0),
             Parameter("lockstep_timeout", value=20.0), Parameter("lockstep_resend", value=0.3),
             Parameter("exit_when_done", value=True)]))
-        ros.add(PlannerNode(namespace="/lossy", context=ros.context, parameter_overrides=common + [
-            Parameter("lockstep", value=True), Parameter("cmd_vel_topic", value="cmd_vel_nav")]))
-        relay = ros.node("lossy_link")
-        out = relay.create_publisher(Twist, "/lossy/cmd_vel", reliable())
+        planner = ros.add(PlannerNode(
+            namespace="/lossy", context=ros.context, parameter_overrides=common + [
+                Parameter("lockstep", value=True),
+                Parameter("cmd_vel_topic", value="cmd_vel_nav")]))
+        assert ros.wait(lambda: planner.commands_sent >= 1, timeout=30)
         got: list[Twist] = []
 
         def forward(msg: Twist) -> None:
             got.append(msg)
-            if len(got) > 1:  # the first command is lost on the way
-                out.publish(msg)
+            out.publish(msg)
 
-        relay.create_subscription(Twist, "/lossy/cmd_vel_nav", forward, reliable())
+        # the link subscribes only now: the first answer went to nobody
+        link.create_subscription(Twist, "/lossy/cmd_vel_nav", forward, reliable())
         assert ros.wait(lambda: sim.finished, timeout=60), (sim.k, len(got))
         summary = sim.summary(False).to_dict()
     finally:
         ros.close()
     assert sim.lockstep_timeouts == 0 and sim.lockstep_resends >= 1
-    assert got[0].linear.x == got[1].linear.x > 0, "the sample answered again, the same"
+    # equal to the headless run: no copy was taken for a later sample's answer
     want = _headless(path)
     for key, value in want.items():
         if key not in ("wall_time", "supervisor"):
