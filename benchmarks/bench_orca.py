@@ -56,9 +56,10 @@ Where it cannot map, or maps loosely (said in README too):
   stuck for ``DEADLOCK_HOLD`` s (:class:`apf_multi.core.supervisor.DeadlockWatch`, same
   parameters).
 
-The same file is the worker: ``IRSIM_PYTHON bench_orca.py --worker JOBS OUT`` runs the jobs
-of ``JOBS`` (scenario data as JSON) in ir-sim and writes their samples to ``OUT`` (npz); it
-imports ``apf_multi.core`` (pure numpy) from this checkout through ``PYTHONPATH``.
+The same file is the worker: ``IRSIM_PYTHON bench_orca.py --worker`` takes jobs (scenario
+data as JSON lines) on stdin, runs each in ir-sim and writes its samples to an npz file; it
+imports ``apf_multi.core`` (pure numpy) from this checkout through ``PYTHONPATH``. Jobs go
+to whichever worker is free.
 """
 
 from __future__ import annotations
@@ -209,22 +210,24 @@ def run_in_irsim(data: dict[str, Any], hold: float, window: float, workdir: Path
             "wall": time.perf_counter() - began}
 
 
-def worker(jobs_path: Path, out_path: Path) -> int:
-    """Run every job of ``jobs_path`` in ir-sim; one npz of their samples at ``out_path``."""
+DONE = "bench_orca-done "
+"""How a worker's stdout line starts that answers a job (ir-sim may print other lines)."""
+
+
+def worker() -> int:
+    """Jobs from stdin, one JSON line each (``{"job": ..., "out": path}``): run each in
+    ir-sim, its samples to ``out`` (npz), then one :data:`DONE` line on stdout."""
     import numpy as np
 
-    jobs = json.loads(jobs_path.read_text(encoding="utf-8"))
-    arrays: dict[str, Any] = {}
-    meta = []
     with tempfile.TemporaryDirectory(prefix="bench_orca_world_") as tmp:
-        for i, job in enumerate(jobs):
+        for line in sys.stdin:
+            request = json.loads(line)
+            job = request["job"]
             result = run_in_irsim(job["data"], job["hold"], job["window"], Path(tmp))
-            for key in ("t", "pose", "v", "w"):
-                arrays[f"{i}_{key}"] = result[key]
-            meta.append({"family": job["family"], "seed": job["seed"], "end": result["end"],
-                         "wall": result["wall"]})
-            print(json.dumps(meta[-1]), flush=True)
-    np.savez_compressed(out_path, meta=json.dumps(meta), **arrays)
+            np.savez_compressed(request["out"],
+                                **{k: result[k] for k in ("t", "pose", "v", "w")})
+            print(DONE + json.dumps({"end": result["end"], "wall": result["wall"]}),
+                  flush=True)
     return 0
 
 
@@ -243,23 +246,21 @@ class _Summarised:
 
 
 def our_rows(args: argparse.Namespace) -> list[dict[str, str]]:
-    """Our strategies on the families and seeds: ``apf-multi sweep``'s own function."""
-    import shutil
-
+    """Our strategies on the families and seeds: ``apf-multi sweep``'s own function, into
+    a fresh folder (nothing resumed from another checkout's rows)."""
     from apf_multi.sweep import SweepSpec, read_results, run_sweep
 
-    out = args.out / "apf"
-    if out.exists():  # rows of another checkout must not be resumed into this table
-        shutil.rmtree(out)
-    spec = SweepSpec(tuple(args.families), tuple(args.strategies), args.seeds, out,
-                     workers=args.workers)
-    began = time.perf_counter()
-    result = run_sweep(spec)
-    if result.status != "complete":
-        raise SystemExit(f"our sweep ended {result.status}: {result.detail}")
-    print(f"   ours: {result.done} runs in {time.perf_counter() - began:.0f} s "
-          f"({spec.command_line()}; load {load()})", flush=True)
-    return read_results(result.results)
+    with tempfile.TemporaryDirectory(prefix="bench_orca_sweep_") as tmp:
+        spec = SweepSpec(tuple(args.families), tuple(args.strategies), args.seeds,
+                         Path(tmp) / "sweep", workers=args.workers)
+        began = time.perf_counter()
+        result = run_sweep(spec)
+        if result.status != "complete":
+            raise SystemExit(f"our sweep ended {result.status}: {result.detail}")
+        print(f"   ours: {result.done} runs in {time.perf_counter() - began:.0f} s "
+              f"(the runs of `{spec.command_line().replace(tmp, 'DIR')}`; load {load()})",
+              flush=True)
+        return read_results(result.results)
 
 
 def irsim_rows(args: argparse.Namespace, python: Path) -> list[dict[str, str]]:
@@ -282,41 +283,82 @@ def irsim_rows(args: argparse.Namespace, python: Path) -> list[dict[str, str]]:
     began = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="bench_orca_") as tmp_name:
         tmp = Path(tmp_name)
-        procs = []
-        for w in range(args.workers):
-            part = jobs[w::args.workers]
-            if not part:
-                continue
-            (tmp / f"jobs{w}.json").write_text(json.dumps(part), encoding="utf-8")
-            cmd = [str(python), str(Path(__file__).resolve()), "--worker",
-                   str(tmp / f"jobs{w}.json"), str(tmp / f"out{w}.npz")]
-            log = (tmp / f"log{w}.txt").open("w", encoding="utf-8")
-            procs.append((w, part, log, subprocess.Popen(cmd, env=env, cwd=NEUTRAL,
-                                                         stdout=log, stderr=log)))
-        for w, _, log, proc in procs:
-            if proc.wait() != 0:
-                log.close()
-                tail = (tmp / f"log{w}.txt").read_text(encoding="utf-8")[-3000:]
-                raise SystemExit(f"ir-sim worker {w} failed ({proc.returncode}):\n{tail}")
-            log.close()
+        metas = dispatch(jobs, python, env, tmp, args.workers)
         rows = []
-        for w, part, _, _ in procs:
-            with np.load(tmp / f"out{w}.npz") as got:
-                meta = json.loads(str(got["meta"]))
-                for i, (job, m) in enumerate(zip(part, meta, strict=True)):
-                    scenario = parse_scenario(job["data"], f"<{job['data']['name']}>")
-                    t = got[f"{i}_t"]
-                    trace = Trace(scenario.names, t, got[f"{i}_pose"], got[f"{i}_v"],
-                                  got[f"{i}_w"], np.zeros(len(t), dtype=bool))
-                    summary = summarize(trace, scenario, False, m["wall"])
-                    row = _row(job["family"], job["seed"], IRSIM_LABEL, scenario,
-                               _Summarised(summary))
-                    row["wall_time"] = m["wall"]
-                    rows.append({k: format_value(row[k]) for k in COLUMNS})
+        for i, (job, meta) in enumerate(zip(jobs, metas, strict=True)):
+            scenario = parse_scenario(job["data"], f"<{job['data']['name']}>")
+            with np.load(tmp / f"run{i}.npz") as got:
+                trace = Trace(scenario.names, got["t"], got["pose"], got["v"], got["w"],
+                              np.zeros(len(got["t"]), dtype=bool))
+            summary = summarize(trace, scenario, False, meta["wall"])
+            row = _row(job["family"], job["seed"], IRSIM_LABEL, scenario,
+                       _Summarised(summary))
+            row["wall_time"] = meta["wall"]
+            rows.append({k: format_value(row[k]) for k in COLUMNS})
     print(f"   ir-sim {IRSIM_VERSION} rvo: {len(rows)} runs in "
           f"{time.perf_counter() - began:.0f} s on {args.workers} processes (load {load()})",
           flush=True)
     return rows
+
+
+def dispatch(jobs: list[dict[str, Any]], python: Path, env: dict[str, str], tmp: Path,
+             workers: int) -> list[dict[str, Any]]:
+    """Run ``jobs`` on ``workers`` ir-sim worker processes, each taking the next job when
+    it is free (run times differ 100-fold); job ``i``'s samples in ``tmp/run{i}.npz``, its
+    ``{"end", "wall"}`` in the returned list (job order)."""
+    import queue
+    import threading
+
+    todo: queue.Queue[int] = queue.Queue()
+    for i in range(len(jobs)):
+        todo.put(i)
+    metas: list[dict[str, Any] | None] = [None] * len(jobs)
+    failures: list[str] = []
+    procs = []
+
+    def serve(k: int) -> None:
+        log = tmp / f"worker{k}.log"
+        with log.open("w", encoding="utf-8") as err:
+            proc = subprocess.Popen([str(python), str(Path(__file__).resolve()), "--worker"],
+                                    env=env, cwd=NEUTRAL, stdin=subprocess.PIPE,
+                                    stdout=subprocess.PIPE, stderr=err, text=True)
+            procs.append(proc)
+            assert proc.stdin is not None and proc.stdout is not None
+            try:
+                while not failures:
+                    try:
+                        i = todo.get_nowait()
+                    except queue.Empty:
+                        break
+                    proc.stdin.write(json.dumps({"job": jobs[i],
+                                                 "out": str(tmp / f"run{i}.npz")}) + "\n")
+                    proc.stdin.flush()
+                    for line in proc.stdout:
+                        if line.startswith(DONE):
+                            metas[i] = json.loads(line[len(DONE):])
+                            break
+                    else:
+                        failures.append(f"worker {k} died on {jobs[i]['data']['name']}:\n"
+                                        + log.read_text(encoding="utf-8")[-3000:])
+            finally:
+                proc.stdin.close()
+                proc.wait()
+
+    threads = [threading.Thread(target=serve, args=(k,), daemon=True)
+               for k in range(max(1, min(workers, len(jobs))))]
+    try:
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+    if failures:
+        raise SystemExit(failures[0])
+    assert all(m is not None for m in metas)
+    return [m for m in metas if m is not None]
 
 
 def table(summary: list[dict[str, Any]], methods: list[str]) -> str:
@@ -351,8 +393,7 @@ def table(summary: list[dict[str, Any]], methods: list[str]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--worker", nargs=2, type=Path, metavar=("JOBS", "OUT"),
-                        help=argparse.SUPPRESS)
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--families", default="all",
                         help="comma-separated, or all (the generated ones and case1, case2)")
     parser.add_argument("--seeds", type=int, default=12, help="seeds 0..N-1 per family")
@@ -368,7 +409,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=REPO / "results" / "orca")
     args = parser.parse_args(argv)
     if args.worker:
-        return worker(*args.worker)
+        return worker()
     from apf_multi.core.families import FAMILIES
     from apf_multi.sweep import available_cores, parse_names, strategy_names, write_reports
 
