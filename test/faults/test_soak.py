@@ -2,12 +2,26 @@
 goals one after another. Memory stays flat, no message counter drifts, every goal is reached
 or reported by the supervisor (status ``stuck``: slow, the core's StuckDetector; or
 ``no_progress``: no 0.5 m closer for ``progress_window``). Marked ``soak`` (``.ci/run``
-runs it; deselect with ``-m 'not soak'``); ``APF_SOAK_SIM_SECONDS`` shortens it."""
+runs it; deselect with ``-m 'not soak'``); ``APF_SOAK_SIM_SECONDS`` shortens it.
+
+Memory, measured two ways every sim minute:
+
+* the process's RSS less the resident pages of the simulator's arrays (its stored trace,
+  which grows by design: ``mincore`` says which of their pages are in memory, so the
+  trace's doubling buffers and lazily touched pages are subtracted as they are, not as an
+  estimate): its slope over the second half must stay under :data:`MARGIN` MB/sim-min;
+* each node's own state (what its Python objects and arrays hold, the simulator's trace
+  buffers excepted): it may not grow by more than :data:`NODE_GROWTH` bytes over the second half,
+  so a list or dict that gains an entry per message fails here by name."""
 
 from __future__ import annotations
 
+import ctypes
 import os
+import sys
 import time
+import types
+from collections import deque
 
 import numpy as np
 import pytest
@@ -19,6 +33,9 @@ STEP = 0.1
 SIM_SECONDS = float(os.environ.get("APF_SOAK_SIM_SECONDS", "1800"))
 GOAL_TIMEOUT = 120.0  # sim s for one goal before it must have been reported stuck
 ARENA = ((-4.0, 34.0), (-4.0, 22.0))
+MARGIN = 0.5  # MB/sim-min the process may grow besides the simulator's trace
+NODE_GROWTH = 64 * 1024  # bytes a node's own state may grow over the second half
+SAMPLE = SIM_SECONDS / 30.0  # sim s between memory samples (a minute of the full run)
 
 
 def _p(name, value):
@@ -50,6 +67,63 @@ def _rss_mb() -> float:
             if line.startswith("VmRSS:"):
                 return int(line.split()[1]) / 1024.0
     return float("nan")
+
+
+def _walk(obj, seen: set[int], arrays: list) -> int:
+    """Bytes of the Python objects reachable from ``obj`` (not through rclpy's, functions,
+    classes or modules; each object once over ``seen``); numpy arrays go to ``arrays``."""
+    if id(obj) in seen:
+        return 0
+    seen.add(id(obj))
+    if isinstance(obj, (types.FunctionType, types.MethodType, types.BuiltinFunctionType,
+                        types.ModuleType, type)) or \
+            (type(obj).__module__ or "").startswith(("rclpy", "_rclpy")):
+        return 0
+    if isinstance(obj, np.ndarray):
+        arrays.append(obj)
+        return 0
+    size = sys.getsizeof(obj)
+    if isinstance(obj, dict):
+        size += sum(_walk(k, seen, arrays) + _walk(v, seen, arrays) for k, v in obj.items())
+    elif isinstance(obj, (list, tuple, set, frozenset, deque)):
+        size += sum(_walk(v, seen, arrays) for v in obj)
+    elif hasattr(obj, "__dict__"):
+        size += _walk(vars(obj), seen, arrays)
+    elif hasattr(type(obj), "__slots__"):
+        size += sum(_walk(getattr(obj, a), seen, arrays)
+                    for a in type(obj).__slots__ if hasattr(obj, a))
+    return size
+
+
+def _own_bytes(node, shared: set[int], rows: int = -1) -> tuple[int, list]:
+    """A node's own state in bytes (objects in ``shared``, e.g. the scenario, not counted)
+    and, left out of the count, its arrays of ``rows`` rows: the simulator's trace buffers
+    (``rows`` their capacity; -1: none)."""
+    arrays: list = []
+    size = _walk(vars(node), set(shared), arrays)
+    trace = [a for a in arrays if a.ndim and a.shape[0] == rows]
+    return size + sum(a.nbytes for a in arrays if not (a.ndim and a.shape[0] == rows)), trace
+
+
+def _trace_rows(sim) -> int:
+    """The capacity of the simulator's trace buffers (its trace is a view of them)."""
+    t = sim.trace().t
+    return len(t if t.base is None else t.base)
+
+
+def _resident_mb(arrays) -> float:
+    """MB of the pages of ``arrays`` that are resident (``mincore``; shared pages once)."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    page = os.sysconf("SC_PAGE_SIZE")
+    pages = []
+    for a in arrays:
+        start = a.ctypes.data // page * page
+        n = (a.ctypes.data + a.nbytes - start + page - 1) // page
+        vec = (ctypes.c_ubyte * n)()
+        if libc.mincore(ctypes.c_void_p(start), ctypes.c_size_t(n * page), vec) != 0:
+            raise OSError(ctypes.get_errno(), "mincore failed")
+        pages.append(start // page + np.flatnonzero(np.frombuffer(vec, np.uint8) & 1))
+    return len(np.unique(np.concatenate(pages))) * page / 2**20 if pages else 0.0
 
 
 def test_soak_20_robots_30_sim_minutes(ros, tmp_path, faults) -> None:
@@ -92,7 +166,11 @@ def test_soak_20_robots_30_sim_minutes(ros, tmp_path, faults) -> None:
     since = np.zeros(N)
     was_stuck = np.zeros(N, dtype=bool)
     pending = np.zeros(N, dtype=bool)  # a goal sent, the simulator has not taken it yet
-    rss: list[tuple[float, float]] = []
+    rss: list[tuple[float, float, float]] = []  # sim s, RSS MB, trace resident MB
+    own: list[list[int]] = []  # per sample, each node's own bytes (sim, supervisor, planners)
+    nodes = [sim, sup, *planners]
+    shared: set[int] = set()
+    _walk(scenario, shared, [])  # every node holds the scenario: it is not theirs
     sim.exit_when_done = False  # goals keep coming; the run ends at the duration
     t_wall = time.monotonic()
 
@@ -127,8 +205,12 @@ def test_soak_20_robots_30_sim_minutes(ros, tmp_path, faults) -> None:
             else:
                 unaccounted.append(f"{names[i]} goal {given[i]} at t={t:.0f}")
             new_goal(i)
-        if not rss or t - rss[-1][0] >= 60.0:
-            rss.append((t, _rss_mb()))
+        if not rss or t - rss[-1][0] >= SAMPLE:
+            mb = _rss_mb()  # before walking the nodes (the walk allocates a little)
+            rows = _trace_rows(sim)
+            sizes = [_own_bytes(n, shared, rows if n is sim else -1) for n in nodes]
+            own.append([size for size, _ in sizes])
+            rss.append((t, mb, _resident_mb([a for _, trace in sizes for a in trace])))
         return False
 
     for pub in goal_pubs:
@@ -142,15 +224,26 @@ def test_soak_20_robots_30_sim_minutes(ros, tmp_path, faults) -> None:
     sent = np.array([p.commands_sent for p in planners])
     rejected = sum(sum(n.rejected.values()) for n in [sim, sup, *planners])
     t_rss = np.array(rss)
-    half = t_rss[t_rss[:, 0] >= SIM_SECONDS / 2]
-    slope = (np.polyfit(half[:, 0] / 60.0, half[:, 1], 1)[0] if len(half) >= 3 else 0.0)
-    trace_mb = len(sim.trace().t) * (N * 8 * 7 + 5 * 112) / 2**20  # what the sim keeps by design
+    second = t_rss[:, 0] >= SIM_SECONDS / 2
+    half = t_rss[second]
+    assert len(half) >= 3, f"too few memory samples: {len(half)}"
+    slope = np.polyfit(half[:, 0] / 60.0, half[:, 1], 1)[0]
+    # the process less the simulator's trace (resident pages as measured), MB/sim-min
+    rest = np.polyfit(half[:, 0] / 60.0, half[:, 1] - half[:, 2], 1)[0]
+    own_b = np.array(own)
+    grew = own_b[-1] - own_b[np.flatnonzero(second)[0]]
+    labels = ["simulator", "supervisor", *(f"planner {n}" for n in names)]
     faults.lost = int(drift.max())
     faults.note = (f"{steps} steps in {wall:.0f}s wall; goals given {given.sum()}, reached "
                    f"{reached.sum()}, stuck-reported {stuck_reported.sum()}, blocked within d_min "
                    f"(unreported) {len(near_blocked)}; RSS "
-                   f"{t_rss[0, 1]:.0f}->{t_rss[-1, 1]:.0f} MB, 2nd half {slope:+.2f} MB/sim-min "
-                   f"(sim trace {trace_mb:.1f} MB by design); counter drift {drift.max()}")
+                   f"{t_rss[0, 1]:.0f}->{t_rss[-1, 1]:.0f} MB, 2nd half {slope:+.2f} MB/sim-min, "
+                   f"less the sim trace ({t_rss[-1, 2]:.1f} MB resident, by design) "
+                   f"{rest:+.2f}; nodes' own state {own_b[-1, 0] / 1024:.0f} KB sim, "
+                   f"{own_b[-1, 1] / 1024:.0f} KB supervisor, "
+                   f"{own_b[-1, 2:].mean() / 1024:.0f} KB per planner, 2nd half growth at most "
+                   f"{grew.max() / 1024:+.1f} KB ({labels[int(np.argmax(grew))]}); "
+                   f"counter drift {drift.max()}")
     print("\nsoak:", faults.note)
     assert sim.sim_time >= SIM_SECONDS - STEP
     assert sim.lockstep_timeouts == 0
@@ -159,9 +252,8 @@ def test_soak_20_robots_30_sim_minutes(ros, tmp_path, faults) -> None:
     assert rejected == 0, "valid traffic rejected"
     assert not unaccounted, unaccounted[:5]
     assert reached.sum() >= N, "hardly any goal reached"
-    # flat: what grows is only the simulator's own trace (by design), plus a margin. The
-    # margin was 0.5 MB/sim-min; with the fleet-layer planner and supervisor nodes (issue 9)
-    # one CI run measured trace + 0.51 (1.47 MB/sim-min), another passed: raised to 1.0
-    # pending a look at what those 21 nodes keep (an open item in the session's closing note)
-    per_min_trace = trace_mb / (SIM_SECONDS / 60.0)
-    assert slope <= per_min_trace + 1.0, f"memory grows {slope:.2f} MB/sim-min"
+    # flat: what grows is only the simulator's own trace (by design). No node's own state
+    # grows, and the process besides the trace stays within MARGIN
+    assert grew.max() <= NODE_GROWTH, \
+        {label: int(g) for label, g in zip(labels, grew, strict=True) if g > NODE_GROWTH}
+    assert rest <= MARGIN, f"memory besides the sim trace grows {rest:.2f} MB/sim-min"
