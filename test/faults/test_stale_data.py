@@ -132,27 +132,37 @@ def test_clock_jumping_back_resets_instead_of_using_a_negative_age(ros, faults) 
     faults.survive()
 
 
-def test_supervisor_stuck_detector_resets_when_time_jumps_back(ros, faults) -> None:
-    """A slow master from t = 50 s, then the stamps restart at 1 s: the stuck detector must
-    restart from the new time (stuck after `window` s), not wait until t passes 50 s again."""
-    from rclpy.serialization import serialize_message
+def test_supervisor_counts_a_rewind_and_a_late_sample_of_its_odometry_topic(ros, faults) -> None:
+    """The wiring of the supervisor's odometry input (the decisions themselves are
+    SupervisorLogic's unit tests, test/fleet/test_supervisor_logic.py): stamps from 50 s,
+    then from 1 s (a restarted simulation) reach the logic over DDS, which restarts its stuck
+    detector (stuck `window` s after the restart, not after t passes 50 s again); the node
+    counts the rewind under ``TOPIC time`` and a late sample of the same run under ``TOPIC``."""
+    from nav_msgs.msg import Odometry
 
     from apf_multi.nodes.supervisor import SupervisorNode
 
     sup = ros.add(SupervisorNode(context=ros.context, parameter_overrides=[
         _p("master", "sdm"), _p("goal_x", 30.0), _p("goal_y", 0.0), _p("stuck_window", 5.0)]))
+    test = ros.node("sdm_test")
+    pub = test.create_publisher(Odometry, "/sdm/odom", reliable(100))
+    assert ros.wait(lambda: pub.get_subscription_count() > 0, 10)
+    topic = f"/{sup.master}/odom"
 
-    def feed(t: float) -> None:
-        sup._on_odom(sup.mi, serialize_message(odometry(0.0, 0.0, 0.0, int(t * S), v=0.0)))
+    def feed(times) -> None:
+        for t in times:
+            pub.publish(odometry(0.0, 0.0, 0.0, int(round(t * S)), v=0.0))
+            ros.spin_for(0.005)
 
-    for t in np.arange(50.0, 52.0, 0.1):
-        feed(t)
+    feed(np.arange(50.0, 52.0, 0.1))
+    assert ros.wait(lambda: sup.logic.stream.count == 20, 5), sup.logic.stream
     assert not sup.stuck[sup.mi]
     faults.inject()
-    for t in np.arange(1.0, 7.05, 0.1):
-        feed(t)
+    feed(np.arange(1.0, 7.05, 0.1))
+    assert ros.wait(lambda: sup.logic.stream.count == 20 + 61, 5), sup.logic.stream
     assert sup.stuck[sup.mi], "stuck detector computed with the old (later) start time"
-    assert sup.rejected[f"/{sup.master}/odom time"] == 1
-    feed(6.95)  # a late sample within the same run is dropped, not a reset
-    assert sup.rejected[f"/{sup.master}/odom"] == 1
+    assert sup.rejected[f"{topic} time"] == 1
+    feed([6.95])  # a late sample within the same run is dropped, not a reset
+    assert ros.wait(lambda: sup.rejected[topic] == 1, 5), sup.rejected
+    assert sup.rejected[f"{topic} time"] == 1
     faults.survive()
