@@ -40,7 +40,7 @@ from __future__ import annotations
 import math
 import struct
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -371,29 +371,11 @@ class SupervisorNode(Managed, Rejections, Node):
     # -- parameters -----------------------------------------------------------------------
 
     def _on_param(self, name: str, value: Any) -> None:
+        """A runtime parameter change: stored, and handed to the logic by its setter."""
         self.p[name] = value
         logic = self.logic
-        if logic is None:
-            return
-        if name == "v_min":
-            logic.set_v_min(value)
-        elif name == "d_min":
-            logic.set_d_min(value)
-        elif name == "enabled":
-            logic.enabled = bool(value)
-        elif name == "goal_tolerance":
-            logic.goal_tolerance = float(value)
-        elif name == "odom_timeout":
-            logic.odom_timeout = float(value)
-        elif name == "progress_window":
-            logic.progress_window = float(value)
-        elif name in ("goal_x", "goal_y"):
-            x, y = self.p["goal_x"], self.p["goal_y"]
-            if math.isfinite(x) and math.isfinite(y):
-                logic.set_goal(self.mi, x, y)
-        elif name in ("stuck_speed_fraction", "stuck_window"):
-            logic.set_stuck(StuckParams(self.p["stuck_speed_fraction"],
-                                        self.p["stuck_window"]))
+        if logic is not None and name in _SETTERS:
+            _SETTERS[name](logic, self.p)
 
     # -- inputs ---------------------------------------------------------------------------
 
@@ -606,6 +588,36 @@ class SupervisorNode(Managed, Rejections, Node):
     def _reject(self, topic: str, reason: str) -> None:
         super()._reject(topic, reason)
         self._last_rejected = time.monotonic()
+
+
+def _set_goal(logic: SupervisorLogic, p: dict[str, Any]) -> None:
+    x, y = p["goal_x"], p["goal_y"]
+    if math.isfinite(x) and math.isfinite(y):
+        logic.set_goal(logic.mi, x, y)
+
+
+def _set_stuck(logic: SupervisorLogic, p: dict[str, Any]) -> None:
+    logic.set_stuck(StuckParams(p["stuck_speed_fraction"], p["stuck_window"]))
+
+
+def _set_float(name: str) -> Callable[[SupervisorLogic, dict[str, Any]], None]:
+    return lambda logic, p: setattr(logic, name, float(p[name]))
+
+
+_SETTERS: dict[str, Callable[[SupervisorLogic, dict[str, Any]], None]] = {
+    "v_min": lambda logic, p: logic.set_v_min(p["v_min"]),
+    "d_min": lambda logic, p: logic.set_d_min(p["d_min"]),
+    "enabled": lambda logic, p: setattr(logic, "enabled", bool(p["enabled"])),
+    "goal_tolerance": _set_float("goal_tolerance"),
+    "odom_timeout": _set_float("odom_timeout"),
+    "progress_window": _set_float("progress_window"),
+    "goal_x": _set_goal,
+    "goal_y": _set_goal,
+    "stuck_speed_fraction": _set_stuck,
+    "stuck_window": _set_stuck,
+}
+"""What a runtime change of each parameter does to the logic (given the node's parameter
+values ``p``, the change in)."""
 
 
 def _reliable(latched: bool = False) -> Any:

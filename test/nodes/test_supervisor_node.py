@@ -197,3 +197,27 @@ def test_localization_and_mocap_pose_sources(ros, example) -> None:
         ros.spin_for(0.1)
     assert send() == pytest.approx(fleet.scenario.supervisor.v_min), sup.logic.status_message()
     assert np.allclose(sup.logic.position[:, :2], [starts[n][:2] for n in fleet.names])
+
+
+def test_runtime_parameters_reach_the_logic(ros) -> None:
+    """Every parameter that may change at run time changes the logic's setting (the node's
+    table of setters), and nothing else does."""
+    from rclpy.parameter import Parameter
+
+    from apf_multi.nodes.supervisor import SupervisorNode
+
+    sup = ros.add(SupervisorNode(context=ros.context, parameter_overrides=[
+        Parameter("master", value="rp"), Parameter("goal_x", value=30.0),
+        Parameter("goal_y", value=0.0)]))
+    logic = sup.logic
+    changes = {"v_min": 0.7, "d_min": 2.5, "enabled": False, "goal_tolerance": 0.25,
+               "odom_timeout": 1.5, "progress_window": 12.0, "stuck_speed_fraction": 0.2,
+               "stuck_window": 3.0, "goal_x": 4.0, "goal_y": -2.0}
+    for name, value in changes.items():
+        assert sup.set_parameters([Parameter(name, value=value)])[0].successful, name
+    assert (logic.rule.v_min, logic.rule.d_min, logic.detector.d_min) == (0.7, 2.5, 2.5)
+    assert (logic.enabled, logic.goal_tolerance, logic.odom_timeout,
+            logic.progress_window) == (False, 0.25, 1.5, 12.0)
+    assert (logic.detector.params.speed_fraction, logic.detector.params.window) == (0.2, 3.0)
+    assert tuple(logic.goals[logic.mi]) == (4.0, -2.0)
+    assert sup.logic is logic
