@@ -39,6 +39,7 @@ supervisor (it governs after the boost). A planner-side strategy runs as
 from __future__ import annotations
 
 import math
+from array import array
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
@@ -223,7 +224,7 @@ class PlannerLogic:
         self.zeros_sent = 0
         self.last_command: Command | None = None
         self.last_command_wall: float | None = None
-        self.boosted_stamps: set[int] = set()
+        self.boosted = array("q")  # stamps of the own samples the strategy boosted (8 B each)
         self.controller: FleetController | None = None
         self.fix_pending: list[Pose | None] = [None] * n  # a fix newer than the odometry
         self.placed = np.zeros(n, dtype=bool)  # localization: odometry frame placed by a fix
@@ -531,9 +532,20 @@ class PlannerLogic:
         ctl.control, ctl.limits = self.control, self.limits
         # speeds: unused by the planner strategies (their rules read poses and goals only)
         out = ctl.step(t, self.pose, goals, self.fleet_active, distance=distance)
-        if out.boosted[me]:
-            self.boosted_stamps.add(own_stamp)
+        if out.boosted[me] and (not self.boosted or self.boosted[-1] != own_stamp):
+            self.boosted.append(own_stamp)  # (a republished sample once)
         return float(out.v[me]), float(out.w[me])
+
+    @property
+    def boosted_stamps(self) -> set[int]:
+        """The stamps of the own samples the strategy boosted, each once (a restarted run's
+        samples of the same time too): a run's boosts are the union over its planners."""
+        return set(self.boosted)
+
+    @property
+    def boosts(self) -> int:
+        """How many distinct own samples the strategy boosted."""
+        return int(np.unique(np.frombuffer(self.boosted, dtype=np.int64)).size)
 
     def _obstacles(self) -> Obstacles:
         if self.config.scan_source:
@@ -773,7 +785,6 @@ class PlannerLogic:
         out = [inputs, neighbours, commands]
         if self.controller is not None:
             out.append(status(f"{node}: boosting", Level.OK,
-                              f"strategy {c.strategy}: {len(self.boosted_stamps)} boosted "
-                              "samples", hw, strategy=c.strategy,
-                              boosts=len(self.boosted_stamps)))
+                              f"strategy {c.strategy}: {self.boosts} boosted samples", hw,
+                              strategy=c.strategy, boosts=self.boosts))
         return out

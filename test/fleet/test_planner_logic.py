@@ -12,7 +12,7 @@ from apf_multi.core.control import ControlGains, Limits
 from apf_multi.core.fields import Gains
 from apf_multi.core.geometry import Obstacles
 from apf_multi.fleet.health import Level
-from apf_multi.fleet.planner import NoteList, PlannerConfig, PlannerLogic, Pose
+from apf_multi.fleet.planner import Command, NoteList, PlannerConfig, PlannerLogic, Pose
 
 S = 1_000_000_000
 
@@ -372,3 +372,54 @@ def test_strategy_none_governs_its_row_as_the_headless_step():
         logic.on_odometry(0, odom(0, *seen[0]))
         cmd = logic.on_odometry(1, odom(0, *seen[1]))
         assert cmd.v == expected and cmd.w == head.w[0]
+
+
+def _boosting_logic():
+    """A lockstep ``vmin_all`` planner whose robot faces away from its goal: every own
+    sample is boosted to v_min."""
+    from apf_multi.core.scenario import parse_scenario
+
+    scenario = parse_scenario({
+        "robots": [{"name": "a", "start": [0.0, 0.0, math.pi], "goal": [6.0, 0.0],
+                    "radius": 0.3, "v_max": 0.5},
+                   {"name": "b", "start": [0.0, 4.0, 0.0], "goal": [0.0, 8.0],
+                    "radius": 0.3, "v_max": 0.5}],
+        "supervisor": {"enabled": True, "strategy": "vmin_all", "v_min": 0.3, "d_min": 0.5}})
+    clock = Clock()
+    cfg = PlannerConfig(names=("a", "b"), me=0, scenario=scenario, strategy="vmin_all",
+                        lockstep=True)
+    return PlannerLogic(cfg, radii=scenario.radii, gains=scenario.gains,
+                        control=scenario.control, limits=scenario.limits, goal=(6.0, 0.0),
+                        obstacles=scenario.obstacles, clock=clock.now, wall=clock.monotonic)
+
+
+def test_boosted_samples_counted_once_each_in_a_few_bytes():
+    """The strategy's boosted samples (a run's boosts: their union over the planners): a
+    republished sample and a restarted run's samples of the same times count once; what is
+    kept grows by at most 16 bytes a boosted sample (a set of ints took ~60)."""
+    import tracemalloc
+
+    logic = _boosting_logic()
+
+    def sample(stamp: int) -> Command | None:
+        logic.on_odometry(1, odom(stamp, 0.0, 4.0))
+        return logic.on_odometry(0, odom(stamp, 0.0, 0.0, math.pi))
+
+    for k in range(100):  # warm up (numpy's and the strategy's first allocations)
+        sample(k * S // 10)
+    tracemalloc.start()
+    before = tracemalloc.take_snapshot()
+    for k in range(100, 2100):
+        assert sample(k * S // 10).v == pytest.approx(0.3)
+    package = [tracemalloc.Filter(True, "*/apf_multi/*")]  # what the package allocated
+    kept = sum(d.size_diff for d in tracemalloc.take_snapshot().filter_traces(package)
+               .compare_to(before.filter_traces(package), "filename"))
+    tracemalloc.stop()
+    assert kept <= 16 * 2000, f"{kept / 2000:.0f} bytes kept per boosted sample"
+    sample(2099 * S // 10)  # republished
+    for k in range(20):  # a restarted run: stamps from 0 again
+        sample(k * S // 10)
+    assert logic.boosted_stamps == {k * S // 10 for k in range(2100)}
+    assert logic.boosts == 2100
+    boosting = next(h for h in logic.health("p") if h.name == "p: boosting")
+    assert boosting.value("boosts") == "2100"
