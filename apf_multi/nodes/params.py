@@ -281,3 +281,20 @@ def load_scenario_param(path: str, default: bool = False):
             return None
         path = default_scenario_path()
     return load_scenario(path)
+
+
+def fleet_and_scenario(node: Any, head: dict[str, Any], fleet: Any = None,
+                       scenario: Any = None) -> tuple[Any, Any]:
+    """``(fleet, scenario)`` a node runs with: the ones given (already loaded, e.g. by the
+    bring-up), else read from its ``fleet`` or ``scenario`` parameter (``head``: their
+    values). One or the other: a fleet file is a scenario, which is then the fleet's."""
+    if fleet is None and head["fleet"]:
+        if head["scenario"] or scenario is not None:
+            raise ParameterError(f"{node.get_fully_qualified_name()}: give fleet or "
+                                 "scenario, not both (a fleet file is a scenario)")
+        from apf_multi.fleet.fleetfile import load_fleet
+
+        fleet = load_fleet(head["fleet"])
+    if fleet is not None:
+        return fleet, fleet.scenario
+    return None, scenario if scenario is not None else load_scenario_param(head["scenario"])

@@ -71,7 +71,7 @@ from apf_multi.core import strategies
 from apf_multi.core.control import ControlGains, Limits
 from apf_multi.core.fields import Gains
 from apf_multi.core.geometry import Obstacles
-from apf_multi.fleet.fleetfile import FleetConfig, load_fleet
+from apf_multi.fleet.fleetfile import FleetConfig
 from apf_multi.fleet.health import HealthStatus
 from apf_multi.fleet.planner import Command, PlannerConfig, PlannerLogic, Pose, ScanSettings
 from apf_multi.nodes import Rejections
@@ -82,7 +82,7 @@ from apf_multi.nodes.params import (
     Param,
     ParameterError,
     declare,
-    load_scenario_param,
+    fleet_and_scenario,
     names_check,
     ros_name,
 )
@@ -239,20 +239,12 @@ class PlannerNode(Managed, Rejections, Node):
                   check=ros_name),
         ])
         self.robot = head["robot"]
-        if fleet is None and head["fleet"]:
-            if head["scenario"]:
-                raise ParameterError(f"{self.get_fully_qualified_name()}: give fleet or "
-                                     "scenario, not both (a fleet file is a scenario)")
-            fleet = load_fleet(head["fleet"])
-        if fleet is not None:
-            if self.robot not in fleet.names:
-                raise ParameterError(f"{self.get_fully_qualified_name()}: robot "
-                                     f"{self.robot!r} is not in the fleet file {fleet.source} "
-                                     f"({', '.join(fleet.names)}); run it with "
-                                     "-r __ns:=/NAME or -p robot:=NAME")
-            scenario = fleet.scenario
-        elif scenario is None:
-            scenario = load_scenario_param(head["scenario"])
+        fleet, scenario = fleet_and_scenario(self, head, fleet, scenario)
+        if fleet is not None and self.robot not in fleet.names:
+            raise ParameterError(f"{self.get_fully_qualified_name()}: robot {self.robot!r} "
+                                 f"is not in the fleet file {fleet.source} "
+                                 f"({', '.join(fleet.names)}); run it with -r __ns:=/NAME "
+                                 "or -p robot:=NAME")
         self.fleet, self.scenario = fleet, scenario
         self.p = p = declare(self, planner_params(self, scenario, self.robot, fleet),
                              self._on_param)

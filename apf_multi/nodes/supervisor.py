@@ -51,7 +51,7 @@ from rclpy.node import Node
 from apf_multi.core import strategies
 from apf_multi.core.scenario import SupervisorSpec
 from apf_multi.core.supervisor import StuckParams
-from apf_multi.fleet.fleetfile import FleetConfig, load_fleet
+from apf_multi.fleet.fleetfile import FleetConfig
 from apf_multi.fleet.health import HealthStatus, Level, status
 from apf_multi.fleet.supervisor import (
     Placement,
@@ -68,7 +68,7 @@ from apf_multi.nodes.params import (
     Param,
     ParameterError,
     declare,
-    load_scenario_param,
+    fleet_and_scenario,
     names_check,
     ros_name,
 )
@@ -109,15 +109,8 @@ class SupervisorNode(Managed, Rejections, Node):
                   "('' = none; then scenario and the topic parameters)", read_only=True),
             Param(MANAGED_PARAM, False, MANAGED_DESCRIPTION, read_only=True),
         ])
-        if fleet is None and head["fleet"]:
-            if head["scenario"] or scenario is not None:
-                raise ParameterError(f"{self.get_fully_qualified_name()}: give fleet or "
-                                     "scenario, not both")
-            fleet = load_fleet(head["fleet"])
-        self.fleet = fleet
-        s = fleet.scenario if fleet is not None else (
-            scenario if scenario is not None else load_scenario_param(head["scenario"]))
-        self.scenario = s
+        fleet, s = fleet_and_scenario(self, head, fleet, scenario)
+        self.fleet, self.scenario = fleet, s
         if fleet is not None and fleet.master is None:
             raise ParameterError(f"{fleet.source}: robots: no robot is the master "
                                  "(master: true): nothing to supervise")

@@ -106,3 +106,33 @@ def test_params_file(tmp_path) -> None:
     assert result.returncode == 2, result.stderr
     assert "error:" in result.stderr and "k_att" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_fleet_or_scenario_not_both_and_the_fleets_scenario(ros) -> None:
+    """Planner and supervisor take a fleet file or a scenario (a fleet file is one): both
+    is a usage error naming the node; a fleet alone gives its scenario; a scenario alone
+    is read from its file."""
+    from pathlib import Path
+
+    from apf_multi.nodes.params import ParameterError
+    from apf_multi.nodes.planner import PlannerNode
+    from apf_multi.nodes.supervisor import SupervisorNode
+
+    config = Path(__file__).resolve().parents[2] / "config"
+    fleet = _param("fleet", str(config / "fleets" / "diff_drive.yaml"))
+    case = _param("scenario", str(config / "case1.yaml"))
+    # each case its own node name
+    cases = [(PlannerNode, {"namespace": "/robot2", "node_name": "both"}, "/robot2/both",
+              {"namespace": "/robot1"}, {"namespace": "/robot2"}),
+             (SupervisorNode, {"node_name": "sup_both"}, "/sup_both", {"node_name": "sup_fleet"},
+              {"node_name": "sup_case"})]
+    for make, both, name, with_fleet, with_case in cases:
+        with pytest.raises(ParameterError, match=f"{name}: give fleet or scenario, not both"):
+            make(context=ros.context, parameter_overrides=[fleet, case], **both)
+        # (one node at a time: the fleet's commands are TwistStamped, case1's Twist)
+        node = make(context=ros.context, parameter_overrides=[fleet], **with_fleet)
+        assert node.fleet is not None and node.scenario is node.fleet.scenario
+        node.destroy_node()
+        node = make(context=ros.context, parameter_overrides=[case], **with_case)
+        assert node.fleet is None and node.scenario.source.endswith("case1.yaml")
+        node.destroy_node()
