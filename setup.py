@@ -58,6 +58,8 @@ TEST_REQUIRES = [
     # colcon itself (colcon-core pins setuptools<80, which `setup.py install/develop` needs);
     # the common extensions bring colcon-ros (ament_python), colcon-bash (setup.bash), ...
     'colcon-common-extensions',
+    # a robot base on Eclipse Cyclone DDS (test/fleet/cyclone_base.py): interop with Fast DDS
+    'cyclonedds>=0.10',
 ]
 
 CLI = {'apf-multi': 'apf_multi.cli:main'}

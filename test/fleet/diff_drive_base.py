@@ -126,6 +126,31 @@ class Base:
                 "stale_after_start": self.stale_after_start, "zero_stamp": self.zero_stamp,
                 "nan": self.nan, "pose": [self.x, self.y, self.yaw]}
 
+    def orientation(self) -> tuple[float, float]:
+        """``(z, w)`` of the yaw's quaternion (x = y = 0)."""
+        return math.sin(self.yaw / 2), math.cos(self.yaw / 2)
+
+
+# What the controller logs, word for word (the tests look for these), and the report file:
+# shared with cyclone_base.py, the same base on another DDS vendor.
+ZERO_STAMP_WARNING = ("Received TwistStamped with zero timestamp, setting it to current time, "
+                      "this message will only be shown once")
+
+
+def stale_warning(stamp_ns: int, now_ns: int, timeout: float) -> str:
+    return (f"Ignoring the received message (timestamp {stamp_ns / NS:.10f}) because it is "
+            f"older than the current time by {(now_ns - stamp_ns) / NS:.10f} seconds, which "
+            f"exceeds the allowed timeout ({timeout:.4f})")
+
+
+def write_report(path: Path | None, report: dict[str, object]) -> None:
+    """Replace ``path`` atomically with ``report`` as JSON (a reader never sees half)."""
+    if path is None:
+        return
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(report))
+    os.replace(tmp, path)
+
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
@@ -165,14 +190,11 @@ def main(argv: list[str] | None = None) -> int:
         stamp = msg.header.stamp.sec * NS + msg.header.stamp.nanosec
         if stamp == 0 and not said["zero"]:
             said["zero"] = True
-            log.warning("Received TwistStamped with zero timestamp, setting it to current "
-                        "time, this message will only be shown once")
+            log.warning(ZERO_STAMP_WARNING)
         now = now_ns()
         if not base.receive(msg.twist.linear.x, msg.twist.angular.z, stamp, now):
-            log.warning(f"Ignoring the received message (timestamp {stamp / NS:.10f}) because "
-                        f"it is older than the current time by {(now - stamp) / NS:.10f} "
-                        f"seconds, which exceeds the allowed timeout "
-                        f"({args.cmd_vel_timeout:.4f})", throttle_duration_sec=1.0)
+            log.warning(stale_warning(stamp, now, args.cmd_vel_timeout),
+                        throttle_duration_sec=1.0)
 
     node.create_subscription(TwistStamped, "~/cmd_vel", on_cmd, qos_profile_system_default)
     msg = Odometry()
@@ -181,26 +203,21 @@ def main(argv: list[str] | None = None) -> int:
     dt = 1.0 / args.rate
     report_path = Path(args.report) if args.report else None
 
-    def write_report() -> None:
-        if report_path is None:
-            return
-        tmp = report_path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(base.report()))
-        os.replace(tmp, report_path)
+    def write_base_report() -> None:
+        write_report(report_path, base.report())
 
     def tick() -> None:
         now = now_ns()
         base.update(now, dt)
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now, NS)
         msg.pose.pose.position.x, msg.pose.pose.position.y = base.x, base.y
-        msg.pose.pose.orientation.z = math.sin(base.yaw / 2)
-        msg.pose.pose.orientation.w = math.cos(base.yaw / 2)
+        msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = base.orientation()
         msg.twist.twist.linear.x, msg.twist.twist.angular.z = base.v, base.w
         odom_pub.publish(msg)
 
     steady = Clock(clock_type=ClockType.STEADY_TIME)
     node.create_timer(dt, tick, clock=steady)
-    node.create_timer(1.0, write_report, clock=steady)
+    node.create_timer(1.0, write_base_report, clock=steady)
     log.info(f"diff_drive_controller stand-in: {node.get_namespace()}/diff_drive_controller/"
              f"cmd_vel (TwistStamped, cmd_vel_timeout {args.cmd_vel_timeout:g} s) -> "
              f"~/odom ({msg.header.frame_id} -> {msg.child_frame_id}, {args.odom_qos}, "
@@ -212,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
             while not stop.is_set() and rclpy.ok():
                 executor.spin_once(timeout_sec=0.05)
     finally:
-        write_report()
+        write_base_report()
         print(json.dumps(base.report()), flush=True)
         node.destroy_node()
         if rclpy.ok():

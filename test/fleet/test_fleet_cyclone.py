@@ -1,0 +1,182 @@
+"""Interop with another DDS vendor: the diff_drive.yaml fleet whose three robot bases run on
+Eclipse Cyclone DDS (test/fleet/cyclone_base.py, the cyclonedds Python binding, no rclpy),
+driven by our planners and supervisor on rclpy over Fast DDS, each a process of its own, on
+loopback in this session's ROS_DOMAIN_ID (Fast DDS: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST;
+Cyclone: lo only, unicast discovery to 127.0.0.1, cyclone_base.loopback_config).
+
+* the wire: Cyclone's CDR of a TwistStamped and an Odometry is byte for byte rclpy's;
+* every command crossed Fast DDS -> Cyclone (the bases count them: at the planners' control
+  rate, header.stamp fresh at arrival, none stale after the first) and every odometry
+  Cyclone -> Fast DDS (the planners, the supervisor and the probe use it): all three arrive,
+  no contact, the supervisor reports its master odometry and commands OK;
+* a Cyclone base killed (SIGKILL): its neighbours' planners stop and say so; restarted where
+  it stood, they go on and all arrive.
+
+Needs the ``cyclonedds`` wheel (setup.py, extra ``test``); the only skip is its absence.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("cyclonedds", reason="no `cyclonedds` wheel (PyPI cyclonedds, Eclipse "
+                    f"Cyclone DDS) installed for Python {sys.version.split()[0]}: "
+                    "pip install cyclonedds")
+
+from faults_util import child_env  # noqa: E402
+from test_fleet_e2e import RUN_LIMIT, Fleet, Probe, log_lines  # noqa: E402
+
+from apf_multi.fleet.se2 import compose, inverse  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+HERE = Path(__file__).resolve().parent
+
+
+class CycloneFleet(Fleet):
+    """The fleet of test_fleet_e2e with every base on Cyclone DDS."""
+
+    def start_base(self, name: str, *extra: str, env: dict[str, str] | None = None,
+                   label: str | None = None):
+        cmd = [sys.executable, str(HERE / "cyclone_base.py"), "--name", name,
+               "--report", str(self.report_path(name)), *extra]
+        proc = self.procs(cmd, env or child_env(), label or f"cyclone_{name}")
+        self.bases[name] = proc
+        return proc
+
+
+# -- the wire ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("kind", ["TwistStamped", "Odometry"])
+def test_cyclone_types_serialize_as_rclpy_does(kind: str) -> None:
+    """Same fields, order, alignment and encapsulation (plain CDR, little endian) as the
+    rosidl type support Fast DDS uses: what one writes the other reads."""
+    import cyclone_base as cb
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    ros = {"TwistStamped": TwistStamped, "Odometry": Odometry}[kind]()
+    dds = getattr(cb, kind)()
+    for m in (ros, dds):
+        m.header.stamp.sec, m.header.stamp.nanosec = 1_797_000_000, 123_456_789
+        m.header.frame_id = "robot1/odom"
+    if kind == "TwistStamped":
+        for m in (ros, dds):
+            m.twist.linear.x, m.twist.linear.y, m.twist.angular.z = 0.25, -1e-3, math.pi
+    else:
+        ros.child_frame_id = dds.child_frame_id = "robot1/base_link"
+        for m in (ros, dds):
+            p = m.pose.pose
+            p.position.x, p.position.y, p.position.z = 1.5, -2.0, 0.0
+            p.orientation.z, p.orientation.w = math.sin(0.3), math.cos(0.3)
+            m.twist.twist.linear.x, m.twist.twist.angular.z = 0.5, -0.25
+        cov = [float(k) / 7 for k in range(36)]
+        ros.pose.covariance = cov
+        dds.pose.covariance = list(cov)
+        ros.twist.covariance = cov[::-1]
+        dds.twist.covariance = cov[::-1]
+    ours, theirs = dds.serialize(), bytes(serialize_message(ros))
+    # same size and layout; padding bytes may differ (rclpy leaves them unset): each side
+    # reads the other's bytes as the same message
+    assert len(ours) == len(theirs) and ours[:4] == theirs[:4] == b"\x00\x01\x00\x00"
+    assert deserialize_message(ours, type(ros)) == ros
+    assert type(dds).deserialize(theirs) == dds
+    assert dds.__idl_typename__ == f"{type(ros).__module__.split('.')[0]}::msg::dds_::{kind}_"
+
+
+# -- a fleet of Cyclone bases -------------------------------------------------------------
+
+
+def check_commands(name: str, r: dict, rate: float) -> None:
+    """What a base counted: commands at about the control rate, fresh when they arrived."""
+    assert r["vendor"] == "cyclonedds" and r["accepted"] > 0, (name, r)
+    # none too old after the first accepted (the first may come late: it was written while
+    # discovery was still matching, and came by a reliable repair: 0.40-0.46 s here)
+    assert r["stale_after_start"] == 0, (name, r)
+    assert r["age_median"] < 0.05, (f"{name}: commands {r['age_median']:.3f} s old at "
+                                    "arrival (median): not stamped when sent", r)
+    span = r["last_at"] - r["first_at"]
+    got = (r["received"] - 1) / span
+    assert 0.5 * rate <= got <= 1.5 * rate, \
+        (f"{name}: {got:.1f} commands/s over {span:.1f} s, control rate {rate:g} Hz", r)
+
+
+def test_planners_drive_cyclone_bases_to_their_goals(ros, procs, tmp_path) -> None:
+    run = CycloneFleet(procs, tmp_path)
+    probe = Probe(run.fleet)
+    probe.attach(ros.node("cyclone_probe"))
+    run.start_all()
+    began = time.monotonic()
+    ok = ros.wait(probe.arrived, timeout=RUN_LIMIT)
+    took = time.monotonic() - began
+    assert ok, (f"not all arrived in {RUN_LIMIT:g} s: heard {probe.heard}, distances "
+                f"{probe.distances()}, tolerance {probe.tolerance}", run.describe())
+    reports = run.stop()
+    assert sorted(reports) == sorted(run.fleet.names), (reports, run.describe())
+    rate = 1.0 / run.fleet.scenario.step
+    for name, r in reports.items():
+        check_commands(name, r, rate)
+    assert probe.min_gap > 0.0, f"robots touched: min gap {probe.min_gap:.3f} m"
+    assert probe.min_obstacle_gap > 0.0, f"pillar touched: {probe.min_obstacle_gap:.3f} m"
+    last = {n: (level, message) for _, n, level, message in probe.diagnostics
+            if n.startswith("supervisor: ")}
+    assert last.get("supervisor: master odometry", (None,))[0] == 0, last
+    assert last.get("supervisor: commands", (None,))[0] == 0, last
+    print(f"Cyclone fleet arrived in {took:.1f} s wall; min gap {probe.min_gap:.3f} m, "
+          f"pillar {probe.min_obstacle_gap:.3f} m; bases: {reports}")
+
+
+@pytest.mark.isolated
+def test_killed_cyclone_base_stops_its_neighbours_and_they_go_on(ros, procs,
+                                                                 tmp_path) -> None:
+    run = CycloneFleet(procs, tmp_path)
+    probe = Probe(run.fleet)
+    probe.attach(ros.node("cyclone_probe_kill"))
+    run.start_all()
+    victim, others = "robot2", [0, 2]
+    vi = run.fleet.names.index(victim)
+    assert ros.wait(lambda: probe.heard.all(), timeout=30), run.describe()
+    start = probe.pose.copy()
+    assert ros.wait(lambda: np.all(np.linalg.norm(probe.pose[:, :2] - start[:, :2], axis=1)
+                                   > 0.5), timeout=30), (probe.pose, run.describe())
+    base = run.bases[victim]
+    os.killpg(base.popen.pid, signal.SIGKILL)
+    base.popen.wait(timeout=10)
+    t_kill = time.monotonic()
+    stood = probe.pose[vi].copy()
+    stop_by = run.fleet.timeout + 1.5  # the planners' timeout + the bases' brake
+    ros.spin_for(stop_by)
+    after = [v for t, v in probe.speeds if t > t_kill + stop_by - 0.3]
+    assert after and all(np.all(v[others] == 0.0) for v in after), \
+        (f"neighbours still moving {stop_by:g} s after {victim}'s Cyclone base died",
+         after[-3:], run.describe())
+    held = probe.pose[others, :2].copy()
+    for i in others:
+        name = run.fleet.names[i]
+        said = [m for _, _, _, m in log_lines(run.planners[name].stderr)
+                if "unknown neighbours" in m and victim in m]
+        assert said, (f"{name}'s planner did not say why it stopped",
+                      run.planners[name].report())
+    w = run.fleet.robot(victim)
+    local = compose(inverse(np.asarray(w.odom_origin, dtype=float)), stood)
+    run.start_base(victim, "--start", ",".join(f"{c:.6f}" for c in local),
+                   label=f"cyclone_{victim}_2")
+    assert ros.wait(lambda: np.all(np.linalg.norm(probe.pose[others, :2] - held, axis=1)
+                                   > 0.2), timeout=20), \
+        ("neighbours did not go on after the restart", probe.pose, run.describe())
+    assert ros.wait(probe.arrived, timeout=RUN_LIMIT), \
+        ("not all arrived after the restart", probe.distances(), run.describe())
+    run.stop()
+    assert probe.min_gap > 0.0, f"robots touched: min gap {probe.min_gap:.3f} m"
+    print(f"neighbours stopped within {stop_by:g} s of the Cyclone base's kill and went on "
+          f"after its restart; min gap {probe.min_gap:.3f} m")
