@@ -58,8 +58,11 @@ TEST_REQUIRES = [
     # colcon itself (colcon-core pins setuptools<80, which `setup.py install/develop` needs);
     # the common extensions bring colcon-ros (ament_python), colcon-bash (setup.bash), ...
     'colcon-common-extensions',
-    # a robot base on Eclipse Cyclone DDS (test/fleet/cyclone_base.py): interop with Fast DDS
-    'cyclonedds>=0.10',
+    # robot bases on Eclipse Cyclone DDS (test/fleet/test_fleet_cyclone.py, interop with Fast
+    # DDS). Its 11.x wheels (with the C library) are CPython 3.10-3.13 x86_64 Linux; elsewhere
+    # pip would build the C library from source and fail, so not there: that test then skips.
+    'cyclonedds>=11,<12; sys_platform == "linux" and platform_machine == "x86_64"'
+    ' and python_version >= "3.10" and python_version < "3.14"',
 ]
 
 CLI = {'apf-multi': 'apf_multi.cli:main'}

@@ -16,11 +16,14 @@ Discovery stays on loopback: unless ``CYCLONEDDS_URI`` is set, :func:`loopback_c
 (lo only, no multicast, unicast SPDP to 127.0.0.1 for participant indices 0..31: what
 rmw_fastrtps does for ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, whose participants listen on
 no multicast and probe 127.0.0.1 for 32 participant ports), domain ``ROS_DOMAIN_ID``.
+Fast DDS's LOCALHOST participants announce the host's other addresses too (eth0's here, seen
+in Cyclone's discovery trace), so Cyclone sends to those: packets to the host's own
+addresses stay in the host.
 
-The report adds ``received`` (all TwistStamped taken), ``age_max`` / ``age_median`` (s, now
-minus header.stamp at arrival, of all received), ``first_at`` / ``last_at`` (wall s of the
-first and last received), ``late`` (``[s after the first, age]`` of the first 20 received
-0.1 s old or more) and ``vendor`` (``cyclonedds``).
+The report adds ``vendor`` (``cyclonedds``), ``received`` (every TwistStamped taken), the
+ages at arrival (now minus header.stamp, s) ``age_first``, ``age_median``, ``age_max`` and
+``late`` (``[s after the first, age]`` of the first 20 that were 0.1 s old or more), and
+``first_at`` / ``last_at`` (wall s of the first and the last received).
 
     python test/fleet/cyclone_base.py --name robot1 --report /tmp/robot1.json
 """
@@ -197,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     def report() -> dict[str, object]:
         return base.report() | {
             "received": len(ages), "vendor": "cyclonedds",
-            "age_max": max(ages) if ages else None,
+            "age_first": ages[0] if ages else None, "age_max": max(ages) if ages else None,
             "age_median": statistics.median(ages) if ages else None,
             "first_at": arrivals[0] if arrivals else None,
             "last_at": arrivals[-1] if arrivals else None, "late": late[:20]}

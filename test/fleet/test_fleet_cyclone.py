@@ -97,8 +97,9 @@ def test_cyclone_types_serialize_as_rclpy_does(kind: str) -> None:
 # -- a fleet of Cyclone bases -------------------------------------------------------------
 
 
-def check_commands(name: str, r: dict, rate: float) -> None:
-    """What a base counted: commands at about the control rate, fresh when they arrived."""
+def check_commands(name: str, r: dict, rate: float) -> str:
+    """What a base counted: commands at about the control rate, fresh when they arrived;
+    returns a summary."""
     assert r["vendor"] == "cyclonedds" and r["accepted"] > 0, (name, r)
     # none too old after the first accepted (the first may come late: it was written while
     # discovery was still matching, and came by a reliable repair: 0.40-0.46 s here)
@@ -109,6 +110,9 @@ def check_commands(name: str, r: dict, rate: float) -> None:
     got = (r["received"] - 1) / span
     assert 0.5 * rate <= got <= 1.5 * rate, \
         (f"{name}: {got:.1f} commands/s over {span:.1f} s, control rate {rate:g} Hz", r)
+    return (f"{name}: {r['received']} commands, {got:.1f}/s, age median "
+            f"{r['age_median'] * 1e3:.2f} ms, max {r['age_max'] * 1e3:.0f} ms, first "
+            f"{r['age_first'] * 1e3:.0f} ms")
 
 
 def test_planners_drive_cyclone_bases_to_their_goals(ros, procs, tmp_path) -> None:
@@ -124,8 +128,7 @@ def test_planners_drive_cyclone_bases_to_their_goals(ros, procs, tmp_path) -> No
     reports = run.stop()
     assert sorted(reports) == sorted(run.fleet.names), (reports, run.describe())
     rate = 1.0 / run.fleet.scenario.step
-    for name, r in reports.items():
-        check_commands(name, r, rate)
+    counted = [check_commands(name, r, rate) for name, r in reports.items()]
     assert probe.min_gap > 0.0, f"robots touched: min gap {probe.min_gap:.3f} m"
     assert probe.min_obstacle_gap > 0.0, f"pillar touched: {probe.min_obstacle_gap:.3f} m"
     last = {n: (level, message) for _, n, level, message in probe.diagnostics
@@ -133,7 +136,7 @@ def test_planners_drive_cyclone_bases_to_their_goals(ros, procs, tmp_path) -> No
     assert last.get("supervisor: master odometry", (None,))[0] == 0, last
     assert last.get("supervisor: commands", (None,))[0] == 0, last
     print(f"Cyclone fleet arrived in {took:.1f} s wall; min gap {probe.min_gap:.3f} m, "
-          f"pillar {probe.min_obstacle_gap:.3f} m; bases: {reports}")
+          f"pillar {probe.min_obstacle_gap:.3f} m; {'; '.join(counted)}")
 
 
 @pytest.mark.isolated
