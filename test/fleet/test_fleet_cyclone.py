@@ -8,7 +8,10 @@ Cyclone: lo only, unicast discovery to 127.0.0.1, cyclone_base.loopback_config).
 * every command crossed Fast DDS -> Cyclone (the bases count them: at the planners' control
   rate, header.stamp fresh at arrival, none stale after the first) and every odometry
   Cyclone -> Fast DDS (the planners, the supervisor and the probe use it): all three arrive,
-  no contact, the supervisor reports its master odometry and commands OK;
+  no contact, the supervisor reports its master odometry and commands OK; printed beside
+  the bases' counts: the first command's age at a Fast DDS reader in this process (the first
+  ones often reach a Cyclone base 0.2-0.45 s late, several at once; a Fast DDS reader has
+  them at once);
 * a Cyclone base killed (SIGKILL): its neighbours' planners stop and say so; restarted where
   it stood, they go on and all arrive.
 
@@ -115,10 +118,32 @@ def check_commands(name: str, r: dict, rate: float) -> str:
             f"{r['age_first'] * 1e3:.0f} ms")
 
 
+def first_command_ages(node, fleet) -> dict[str, float]:
+    """The age at arrival of the first command on each robot's cmd_vel topic, as a Fast DDS
+    reader in this process sees it (to set beside what the Cyclone bases saw)."""
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    first: dict[str, float] = {}
+
+    def on_cmd(name: str, m) -> None:
+        if name not in first:
+            stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+            first[name] = (node.get_clock().now().nanoseconds - stamp) / 1e9
+
+    for name in fleet.names:
+        node.create_subscription(TwistStamped, fleet.robot(name).cmd_vel_topic,
+                                 lambda m, name=name: on_cmd(name, m),
+                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    return first
+
+
 def test_planners_drive_cyclone_bases_to_their_goals(ros, procs, tmp_path) -> None:
     run = CycloneFleet(procs, tmp_path)
     probe = Probe(run.fleet)
-    probe.attach(ros.node("cyclone_probe"))
+    node = ros.node("cyclone_probe")
+    probe.attach(node)
+    fast_first = first_command_ages(node, run.fleet)
     run.start_all()
     began = time.monotonic()
     ok = ros.wait(probe.arrived, timeout=RUN_LIMIT)
@@ -136,7 +161,9 @@ def test_planners_drive_cyclone_bases_to_their_goals(ros, procs, tmp_path) -> No
     assert last.get("supervisor: master odometry", (None,))[0] == 0, last
     assert last.get("supervisor: commands", (None,))[0] == 0, last
     print(f"Cyclone fleet arrived in {took:.1f} s wall; min gap {probe.min_gap:.3f} m, "
-          f"pillar {probe.min_obstacle_gap:.3f} m; {'; '.join(counted)}")
+          f"pillar {probe.min_obstacle_gap:.3f} m; {'; '.join(counted)}; the first command "
+          f"at a Fast DDS reader here: "
+          f"{', '.join(f'{n} {a * 1e3:.0f} ms' for n, a in sorted(fast_first.items()))}")
 
 
 @pytest.mark.isolated
@@ -181,5 +208,9 @@ def test_killed_cyclone_base_stops_its_neighbours_and_they_go_on(ros, procs,
         ("not all arrived after the restart", probe.distances(), run.describe())
     run.stop()
     assert probe.min_gap > 0.0, f"robots touched: min gap {probe.min_gap:.3f} m"
+    for i in others:
+        name = run.fleet.names[i]
+        assert any("heard again" in m for _, _, _, m in log_lines(
+            run.planners[name].stderr)), run.planners[name].report()
     print(f"neighbours stopped within {stop_by:g} s of the Cyclone base's kill and went on "
           f"after its restart; min gap {probe.min_gap:.3f} m")
