@@ -23,7 +23,8 @@ addresses stay in the host.
 The report adds ``vendor`` (``cyclonedds``), ``received`` (every TwistStamped taken), the
 ages at arrival (now minus header.stamp, s) ``age_first``, ``age_median``, ``age_max`` and
 ``late`` (``[s after the first, age]`` of the first 20 that were 0.1 s old or more), and
-``first_at`` / ``last_at`` (wall s of the first and the last received).
+``first_at`` / ``last_at`` (wall s of the first and the last received) and ``matched_at``
+(wall s when its cmd_vel reader first matched a writer, polled at every wake-up).
 
     python test/fleet/cyclone_base.py --name robot1 --report /tmp/robot1.json
 """
@@ -194,6 +195,7 @@ def main(argv: list[str] | None = None) -> int:
     ages: list[float] = []
     arrivals: list[float] = []  # wall s of the first and the last command received
     late: list[list[float]] = []  # [s after the first, age] of commands 0.1 s old or more
+    matched_at: float | None = None  # wall s when the reader first matched a writer
     said_zero = False
     last_stale_warning = -1.0
 
@@ -203,7 +205,8 @@ def main(argv: list[str] | None = None) -> int:
             "age_first": ages[0] if ages else None, "age_max": max(ages) if ages else None,
             "age_median": statistics.median(ages) if ages else None,
             "first_at": arrivals[0] if arrivals else None,
-            "last_at": arrivals[-1] if arrivals else None, "late": late[:20]}
+            "last_at": arrivals[-1] if arrivals else None, "late": late[:20],
+            "matched_at": matched_at}
 
     def on_cmd(msg) -> None:  # noqa: ANN001
         nonlocal said_zero, last_stale_warning
@@ -237,6 +240,8 @@ def main(argv: list[str] | None = None) -> int:
             wait = next_tick - time.monotonic()
             if wait > 0:
                 waitset.wait(duration(seconds=wait))
+            if matched_at is None and cmd_reader.get_subscription_matched_status().current_count:
+                matched_at = time.time()
             for msg in cmd_reader.take(N=100):
                 if isinstance(msg, TwistStamped):  # not an invalid sample (writer gone)
                     on_cmd(msg)

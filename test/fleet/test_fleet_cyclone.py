@@ -10,8 +10,9 @@ Cyclone: lo only, unicast discovery to 127.0.0.1, cyclone_base.loopback_config).
   Cyclone -> Fast DDS (the planners, the supervisor and the probe use it): all three arrive,
   no contact, the supervisor reports its master odometry and commands OK; printed beside
   the bases' counts: the first command's age at a Fast DDS reader in this process (the first
-  ones often reach a Cyclone base 0.2-0.45 s late, several at once; a Fast DDS reader has
-  them at once);
+  ones often reach a Cyclone base 0.2-0.45 s late, several at once, though its reader had
+  matched already: the Fast DDS writer matches it late and sends them from its history; a
+  Fast DDS reader has them at once);
 * a Cyclone base killed (SIGKILL): its neighbours' planners stop and say so; restarted where
   it stood, they go on and all arrive.
 
