@@ -9,10 +9,10 @@ Cyclone: lo only, unicast discovery to 127.0.0.1, cyclone_base.loopback_config).
   rate, header.stamp fresh at arrival, none stale after the first) and every odometry
   Cyclone -> Fast DDS (the planners, the supervisor and the probe use it): all three arrive,
   no contact, the supervisor reports its master odometry and commands OK; printed beside
-  the bases' counts: the first command's age at a Fast DDS reader in this process (the first
-  ones often reach a Cyclone base 0.2-0.45 s late, several at once, though its reader had
-  matched already: the Fast DDS writer matches it late and sends them from its history; a
-  Fast DDS reader has them at once);
+  the bases' counts: when each base's reader matched and its first command came, set beside
+  a Fast DDS reader in this process (the first commands often reach a Cyclone base 0.2-0.45 s
+  late, several at once, though its reader had matched before they were written; why is not
+  established);
 * a Cyclone base killed (SIGKILL): its neighbours' planners stop and say so; restarted where
   it stood, they go on and all arrive.
 
@@ -119,18 +119,18 @@ def check_commands(name: str, r: dict, rate: float) -> str:
             f"{r['age_first'] * 1e3:.0f} ms")
 
 
-def first_command_ages(node, fleet) -> dict[str, float]:
-    """The age at arrival of the first command on each robot's cmd_vel topic, as a Fast DDS
-    reader in this process sees it (to set beside what the Cyclone bases saw)."""
+def first_commands(node, fleet) -> dict[str, tuple[float, float]]:
+    """``(header.stamp, arrival)`` (wall s) of the first command on each robot's cmd_vel
+    topic, as a Fast DDS reader in this process sees it: set beside when each Cyclone base
+    matched its writer and had its first command."""
     from geometry_msgs.msg import TwistStamped
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    first: dict[str, float] = {}
+    first: dict[str, tuple[float, float]] = {}
 
     def on_cmd(name: str, m) -> None:
         if name not in first:
-            stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-            first[name] = (node.get_clock().now().nanoseconds - stamp) / 1e9
+            first[name] = (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, time.time())
 
     for name in fleet.names:
         node.create_subscription(TwistStamped, fleet.robot(name).cmd_vel_topic,
@@ -139,12 +139,23 @@ def first_command_ages(node, fleet) -> dict[str, float]:
     return first
 
 
+def discovery_timing(name: str, r: dict, fast: tuple[float, float] | None) -> str:
+    """When the base's reader matched and its first command came, in ms after the first
+    command was stamped (as a Fast DDS reader here had it)."""
+    if fast is None:
+        return f"{name}: no command at the Fast DDS reader"
+    sent, arrived = fast
+    return (f"{name}: Fast DDS reader +{(arrived - sent) * 1e3:.0f} ms; Cyclone base matched "
+            f"{(r['matched_at'] - sent) * 1e3:+.0f} ms, first command "
+            f"{(r['first_at'] - sent) * 1e3:+.0f} ms, {r['age_first'] * 1e3:.0f} ms old")
+
+
 def test_planners_drive_cyclone_bases_to_their_goals(ros, procs, tmp_path) -> None:
     run = CycloneFleet(procs, tmp_path)
     probe = Probe(run.fleet)
     node = ros.node("cyclone_probe")
     probe.attach(node)
-    fast_first = first_command_ages(node, run.fleet)
+    fast_first = first_commands(node, run.fleet)
     run.start_all()
     began = time.monotonic()
     ok = ros.wait(probe.arrived, timeout=RUN_LIMIT)
@@ -162,9 +173,9 @@ def test_planners_drive_cyclone_bases_to_their_goals(ros, procs, tmp_path) -> No
     assert last.get("supervisor: master odometry", (None,))[0] == 0, last
     assert last.get("supervisor: commands", (None,))[0] == 0, last
     print(f"Cyclone fleet arrived in {took:.1f} s wall; min gap {probe.min_gap:.3f} m, "
-          f"pillar {probe.min_obstacle_gap:.3f} m; {'; '.join(counted)}; the first command "
-          f"at a Fast DDS reader here: "
-          f"{', '.join(f'{n} {a * 1e3:.0f} ms' for n, a in sorted(fast_first.items()))}")
+          f"pillar {probe.min_obstacle_gap:.3f} m; {'; '.join(counted)}")
+    print("the first command, after its stamp: " + "; ".join(
+        discovery_timing(name, reports[name], fast_first.get(name)) for name in reports))
 
 
 @pytest.mark.isolated
