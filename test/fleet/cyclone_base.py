@@ -10,7 +10,8 @@ is new is the DDS side, written the way a ROS 2 rmw maps onto DDS:
 * types named as rosidl_typesupport names them, ``nav_msgs::msg::dds_::Odometry_`` and
   ``geometry_msgs::msg::dds_::TwistStamped_`` (the ``typename`` of cyclonedds.idl), @final,
   keyless, in plain CDR (XCDR1: rmw_fastrtps writes and reads only that, qos.cpp);
-* reliable, volatile, keep-last 10 on both (``--odom-qos best_effort`` for the writer).
+* reliable, volatile, keep-last 10 on both (``--odom-qos best_effort`` for the writer);
+  ``--representation xcdr2`` offers and requests XCDR2 only (what rmw_fastrtps does not read).
 
 Discovery stays on loopback: unless ``CYCLONEDDS_URI`` is set, :func:`loopback_config` is used
 (lo only, no multicast, unicast SPDP to 127.0.0.1 for participant indices 0..31: what
@@ -48,7 +49,7 @@ from diff_drive_base import (  # noqa: E402
     NS,
     ZERO_STAMP_WARNING,
     Base,
-    parse_args,
+    make_parser,
     stale_warning,
     write_report,
 )
@@ -154,7 +155,11 @@ class Odometry(IdlStruct, typename=dds_name("nav_msgs", "Odometry")):
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parse_args(sys.argv[1:] if argv is None else argv)
+    ap = make_parser()
+    ap.add_argument("--representation", choices=("xcdr1", "xcdr2"), default="xcdr1",
+                    help="data representation of both endpoints (xcdr2: what rmw_fastrtps "
+                         "does not read, to see the mismatch)")
+    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     # before the library reads it (at the first participant)
     os.environ.setdefault("CYCLONEDDS_URI", loopback_config())
     from cyclonedds.core import Policy, Qos, ReadCondition, SampleState, WaitSet
@@ -176,12 +181,14 @@ def main(argv: list[str] | None = None) -> int:
     base = Base(args.cmd_vel_timeout, args.v_max, args.w_max, args.a_max, (x0, y0, yaw0))
     domain = int(os.environ.get("ROS_DOMAIN_ID", "0"))
     ns = f"{args.name}/diff_drive_controller"
-    xcdr1 = Policy.DataRepresentation(use_cdrv0_representation=True)
+    representation = Policy.DataRepresentation(
+        use_cdrv0_representation=args.representation == "xcdr1",
+        use_xcdrv2_representation=args.representation == "xcdr2")
     reliable = Qos(Policy.Reliability.Reliable(duration(seconds=1)),
-                   Policy.Durability.Volatile, Policy.History.KeepLast(10), xcdr1)
+                   Policy.Durability.Volatile, Policy.History.KeepLast(10), representation)
     odom_qos = reliable if args.odom_qos != "best_effort" else Qos(
         Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(10),
-        xcdr1)
+        representation)
 
     participant = DomainParticipant(domain)
     odom_writer = DataWriter(participant, Topic(participant, f"rt/{ns}/odom", Odometry),

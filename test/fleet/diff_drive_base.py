@@ -47,6 +47,11 @@ NS = 1_000_000_000
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
+    return make_parser().parse_args(argv)
+
+
+def make_parser() -> argparse.ArgumentParser:
+    """The controller's options (cyclone_base.py adds its own)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--name", required=True, help="robot name = namespace")
     ap.add_argument("--rate", type=float, default=50.0, help="update/publish rate (Hz)")
@@ -59,7 +64,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                     default="system_default")
     ap.add_argument("--start", default="0,0,0", help="X,Y,YAW in its odom frame")
     ap.add_argument("--report", default="", help="JSON counts file")
-    return ap.parse_args(argv)
+    return ap
 
 
 class Base:

@@ -4,7 +4,8 @@ driven by our planners and supervisor on rclpy over Fast DDS, each a process of 
 loopback in this session's ROS_DOMAIN_ID (Fast DDS: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST;
 Cyclone: lo only, unicast discovery to 127.0.0.1, cyclone_base.loopback_config).
 
-* the wire: Cyclone's CDR of a TwistStamped and an Odometry is byte for byte rclpy's;
+* the wire: Cyclone's CDR of a TwistStamped and an Odometry has rclpy's layout (each reads
+  the other's); a base writing XCDR2 is not matched, and rclpy reports an incompatible QoS;
 * every command crossed Fast DDS -> Cyclone (the bases count them: at the planners' control
   rate, header.stamp fresh at arrival, none stale after the first) and every odometry
   Cyclone -> Fast DDS (the planners, the supervisor and the probe use it): all three arrive,
@@ -96,6 +97,31 @@ def test_cyclone_types_serialize_as_rclpy_does(kind: str) -> None:
     assert deserialize_message(ours, type(ros)) == ros
     assert type(dds).deserialize(theirs) == dds
     assert dds.__idl_typename__ == f"{type(ros).__module__.split('.')[0]}::msg::dds_::{kind}_"
+
+
+def test_a_base_writing_xcdr2_is_not_matched_and_rclpy_says_so(ros, procs, tmp_path) -> None:
+    """rmw_fastrtps reads only XCDR1 (qos.cpp): a vendor's base offering only XCDR2 (Cyclone's
+    default for @appendable/@mutable types) gets no reader, and the reader's node is told
+    (incompatible QoS), while the same base in XCDR1 beside it is heard."""
+    from nav_msgs.msg import Odometry
+    from rclpy.event_handler import SubscriptionEventCallbacks
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    node = ros.node("cyclone_xcdr_probe")
+    got: dict[str, list] = {"xcdr1": [], "xcdr2": []}
+    incompatible: dict[str, list] = {"xcdr1": [], "xcdr2": []}
+    for rep, name in (("xcdr1", "base_x1"), ("xcdr2", "base_x2")):
+        node.create_subscription(
+            Odometry, f"/{name}/diff_drive_controller/odom", got[rep].append,
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+            event_callbacks=SubscriptionEventCallbacks(incompatible_qos=incompatible[rep].append))
+        procs([sys.executable, str(HERE / "cyclone_base.py"), "--name", name,
+               "--representation", rep], child_env(), f"cyclone_{rep}")
+    assert ros.wait(lambda: got["xcdr1"] and incompatible["xcdr2"], timeout=30), \
+        (f"xcdr1 heard {len(got['xcdr1'])}, xcdr2 incompatible events "
+         f"{len(incompatible['xcdr2'])}")
+    ros.spin_for(1.0)  # the XCDR1 base's odometry keeps coming; none from the XCDR2 one
+    assert not got["xcdr2"] and not incompatible["xcdr1"], (len(got["xcdr2"]), incompatible)
 
 
 # -- a fleet of Cyclone bases -------------------------------------------------------------
