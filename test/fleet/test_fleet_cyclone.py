@@ -12,8 +12,9 @@ Cyclone: lo only, unicast discovery to 127.0.0.1, cyclone_base.loopback_config).
   no contact, the supervisor reports its master odometry and commands OK; printed beside
   the bases' counts: when each base's reader matched and its first command came, set beside
   a Fast DDS reader in this process (the first commands often reach a Cyclone base 0.2-0.45 s
-  late, several at once, though its reader had matched before they were written; why is not
-  established);
+  late, several at once: the Fast DDS writer matched first, its first sample came from a
+  writer Cyclone did not know yet and was dropped, and Cyclone held the next ones until the
+  writer's next heartbeat; README);
 * a Cyclone base killed (SIGKILL): its neighbours' planners stop and say so; restarted where
   it stood, they go on and all arrive.
 
