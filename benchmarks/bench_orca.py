@@ -158,6 +158,8 @@ def run_in_irsim(data: dict[str, Any], hold: float, window: float, workdir: Path
     from apf_multi.core.supervisor import DeadlockWatch
 
     scenario = parse_scenario(data, f"<{data['name']}>")
+    decisions = count_decisions()
+    decisions.update(all=0, fallback=0)
     world_file = workdir / f"{data['name']}.yaml"
     world_file.write_text(yaml.safe_dump(irsim_world(scenario, window), sort_keys=False),
                           encoding="utf-8")
@@ -207,7 +209,28 @@ def run_in_irsim(data: dict[str, Any], hold: float, window: float, workdir: Path
     env.end(0)
     return {"t": np.arange(len(poses)) * scenario.step, "pose": np.stack(poses),
             "v": np.stack(speeds), "w": np.stack(turns), "end": end,
-            "wall": time.perf_counter() - began}
+            "wall": time.perf_counter() - began, **decisions}
+
+
+_DECISIONS: dict[str, int] = {}
+
+
+def count_decisions() -> dict[str, int]:
+    """Counters of ir-sim's RVO velocity choices (installed once): ``all``, and
+    ``fallback``: those with no candidate outside every cone, chosen by its penalty."""
+    if not _DECISIONS:
+        from irsim.lib.algorithm.rvo import reciprocal_vel_obs
+
+        choose = reciprocal_vel_obs.vel_select
+
+        def counted(self: Any, outside: Any, inside: Any) -> Any:
+            _DECISIONS["all"] += 1
+            _DECISIONS["fallback"] += int(len(outside) == 0)
+            return choose(self, outside, inside)
+
+        reciprocal_vel_obs.vel_select = counted
+        _DECISIONS.update(all=0, fallback=0)
+    return _DECISIONS
 
 
 DONE = "bench_orca-done "
@@ -226,7 +249,7 @@ def worker() -> int:
             result = run_in_irsim(job["data"], job["hold"], job["window"], Path(tmp))
             np.savez_compressed(request["out"],
                                 **{k: result[k] for k in ("t", "pose", "v", "w")})
-            print(DONE + json.dumps({"end": result["end"], "wall": result["wall"]}),
+            print(DONE + json.dumps({k: result[k] for k in ("end", "wall", "all", "fallback")}),
                   flush=True)
     return 0
 
@@ -285,6 +308,7 @@ def irsim_rows(args: argparse.Namespace, python: Path) -> list[dict[str, str]]:
         tmp = Path(tmp_name)
         metas = dispatch(jobs, python, env, tmp, args.workers)
         rows = []
+        fallbacks: dict[str, list[int]] = {}
         for i, (job, meta) in enumerate(zip(jobs, metas, strict=True)):
             scenario = parse_scenario(job["data"], f"<{job['data']['name']}>")
             with np.load(tmp / f"run{i}.npz") as got:
@@ -295,9 +319,13 @@ def irsim_rows(args: argparse.Namespace, python: Path) -> list[dict[str, str]]:
                        _Summarised(summary))
             row["wall_time"] = meta["wall"]
             rows.append({k: format_value(row[k]) for k in COLUMNS})
+            counts = fallbacks.setdefault(job["family"], [0, 0])
+            counts[0] += meta["fallback"]
+            counts[1] += meta["all"]
     print(f"   ir-sim {IRSIM_VERSION} rvo: {len(rows)} runs in "
           f"{time.perf_counter() - began:.0f} s on {args.workers} processes (load {load()})",
           flush=True)
+    args.fallbacks = fallbacks
     return rows
 
 
@@ -429,6 +457,10 @@ def main(argv: list[str] | None = None) -> int:
     summary = write_reports(rows, args.out, command=command.strip())
     write_rows(rows, args.out / "results.csv")
     print(f"\n{table(summary, [*args.strategies, IRSIM_LABEL])}\n")
+    print("ir-sim RVO choices with no velocity outside every cone (its penalty fallback), of "
+          "all its choices: " + ", ".join(
+              f"{f} {100 * k / max(n, 1):.0f} %" for f in args.families
+              for k, n in [args.fallbacks.get(f, (0, 0))]))
     print(f"(rows: {args.out / 'results.csv'}; every rate with deadlock/timeout split: "
           f"{args.out / 'results.md'}; load at the end {load()})")
     return 0
