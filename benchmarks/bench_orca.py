@@ -24,9 +24,13 @@ The conversion (:func:`irsim_world`), scenario -> ir-sim world:
   ``goal_threshold`` = our ``goal_tolerance``; ``behavior: rvo`` with ``vxmax = vymax =
   v_max``, ``mode: rvo``, ``factor: 1``, ``neighbor_threshold`` = ``rho0_robot`` + the
   largest robot radius + the largest circle radius (RVO considers every disc whose centre is
-  that close: every disc our field feels; ir-sim's default is 3 m whatever the size) and
-  ``acce`` (the half-width of RVO's velocity grid, a velocity change per step, not per
-  second) = ``a_max * step`` but at least two cells of ir-sim's fixed 0.05 m/s grid;
+  that close, so every disc within ``rho0_robot`` of the robot's own; ir-sim's default is
+  3 m whatever the size, blind to a 2 m robot beside it) and ``acce`` (the half-width of
+  RVO's velocity grid around the current velocity, a change per step) = ``--rvo-window``
+  x ``v_max``, by default 2 ``v_max``: every velocity the robot may have, as ORCA chooses
+  from (``a_max * step``, the reading "reachable in one step", is below one cell of
+  ir-sim's 0.05 m/s grid for most robots here, and a robot with one or two candidates per
+  axis cannot leave a cone: it drove straight through a pillar in a trial);
 - every circle obstacle: an ir-sim ``circle`` (RVO: a static disc, inside the neighbour
   threshold);
 - every polygon (walls, boxes, furniture): a closed ``linestring`` of its outline. ir-sim's
@@ -50,8 +54,11 @@ Where it cannot map, or maps loosely (said in README too):
   ``vel_world2diff`` default, whatever ``vel_max``) and never reverses;
 - a robot that arrives is frozen where it is (``stop_flag``): ours brake and stay; either
   way it stays in the world as an obstacle for the others;
-- there is no paper boost or escape strategy: RVO avoids collisions, it does not plan, so a
-  wall between a robot and its goal (door, U-trap) is a local minimum for it too;
+- there is no paper boost, escape strategy or braking governor: RVO avoids collisions, it
+  does not plan; it gets round a wall because its line cones see the whole wall at once, at
+  any distance (our field feels obstacles within ``rho0`` only), and from inside a room or
+  a corridor those cones cover (nearly) every velocity, so it chooses by its penalty (the
+  worker counts how often);
 - the run ends as ours do in a sweep: all arrived, the duration, or every robot under way
   stuck for ``DEADLOCK_HOLD`` s (:class:`apf_multi.core.supervisor.DeadlockWatch`, same
   parameters).
@@ -85,8 +92,6 @@ DEFAULT_VENV = (Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) /
 IRSIM_LABEL = "irsim-rvo"
 RVO_GRID = 0.05
 """ir-sim's RVO velocity grid spacing (m/s, ``reciprocal_vel_obs._axis_candidates``)."""
-RVO_BUFFER = 0.1
-"""ir-sim's fixed inflation of every disc in RVO (m, ``ObjectBase.radius_extend``)."""
 
 
 # ---------------------------------------------------------------------------------------
@@ -191,6 +196,7 @@ def run_in_irsim(data: dict[str, Any], hold: float, window: float, workdir: Path
     if len(env.obstacle_list) != obstacles_count(scenario):
         raise RuntimeError(f"{data['name']}: ir-sim made {len(env.obstacle_list)} obstacles")
     active = distance > tol
+    watch.update(0.0, speeds[-1], distance, active)  # as the runner feeds its first sample
     end = "duration"
     began = time.perf_counter()
     for k in range(1, steps + 1):
