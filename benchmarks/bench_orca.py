@@ -1,7 +1,8 @@
 """An outside baseline: the scenario families in ir-sim with its RVO behaviour, beside ours.
 
     python benchmarks/bench_orca.py [--families all] [--seeds 12] [--workers N]
-        [--strategies vortex_follow,paper] [--irsim-venv DIR] [--out results/orca]
+        [--strategies vortex_follow,paper] [--rvo-window 2] [--irsim-venv DIR]
+        [--out results/orca] [--skip-ours] [--traces DIR]
 
 Every (family, seed) of :mod:`apf_multi.core.families` (the paper's ``case1``/``case2`` rows
 included) runs twice: with our strategies, by :func:`apf_multi.sweep.run_sweep` (the sweep of
@@ -320,6 +321,9 @@ def irsim_rows(args: argparse.Namespace, python: Path) -> list[dict[str, str]]:
             with np.load(tmp / f"run{i}.npz") as got:
                 trace = Trace(scenario.names, got["t"], got["pose"], got["v"], got["w"],
                               np.zeros(len(got["t"]), dtype=bool))
+            if args.traces is not None:
+                args.traces.mkdir(parents=True, exist_ok=True)
+                trace.save(args.traces / f"{job['family']}_s{job['seed']}.npz")
             summary = summarize(trace, scenario, False, meta["wall"])
             row = _row(job["family"], job["seed"], IRSIM_LABEL, scenario,
                        _Summarised(summary))
@@ -439,6 +443,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="half-width of RVO's velocity grid around the current velocity,"
                              " in v_max (default 2: every velocity the robot may have)")
     parser.add_argument("--skip-ours", action="store_true", help="ir-sim runs only")
+    parser.add_argument("--traces", type=Path, default=None,
+                        help="keep each ir-sim run's trace here (FAMILY_sSEED.npz, Trace.load)")
     parser.add_argument("--irsim-venv", type=Path, default=DEFAULT_VENV)
     parser.add_argument("--out", type=Path, default=REPO / "results" / "orca")
     args = parser.parse_args(argv)
