@@ -293,9 +293,11 @@ def our_rows(args: argparse.Namespace) -> list[dict[str, str]]:
         return read_results(result.results)
 
 
-def irsim_rows(args: argparse.Namespace, python: Path) -> list[dict[str, str]]:
+def irsim_rows(args: argparse.Namespace, python: Path
+               ) -> tuple[list[dict[str, str]], dict[str, list[int]]]:
     """Every (family, seed) in ir-sim with RVO, on ``args.workers`` worker processes,
-    scored by our summary and the sweep's row function."""
+    scored by our summary and the sweep's row function; and per family, RVO's choices
+    made by its penalty fallback and all its choices."""
     import numpy as np
 
     from apf_multi.core.families import generate
@@ -316,13 +318,14 @@ def irsim_rows(args: argparse.Namespace, python: Path) -> list[dict[str, str]]:
         metas = dispatch(jobs, python, env, tmp, args.workers)
         rows = []
         fallbacks: dict[str, list[int]] = {}
+        if args.traces is not None:
+            args.traces.mkdir(parents=True, exist_ok=True)
         for i, (job, meta) in enumerate(zip(jobs, metas, strict=True)):
             scenario = parse_scenario(job["data"], f"<{job['data']['name']}>")
             with np.load(tmp / f"run{i}.npz") as got:
                 trace = Trace(scenario.names, got["t"], got["pose"], got["v"], got["w"],
                               np.zeros(len(got["t"]), dtype=bool))
             if args.traces is not None:
-                args.traces.mkdir(parents=True, exist_ok=True)
                 trace.save(args.traces / f"{job['family']}_s{job['seed']}.npz")
             summary = summarize(trace, scenario, False, meta["wall"])
             row = _row(job["family"], job["seed"], IRSIM_LABEL, scenario,
@@ -335,15 +338,14 @@ def irsim_rows(args: argparse.Namespace, python: Path) -> list[dict[str, str]]:
     print(f"   ir-sim {IRSIM_VERSION} rvo: {len(rows)} runs in "
           f"{time.perf_counter() - began:.0f} s on {args.workers} processes (load {load()})",
           flush=True)
-    args.fallbacks = fallbacks
-    return rows
+    return rows, fallbacks
 
 
 def dispatch(jobs: list[dict[str, Any]], python: Path, env: dict[str, str], tmp: Path,
              workers: int) -> list[dict[str, Any]]:
     """Run ``jobs`` on ``workers`` ir-sim worker processes, each taking the next job when
     it is free (run times differ 100-fold); job ``i``'s samples in ``tmp/run{i}.npz``, its
-    ``{"end", "wall"}`` in the returned list (job order)."""
+    ``{"end", "wall", "all", "fallback"}`` in the returned list (job order)."""
     import queue
     import threading
 
@@ -460,10 +462,13 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("--seeds must be at least 1")
     print(f"python {platform.python_version()}, {os.cpu_count()} cores, load {load()}; "
           f"{len(args.families)} families x {args.seeds} seeds; ours: "
-          f"{', '.join(args.strategies)}; ir-sim {IRSIM_VERSION} rvo", flush=True)
+          f"{'skipped' if args.skip_ours else ', '.join(args.strategies)}; ir-sim "
+          f"{IRSIM_VERSION} rvo, window {args.rvo_window:g} v_max", flush=True)
     python = irsim_python(args.irsim_venv)
     args.out.mkdir(parents=True, exist_ok=True)
-    rows = ([] if args.skip_ours else our_rows(args)) + irsim_rows(args, python)
+    ours = [] if args.skip_ours else our_rows(args)
+    theirs, fallbacks = irsim_rows(args, python)
+    rows = ours + theirs
     command = "python benchmarks/bench_orca.py " + " ".join(
         argv if argv is not None else sys.argv[1:])
     summary = write_reports(rows, args.out, command=command.strip())
@@ -472,7 +477,7 @@ def main(argv: list[str] | None = None) -> int:
     print("ir-sim RVO choices with no velocity outside every cone (its penalty fallback), of "
           "all its choices: " + ", ".join(
               f"{f} {100 * k / max(n, 1):.0f} %" for f in args.families
-              for k, n in [args.fallbacks.get(f, (0, 0))]))
+              for k, n in [fallbacks.get(f, [0, 0])]))
     print(f"(rows: {args.out / 'results.csv'}; every rate with deadlock/timeout split: "
           f"{args.out / 'results.md'}; load at the end {load()})")
     return 0
