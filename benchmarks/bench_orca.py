@@ -1,7 +1,8 @@
 """An outside baseline: the scenario families in ir-sim with its RVO behaviour, beside ours.
 
     python benchmarks/bench_orca.py [--families all] [--seeds 12] [--workers N]
-        [--strategies vortex_follow,paper] [--irsim-venv DIR] [--out results/orca]
+        [--strategies vortex_follow,paper] [--rvo-window 2] [--irsim-venv DIR]
+        [--out results/orca] [--skip-ours] [--traces DIR]
 
 Every (family, seed) of :mod:`apf_multi.core.families` (the paper's ``case1``/``case2`` rows
 included) runs twice: with our strategies, by :func:`apf_multi.sweep.run_sweep` (the sweep of
@@ -24,9 +25,13 @@ The conversion (:func:`irsim_world`), scenario -> ir-sim world:
   ``goal_threshold`` = our ``goal_tolerance``; ``behavior: rvo`` with ``vxmax = vymax =
   v_max``, ``mode: rvo``, ``factor: 1``, ``neighbor_threshold`` = ``rho0_robot`` + the
   largest robot radius + the largest circle radius (RVO considers every disc whose centre is
-  that close: every disc our field feels; ir-sim's default is 3 m whatever the size) and
-  ``acce`` (the half-width of RVO's velocity grid, a velocity change per step, not per
-  second) = ``a_max * step`` but at least two cells of ir-sim's fixed 0.05 m/s grid;
+  that close, so every disc within ``rho0_robot`` of the robot's own; ir-sim's default is
+  3 m whatever the size, blind to a 2 m robot beside it) and ``acce`` (the half-width of
+  RVO's velocity grid around the current velocity, a change per step) = ``--rvo-window``
+  x ``v_max``, by default 2 ``v_max``: every velocity the robot may have, as ORCA chooses
+  from (``a_max * step``, the reading "reachable in one step", is below one cell of
+  ir-sim's 0.05 m/s grid for most robots here, and a robot with one or two candidates per
+  axis cannot leave a cone: it drove straight through a pillar in a trial);
 - every circle obstacle: an ir-sim ``circle`` (RVO: a static disc, inside the neighbour
   threshold);
 - every polygon (walls, boxes, furniture): a closed ``linestring`` of its outline. ir-sim's
@@ -50,8 +55,11 @@ Where it cannot map, or maps loosely (said in README too):
   ``vel_world2diff`` default, whatever ``vel_max``) and never reverses;
 - a robot that arrives is frozen where it is (``stop_flag``): ours brake and stay; either
   way it stays in the world as an obstacle for the others;
-- there is no paper boost or escape strategy: RVO avoids collisions, it does not plan, so a
-  wall between a robot and its goal (door, U-trap) is a local minimum for it too;
+- there is no paper boost, escape strategy or braking governor: RVO avoids collisions, it
+  does not plan; it gets round a wall because its line cones see the whole wall at once, at
+  any distance (our field feels obstacles within ``rho0`` only), and from inside a room or
+  a corridor those cones cover (nearly) every velocity, so it chooses by its penalty (the
+  worker counts how often);
 - the run ends as ours do in a sweep: all arrived, the duration, or every robot under way
   stuck for ``DEADLOCK_HOLD`` s (:class:`apf_multi.core.supervisor.DeadlockWatch`, same
   parameters).
@@ -85,8 +93,6 @@ DEFAULT_VENV = (Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) /
 IRSIM_LABEL = "irsim-rvo"
 RVO_GRID = 0.05
 """ir-sim's RVO velocity grid spacing (m/s, ``reciprocal_vel_obs._axis_candidates``)."""
-RVO_BUFFER = 0.1
-"""ir-sim's fixed inflation of every disc in RVO (m, ``ObjectBase.radius_extend``)."""
 
 
 # ---------------------------------------------------------------------------------------
@@ -158,6 +164,8 @@ def run_in_irsim(data: dict[str, Any], hold: float, window: float, workdir: Path
     from apf_multi.core.supervisor import DeadlockWatch
 
     scenario = parse_scenario(data, f"<{data['name']}>")
+    decisions = count_decisions()
+    decisions.update(all=0, fallback=0)
     world_file = workdir / f"{data['name']}.yaml"
     world_file.write_text(yaml.safe_dump(irsim_world(scenario, window), sort_keys=False),
                           encoding="utf-8")
@@ -189,6 +197,7 @@ def run_in_irsim(data: dict[str, Any], hold: float, window: float, workdir: Path
     if len(env.obstacle_list) != obstacles_count(scenario):
         raise RuntimeError(f"{data['name']}: ir-sim made {len(env.obstacle_list)} obstacles")
     active = distance > tol
+    watch.update(0.0, speeds[-1], distance, active)  # as the runner feeds its first sample
     end = "duration"
     began = time.perf_counter()
     for k in range(1, steps + 1):
@@ -207,7 +216,28 @@ def run_in_irsim(data: dict[str, Any], hold: float, window: float, workdir: Path
     env.end(0)
     return {"t": np.arange(len(poses)) * scenario.step, "pose": np.stack(poses),
             "v": np.stack(speeds), "w": np.stack(turns), "end": end,
-            "wall": time.perf_counter() - began}
+            "wall": time.perf_counter() - began, **decisions}
+
+
+_DECISIONS: dict[str, int] = {}
+
+
+def count_decisions() -> dict[str, int]:
+    """Counters of ir-sim's RVO velocity choices (installed once): ``all``, and
+    ``fallback``: those with no candidate outside every cone, chosen by its penalty."""
+    if not _DECISIONS:
+        from irsim.lib.algorithm.rvo import reciprocal_vel_obs
+
+        choose = reciprocal_vel_obs.vel_select
+
+        def counted(self: Any, outside: Any, inside: Any) -> Any:
+            _DECISIONS["all"] += 1
+            _DECISIONS["fallback"] += int(len(outside) == 0)
+            return choose(self, outside, inside)
+
+        reciprocal_vel_obs.vel_select = counted
+        _DECISIONS.update(all=0, fallback=0)
+    return _DECISIONS
 
 
 DONE = "bench_orca-done "
@@ -226,7 +256,7 @@ def worker() -> int:
             result = run_in_irsim(job["data"], job["hold"], job["window"], Path(tmp))
             np.savez_compressed(request["out"],
                                 **{k: result[k] for k in ("t", "pose", "v", "w")})
-            print(DONE + json.dumps({"end": result["end"], "wall": result["wall"]}),
+            print(DONE + json.dumps({k: result[k] for k in ("end", "wall", "all", "fallback")}),
                   flush=True)
     return 0
 
@@ -263,9 +293,11 @@ def our_rows(args: argparse.Namespace) -> list[dict[str, str]]:
         return read_results(result.results)
 
 
-def irsim_rows(args: argparse.Namespace, python: Path) -> list[dict[str, str]]:
+def irsim_rows(args: argparse.Namespace, python: Path
+               ) -> tuple[list[dict[str, str]], dict[str, list[int]]]:
     """Every (family, seed) in ir-sim with RVO, on ``args.workers`` worker processes,
-    scored by our summary and the sweep's row function."""
+    scored by our summary and the sweep's row function; and per family, RVO's choices
+    made by its penalty fallback and all its choices."""
     import numpy as np
 
     from apf_multi.core.families import generate
@@ -285,27 +317,35 @@ def irsim_rows(args: argparse.Namespace, python: Path) -> list[dict[str, str]]:
         tmp = Path(tmp_name)
         metas = dispatch(jobs, python, env, tmp, args.workers)
         rows = []
+        fallbacks: dict[str, list[int]] = {}
+        if args.traces is not None:
+            args.traces.mkdir(parents=True, exist_ok=True)
         for i, (job, meta) in enumerate(zip(jobs, metas, strict=True)):
             scenario = parse_scenario(job["data"], f"<{job['data']['name']}>")
             with np.load(tmp / f"run{i}.npz") as got:
                 trace = Trace(scenario.names, got["t"], got["pose"], got["v"], got["w"],
                               np.zeros(len(got["t"]), dtype=bool))
+            if args.traces is not None:
+                trace.save(args.traces / f"{job['family']}_s{job['seed']}.npz")
             summary = summarize(trace, scenario, False, meta["wall"])
             row = _row(job["family"], job["seed"], IRSIM_LABEL, scenario,
                        _Summarised(summary))
             row["wall_time"] = meta["wall"]
             rows.append({k: format_value(row[k]) for k in COLUMNS})
+            counts = fallbacks.setdefault(job["family"], [0, 0])
+            counts[0] += meta["fallback"]
+            counts[1] += meta["all"]
     print(f"   ir-sim {IRSIM_VERSION} rvo: {len(rows)} runs in "
           f"{time.perf_counter() - began:.0f} s on {args.workers} processes (load {load()})",
           flush=True)
-    return rows
+    return rows, fallbacks
 
 
 def dispatch(jobs: list[dict[str, Any]], python: Path, env: dict[str, str], tmp: Path,
              workers: int) -> list[dict[str, Any]]:
     """Run ``jobs`` on ``workers`` ir-sim worker processes, each taking the next job when
     it is free (run times differ 100-fold); job ``i``'s samples in ``tmp/run{i}.npz``, its
-    ``{"end", "wall"}`` in the returned list (job order)."""
+    ``{"end", "wall", "all", "fallback"}`` in the returned list (job order)."""
     import queue
     import threading
 
@@ -405,6 +445,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="half-width of RVO's velocity grid around the current velocity,"
                              " in v_max (default 2: every velocity the robot may have)")
     parser.add_argument("--skip-ours", action="store_true", help="ir-sim runs only")
+    parser.add_argument("--traces", type=Path, default=None,
+                        help="keep each ir-sim run's trace here (FAMILY_sSEED.npz, Trace.load)")
     parser.add_argument("--irsim-venv", type=Path, default=DEFAULT_VENV)
     parser.add_argument("--out", type=Path, default=REPO / "results" / "orca")
     args = parser.parse_args(argv)
@@ -420,15 +462,22 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("--seeds must be at least 1")
     print(f"python {platform.python_version()}, {os.cpu_count()} cores, load {load()}; "
           f"{len(args.families)} families x {args.seeds} seeds; ours: "
-          f"{', '.join(args.strategies)}; ir-sim {IRSIM_VERSION} rvo", flush=True)
+          f"{'skipped' if args.skip_ours else ', '.join(args.strategies)}; ir-sim "
+          f"{IRSIM_VERSION} rvo, window {args.rvo_window:g} v_max", flush=True)
     python = irsim_python(args.irsim_venv)
     args.out.mkdir(parents=True, exist_ok=True)
-    rows = ([] if args.skip_ours else our_rows(args)) + irsim_rows(args, python)
+    ours = [] if args.skip_ours else our_rows(args)
+    theirs, fallbacks = irsim_rows(args, python)
+    rows = ours + theirs
     command = "python benchmarks/bench_orca.py " + " ".join(
         argv if argv is not None else sys.argv[1:])
     summary = write_reports(rows, args.out, command=command.strip())
     write_rows(rows, args.out / "results.csv")
     print(f"\n{table(summary, [*args.strategies, IRSIM_LABEL])}\n")
+    print("ir-sim RVO choices with no velocity outside every cone (its penalty fallback), of "
+          "all its choices: " + ", ".join(
+              f"{f} {100 * k / max(n, 1):.0f} %" for f in args.families
+              for k, n in [fallbacks.get(f, [0, 0])]))
     print(f"(rows: {args.out / 'results.csv'}; every rate with deadlock/timeout split: "
           f"{args.out / 'results.md'}; load at the end {load()})")
     return 0
