@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -87,6 +88,7 @@ from apf_multi.wire.status import decode_status, supervisor_values
 SNAP_TOLERANCE_NS = 1000
 WALL_CLOCK_S = 1e8
 LONG_READ = 200_000  # messages; a progress bar is shown beyond this even without a tty
+BAR_DELAY = 1.0  # s; the bar appears once a read has lasted this long
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
@@ -164,13 +166,35 @@ def _robot_names(source: Source, scenario: Scenario | None) -> list[str]:
 # reading
 
 
+class _DelayedBar:
+    """A tqdm bar on stderr that appears once the read has taken :data:`BAR_DELAY` seconds
+    (tqdm's ``delay``): a read over sooner prints nothing and never imports tqdm (~40 ms of
+    start-up)."""
+
+    def __init__(self, total: int, label: str) -> None:
+        self.total, self.label, self.done = total, label, 0
+        self.began = time.perf_counter()
+        self.bar: Any = None
+
+    def update(self, n: int) -> None:
+        self.done += n
+        if self.bar is not None:
+            self.bar.update(n)
+        elif time.perf_counter() - self.began >= BAR_DELAY:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.total, initial=self.done, unit="msg", unit_scale=True,
+                            desc=self.label, file=sys.stderr, leave=False, dynamic_ncols=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
 def _progress_bar(total: int, label: str) -> tuple[Any, Any]:
     if not (sys.stderr.isatty() or total >= LONG_READ):
         return None, None
-    from tqdm import tqdm
-
-    bar = tqdm(total=total, unit="msg", unit_scale=True, desc=label, file=sys.stderr,
-               leave=False, dynamic_ncols=True)
+    bar = _DelayedBar(total, label)
     return bar.update, bar
 
 
@@ -179,7 +203,8 @@ def read_run(path: str | Path, scenario: Scenario | str | Path | None = None,
     """Open a bag and rebuild the run (see the module docstring for the rules).
 
     ``scenario`` (a Scenario or a file) overrides the one the bag carries. ``progress``:
-    None = a tqdm bar on stderr if it is a tty or the read is long; False = never.
+    None = a tqdm bar on stderr if it is a tty or the read is long, from :data:`BAR_DELAY`
+    seconds into the read on; False = never.
     """
     source = open_bag(path)
     try:

@@ -13,13 +13,11 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Any
 
 from apf_multi.cli.output import EXIT_BAD_INPUT, error_line, one_line, print_summary
 
 
-def add_parser(sub: Any) -> None:
-    p = sub.add_parser("analyze", help="summarise a recorded bag (and plot it)")
+def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("bag", help="bag folder or .mcap / .db3 file")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plots", metavar="DIR", help="write PNG figures here")

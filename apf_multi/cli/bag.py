@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any
 
 
-def add_parser(sub: Any) -> None:
-    p = sub.add_parser("bag", help="bag maintenance")
+def add_arguments(p: argparse.ArgumentParser) -> None:
     bag_sub = p.add_subparsers(dest="bag_command", required=True)
     r = bag_sub.add_parser("repair", help="make a bag cut short by SIGKILL readable again")
     r.add_argument("bag", help="bag folder")

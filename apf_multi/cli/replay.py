@@ -5,13 +5,11 @@ once, then :func:`apf_multi.nodes.replay.replay_bag`. ``--ros-args ...`` go to r
 from __future__ import annotations
 
 import argparse
-from typing import Any
 
 
-def add_parser(sub: Any) -> None:
+def add_arguments(p: argparse.ArgumentParser) -> None:
     from apf_multi.nodes.replay import add_arguments
 
-    p = sub.add_parser("replay", help="publish a bag back onto the ROS graph with /clock")
     add_arguments(p)
     p.set_defaults(func=run, accepts_ros_args=True)
 

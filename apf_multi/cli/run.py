@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from apf_multi.cli.output import EXIT_BAD_INPUT, error_line, one_line, print_summary
 from apf_multi.errors import UsageError
@@ -18,8 +18,7 @@ if TYPE_CHECKING:
     from apf_multi.core.scenario import Scenario
 
 
-def add_parser(sub: Any) -> None:
-    p = sub.add_parser("run", help="run a scenario headless (no ROS) and print its summary")
+def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="scenario YAML file")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--no-supervisor", dest="supervisor", action="store_false", default=None,

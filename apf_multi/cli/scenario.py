@@ -5,11 +5,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any
 
 
-def add_parser(sub: Any) -> None:
-    p = sub.add_parser("scenario", help="generate a scenario of a family (YAML on stdout)")
+def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("family", help="corridor, antipodal, door, utrap or clutter")
     p.add_argument("--n", type=int, default=None, help="number of robots")
     p.add_argument("--seed", type=int, default=0)

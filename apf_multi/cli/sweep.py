@@ -19,8 +19,7 @@ if TYPE_CHECKING:
     from apf_multi.sweep import SweepProgress
 
 
-def add_parser(sub: Any) -> None:
-    p = sub.add_parser("sweep", help="run a family over many seeds and strategies")
+def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("family")
     p.add_argument("--strategies", default="none,paper", help="comma-separated, or 'all'")
     p.add_argument("--seeds", type=int, default=100)

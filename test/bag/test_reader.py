@@ -248,10 +248,26 @@ def test_progress_bar_only_when_asked_for(tmp_path, tiny, capsys, monkeypatch):
     R.read_run(bag)
     assert capsys.readouterr().err == ""  # not a tty, short read
     monkeypatch.setattr("apf_multi.bag.run.LONG_READ", 10)
+    monkeypatch.setattr("apf_multi.bag.run.BAR_DELAY", 0.0)
     R.read_run(bag)
     assert "reading" in capsys.readouterr().err
     R.read_run(bag, progress=False)
     assert capsys.readouterr().err == ""
+
+
+def test_progress_bar_waits_for_a_slow_read(tmp_path, tiny, capsys, monkeypatch):
+    """A long read's bar appears only once the read has lasted BAR_DELAY: a read over
+    sooner prints nothing (and tqdm is not even imported)."""
+    bag = write_mcap_ros2(tmp_path / "p.mcap", tiny)
+    monkeypatch.setattr("apf_multi.bag.run.LONG_READ", 10)
+    monkeypatch.setattr("apf_multi.bag.run.BAR_DELAY", 3600.0)
+    R.read_run(bag)
+    assert capsys.readouterr().err == ""
+    clock = iter(range(0, 10**6, 10))  # every look at the clock: 10 s later
+    monkeypatch.setattr("apf_multi.bag.run.time.perf_counter", lambda: float(next(clock)))
+    monkeypatch.setattr("apf_multi.bag.run.BAR_DELAY", 5.0)
+    R.read_run(bag)
+    assert "reading" in capsys.readouterr().err
 
 
 def test_bag_written_by_this_package(tmp_path, deadlock):

@@ -84,3 +84,26 @@ def test_the_text_summary_names_each_deadlock() -> None:
     out = io.StringIO()
     print_summary(summary, out)
     assert "deadlock: a, b stuck together 3.0-9.0 s" in out.getvalue()
+
+
+def test_only_the_command_run_is_built_and_help_lists_every_one() -> None:
+    """`apf-multi analyze ...` imports no other sub-command's modules (replay's parser
+    needs the ROS replay node's module), and the parser built for one command lists and
+    refuses the same as the parser with every command built."""
+    import subprocess
+    import sys
+
+    from apf_multi.cli import COMMANDS, build_parser
+
+    code = ("import sys\nfrom apf_multi.cli import main\n"
+            "assert main(['analyze', '/nonexistent/bag']) == 2\n"
+            "print(sorted(m for m in sys.modules if m.startswith('apf_multi.cli.')"
+            " or m == 'apf_multi.nodes.replay'))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.split() == ["['apf_multi.cli.analyze',", "'apf_multi.cli.output']"]
+    full = build_parser()
+    assert build_parser(["analyze", "x"]).format_help() == full.format_help()
+    for name in COMMANDS:
+        assert build_parser([name]).format_help() == full.format_help()
+        assert name in full.format_help()
