@@ -353,18 +353,17 @@ def _build_trace(names: list[str], odoms: list[TopicArrays], times: list[IntArra
     notes: list[str] = []
     if aligned:
         stamps = first
-        # robot-major first (each robot's rows written contiguously), then one transpose
-        by_robot = np.empty((len(per_robot), len(stamps), 3))
-        v_rows = np.empty((len(per_robot), len(stamps)))
-        w_rows = np.empty_like(v_rows)
+        # straight into the trace's arrays, column by column (no robot-major copies to
+        # transpose: 40 bytes less memory touched per sample and robot)
+        pose = np.empty((len(stamps), len(per_robot), 3))
+        v = np.empty((len(stamps), len(per_robot)))
+        w = np.empty_like(v)
         for i, (_, position, quat, lin, ang) in enumerate(per_robot):
-            by_robot[i, :, :2] = position[:, :2]
-            by_robot[i, :, 2] = quaternion_to_yaw(quat[:, 0], quat[:, 1], quat[:, 2],
-                                                  quat[:, 3])
-            v_rows[i] = lin
-            w_rows[i] = ang
-        pose = np.ascontiguousarray(by_robot.transpose(1, 0, 2))
-        v, w = np.ascontiguousarray(v_rows.T), np.ascontiguousarray(w_rows.T)
+            pose[:, i, 0] = position[:, 0]
+            pose[:, i, 1] = position[:, 1]
+            pose[:, i, 2] = quaternion_to_yaw(quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3])
+            v[:, i] = lin
+            w[:, i] = ang
     else:
         stamps, pose, v, w = _resample(per_robot)
         end = int(stamps[-1])
