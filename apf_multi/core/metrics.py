@@ -325,14 +325,21 @@ def _robot_stats(trace: Trace, radii: FloatArray) -> tuple[float, int]:
     previous: BoolArray | None = None
     for start in range(0, len(trace.t), chunk):
         xs, ys = x[:, start:start + chunk], y[:, start:start + chunk]
-        gap = _planar_norm(xs[i] - xs[j], ys[i] - ys[j])  # (pairs, samples)
-        gap -= ri
-        gap -= rj
-        low = float(gap.min())
+        dx = xs[i] - xs[j]  # (pairs, samples)
+        np.multiply(dx, dx, out=dx)
+        dy = ys[i] - ys[j]
+        np.multiply(dy, dy, out=dy)
+        dx += dy  # squared distances, summed as _planar_norm sums them
+        # each pair's smallest gap from its smallest squared distance: sqrt and the radii's
+        # subtraction are monotonic, so this is the minimum of the gaps, bit for bit
+        low = float(((np.sqrt(dx.min(axis=1)) - ri[:, 0]) - rj[:, 0]).min())
         best = min(best, low)
         if low >= 0:  # no contact in this chunk: no onset, none carried over
             previous = None
             continue
+        gap = np.sqrt(dx, out=dx)
+        gap -= ri
+        gap -= rj
         touching = (gap < 0).T
         onsets += _count_onsets(touching, previous)
         previous = touching[-1]
