@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 from apf_multi.cli.output import EXIT_BAD_INPUT, error_line, one_line, print_summary
@@ -27,7 +28,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.set_defaults(func=run)
 
 
+def _import_numpy_without_huge_pages() -> None:
+    """Import numpy with its transparent-huge-page advice off (``NUMPY_MADVISE_HUGEPAGE=0``,
+    numpy's own switch; not when the user set it or numpy is already imported). Analysis
+    touches each of its ~200 MB of arrays (1M messages) about once, so huge pages save
+    little, while on a busy machine the kernel compacts memory for them at the page fault:
+    measured here at load 7-10, 0.1-0.2 s more system time per analyze. Only this process
+    is affected: the environment is restored after the import."""
+    if "numpy" in sys.modules or "NUMPY_MADVISE_HUGEPAGE" in os.environ:
+        return
+    os.environ["NUMPY_MADVISE_HUGEPAGE"] = "0"
+    try:
+        import numpy  # noqa: F401 - read at import
+    finally:
+        del os.environ["NUMPY_MADVISE_HUGEPAGE"]
+
+
 def run(args: argparse.Namespace) -> int:
+    _import_numpy_without_huge_pages()
     from apf_multi.bag.analysis import analyze_bag, write_run_plots
     from apf_multi.core.scenario import load_scenario
 

@@ -107,3 +107,25 @@ def test_only_the_command_run_is_built_and_help_lists_every_one() -> None:
     for name in COMMANDS:
         assert build_parser([name]).format_help() == full.format_help()
         assert name in full.format_help()
+
+
+def test_analyze_imports_numpy_without_huge_pages_and_leaves_the_environment() -> None:
+    """`apf-multi analyze` turns numpy's transparent-huge-page advice off for its process
+    (numpy's NUMPY_MADVISE_HUGEPAGE, read at import), and only for it: the variable is not
+    left in the environment; a value the user set is kept."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import os, sys\nfrom apf_multi.cli import main\n"
+            "assert main(['analyze', '/nonexistent/bag']) == 2\n"
+            "import numpy\n"
+            "print(numpy._core.multiarray._get_madvise_hugepage(),"
+            " os.environ.get('NUMPY_MADVISE_HUGEPAGE'))\n")
+    env = {k: v for k, v in os.environ.items() if k != "NUMPY_MADVISE_HUGEPAGE"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env=env).stdout.split()
+    assert out == ["False", "None"]
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env={**env, "NUMPY_MADVISE_HUGEPAGE": "1"}).stdout.split()
+    assert out == ["True", "1"]
