@@ -353,17 +353,21 @@ def _build_trace(names: list[str], odoms: list[TopicArrays], times: list[IntArra
     notes: list[str] = []
     if aligned:
         stamps = first
-        # straight into the trace's arrays, column by column (no robot-major copies to
-        # transpose: 40 bytes less memory touched per sample and robot)
-        pose = np.empty((len(stamps), len(per_robot), 3))
-        v = np.empty((len(stamps), len(per_robot)))
-        w = np.empty_like(v)
+        # each robot's x, y, yaw, v, w as contiguous rows, then one transposing copy per
+        # column of the (T, N) arrays (in a new process, where the memory is cold, this is
+        # faster than writing the trace's strided columns robot by robot: 76 against
+        # 109 ms for 10 robots x 100k samples)
+        rows = np.empty((5, len(per_robot), len(stamps)))
         for i, (_, position, quat, lin, ang) in enumerate(per_robot):
-            pose[:, i, 0] = position[:, 0]
-            pose[:, i, 1] = position[:, 1]
-            pose[:, i, 2] = quaternion_to_yaw(quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3])
-            v[:, i] = lin
-            w[:, i] = ang
+            rows[0, i] = position[:, 0]
+            rows[1, i] = position[:, 1]
+            rows[2, i] = quaternion_to_yaw(quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3])
+            rows[3, i] = lin
+            rows[4, i] = ang
+        pose = np.empty((len(stamps), len(per_robot), 3))
+        for c in range(3):
+            pose[:, :, c] = rows[c].T
+        v, w = np.ascontiguousarray(rows[3].T), np.ascontiguousarray(rows[4].T)
     else:
         stamps, pose, v, w = _resample(per_robot)
         end = int(stamps[-1])
