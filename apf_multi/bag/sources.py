@@ -667,17 +667,18 @@ class McapSource:
             if np.any(head["op"] != _OP_MESSAGE) or np.any(head["channel"] != found.channel) \
                     or np.any(length < 22) or np.any(pos + 9 + length > end):
                 raise BagError(f"{self.path}: an MCAP message index points at no message")
+            topic = lookup[found.channel]  # the indexes of wanted channels only were read
         else:
             pos, length = walk_records(buf, begins, ends)
             is_msg = (buf[pos] == _OP_MESSAGE) & (length >= 22)
             pos, length = pos[is_msg], length[is_msg]
             head = gather(buf, pos, _MESSAGE_HEAD.itemsize, "u1").view(_MESSAGE_HEAD)[:, 0]
-        cid = head["channel"].astype(np.int64)
-        known = cid < len(lookup)
-        topic = np.where(known, lookup[np.where(known, cid, 0)], -1)
-        keep = topic >= 0
-        if not keep.all():
-            pos, length, topic, head = pos[keep], length[keep], topic[keep], head[keep]
+            cid = head["channel"].astype(np.int64)
+            known = cid < len(lookup)
+            topic = np.where(known, lookup[np.where(known, cid, 0)], -1)
+            keep = topic >= 0
+            if not keep.all():
+                pos, length, topic, head = pos[keep], length[keep], topic[keep], head[keep]
         log_time = head["log_time"].astype(np.int64)
         by_type: dict[str, list[int]] = {}
         for t, msgtype in types.items():
