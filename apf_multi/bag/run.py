@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -87,6 +88,7 @@ from apf_multi.wire.status import decode_status, supervisor_values
 SNAP_TOLERANCE_NS = 1000
 WALL_CLOCK_S = 1e8
 LONG_READ = 200_000  # messages; a progress bar is shown beyond this even without a tty
+BAR_DELAY = 1.0  # s; the bar appears once a read has lasted this long
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
@@ -164,13 +166,35 @@ def _robot_names(source: Source, scenario: Scenario | None) -> list[str]:
 # reading
 
 
+class _DelayedBar:
+    """A tqdm bar on stderr that appears once the read has taken :data:`BAR_DELAY` seconds
+    (tqdm's ``delay``): a read over sooner prints nothing and never imports tqdm (~40 ms of
+    start-up)."""
+
+    def __init__(self, total: int, label: str) -> None:
+        self.total, self.label, self.done = total, label, 0
+        self.began = time.perf_counter()
+        self.bar: Any = None
+
+    def update(self, n: int) -> None:
+        self.done += n
+        if self.bar is not None:
+            self.bar.update(n)
+        elif time.perf_counter() - self.began >= BAR_DELAY:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.total, initial=self.done, unit="msg", unit_scale=True,
+                            desc=self.label, file=sys.stderr, leave=False, dynamic_ncols=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
 def _progress_bar(total: int, label: str) -> tuple[Any, Any]:
     if not (sys.stderr.isatty() or total >= LONG_READ):
         return None, None
-    from tqdm import tqdm
-
-    bar = tqdm(total=total, unit="msg", unit_scale=True, desc=label, file=sys.stderr,
-               leave=False, dynamic_ncols=True)
+    bar = _DelayedBar(total, label)
     return bar.update, bar
 
 
@@ -179,7 +203,8 @@ def read_run(path: str | Path, scenario: Scenario | str | Path | None = None,
     """Open a bag and rebuild the run (see the module docstring for the rules).
 
     ``scenario`` (a Scenario or a file) overrides the one the bag carries. ``progress``:
-    None = a tqdm bar on stderr if it is a tty or the read is long; False = never.
+    None = a tqdm bar on stderr if it is a tty or the read is long, from :data:`BAR_DELAY`
+    seconds into the read on; False = never.
     """
     source = open_bag(path)
     try:
@@ -328,18 +353,21 @@ def _build_trace(names: list[str], odoms: list[TopicArrays], times: list[IntArra
     notes: list[str] = []
     if aligned:
         stamps = first
-        # robot-major first (each robot's rows written contiguously), then one transpose
-        by_robot = np.empty((len(per_robot), len(stamps), 3))
-        v_rows = np.empty((len(per_robot), len(stamps)))
-        w_rows = np.empty_like(v_rows)
+        # each robot's x, y, yaw, v, w as contiguous rows, then one transposing copy per
+        # column of the (T, N) arrays (in a new process, where the memory is cold, this is
+        # faster than writing the trace's strided columns robot by robot: 76 against
+        # 109 ms for 10 robots x 100k samples)
+        rows = np.empty((5, len(per_robot), len(stamps)))
         for i, (_, position, quat, lin, ang) in enumerate(per_robot):
-            by_robot[i, :, :2] = position[:, :2]
-            by_robot[i, :, 2] = quaternion_to_yaw(quat[:, 0], quat[:, 1], quat[:, 2],
-                                                  quat[:, 3])
-            v_rows[i] = lin
-            w_rows[i] = ang
-        pose = np.ascontiguousarray(by_robot.transpose(1, 0, 2))
-        v, w = np.ascontiguousarray(v_rows.T), np.ascontiguousarray(w_rows.T)
+            rows[0, i] = position[:, 0]
+            rows[1, i] = position[:, 1]
+            rows[2, i] = quaternion_to_yaw(quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3])
+            rows[3, i] = lin
+            rows[4, i] = ang
+        pose = np.empty((len(stamps), len(per_robot), 3))
+        for c in range(3):
+            pose[:, :, c] = rows[c].T
+        v, w = np.ascontiguousarray(rows[3].T), np.ascontiguousarray(rows[4].T)
     else:
         stamps, pose, v, w = _resample(per_robot)
         end = int(stamps[-1])

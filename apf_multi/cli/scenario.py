@@ -5,11 +5,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Any
 
 
-def add_parser(sub: Any) -> None:
-    p = sub.add_parser("scenario", help="generate a scenario of a family (YAML on stdout)")
+def add_arguments(p: argparse.ArgumentParser) -> None:
     from apf_multi.core.families import FAMILIES
 
     p.add_argument("family", help=", ".join(FAMILIES))
