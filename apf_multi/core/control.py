@@ -84,9 +84,10 @@ def limit_command(
     v_prev: FloatArray,
     w_prev: FloatArray,
     limits: Limits,
-    dt: float,
+    dt: float | FloatArray,
 ) -> tuple[FloatArray, FloatArray]:
-    """Velocities a base reaches in one step: speed limits, then acceleration limits."""
+    """Velocities a base reaches in one step: speed limits, then acceleration limits
+    (``dt`` a ``(B, 1)`` array for a batch of runs with their own steps)."""
     v_target = np.minimum(np.maximum(v_cmd, -limits.v_max), limits.v_max)
     w_target = np.minimum(np.maximum(w_cmd, -limits.w_max), limits.w_max)
     dv = limits.a_max * dt

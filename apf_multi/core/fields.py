@@ -12,6 +12,7 @@ their own gain and influence distance.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import cast
 
@@ -43,6 +44,25 @@ class Gains:
     eta_robot: float = 100.0
     rho0_robot: float = 5.0
     vortex: float = 0.0  # tangential share of every repulsion (the ``vortex`` strategy)
+
+
+def stack_gains(runs: Sequence[Gains]) -> Gains:
+    """The gains of several runs for one dense pass over all of them (a batch, with an
+    :class:`~apf_multi.core.geometry.ObstacleStack`): ``k_att`` a ``(B, 1)`` array (against
+    ``(B, N)`` forces), the repulsion gains and influence distances ``(B, 1, 1)`` arrays
+    (against ``(B, N, O)`` and ``(B, N, N)`` pairs), so each run's numbers are those of its
+    own scalars. ``vortex`` (a switch of the pass) must be equal in every run."""
+    vortex = runs[0].vortex
+    if any(g.vortex != vortex for g in runs):
+        raise ValueError("the runs of one field pass need equal vortex shares")
+
+    def column(name: str, *shape: int) -> float:
+        values = np.array([getattr(g, name) for g in runs], dtype=float)
+        return cast(float, values.reshape(len(runs), *shape))
+
+    return Gains(column("k_att", 1), column("eta_obstacle", 1, 1),
+                 column("rho0_obstacle", 1, 1), column("eta_robot", 1, 1),
+                 column("rho0_robot", 1, 1), vortex)
 
 
 def attractive_potential(positions: FloatArray, goals: FloatArray, k_att: float) -> FloatArray:

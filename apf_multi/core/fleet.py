@@ -184,10 +184,16 @@ class FleetController:
         return s.obstacles, gains, s.extra_force(t, distance, gains.k_att)
 
     def finish(self, v: FloatArray, w: FloatArray, seen: FloatArray, distance: FloatArray,
-               active: BoolArray) -> BoolArray:
+               active: BoolArray, governor: bool = True) -> BoolArray:
         """The second half of :meth:`step`: the strategy's speed rules change the field's
-        command ``(v, w)`` in place; returns the robots they boosted (and counts them)."""
-        boosted = self.strategy.command(v, w, seen, distance, active)
+        command ``(v, w)`` in place; returns the robots they boosted (and counts them).
+
+        ``governor`` False: only the strategy's own rules (:meth:`Strategy.steer`), for a
+        caller that applies the braking governor itself (the batched runner: every run at
+        once); only for a strategy whose ``command_is_rules_then_governor``."""
+        s = self.strategy
+        boosted = (s.command(v, w, seen, distance, active) if governor
+                   else s.steer(v, w, seen, distance, active))
         count = int(np.count_nonzero(boosted))
         if count:
             self.boosts += count

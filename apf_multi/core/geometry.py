@@ -100,18 +100,23 @@ class Obstacles:
 class ObstacleStack:
     """The obstacles of several runs stacked for one dense pass over all of them (a batch):
     the capsule arrays of run ``b`` are row ``b`` of each array, ``(B, 1, O, K)`` (``O`` and
-    ``K`` equal in every run: :func:`stack_key` groups runs that can share a pass)."""
+    ``K`` equal in every run: :func:`stack_key` groups runs that can share a pass), and
+    their bounding circles, ``centroid`` ``(B, O, 2)`` and ``bound`` ``(B, O)``."""
 
     count: int
     elements: int
     broadcast: CapsuleArrays
+    centroid: FloatArray
+    bound: FloatArray
 
     @staticmethod
     def of(runs: Sequence[Obstacles]) -> ObstacleStack:
         first = runs[0]
         arrays = zip(*(o.capsules.broadcast for o in runs), strict=True)
         return ObstacleStack(first.count, first.elements,
-                             cast(CapsuleArrays, tuple(np.stack(a) for a in arrays)))
+                             cast(CapsuleArrays, tuple(np.stack(a) for a in arrays)),
+                             np.stack([o.capsules.centroid for o in runs]),
+                             np.stack([o.capsules.bound for o in runs]))
 
 
 def stack_key(obstacles: Obstacles) -> tuple[int, ...]:

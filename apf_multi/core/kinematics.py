@@ -8,8 +8,10 @@ from apf_multi.core.control import wrap_angle
 from apf_multi.core.types import FloatArray
 
 
-def integrate_unicycle(pose: FloatArray, v: FloatArray, w: FloatArray, dt: float) -> FloatArray:
-    """Advance poses ``(..., N, 3) = (x, y, theta)`` by one step (midpoint heading)."""
+def integrate_unicycle(pose: FloatArray, v: FloatArray, w: FloatArray,
+                       dt: float | FloatArray) -> FloatArray:
+    """Advance poses ``(..., N, 3) = (x, y, theta)`` by one step (midpoint heading; ``dt``
+    a ``(B, 1)`` array for a batch of runs with their own steps)."""
     theta = pose[..., 2]
     mid = theta + 0.5 * w * dt
     out = np.empty_like(pose)

@@ -28,18 +28,19 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
-from apf_multi.core.control import Limits, limit_command
-from apf_multi.core.fields import DENSE_ELEMENTS, Gains, field_force
+from apf_multi.core.control import ControlGains, Limits, limit_command
+from apf_multi.core.fields import DENSE_ELEMENTS, Gains, field_force, stack_gains
 from apf_multi.core.fleet import FleetController, field_command, goal_distances, observe
 from apf_multi.core.geometry import DENSE_ROBOT_LIMIT, Obstacles, ObstacleStack, stack_key
 from apf_multi.core.kinematics import integrate_unicycle
 from apf_multi.core.metrics import RunSummary, summarize
 from apf_multi.core.scenario import Scenario
-from apf_multi.core.supervisor import DeadlockWatch
+from apf_multi.core.strategies import governor
+from apf_multi.core.supervisor import DeadlockWatch, StuckParams
 from apf_multi.core.trace import Trace, TraceRecorder
 from apf_multi.core.types import BoolArray, ComplexArray, FloatArray, IntArray
 
@@ -59,7 +60,8 @@ class Base:
         self.v = np.zeros(self.pose.shape[:-1])
         self.w = np.zeros(self.pose.shape[:-1])
 
-    def step(self, v_cmd: FloatArray, w_cmd: FloatArray, dt: float) -> None:
+    def step(self, v_cmd: FloatArray, w_cmd: FloatArray, dt: float | FloatArray) -> None:
+        """Limit the commands and integrate one step of ``dt`` (s; ``(B, 1)`` per run)."""
         self.v, self.w = limit_command(v_cmd, w_cmd, self.v, self.w, self.limits, dt)
         self.pose = integrate_unicycle(self.pose, self.v, self.w, dt)
 
@@ -80,6 +82,24 @@ def _take_limits(limits: Limits, keep: BoolArray | IntArray) -> Limits:
     return Limits(*(getattr(limits, f.name)[keep] for f in fields(Limits)))
 
 
+_Params = TypeVar("_Params", ControlGains, StuckParams)
+
+
+def per_run(items: Sequence[_Params]) -> _Params:
+    """Per-run parameters (``ControlGains`` or ``StuckParams`` of each run) as one of the
+    same type whose fields are ``(B, 1)`` arrays: the loop's elementwise arithmetic with
+    them broadcasts over a batch's ``(B, N)`` arrays and gives each run the numbers its
+    own scalars give it (the same IEEE operations)."""
+    kind = type(items[0])
+    columns: list[Any] = [np.array([[getattr(x, f.name)] for x in items], dtype=float)
+                          for f in fields(kind)]
+    return kind(*columns)
+
+
+def _take_rows(params: _Params, keep: BoolArray | IntArray) -> _Params:
+    return type(params)(*(getattr(params, f.name)[keep] for f in fields(params)))
+
+
 @dataclass
 class RunResult:
     scenario: Scenario
@@ -96,9 +116,9 @@ class RunResult:
 
 
 def batch_key(scenario: Scenario) -> tuple[Any, ...]:
-    """Scenarios with equal keys can step in one batch: same robots (count and names), step,
-    stuck detection and control gains (what the loop applies to every run at once)."""
-    return (tuple(scenario.names), scenario.step, scenario.stuck, scenario.control)
+    """Scenarios with equal keys can step in one batch: the same number of robots (every
+    other parameter, the step, stuck detection and control gains included, is per run)."""
+    return (len(scenario.names),)
 
 
 class BatchSimulation:
@@ -113,7 +133,8 @@ class BatchSimulation:
     ``stop_when_arrived`` False: arriving is not an end. ``stop_on_deadlock`` (s): also end
     once every robot under way has been stuck that long. ``record_nav``: the trace keeps the
     planners' ``v_nav`` (a headless run knows it; a simulator that only sees commands not).
-    The scenarios must have equal :func:`batch_key`.
+    The scenarios must have equal :func:`batch_key`; each run keeps its own step
+    (:attr:`dt`, ``(B,)``), so its sample times (:attr:`times`) are its own.
     """
 
     def __init__(self, scenarios: Sequence[Scenario], *, steps: int | None = None,
@@ -122,12 +143,12 @@ class BatchSimulation:
         self.scenarios = list(scenarios)
         first = self.scenarios[0]
         if any(batch_key(s) != batch_key(first) for s in self.scenarios[1:]):
-            raise ValueError("the runs of a batch need equal robots, step, stuck detection "
-                             "and control gains (batch_key)")
+            raise ValueError("the runs of a batch need equal robot counts (batch_key)")
         runs = len(self.scenarios)
-        self.dt = first.step
+        self.dt: FloatArray = np.array([s.step for s in self.scenarios], dtype=float)
+        self._dt = self.dt[:, None]  # (B, 1): against (B, N) arrays
         self.steps: IntArray = np.array([
-            int(round(s.duration / self.dt)) if steps is None else steps
+            int(round(s.duration / s.step)) if steps is None else steps
             for s in self.scenarios], dtype=np.int64)
         self._shortest = int(self.steps.min())  # every run records up to this sample
         self.goals: FloatArray = np.stack([s.goals for s in self.scenarios]).astype(float)
@@ -139,8 +160,8 @@ class BatchSimulation:
         self._all_slots = True  # no run has left: every recorder row is a run in order
         self.stop_when_arrived = stop_when_arrived
         d_min = np.array([[s.supervisor.d_min] for s in self.scenarios])
-        self.deadlock = (DeadlockWatch(first.stuck, self.base.limits.v_max, d_min,
-                                       stop_on_deadlock)
+        self.deadlock = (DeadlockWatch(per_run([s.stuck for s in self.scenarios]),
+                                       self.base.limits.v_max, d_min, stop_on_deadlock)
                          if stop_on_deadlock else None)
         self.recorder = TraceRecorder(first.names, v_nav=record_nav, runs=runs)
         self.k = 0
@@ -154,9 +175,10 @@ class BatchSimulation:
         self._sample()
 
     @property
-    def t(self) -> float:
-        """Time of the current sample (s)."""
-        return self.k * self.dt
+    def times(self) -> FloatArray:
+        """Time of the current sample of each run (s, ``(B,)``: each run has its step)."""
+        out: FloatArray = self.k * self.dt
+        return out
 
     @property
     def runs(self) -> int:
@@ -168,7 +190,7 @@ class BatchSimulation:
         if self._arrived[j]:
             return "every robot is at its goal"
         if self._over[j]:
-            return f"duration {int(self.steps[j]) * self.dt:g} s reached"
+            return f"duration {int(self.steps[j]) * float(self.dt[j]):g} s reached"
         if self.deadlock is not None and self._deadlocked[j]:
             return f"deadlock: every robot under way stuck for {self.deadlock.hold:g} s"
         return None
@@ -195,7 +217,7 @@ class BatchSimulation:
                 self.recorder.command(v[rec], w[rec], None if v_nav is None else v_nav[rec],
                                       np.broadcast_to(boosted, rec.shape)[rec],
                                       self._slots(rec))
-        self.base.step(v, w, self.dt)
+        self.base.step(v, w, self._dt)
         self.k += 1
         self._sample()
 
@@ -207,7 +229,7 @@ class BatchSimulation:
         else:
             rec = k <= self.steps
             if rec.any():
-                self.recorder.add(k * self.dt, base.pose[rec], base.v[rec], base.w[rec],
+                self.recorder.add(k * self.dt[rec], base.pose[rec], base.v[rec], base.w[rec],
                                   self._slots(rec))
         self.distance = goal_distances(base.pose, self.goals)
         self.active &= self.distance > self.tol
@@ -225,8 +247,8 @@ class BatchSimulation:
         any_ended = bool(ended.any())
         if self.deadlock is not None:
             if feed and (not any_ended or not ended.all()):
-                verdict = self.deadlock.update(self.t, self.base.v, self.distance,
-                                               self.active)
+                now: Any = self.times[:, None]  # each run's time, against (B, N)
+                verdict = self.deadlock.update(now, self.base.v, self.distance, self.active)
                 if not any_ended:
                     self._deadlocked = verdict
                 else:  # the runs that ended otherwise keep their watch as it was
@@ -257,6 +279,8 @@ class BatchSimulation:
         base.pose, base.v, base.w = base.pose[keep], base.v[keep], base.w[keep]
         base.limits = _take_limits(base.limits, keep)
         self.slots, self.steps = self.slots[keep], self.steps[keep]
+        self.dt = self.dt[keep]
+        self._dt = self.dt[:, None]
         self._shortest = int(self.steps.min()) if len(self.steps) else 0
         self.goals, self.tol = self.goals[keep], self.tol[keep]
         self.active, self.distance = self.active[keep], self.distance[keep]
@@ -264,6 +288,7 @@ class BatchSimulation:
         self._arrived, self._over = self._arrived[keep], self._over[keep]
         if self.deadlock is not None:
             detector = self.deadlock.detector
+            detector.params = _take_rows(detector.params, keep)
             detector.slow_since = detector.slow_since[keep]
             self._watched = detector.slow_since
             detector.v_max = detector.v_max[keep]
@@ -296,7 +321,7 @@ class Simulation:
         self.batch = BatchSimulation([scenario], steps=steps,
                                      stop_when_arrived=stop_when_arrived,
                                      stop_on_deadlock=stop_on_deadlock, record_nav=record_nav)
-        self.dt = self.batch.dt
+        self.dt = scenario.step
         self.steps = int(self.batch.steps[0])
         self.tol = scenario.control.goal_tolerance
         self.stop_when_arrived = stop_when_arrived
@@ -309,7 +334,7 @@ class Simulation:
     @property
     def t(self) -> float:
         """Time of the current sample (s)."""
-        return self.batch.t
+        return float(self.batch.times[0])
 
     @property
     def base(self) -> Base:
@@ -359,13 +384,16 @@ class Simulation:
 
 
 _Group = tuple[list[int] | None, Obstacles | ObstacleStack, Gains]
-"""Runs planned in one pass (None: every run of the batch), what they plan with."""
+"""Runs planned in one pass (None: every run of the batch), what they plan with (a stack
+of obstacles and per-run gains, :func:`stack_gains`, for a pass over several runs)."""
 
 
 class _Planner:
-    """The field's pass over the runs of a batch: runs whose obstacles stack and whose gains
-    are equal share one dense pass; any other run (or a batch of one) is planned alone.
-    The grouping is kept while every run plans with the same objects as the step before."""
+    """The passes over the runs of a batch: the field, and the braking governor after each
+    run's own rules. Runs whose obstacles stack (and whose vortex share is equal) share
+    one dense pass, each with its own gains; any other run (or a batch of one) is planned
+    alone. The grouping is kept while every run plans with the same objects as the step
+    before."""
 
     def __init__(self) -> None:
         self._seen: tuple[int, ...] = ()
@@ -377,15 +405,15 @@ class _Planner:
         by_key: dict[tuple[Any, ...], list[int]] = {}
         for j, (obstacles, gains, _) in enumerate(preps):
             dense = n <= DENSE_ROBOT_LIMIT and n * obstacles.elements <= DENSE_ELEMENTS
-            key = (stack_key(obstacles), gains) if dense else ("alone", j)
+            key = (stack_key(obstacles), gains.vortex) if dense else ("alone", j)
             by_key.setdefault(key, []).append(j)
         groups: list[_Group] = []
         for key, rows in by_key.items():
-            first_obstacles, gains = preps[rows[0]][0], preps[rows[0]][1]
-            if key[0] == "alone":
-                groups.append((rows, first_obstacles, gains))
+            if key[0] == "alone" or len(rows) == 1:
+                groups.extend(([j], preps[j][0], preps[j][1]) for j in rows)
             else:
                 stack = ObstacleStack.of([preps[j][0] for j in rows])
+                gains = stack_gains([preps[j][1] for j in rows])
                 groups.append((None if len(rows) == len(preps) else rows, stack, gains))
         return groups
 
@@ -395,6 +423,7 @@ class _Planner:
         runs, n = radii.shape
         if runs == 1:
             obstacles, gains, extra = preps[0]
+            self._groups = [([0], obstacles, gains)]
             return _field(seen[0], goals[0], radii[0], obstacles, gains, extra)[None]
         ids = tuple(id(x) for prep in preps for x in prep[:2])
         if ids != self._seen:
@@ -419,6 +448,44 @@ class _Planner:
             if extra is not None:
                 force[j] = force[j] + extra
         return force
+
+    def finish(self, fleets: list[FleetController], v: FloatArray, w: FloatArray,
+               seen: FloatArray, distance: FloatArray, active: BoolArray,
+               radii: FloatArray) -> BoolArray:
+        """Each run's strategy rules on its commands ``(v, w)`` (in place, after
+        :meth:`forces` of this step), then the braking governor: one pass per stacked
+        group (:func:`governor.govern_runs`) for the runs whose strategy's command is its
+        rules then the governor, as :meth:`FleetController.finish` applies it otherwise.
+        Which runs boosted some robot ``(B,)``."""
+        boosted = np.zeros(len(fleets), dtype=bool)
+        batched = np.zeros(len(fleets), dtype=bool)
+        for rows, obstacles, _ in self._groups:
+            if isinstance(obstacles, ObstacleStack):
+                batched[slice(None) if rows is None else rows] = True
+        governs = np.zeros(len(fleets), dtype=bool)
+        margin = np.zeros(len(fleets))
+        for j, f in enumerate(fleets):
+            s = f.strategy
+            alone = not (batched[j] and s.command_is_rules_then_governor)
+            before = f.boosts
+            f.finish(v[j], w[j], seen[j], distance[j], active[j], governor=alone)
+            boosted[j] = f.boosts != before
+            if not alone and s.params.governor:
+                governs[j], margin[j] = True, s.params.governor_margin
+        if governs.any():
+            a_max = np.stack([f.fleet.limits.a_max for f in fleets])
+            for rows, obstacles, _ in self._groups:
+                if not isinstance(obstacles, ObstacleStack):
+                    continue
+                at = slice(None) if rows is None else rows
+                if not governs[at].any():
+                    continue
+                v_at = v if rows is None else v[at]
+                governor.govern_runs(v_at, seen[at], radii[at], a_max[at], obstacles,
+                                     active[at] & governs[at][:, None], margin[at], w[at])
+                if rows is not None:
+                    v[at] = v_at
+        return boosted
 
 
 def _field(seen: FloatArray, goals: FloatArray, radii: FloatArray,
@@ -463,14 +530,14 @@ def _lockstep(scenarios: list[Scenario], supervisor: bool | None, max_steps: int
                           stop_on_deadlock=stop_on_deadlock)
     radii = np.stack([f.fleet.radii for f in fleets])
     limits = stack_limits([f.limits for f in fleets])
-    control = fleets[0].control
+    control = per_run([f.control for f in fleets])
     planner = _Planner()
     live = list(fleets)
     results: list[RunResult | None] = [None] * len(scenarios)
     share = 1.0 / len(scenarios)
 
     def finish_ended() -> None:
-        nonlocal radii, limits, live
+        nonlocal radii, limits, control, live
         if not sim.any_ended:
             return
         wall = (time.perf_counter() - began) * share
@@ -481,23 +548,20 @@ def _lockstep(scenarios: list[Scenario], supervisor: bool | None, max_steps: int
                                       fleet.strategy.added_obstacles)
         keep = ~sim.ended
         live = [f for f, k in zip(live, keep, strict=True) if k]
-        radii, limits = radii[keep], _take_limits(limits, keep)
+        radii, limits, control = radii[keep], _take_limits(limits, keep), _take_rows(control, keep)
         sim.drop(keep)
 
     finish_ended()
     while sim.runs:
-        t, pose, speed, distance, active = (sim.t, sim.base.pose, sim.base.v, sim.distance,
-                                            sim.active)
+        times: list[float] = sim.times.tolist()
+        pose, speed, distance, active = sim.base.pose, sim.base.v, sim.distance, sim.active
         seen = observe(pose)
-        preps = [f.prepare(t, pose[j], speed[j], distance[j]) for j, f in enumerate(live)]
+        preps = [f.prepare(times[j], pose[j], speed[j], distance[j])
+                 for j, f in enumerate(live)]
         force = planner.forces(seen, sim.goals, radii, preps)
         v, w = field_command(force, seen, control, limits, active)
         v_nav = v.copy()
-        boosted = np.zeros(len(live), dtype=bool)
-        for j, f in enumerate(live):
-            before = f.boosts
-            f.finish(v[j], w[j], seen[j], distance[j], active[j])
-            boosted[j] = f.boosts != before
+        boosted = planner.finish(live, v, w, seen, distance, active, radii)
         sim.step(v, w, v_nav, boosted)
         finish_ended()
     return [r for r in results if r is not None]

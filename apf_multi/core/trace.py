@@ -75,9 +75,9 @@ class TraceRecorder:
     as the last sample of every run does.
 
     ``runs``: the recorder of a batch of that many runs stepped together (their samples
-    share the times; every array gets a run axis after the sample axis, and ``slots`` say
-    which runs a sample or command is for, default all). :meth:`trace` of a run is then
-    the samples up to ``size`` of its slot.
+    share the sample index, each run its own time; every array gets a run axis after the
+    sample axis, and ``slots`` say which runs a sample or command is for, default all).
+    :meth:`trace` of a run is then the samples up to ``size`` of its slot.
     """
 
     def __init__(self, names: list[str], *, v_nav: bool = True,
@@ -91,7 +91,7 @@ class TraceRecorder:
 
     def _alloc(self, capacity: int) -> None:
         shape = (capacity, *self._lead, self.n)
-        self._t = np.empty(capacity)
+        self._t = np.empty((capacity, *self._lead))
         self._pose = np.empty((*shape, 3))
         self._v = np.empty(shape)
         self._w = np.empty(shape)
@@ -109,15 +109,15 @@ class TraceRecorder:
         for dst, src in zip(new, old, strict=True):
             dst[: self.size] = src[: self.size]
 
-    def add(self, t: float, pose: FloatArray, v: FloatArray, w: FloatArray,
+    def add(self, t: float | FloatArray, pose: FloatArray, v: FloatArray, w: FloatArray,
             slots: IntArray | None = None) -> None:
         """Record sample ``size``: time, poses ``(N, 3)`` and actual speeds ``(N,)`` (of the
-        runs ``slots`` of a batch: ``(len(slots), N, ...)``)."""
+        runs ``slots`` of a batch: times ``(len(slots),)``, ``(len(slots), N, ...)``)."""
         if self.size == len(self._t):
             self._grow()
         k = self.size
-        self._t[k] = t
         at = (k,) if slots is None else (k, slots)
+        self._t[at] = t
         self._pose[at] = pose
         self._v[at] = v
         self._w[at] = w
@@ -138,6 +138,6 @@ class TraceRecorder:
         batch's run ``slot``, its first ``size`` samples (default: all so far)."""
         m = self.size if size is None else size
         at = (slice(0, m),) if slot is None else (slice(0, m), slot)
-        return Trace(self.names, self._t[:m], self._pose[at], self._v[at], self._w[at],
+        return Trace(self.names, self._t[at], self._pose[at], self._v[at], self._w[at],
                      self._boosted[at], self._v_cmd[at], self._w_cmd[at],
                      self._v_nav[at] if self._with_nav else None)

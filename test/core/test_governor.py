@@ -36,3 +36,50 @@ def test_large_fleet_caps_equal_the_dense_block(monkeypatch: pytest.MonkeyPatch,
     governor.govern(dense, pose, radii, a_max, obstacles, active, 0.05, w)
     assert np.array_equal(sparse, dense)
     assert (dense < v).sum() > n // 10, "the case must have binding robot caps"
+
+
+def _walls(rng: np.random.Generator, side: float) -> Obstacles:
+    """Two circles and two boxes (capsules of equal shapes in every run: they stack)."""
+    from apf_multi.core.geometry import box_polygon
+
+    circles = [((float(x), float(y)), float(r)) for x, y, r in
+               zip(rng.uniform(0, side, 2), rng.uniform(0, side, 2), rng.uniform(0.3, 1.0, 2),
+                   strict=True)]
+    boxes = [box_polygon((float(x), float(y)), (float(a), float(b)), float(t)) for x, y, a, b, t
+             in zip(rng.uniform(0, side, 2), rng.uniform(0, side, 2), rng.uniform(0.5, 3.0, 2),
+                    rng.uniform(0.2, 1.0, 2), rng.uniform(-np.pi, np.pi, 2), strict=True)]
+    return Obstacles.build(circles, boxes)
+
+
+@pytest.mark.parametrize("n", [1, 2, 6])
+def test_a_batch_of_runs_is_governed_as_each_run_alone(n: int) -> None:
+    """govern_runs (one pass over a batch: dense pairs, those beyond each run's reach
+    masked) caps every run's commands as govern does for the run alone, to the bit; each
+    run has its own scale (margins, limits, obstacles). Broken once (the robots' room with
+    the margin times 1 + 1e-15) it fails."""
+    from apf_multi.core.geometry import ObstacleStack
+
+    runs = 40
+    rng = np.random.default_rng(n)
+    states = []
+    for b in range(runs):
+        scale = float(rng.uniform(0.2, 3.0))
+        pose, radii, v, w, a_max, active = _fleet(n, 100 * n + b)
+        pose[:, :2] *= scale
+        radii *= scale
+        v *= scale
+        a_max *= scale
+        states.append((pose, radii, v, w, a_max, active, _walls(rng, 2.0 * scale * np.sqrt(n)),
+                       0.05 * scale))
+    pose, radii, v, w, a_max, active = (np.stack([s[k] for s in states]) for k in range(6))
+    margin = np.array([s[7] for s in states])
+    batched = v.copy()
+    governor.govern_runs(batched, pose, radii, a_max, ObstacleStack.of([s[6] for s in states]),
+                         active, margin, w)
+    capped = 0
+    for b, (p, r, vb, wb, ab, act, obstacles, m) in enumerate(states):
+        alone = vb.copy()
+        governor.govern(alone, p, r, ab, obstacles, act, m, wb)
+        assert np.array_equal(alone, batched[b]), f"run {b}"
+        capped += int((alone < vb).sum())
+    assert capped > runs * n // 4, "the case must have binding caps"

@@ -163,6 +163,14 @@ class Strategy(Generic[P]):
         """Does :meth:`command` put the strategy's command through the braking governor?"""
         return bool(self.params.governor)
 
+    @property
+    def command_is_rules_then_governor(self) -> bool:
+        """Is :meth:`command` this class's (:meth:`steer`, then the governor)? Then a batch
+        of runs may call :meth:`steer` per run and govern every run at once
+        (:func:`~apf_multi.core.strategies.governor.govern_runs`); a strategy that
+        overrides :meth:`command` is called whole."""
+        return type(self).command is Strategy.command
+
     def steer(self, v: FloatArray, w: FloatArray, pose: FloatArray, distance: FloatArray,
               active: BoolArray) -> BoolArray:
         """The strategy's own speed rules, in place; the robots boosted (default: none)."""

@@ -16,7 +16,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from apf_multi.core.geometry import DENSE_ROBOT_LIMIT, Obstacles, obstacle_pairs, robot_pairs
+from apf_multi.core.geometry import (
+    DENSE_ROBOT_LIMIT,
+    Obstacles,
+    ObstacleStack,
+    as_complex,
+    indices,
+    obstacle_pairs,
+    robot_pairs,
+    surface_distance,
+)
 from apf_multi.core.types import BoolArray, FloatArray, IntArray
 
 if TYPE_CHECKING:
@@ -82,6 +91,57 @@ def govern(v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: FloatArray
                                               / np.maximum(toward, 1e-6)), np.inf)
         limit = np.minimum(limit, cap.min(axis=1))
     v[rows] = np.minimum(v[rows], limit)
+
+
+def govern_runs(v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: FloatArray,
+                obstacles: ObstacleStack, active: BoolArray, margin: FloatArray,
+                w: FloatArray) -> None:
+    """:func:`govern` (with turn rates ``w``) of a batch of runs in one pass, in place on
+    ``v`` ``(B, N)``: ``pose`` ``(B, N, 3)``, ``margin`` ``(B,)``, the runs' obstacles
+    stacked, at most :data:`DENSE_ROBOT_LIMIT` robots per run (the batched runner's call:
+    one pass per step instead of one per run).
+
+    Dense over every (robot, obstacle) and robot pair of a run; a pair :func:`govern` leaves
+    out (beyond the run's reach, by the same bounding-circle test and clearance) is masked
+    out, and every kept pair's cap is computed by :func:`govern`'s expressions in its order,
+    so each run's commands are those it gets alone, to the bit (a minimum is exact in any
+    order)."""
+    governed = active & (v > 0)
+    if not governed.any():
+        return
+    n = v.shape[-1]
+    pos, theta = pose[..., :2], pose[..., 2]
+    turn = np.clip(w * v / a_max, -np.pi, np.pi)
+    brake = v ** 2 / (2.0 * a_max)
+    reach = np.max(brake, axis=-1, where=governed, initial=-np.inf) + margin  # (B,)
+    limit = np.full(v.shape, np.inf)
+    if obstacles.count:
+        cut = reach[:, None, None]
+        delta = pos[:, :, None, :] - obstacles.centroid[:, None, :, :]
+        near = (np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)
+                - obstacles.bound[:, None, :] - radii[..., None])
+        surface, normal = surface_distance(as_complex(pos)[..., None, None],
+                                           *obstacles.broadcast)
+        clearance = surface - radii[..., None]
+        keep = governed[..., None] & (near <= cut) & (clearance <= cut)
+        inward = np.arctan2(-normal.imag, -normal.real)
+        toward = _worst_toward(theta[..., None], turn[..., None], inward)
+        room = np.maximum(clearance - margin[:, None, None], 0.0)
+        cap = np.where(toward > 1e-6, np.sqrt(2.0 * a_max[..., None] * room
+                                              / np.maximum(toward, 1e-6)), np.inf)
+        limit = np.minimum(limit, np.where(keep, cap, np.inf).min(axis=-1))
+    if n > 1:
+        delta = pos[:, None, :, :] - pos[:, :, None, :]  # [b, i, j]: from robot i to j
+        dist = np.linalg.norm(delta, axis=-1)
+        gap = dist - radii[..., :, None] - radii[..., None, :]
+        gap[..., indices(n), indices(n)] = np.inf
+        toward = _worst_toward(theta[..., None], turn[..., None],
+                               np.arctan2(delta[..., 1], delta[..., 0]))
+        room = np.maximum(gap / 2.0 - margin[:, None, None], 0.0)
+        cap = np.where(toward > 1e-6, np.sqrt(2.0 * a_max[..., None] * room
+                                              / np.maximum(toward, 1e-6)), np.inf)
+        limit = np.minimum(limit, cap.min(axis=-1))
+    np.copyto(v, np.minimum(v, limit), where=governed)
 
 
 def _cap_near_robots(limit: FloatArray, pos: FloatArray, radii: FloatArray, rows: IntArray,
