@@ -12,7 +12,7 @@ never adds speed into a corner; ``governor_margin`` is the margin.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -84,6 +84,9 @@ def govern(v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: FloatArray
         dist = np.linalg.norm(delta, axis=2)
         gap = dist - radii[rows][:, None] - radii[None, :]
         gap[np.arange(len(rows)), rows] = np.inf
+        if not (gap <= robot_cutoff(reach)).any():  # no robot cap can bind
+            v[rows] = np.minimum(v[rows], limit)
+            return
         toward = _worst_toward(theta[:, None], turn[:, None],
                                np.arctan2(delta[..., 1], delta[..., 0]))
         room = np.maximum(gap / 2.0 - margin, 0.0)
@@ -105,7 +108,7 @@ def govern_runs(v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: Float
     out (beyond the run's reach, by the same bounding-circle test and clearance) is masked
     out, and every kept pair's cap is computed by :func:`govern`'s expressions in its order,
     so each run's commands are those it gets alone, to the bit (a minimum is exact in any
-    order)."""
+    order). A part none of whose pairs can bind (:func:`robot_cutoff`) is skipped."""
     governed = active & (v > 0)
     if not governed.any():
         return
@@ -115,15 +118,18 @@ def govern_runs(v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: Float
     brake = v ** 2 / (2.0 * a_max)
     reach = np.max(brake, axis=-1, where=governed, initial=-np.inf) + margin  # (B,)
     limit = np.full(v.shape, np.inf)
+    cut = reach[:, None, None]
+    in_reach = governed[..., None]
     if obstacles.count:
-        cut = reach[:, None, None]
         delta = pos[:, :, None, :] - obstacles.centroid[:, None, :, :]
         near = (np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)
                 - obstacles.bound[:, None, :] - radii[..., None])
+        in_reach = in_reach & (near <= cut)
+    if obstacles.count and in_reach.any():
         surface, normal = surface_distance(as_complex(pos)[..., None, None],
                                            *obstacles.broadcast)
         clearance = surface - radii[..., None]
-        keep = governed[..., None] & (near <= cut) & (clearance <= cut)
+        keep = in_reach & (clearance <= cut)
         inward = np.arctan2(-normal.imag, -normal.real)
         toward = _worst_toward(theta[..., None], turn[..., None], inward)
         room = np.maximum(clearance - margin[:, None, None], 0.0)
@@ -135,6 +141,7 @@ def govern_runs(v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: Float
         dist = np.linalg.norm(delta, axis=-1)
         gap = dist - radii[..., :, None] - radii[..., None, :]
         gap[..., indices(n), indices(n)] = np.inf
+    if n > 1 and (governed[..., None] & (gap <= robot_cutoff(cut))).any():
         toward = _worst_toward(theta[..., None], turn[..., None],
                                np.arctan2(delta[..., 1], delta[..., 0]))
         room = np.maximum(gap / 2.0 - margin[:, None, None], 0.0)
@@ -142,6 +149,15 @@ def govern_runs(v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: Float
                                               / np.maximum(toward, 1e-6)), np.inf)
         limit = np.minimum(limit, cap.min(axis=-1))
     np.copyto(v, np.minimum(v, limit), where=governed)
+
+
+def robot_cutoff(reach: float | FloatArray) -> Any:
+    """The gap beyond which a robot pair's caps cannot bind, for the braking ``reach``
+    (the largest braking distance plus the margin): each robot of such a pair has at least
+    ``reach - margin >= v^2 / 2 a_max`` of room, so its cap is above ``v``; twice the reach
+    with a relative 1e-9 to spare for rounding. Leaving those pairs out gives the dense
+    result exactly."""
+    return 2.0 * reach * (1.0 + 1e-9) + 1e-9
 
 
 def _cap_near_robots(limit: FloatArray, pos: FloatArray, radii: FloatArray, rows: IntArray,
@@ -153,7 +169,7 @@ def _cap_near_robots(limit: FloatArray, pos: FloatArray, radii: FloatArray, rows
     ``reach - margin >= v^2 / 2 a_max`` of room to each robot, so its cap is above ``v``
     and cannot bind (the cut-off has a relative 1e-9 to spare for rounding); the pairs kept
     are computed with the dense block's expressions, and a minimum is exact in any order."""
-    near = robot_pairs(pos, radii, 2.0 * reach * (1.0 + 1e-9) + 1e-9)
+    near = robot_pairs(pos, radii, robot_cutoff(reach))
     slot = np.full(len(pos), -1, dtype=np.int64)
     slot[rows] = np.arange(len(rows))
     mine = np.concatenate([near.i, near.j])
