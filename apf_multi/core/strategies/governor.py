@@ -12,11 +12,20 @@ never adds speed into a corner; ``governor_margin`` is the margin.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from apf_multi.core.geometry import DENSE_ROBOT_LIMIT, Obstacles, obstacle_pairs, robot_pairs
+from apf_multi.core.geometry import (
+    DENSE_ROBOT_LIMIT,
+    Obstacles,
+    ObstacleStack,
+    as_complex,
+    indices,
+    obstacle_pairs,
+    robot_pairs,
+    surface_distance,
+)
 from apf_multi.core.types import BoolArray, FloatArray, IntArray
 
 if TYPE_CHECKING:
@@ -75,6 +84,9 @@ def govern(v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: FloatArray
         dist = np.linalg.norm(delta, axis=2)
         gap = dist - radii[rows][:, None] - radii[None, :]
         gap[np.arange(len(rows)), rows] = np.inf
+        if not (gap <= robot_cutoff(reach)).any():  # no robot cap can bind
+            v[rows] = np.minimum(v[rows], limit)
+            return
         toward = _worst_toward(theta[:, None], turn[:, None],
                                np.arctan2(delta[..., 1], delta[..., 0]))
         room = np.maximum(gap / 2.0 - margin, 0.0)
@@ -82,6 +94,70 @@ def govern(v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: FloatArray
                                               / np.maximum(toward, 1e-6)), np.inf)
         limit = np.minimum(limit, cap.min(axis=1))
     v[rows] = np.minimum(v[rows], limit)
+
+
+def govern_runs(v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: FloatArray,
+                obstacles: ObstacleStack, active: BoolArray, margin: FloatArray,
+                w: FloatArray) -> None:
+    """:func:`govern` (with turn rates ``w``) of a batch of runs in one pass, in place on
+    ``v`` ``(B, N)``: ``pose`` ``(B, N, 3)``, ``margin`` ``(B,)``, the runs' obstacles
+    stacked, at most :data:`DENSE_ROBOT_LIMIT` robots per run (the batched runner's call:
+    one pass per step instead of one per run).
+
+    Dense over every (robot, obstacle) and robot pair of a run; a pair :func:`govern` leaves
+    out (beyond the run's reach, by the same bounding-circle test and clearance) is masked
+    out, and every kept pair's cap is computed by :func:`govern`'s expressions in its order,
+    so each run's commands are those it gets alone, to the bit (a minimum is exact in any
+    order). A part none of whose pairs can bind (:func:`robot_cutoff`) is skipped."""
+    governed = active & (v > 0)
+    if not governed.any():
+        return
+    n = v.shape[-1]
+    pos, theta = pose[..., :2], pose[..., 2]
+    turn = np.clip(w * v / a_max, -np.pi, np.pi)
+    brake = v ** 2 / (2.0 * a_max)
+    reach = np.max(brake, axis=-1, where=governed, initial=-np.inf) + margin  # (B,)
+    limit = np.full(v.shape, np.inf)
+    cut = reach[:, None, None]
+    in_reach = governed[..., None]
+    if obstacles.count:
+        delta = pos[:, :, None, :] - obstacles.centroid[:, None, :, :]
+        near = (np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)
+                - obstacles.bound[:, None, :] - radii[..., None])
+        in_reach = in_reach & (near <= cut)
+    if obstacles.count and in_reach.any():
+        surface, normal = surface_distance(as_complex(pos)[..., None, None],
+                                           *obstacles.broadcast)
+        clearance = surface - radii[..., None]
+        keep = in_reach & (clearance <= cut)
+        inward = np.arctan2(-normal.imag, -normal.real)
+        toward = _worst_toward(theta[..., None], turn[..., None], inward)
+        room = np.maximum(clearance - margin[:, None, None], 0.0)
+        cap = np.where(toward > 1e-6, np.sqrt(2.0 * a_max[..., None] * room
+                                              / np.maximum(toward, 1e-6)), np.inf)
+        limit = np.minimum(limit, np.where(keep, cap, np.inf).min(axis=-1))
+    if n > 1:
+        delta = pos[:, None, :, :] - pos[:, :, None, :]  # [b, i, j]: from robot i to j
+        dist = np.linalg.norm(delta, axis=-1)
+        gap = dist - radii[..., :, None] - radii[..., None, :]
+        gap[..., indices(n), indices(n)] = np.inf
+    if n > 1 and (governed[..., None] & (gap <= robot_cutoff(cut))).any():
+        toward = _worst_toward(theta[..., None], turn[..., None],
+                               np.arctan2(delta[..., 1], delta[..., 0]))
+        room = np.maximum(gap / 2.0 - margin[:, None, None], 0.0)
+        cap = np.where(toward > 1e-6, np.sqrt(2.0 * a_max[..., None] * room
+                                              / np.maximum(toward, 1e-6)), np.inf)
+        limit = np.minimum(limit, cap.min(axis=-1))
+    np.copyto(v, np.minimum(v, limit), where=governed)
+
+
+def robot_cutoff(reach: float | FloatArray) -> Any:
+    """The gap beyond which a robot pair's caps cannot bind, for the braking ``reach``
+    (the largest braking distance plus the margin): each robot of such a pair has at least
+    ``reach - margin >= v^2 / 2 a_max`` of room, so its cap is above ``v``; twice the reach
+    with a relative 1e-9 to spare for rounding. Leaving those pairs out gives the dense
+    result exactly."""
+    return 2.0 * reach * (1.0 + 1e-9) + 1e-9
 
 
 def _cap_near_robots(limit: FloatArray, pos: FloatArray, radii: FloatArray, rows: IntArray,
@@ -93,7 +169,7 @@ def _cap_near_robots(limit: FloatArray, pos: FloatArray, radii: FloatArray, rows
     ``reach - margin >= v^2 / 2 a_max`` of room to each robot, so its cap is above ``v``
     and cannot bind (the cut-off has a relative 1e-9 to spare for rounding); the pairs kept
     are computed with the dense block's expressions, and a minimum is exact in any order."""
-    near = robot_pairs(pos, radii, 2.0 * reach * (1.0 + 1e-9) + 1e-9)
+    near = robot_pairs(pos, radii, robot_cutoff(reach))
     slot = np.full(len(pos), -1, dtype=np.int64)
     slot[rows] = np.arange(len(rows))
     mine = np.concatenate([near.i, near.j])
