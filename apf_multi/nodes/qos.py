@@ -37,6 +37,9 @@ NAMED = {
     "system_default": ("system_default", 10, "system_default"),
 }
 MAX_DEPTH = 10_000
+MAX_EVENTS = 100
+"""Incompatible-QoS events a :class:`QosWatch` keeps (the latest; a peer that keeps coming
+back raises one each time, for as long as the node runs)."""
 
 
 class QosError(UsageError):
@@ -148,8 +151,9 @@ class QosWatch:
     """Incompatible-QoS reporting for the endpoints a node makes through it.
 
     ``create_subscription`` / ``create_publisher`` wrap the node's methods with the event
-    callbacks; :attr:`events` keeps every event, :meth:`health` summarizes them. A warning is
-    logged for each event (one per new incompatible peer of an endpoint)."""
+    callbacks; :attr:`events` keeps the latest :data:`MAX_EVENTS` events, :meth:`health`
+    summarizes the current ones. A warning is logged for each event (one per new
+    incompatible peer of an endpoint)."""
 
     def __init__(self, node: Any, status_name: str = "",
                  clock: Callable[[], float] = time.monotonic) -> None:
@@ -207,6 +211,7 @@ class QosWatch:
         event = QosEvent(resolved, side, _policy_name(info.last_policy_kind),
                          int(info.total_count), peers, self._clock())
         self.events.append(event)
+        del self.events[:-MAX_EVENTS]
         self.latest[(resolved, side)] = event
         self.node.get_logger().warning(event.describe())
 

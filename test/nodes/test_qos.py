@@ -107,3 +107,27 @@ def test_transient_local_subscription_against_volatile_publisher(ros) -> None:
     assert ros.wait(lambda: watch.events, timeout=5)
     assert watch.events[0].policy == "DURABILITY"
     assert "DURABILITY" in watch.health().message
+
+
+def test_a_peer_that_keeps_coming_back_is_said_each_time_and_kept_bounded() -> None:
+    """Every incompatible-QoS event is logged; the watch keeps the latest MAX_EVENTS of
+    them (not one per event for as long as the node runs) and the current one per topic."""
+    from types import SimpleNamespace
+
+    from rclpy.qos import QoSPolicyKind
+
+    from apf_multi.nodes.qos import MAX_EVENTS, QosWatch
+
+    said: list[str] = []
+    node = SimpleNamespace(
+        get_fully_qualified_name=lambda: "/fake", resolve_topic_name=lambda t: t,
+        get_publishers_info_by_topic=lambda t: [],
+        get_logger=lambda: SimpleNamespace(warning=said.append))
+    watch = QosWatch(node)
+    callbacks = watch.subscription_callbacks("/fake/odom")
+    for k in range(1, 3 * MAX_EVENTS + 1):
+        callbacks.incompatible_qos(SimpleNamespace(
+            last_policy_kind=QoSPolicyKind.RELIABILITY, total_count=k))
+    assert len(said) == 3 * MAX_EVENTS and "RELIABILITY" in said[-1]
+    assert [e.total for e in watch.events] == list(range(2 * MAX_EVENTS + 1, 3 * MAX_EVENTS + 1))
+    assert list(watch.latest.values())[0].total == 3 * MAX_EVENTS
