@@ -4,15 +4,15 @@ or reported by the supervisor (status ``stuck``: slow, the core's StuckDetector;
 ``no_progress``: no 0.5 m closer for ``progress_window``). Marked ``soak`` (``.ci/run``
 runs it; deselect with ``-m 'not soak'``); ``APF_SOAK_SIM_SECONDS`` shortens it.
 
-Memory, measured two ways every sim minute:
+Memory, measured two ways every :data:`SAMPLE` sim seconds (a sim minute of the full run):
 
-* the process's RSS less the resident pages of the simulator's arrays (its stored trace,
-  which grows by design: ``mincore`` says which of their pages are in memory, so the
-  trace's doubling buffers and lazily touched pages are subtracted as they are, not as an
-  estimate): its slope over the second half must stay under :data:`MARGIN` MB/sim-min;
+* the process's RSS less the resident pages of the simulator's trace buffers (the trace
+  grows by design; ``mincore`` says which of their pages are in memory, so the buffers'
+  doublings and lazily touched pages are subtracted as they are, not as an estimate): its
+  slope over the second half must stay under :data:`MARGIN` MB/sim-min;
 * each node's own state (what its Python objects and arrays hold, the simulator's trace
-  buffers excepted): it may not grow by more than :data:`NODE_GROWTH` bytes over the second half,
-  so a list or dict that gains an entry per message fails here by name."""
+  buffers excepted): it may not grow by more than :data:`NODE_GROWTH` bytes over the
+  second half, so a list or dict that gains an entry per message fails here by name."""
 
 from __future__ import annotations
 

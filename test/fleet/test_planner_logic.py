@@ -423,3 +423,39 @@ def test_boosted_samples_counted_once_each_in_a_few_bytes():
     assert logic.boosts == 2100
     boosting = next(h for h in logic.health("p") if h.name == "p: boosting")
     assert boosting.value("boosts") == "2100"
+
+
+def test_state_stays_bounded_over_many_samples():
+    """What the logic keeps does not grow with the samples it sees (the soak's per-node
+    check, in a second): lockstep on the PoseArray of 3 robots and its own odometry, a new
+    goal now and then, health; between sample 1000 and 3000 what the package holds grows
+    by at most 2 KB (a list item a sample would be 16 KB and more)."""
+    import gc
+    import tracemalloc
+
+    logic, clock, notes = make(names=("a", "b", "c"), lockstep=True, pose_source="poses",
+                               goal=(30.0, 0.0))
+    package = [tracemalloc.Filter(True, "*/apf_multi/*")]
+    pose = np.array([[0.0, 0.0, 0.0], [5.0, 5.0, 0.0], [-5.0, 5.0, 0.0]])
+
+    def run(k0: int, k1: int) -> tracemalloc.Snapshot:
+        for k in range(k0, k1):
+            clock.advance(0.1)
+            pose[0, 0] = 0.01 * k
+            logic.on_poses(k * S // 10, pose.copy())
+            assert logic.on_odometry(0, odom(k * S // 10, *pose[0])).v > 0
+            if k % 10 == 0:
+                logic.health("p")
+            if k % 500 == 0:
+                logic.set_goal(30.0 + k / 500, 0.0)
+        notes.infos.clear()  # (the test's own record of what was said)
+        gc.collect()
+        return tracemalloc.take_snapshot().filter_traces(package)
+
+    tracemalloc.start()
+    try:
+        middle = run(0, 1000)
+        kept = sum(d.size_diff for d in run(1000, 3000).compare_to(middle, "filename"))
+    finally:
+        tracemalloc.stop()
+    assert kept <= 2048, f"{kept} bytes more kept after 2000 more samples"

@@ -301,3 +301,38 @@ def test_boost_then_governor_equals_the_headless_strategy(x) -> None:
     got = logic.on_command(float(want.v_nav[0]), S, float(want.w[0]))
     assert got.v == want.v[0]
     assert (logic.governed == 1) == (want.v[0] < sup.v_min)
+
+
+def test_state_stays_bounded_over_many_samples() -> None:
+    """What the logic keeps does not grow with the samples it sees (the soak's per-node
+    check, in a second): 3 robots' odometry, the master's stamped commands, checks, status
+    and health; between sample 1000 and 3000 what the package holds grows by at most 2 KB
+    (a list item a sample would be 16 KB and more)."""
+    import gc
+    import tracemalloc
+
+    logic, node, wall = make(("m", "a", "b"), ((20.0, 0.0), (5.0, 5.0), (-5.0, 5.0)))
+    package = [tracemalloc.Filter(True, "*/apf_multi/*")]
+
+    def run(k0: int, k1: int) -> tracemalloc.Snapshot:
+        for k in range(k0, k1):
+            node.t = wall.t = k * 0.1
+            for i in range(3):
+                assert logic.on_odom(i, 0.01 * k, float(i), 0.3, k * S // 10) is None
+            logic.on_command(0.1, k * S // 10, 0.2)
+            logic.sent()
+            if k % 10 == 0:
+                logic.check()
+                logic.health()
+                logic.status_values()
+            logic.drain_notices()
+        gc.collect()
+        return tracemalloc.take_snapshot().filter_traces(package)
+
+    tracemalloc.start()
+    try:
+        middle = run(0, 1000)
+        kept = sum(d.size_diff for d in run(1000, 3000).compare_to(middle, "filename"))
+    finally:
+        tracemalloc.stop()
+    assert kept <= 2048, f"{kept} bytes more kept after 2000 more samples"
