@@ -2,7 +2,9 @@
 goals one after another. Memory stays flat, no message counter drifts, every goal is reached
 or reported by the supervisor (status ``stuck``: slow, the core's StuckDetector; or
 ``no_progress``: no 0.5 m closer for ``progress_window``). Marked ``soak`` (``.ci/run``
-runs it; deselect with ``-m 'not soak'``); ``APF_SOAK_SIM_SECONDS`` shortens it.
+runs it; deselect with ``-m 'not soak'``); ``APF_SOAK_SIM_SECONDS`` shortens it (to no less
+than ~300 s: the second half of a shorter run still holds the process's start-up growth,
+e.g. +0.6 MB/sim-min at 120 s, against -0.06 at 300 s and 0.00 at 600 and 1800 s).
 
 Memory, measured two ways every :data:`SAMPLE` sim seconds (a sim minute of the full run):
 
@@ -26,7 +28,8 @@ from collections import deque
 import numpy as np
 import pytest
 
-pytestmark = [pytest.mark.ros, pytest.mark.soak, pytest.mark.timeout(420)]
+WALL = 1200.0  # wall s the run may take: its checks are in sim time (~740 s at load 9-12)
+pytestmark = [pytest.mark.ros, pytest.mark.soak, pytest.mark.timeout(WALL + 60)]
 
 N = 20
 STEP = 0.1
@@ -215,7 +218,8 @@ def test_soak_20_robots_30_sim_minutes(ros, tmp_path, faults) -> None:
 
     for pub in goal_pubs:
         assert ros.wait(lambda pub=pub: pub.get_subscription_count() >= 3, 20)
-    assert ros.wait(drive, timeout=400), f"soak did not finish: t={sim.sim_time:.0f}"
+    assert ros.wait(drive, timeout=WALL), \
+        f"soak did not finish in {WALL:g} s wall: t={sim.sim_time:.0f} of {SIM_SECONDS:g} sim s"
     wall = time.monotonic() - t_wall
     steps = sim.k
     # (a soak injects no fault: its table row shows the figures in the note)
