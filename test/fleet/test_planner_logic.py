@@ -416,7 +416,7 @@ def test_boosted_samples_counted_once_each_in_a_few_bytes():
     """The strategy's boosted samples (a run's boosts: their union over the planners): a
     republished sample and a restarted run's samples of the same times count once; what is
     kept grows by at most 16 bytes a boosted sample (a set of ints took ~60)."""
-    import tracemalloc
+    from memory_util import package_growth
 
     logic = _boosting_logic()
 
@@ -424,16 +424,11 @@ def test_boosted_samples_counted_once_each_in_a_few_bytes():
         logic.on_odometry(1, odom(stamp, 0.0, 4.0))
         return logic.on_odometry(0, odom(stamp, 0.0, 0.0, math.pi))
 
-    for k in range(100):  # warm up (numpy's and the strategy's first allocations)
-        sample(k * S // 10)
-    tracemalloc.start()
-    before = tracemalloc.take_snapshot()
-    for k in range(100, 2100):
-        assert sample(k * S // 10).v == pytest.approx(0.3)
-    package = [tracemalloc.Filter(True, "*/apf_multi/*")]  # what the package allocated
-    kept = sum(d.size_diff for d in tracemalloc.take_snapshot().filter_traces(package)
-               .compare_to(before.filter_traces(package), "filename"))
-    tracemalloc.stop()
+    def run(k0: int, k1: int) -> None:
+        for k in range(k0, k1):
+            assert sample(k * S // 10).v == pytest.approx(0.3)
+
+    kept = package_growth(run, warm=100, more=2000)
     assert kept <= 16 * 2000, f"{kept / 2000:.0f} bytes kept per boosted sample"
     sample(2099 * S // 10)  # republished
     for k in range(20):  # a restarted run: stamps from 0 again
@@ -449,15 +444,13 @@ def test_state_stays_bounded_over_many_samples():
     check, in a second): lockstep on the PoseArray of 3 robots and its own odometry, a new
     goal now and then, health; between sample 1000 and 3000 what the package holds grows
     by at most 2 KB (a list item a sample would be 16 KB and more)."""
-    import gc
-    import tracemalloc
+    from memory_util import package_growth
 
     logic, clock, notes = make(names=("a", "b", "c"), lockstep=True, pose_source="poses",
                                goal=(30.0, 0.0))
-    package = [tracemalloc.Filter(True, "*/apf_multi/*")]
     pose = np.array([[0.0, 0.0, 0.0], [5.0, 5.0, 0.0], [-5.0, 5.0, 0.0]])
 
-    def run(k0: int, k1: int) -> tracemalloc.Snapshot:
+    def run(k0: int, k1: int) -> None:
         for k in range(k0, k1):
             clock.advance(0.1)
             pose[0, 0] = 0.01 * k
@@ -468,13 +461,6 @@ def test_state_stays_bounded_over_many_samples():
             if k % 500 == 0:
                 logic.set_goal(30.0 + k / 500, 0.0)
         notes.infos.clear()  # (the test's own record of what was said)
-        gc.collect()
-        return tracemalloc.take_snapshot().filter_traces(package)
 
-    tracemalloc.start()
-    try:
-        middle = run(0, 1000)
-        kept = sum(d.size_diff for d in run(1000, 3000).compare_to(middle, "filename"))
-    finally:
-        tracemalloc.stop()
+    kept = package_growth(run, warm=1000, more=2000)
     assert kept <= 2048, f"{kept} bytes more kept after 2000 more samples"

@@ -308,13 +308,11 @@ def test_state_stays_bounded_over_many_samples() -> None:
     check, in a second): 3 robots' odometry, the master's stamped commands, checks, status
     and health; between sample 1000 and 3000 what the package holds grows by at most 2 KB
     (a list item a sample would be 16 KB and more)."""
-    import gc
-    import tracemalloc
+    from memory_util import package_growth
 
     logic, node, wall = make(("m", "a", "b"), ((20.0, 0.0), (5.0, 5.0), (-5.0, 5.0)))
-    package = [tracemalloc.Filter(True, "*/apf_multi/*")]
 
-    def run(k0: int, k1: int) -> tracemalloc.Snapshot:
+    def run(k0: int, k1: int) -> None:
         for k in range(k0, k1):
             node.t = wall.t = k * 0.1
             for i in range(3):
@@ -326,13 +324,6 @@ def test_state_stays_bounded_over_many_samples() -> None:
                 logic.health()
                 logic.status_values()
             logic.drain_notices()
-        gc.collect()
-        return tracemalloc.take_snapshot().filter_traces(package)
 
-    tracemalloc.start()
-    try:
-        middle = run(0, 1000)
-        kept = sum(d.size_diff for d in run(1000, 3000).compare_to(middle, "filename"))
-    finally:
-        tracemalloc.stop()
+    kept = package_growth(run, warm=1000, more=2000)
     assert kept <= 2048, f"{kept} bytes more kept after 2000 more samples"
