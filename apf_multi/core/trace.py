@@ -98,15 +98,19 @@ class TraceRecorder:
         self._boosted = np.zeros(shape[:-1], dtype=bool)
         self._v_cmd = np.full(shape, np.nan)
         self._w_cmd = np.full(shape, np.nan)
-        self._v_nav = np.full(shape, np.nan)
+        # without v_nav, no buffer (a read-only view of one NaN): no memory that never fills
+        self._v_nav = (np.full(shape, np.nan) if self._with_nav
+                       else np.broadcast_to(np.float64(np.nan), shape))
+
+    def _buffers(self) -> tuple[np.ndarray, ...]:
+        nav = (self._v_nav,) if self._with_nav else ()
+        return (self._t, self._pose, self._v, self._w, self._boosted, self._v_cmd, self._w_cmd,
+                *nav)
 
     def _grow(self) -> None:
-        old = (self._t, self._pose, self._v, self._w, self._boosted, self._v_cmd, self._w_cmd,
-               self._v_nav)
+        old = self._buffers()
         self._alloc(2 * len(self._t))
-        new = (self._t, self._pose, self._v, self._w, self._boosted, self._v_cmd, self._w_cmd,
-               self._v_nav)
-        for dst, src in zip(new, old, strict=True):
+        for dst, src in zip(self._buffers(), old, strict=True):
             dst[: self.size] = src[: self.size]
 
     def add(self, t: float | FloatArray, pose: FloatArray, v: FloatArray, w: FloatArray,
@@ -129,7 +133,7 @@ class TraceRecorder:
         at = (self.size - 1,) if slots is None else (self.size - 1, slots)
         self._v_cmd[at] = v_cmd
         self._w_cmd[at] = w_cmd
-        if v_nav is not None:
+        if v_nav is not None and self._with_nav:
             self._v_nav[at] = v_nav
         self._boosted[at] = boosted
 

@@ -61,3 +61,26 @@ def test_the_memory_test_sees_buffers_sized_for_the_duration(monkeypatch):
     finally:
         tracemalloc.stop()
     assert peak > 50_000_000
+
+
+def test_a_recorder_without_v_nav_allocates_no_buffer_for_it():
+    """The simulator records no v_nav (record_nav False): its recorder holds buffers for
+    the other fields only (a third less than with v_nav), and a v_nav handed to it is not
+    kept. Broken once (the v_nav buffer allocated anyway) it fails."""
+    def allocated(with_nav: bool) -> int:
+        tracemalloc.start()
+        try:
+            rec = TraceRecorder([f"r{i}" for i in range(50)], v_nav=with_nav, capacity=4096)
+            _, peak = tracemalloc.get_traced_memory()
+        finally:
+            tracemalloc.stop()
+        for k in range(5000):  # grows past its capacity
+            rec.add(0.1 * k, np.zeros((50, 3)), np.zeros(50), np.zeros(50))
+            rec.command(np.ones(50), np.ones(50), np.full(50, 2.0))
+        tr = rec.trace()
+        assert len(tr.t) == 5000 and (tr.v_nav is not None) == with_nav
+        return peak
+
+    with_nav, without = allocated(True), allocated(False)
+    one_field = 4096 * 50 * 8
+    assert with_nav - without > 0.9 * one_field, (with_nav, without)
