@@ -9,8 +9,10 @@ the headless core against ir-sim. A script that prints ratios, not a timed test.
    with the code of commit ``--old`` (``git archive`` into a temporary folder, imported
    through ``PYTHONPATH``, same venv and dependencies) and with this checkout's, each in a
    fresh process into a fresh folder; runs/s of each, the ratio (current / old; the target
-   of issue 13 is >= 10; also in CPU seconds of the process and its workers, steadier on a
-   loaded machine), and whether the rows agree (every column but ``wall_time``).
+   of issue 13 is >= 10; also runs per CPU second of the process and its workers, steadier
+   on a loaded machine), and whether the rows agree (every column but ``wall_time``). The
+   families changed since (scale-free steps and durations: more steps a run), so it also
+   prints the steps each side simulated and the ratio of steps per CPU second.
 2. **engines**: the current code on the local pool and on a Dask ``LocalCluster`` with the
    same worker processes (one thread each, on 127.0.0.1), same sweep: which is faster here.
 3. **headless core vs ir-sim** (2.12.0, installed by this script into its own venv, not a
@@ -111,6 +113,35 @@ def differing_columns(a: Path, b: Path) -> dict[str, int]:
     return dict(sorted(counts.items(), key=lambda kv: -kv[1]))
 
 
+STEPS_OF_ROWS = r"""
+import csv, sys
+from apf_multi.core.families import generate
+from apf_multi.core.scenario import parse_scenario
+
+steps, total = {}, 0
+with open(sys.argv[1], newline="") as fh:
+    for r in csv.DictReader(fh):
+        key = (r["family"], r["n"], r["seed"], r["strategy"])
+        if key not in steps:
+            data = generate(r["family"], n=int(r["n"]), seed=int(r["seed"]),
+                            strategy=r["strategy"])
+            steps[key] = parse_scenario(data).step
+        total += round(float(r["sim_time"]) / steps[key])
+print(total)
+"""
+"""Prints the steps simulated by the runs of a ``results.csv`` (each run's ``sim_time`` over
+its scenario's step, the scenario made by the code imported)."""
+
+
+def simulated_steps(code: Path, out: Path) -> int:
+    """Steps the runs of a sweep into ``out`` simulated, by the code under ``code`` (its
+    family generator and scenario parser: the old code's steps are its own)."""
+    proc = subprocess.run([sys.executable, "-c", STEPS_OF_ROWS, str(out / "results.csv")],
+                          env=env_for(code), check=True, capture_output=True, text=True,
+                          cwd=NEUTRAL)
+    return int(proc.stdout.strip())
+
+
 def children_cpu() -> float:
     """CPU seconds (user + system) of every finished child process so far (a sweep's pool
     workers are counted in its own process once it has waited for them)."""
@@ -148,6 +179,7 @@ def old_vs_current(args: argparse.Namespace, tmp: Path, old_code: Path) -> None:
     best: dict[str, float] = {}
     best_cpu: dict[str, float] = {}
     outs: dict[str, Path] = {}
+    codes = {"old": old_code, "current": REPO}
     for i in range(args.repeat):
         for name, code in (("old", old_code), ("current", REPO)):
             out = tmp / f"sweep_{name}_{i}" / "out"
@@ -161,11 +193,19 @@ def old_vs_current(args: argparse.Namespace, tmp: Path, old_code: Path) -> None:
             best_cpu[name] = min(best_cpu.get(name, float("inf")), cpu)
     same = rows_of(outs["old"]) == rows_of(outs["current"])
     differ = differing_columns(outs["old"], outs["current"])
-    runs = len(rows_of(outs["current"]))
-    print(f"   old {runs / best['old']:.2f} runs/s, current {runs / best['current']:.2f} "
-          f"runs/s: current / old = {best['old'] / best['current']:.2f}x wall (target >= 10x),"
-          f" {best_cpu['old'] / best_cpu['current']:.2f}x CPU seconds (the steadier figure on"
-          f" a loaded machine)")
+    runs = {name: len(rows_of(out)) for name, out in outs.items()}  # all strategies of each
+    rate = {name: runs[name] / best[name] for name in outs}
+    cpu_rate = {name: runs[name] / best_cpu[name] for name in outs}
+    print(f"   old {rate['old']:.2f} runs/s, current {rate['current']:.2f} runs/s: current / "
+          f"old = {rate['current'] / rate['old']:.2f}x runs per wall second (target >= 10x), "
+          f"{cpu_rate['current'] / cpu_rate['old']:.2f}x runs per CPU second (the steadier "
+          f"figure on a loaded machine)")
+    steps = {name: simulated_steps(codes[name], out) for name, out in outs.items()}
+    step_rate = {name: steps[name] / best_cpu[name] for name in outs}
+    print(f"   simulated steps: old {steps['old']} ({steps['old'] / runs['old']:.0f} a run), "
+          f"current {steps['current']} ({steps['current'] / runs['current']:.0f} a run; the "
+          f"families' steps and durations changed since): current / old = "
+          f"{step_rate['current'] / step_rate['old']:.2f}x steps per CPU second")
     print(f"   rows equal (all columns but wall_time): {'yes' if same else 'NO'}"
           + ("" if same else " (rows differing per column: "
              + ", ".join(f"{c} {k}" for c, k in differ.items()) + ")"))
