@@ -143,3 +143,29 @@ def test_a_batch_keeps_the_order_of_scenarios_of_different_kinds():
     batched = run_batch(scenarios, max_steps=150)
     for s, b in zip(scenarios, batched, strict=True):
         _assert_same_run(run(s, max_steps=150), b, s.name)
+
+
+def test_runs_of_different_scales_step_in_one_batch(monkeypatch):
+    """Seeds of a scale-free family have their own step, gains and stuck detection; they
+    still step as one batch (each with its own (B, 1) parameters), so the batch tests
+    above compare batched runs of different scales. Broken once (batch_key with the step
+    again) it fails."""
+    from apf_multi.core import runner
+    from apf_multi.core.families import generate
+    from apf_multi.core.scenario import parse_scenario
+
+    sizes = []
+
+    class Spy(runner.BatchSimulation):
+        def __init__(self, scenarios, **kwargs):
+            sizes.append(len(scenarios))
+            super().__init__(scenarios, **kwargs)
+
+    monkeypatch.setattr(runner, "BatchSimulation", Spy)
+    scenarios = [parse_scenario(generate("door", seed=seed, strategy="paper"))
+                 for seed in range(4)]
+    assert len({s.step for s in scenarios}) == 4 and len({s.gains for s in scenarios}) == 4
+    results = runner.run_batch(scenarios, max_steps=20)
+    assert sizes == [4]
+    for s, r in zip(scenarios, results, strict=True):
+        assert np.allclose(np.diff(r.trace.t), s.step)
