@@ -537,15 +537,19 @@ def _message_indexes(file: U8, index: McapIndex, channels: I64) -> IndexedMessag
     counts = nbytes // 16
     total = int(counts.sum())
     first = np.cumsum(counts) - counts
-    at = np.repeat(offset + _INDEX_HEAD.itemsize - 16 * first, counts) + 16 * np.arange(total)
-    where = gather(file, at + 8, 8, "<u8")[:, 0].astype(np.int64)  # offsets in the chunk
+    # the offset (second u64) of each (log_time, offset) pair; arrays of a million entries
+    # are made once and changed in place (each new one costs its page faults)
+    at = np.repeat(offset + (_INDEX_HEAD.itemsize + 8) - 16 * first, counts)
+    at += np.arange(0, 16 * total, 16, dtype=np.int64)
+    where = gather(file, at, 8, "<u8").view(np.int64)[:, 0]  # offsets in the chunk
+    del at
     rank = np.empty(len(index.chunk_start), np.int64)
     rank[np.argsort(index.chunk_start, kind="stable")] = np.arange(len(index.chunk_start))
     channel = np.repeat(head["channel"].astype(np.int64), counts)
     # As writers write them, chunk indexes come in file order and each message index lists
     # its messages in file order: then the entries in turn are in file order per channel
     # (what the batches promise), and no sort is needed.
-    rising = np.diff(where) > 0
+    rising = where[1:] > where[:-1]
     rising[first[counts > 0][1:] - 1] = True  # where one message index ends, another begins
     chunk = np.repeat(chunk, counts)
     if np.all(np.diff(rank[index.entry_chunk[pick]]) >= 0) and rising.all():
