@@ -108,8 +108,8 @@ class Pose:
 class Command:
     """One command to publish: ``stamp_ns`` the sample it answers (lockstep) or None (stamp
     with the node's current time); ``reason`` why it is zero ('' when driving). ``repeat``:
-    the answer given already to a sample that came again (lockstep); the node sends it again
-    only when its answer may have been lost (see :meth:`PlannerLogic.on_odometry`)."""
+    the answer given already to a sample whose own odometry came again (lockstep: the
+    simulator sends it again only to the robots it has no answer from); sent again."""
 
     v: float
     w: float
@@ -285,8 +285,7 @@ class PlannerLogic:
         if own and c.lockstep and last is not None and last.stamp_ns == odom.stamp_ns:
             # the sample answered already, again: a lockstep simulator publishes a sample
             # again when an answer did not come (lost on a connection still matching). The
-            # answer given, flagged: nothing is computed twice (strategy state steps once);
-            # the node sends it only if a subscriber matched since (else it got the first)
+            # answer given, flagged: nothing is computed twice (strategy state steps once)
             return replace(last, repeat=True)
         self.raw[i] = (odom.x, odom.y, odom.yaw)
         self.history[i].append((odom.stamp_ns, odom.x, odom.y, odom.yaw))

@@ -519,12 +519,8 @@ class PlannerNode(Managed, Rejections, Node):
     def _answer(self, cmd: Command | None) -> None:
         if cmd is None:
             return
-        # a lockstep sample answered already came again: send the answer again only if a
-        # subscriber matched since it was sent (it was lost to that one); a copy nobody
-        # missed would be taken for the next sample's answer (Twist has no stamp)
-        if cmd.repeat and (self.cmd_pub is None
-                           or self.cmd_pub.get_subscription_count() <= self._matched):
-            return
+        # (cmd.repeat: the simulator sent our odometry again, so it has no answer from us:
+        # the answer given is sent again)
         self._publish(cmd.v, cmd.w, cmd.stamp_ns)
 
     def _publish(self, v: float, w: float, stamp: int | None) -> None:
@@ -536,7 +532,6 @@ class PlannerNode(Managed, Rejections, Node):
             v = w = 0.0
         if stamp is None or stamp < 0:
             stamp = self.get_clock().now().nanoseconds
-        self._matched = self.cmd_pub.get_subscription_count()
         self.cmd_pub.publish(self.cmd_encoder.encode(v, w, stamp))
         self.commands_sent += 1
 
@@ -555,7 +550,6 @@ class PlannerNode(Managed, Rejections, Node):
     # -- the logic's state, for tests and tools ------------------------------------------
 
     commands_sent = 0
-    _matched = 0  # subscribers of the command topic when the last command was sent
 
     @property
     def pose(self) -> np.ndarray:

@@ -416,13 +416,14 @@ class SimulatorNode(Rejections, Node):
             self._resend()
 
     def _resend(self) -> None:
-        """Publish the current sample again: a reliable message is lost when it is sent
-        before both ends of a new connection have matched (a neighbour's odometry, or the
-        planner -> supervisor link, say), and lockstep would otherwise wait for an answer
-        that cannot come. A planner that answered the sample sends its answer again only if
-        a subscriber of its command topic matched since
-        (:meth:`apf_multi.fleet.planner.PlannerLogic.on_odometry`), so nothing is computed
-        twice and no copy is taken for the next sample's answer."""
+        """Publish the current sample again, the odometry only of the robots that have not
+        answered: a reliable message is lost when it is sent before both ends of a new
+        connection have matched (the planner -> supervisor link, say), and lockstep would
+        otherwise wait for an answer that cannot come. A planner whose own odometry comes
+        again sends the answer it gave again
+        (:meth:`apf_multi.fleet.planner.PlannerLogic.on_odometry`: nothing computed twice);
+        the robots that answered get no odometry again, so they send no copy that could be
+        taken for the next sample's answer."""
         missing = np.flatnonzero(~self.answered)
         self.lockstep_resends += 1
         self._resent_at = time.monotonic()
@@ -431,7 +432,7 @@ class SimulatorNode(Rejections, Node):
             f"{', '.join(self.names[i] for i in missing)} after "
             f"{self._resent_at - self._sample_wall:.1f} s: publishing the sample again "
             f"({self.lockstep_resends} resends so far)"))
-        self._publish_state()
+        self._publish_state(missing)
 
     def _advance(self) -> None:
         """Apply the commands (after the watchdog), step the bases, publish the next sample."""
@@ -458,9 +459,9 @@ class SimulatorNode(Rejections, Node):
         self.answered[:] = False
         self._check_end()
 
-    def _publish_state(self) -> None:
-        """The current sample: /clock, the scans (when due), /robot_poses, every odometry
-        and localization pose."""
+    def _publish_state(self, odometry_of: np.ndarray | None = None) -> None:
+        """The current sample: /clock, the scans (when due), /robot_poses, every
+        localization pose, and the odometry of ``odometry_of`` (robot indices; None: all)."""
         k = self.k
         t_ns = k * self.dt_ns
         self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
@@ -475,8 +476,10 @@ class SimulatorNode(Rejections, Node):
         rows = zip(self.odom_pubs, self.odom_encoders, odom[:, 0].tolist(),
                    odom[:, 1].tolist(), qz.tolist(), qw.tolist(), v.tolist(), w.tolist(),
                    strict=True)
-        for pub, enc, x, y, z_, w_, vv, ww in rows:
-            pub.publish(enc.encode(t_ns, x, y, z_, w_, vv, ww))
+        chosen = None if odometry_of is None else set(odometry_of.tolist())
+        for i, (pub, enc, x, y, z_, w_, vv, ww) in enumerate(rows):
+            if chosen is None or i in chosen:
+                pub.publish(enc.encode(t_ns, x, y, z_, w_, vv, ww))
         for i, pub in self.pose_pubs:
             pub.publish(conv.make_pose_with_covariance(
                 float(pose[i, 0]), float(pose[i, 1]), float(pose[i, 2]), self.frame, t_ns))

@@ -202,8 +202,8 @@ def test_lockstep_waits_for_every_neighbour_at_the_first_sample_then_only_live_o
 
 def test_lockstep_sample_sent_again_is_answered_again_without_computing():
     """A lockstep simulator publishes a sample again when an answer did not come: the
-    planner offers the answer it gave, flagged a repeat (the node sends it only if it may
-    have been lost), and does not compute or step its strategy twice."""
+    planner offers the answer it gave, flagged a repeat (the node sends it again), and
+    does not compute or step its strategy twice."""
     logic, clock, _ = make(lockstep=True)
     logic.on_odometry(1, odom(0, 2.0, 0.5))
     first = logic.on_odometry(0, odom(0, 0.0))

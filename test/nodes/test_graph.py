@@ -454,9 +454,9 @@ def _ns(stamp) -> int:
 def test_lockstep_resends_a_sample_whose_answer_was_lost(tmp_path) -> None:
     """The CI failure of 2026-12-18: the planner answers the first sample before the node
     it publishes to has matched, so the answer is lost and lockstep waited for it until
-    lockstep_timeout. Now the simulator publishes the sample again, the planner (a
-    subscriber matched since) sends the same answer again, and the run equals the headless
-    runner's."""
+    lockstep_timeout. Now the simulator publishes the sample again (the odometry to the
+    robot it has no answer from), the planner sends the same answer again, and the run
+    equals the headless runner's."""
     from geometry_msgs.msg import Twist
     from nodes_util import write_scenario
     from rclpy.parameter import Parameter
