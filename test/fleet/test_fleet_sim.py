@@ -92,6 +92,7 @@ def test_fleet_example_runs_lockstep_on_the_simulator(procs, tmp_path,  # noqa: 
     samples = round(got["sim_time"] / fleet.scenario.step) + 1
     pose_topics = ([r.pose_topic for r in fleet.robots] if example == "nav2"
                    else [fleet.poses_topic])
+    resent = got["ros"]["lockstep_resends"]  # a resend publishes every pose topic again
     for topic in pose_topics:
-        assert counts.get(topic) == samples, (topic, counts)
+        assert counts.get(topic) == samples + resent, (topic, resent, counts)
     assert set(counts) <= set(fleet_topics(fleet)), counts
