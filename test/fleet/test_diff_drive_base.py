@@ -66,8 +66,10 @@ def test_the_process_speaks_the_controllers_topics_and_frames(ros, procs, tmp_pa
     odom: list = []
     node.create_subscription(Odometry, "/ddb/diff_drive_controller/odom", odom.append,
                              QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    # reliable, as the planner sends: the counts below are exact only if nothing is dropped
+    # (CI under load once lost 5 of 10 best-effort commands between the two processes)
     pub = node.create_publisher(TwistStamped, "/ddb/diff_drive_controller/cmd_vel",
-                                QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+                                QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     assert ros.wait(lambda: odom and pub.get_subscription_count() > 0, 15), base.report()
     assert (odom[-1].header.frame_id, odom[-1].child_frame_id) == ("ddb/odom", "ddb/base_link")
     assert odom[-1].pose.pose.position.x == 0.0
@@ -90,6 +92,17 @@ def test_the_process_speaks_the_controllers_topics_and_frames(ros, procs, tmp_pa
     assert odom[-1].twist.twist.linear.x == 0.0, "did not brake after cmd_vel_timeout"
     x = odom[-1].pose.pose.position.x
     assert 0.3 < x < 0.7, x
+
+    def reported() -> dict:
+        try:
+            return json.loads(report.read_text())
+        except (OSError, ValueError):  # not written yet, or caught mid-write
+            return {}
+
+    # the base writes its report every second: wait until it has taken all 30 (a loaded base
+    # may still hold some in its queue), then stop it, which writes the last one
+    assert ros.wait(lambda: reported().get("accepted", 0) + reported().get("stale", 0) >= 30,
+                    10), reported()
     assert base.interrupt() == 0, base.report()
     counts = json.loads(report.read_text())
     assert counts["stale"] == 10 and counts["stale_after_start"] == 10, counts
