@@ -52,8 +52,8 @@ TEST_REQUIRES = [
     'pytest',
     'pytest-timeout',
     'hypothesis',
-    'ruff',
-    'mypy',  # --strict on apf_multi/core, bag and wire (scripts/test.sh)
+    'ruff>=0.17,<0.18',  # linters pinned to a minor: a new release's rules must not fail CI
+    'mypy>=2.5,<2.6',  # --strict on apf_multi/core, bag and wire (scripts/test.sh)
     'types-PyYAML',
     # colcon itself (colcon-core pins setuptools<80, which `setup.py install/develop` needs);
     # the common extensions bring colcon-ros (ament_python), colcon-bash (setup.bash), ...

@@ -198,9 +198,10 @@ def _robot_push(
     rp = robot_pairs(_xy(z), radii, rho0)
     mag = repulsive_magnitude(rp.gap, eta, rho0)  # on i, away from j
     fx, fy = mag * rp.normal[:, 0], mag * rp.normal[:, 1]
-    out = (np.bincount(rp.i, weights=fx, minlength=n) - np.bincount(rp.j, weights=fx, minlength=n)
-           + 1j * (np.bincount(rp.i, weights=fy, minlength=n)
-                   - np.bincount(rp.j, weights=fy, minlength=n)))
+    out: ComplexArray = (
+        np.bincount(rp.i, weights=fx, minlength=n) - np.bincount(rp.j, weights=fx, minlength=n)
+        + 1j * (np.bincount(rp.i, weights=fy, minlength=n)
+                - np.bincount(rp.j, weights=fy, minlength=n)))
     return out if rows is None else out[rows]
 
 

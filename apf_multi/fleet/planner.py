@@ -220,6 +220,7 @@ class PlannerLogic:
         self._lockstep_streams = [s for i, s in enumerate(self.odom) if i != me] + (
             self.fixes if c.pose_source == "localization" else [])
         self.pending: int | None = None  # lockstep: stamp of the own odometry to answer
+        self.resent = False  # lockstep: the pending sample's own odometry came again
         self.stale_said = False
         self.unknown_said: tuple[str, ...] | None = None  # the unknown set last said
         self.waiting_said = ""
@@ -298,6 +299,9 @@ class PlannerLogic:
             self.stale_said = False
             self.notes.info("odometry is back")
         if own and c.lockstep:
+            # the simulator sent the unanswered sample again: it waits for this answer, so
+            # it is given with what has come (see _try_answer)
+            self.resent = self.pending == odom.stamp_ns
             self.pending = odom.stamp_ns  # a newer sample supersedes an unanswered one
         return self._try_answer()
 
@@ -416,28 +420,43 @@ class PlannerLogic:
     # -- lockstep ------------------------------------------------------------------------
 
     def _try_answer(self) -> Command | None:
+        """Lockstep: the answer to the pending sample once its inputs are in. A sample the
+        simulator sent again is answered with what has come: an input lost on a connection
+        still matching (a reliable first sample can be) is not sent again, and a neighbour
+        whose sample is missing counts as unknown (never heard: the robot stops) or at its
+        previous pose."""
         stamp = self.pending
-        if stamp is None or not self._inputs_ready(stamp):
+        if stamp is None:
             return None
         if self.config.wait_for_obstacles and self.obstacles is None:
             self._say_waiting()
             return None
-        if self.config.scan_source and not self._scan_ready(stamp):
+        waiting = self._missing_inputs(stamp)
+        if waiting and not self.resent:
             return None
+        if waiting:
+            self.notes.warn(f"lockstep: t = {stamp / 1e9:.3f} s came again; answering "
+                            f"without {', '.join(waiting)} of it")
         self.pending = None
+        self.resent = False
         cmd = self.command()
         return self._emit(replace(cmd, stamp_ns=stamp))
 
-    def _inputs_ready(self, stamp: int) -> bool:
-        """Lockstep: are the other inputs of sample ``stamp`` in? A stream is waited for at
-        the first sample, and later only while it keeps up (a dead one does not block)."""
-        c = self.config
+    def _missing_inputs(self, stamp: int) -> list[str]:
+        """Lockstep: the inputs of sample ``stamp`` still to come (stream names)."""
+        streams = (self.snapshot,) if self.config.pose_source in ("poses", "mocap") else (
+            self._lockstep_streams)
+        missing = [s.name for s in streams if not self._keeps_up(s, stamp)]
+        if self.config.scan_source and not self._scan_ready(stamp):
+            missing.append(self.scan_stream.name)
+        return missing
+
+    def _keeps_up(self, stream: OdomStream, stamp: int) -> bool:
+        """Has ``stream`` brought sample ``stamp``, or is it not waited for? A stream is
+        waited for at the first sample, and later only while it keeps up (a dead one does
+        not block)."""
         prev = self.odom[self.me].prev_stamp
-        if c.pose_source in ("poses", "mocap"):
-            snap = self.snapshot.stamp
-            return snap >= stamp or (prev >= 0 and snap < prev)
-        return all(s.stamp >= stamp or (prev >= 0 and s.stamp < prev)
-                   for s in self._lockstep_streams)
+        return stream.stamp >= stamp or (prev >= 0 and stream.stamp < prev)
 
     def _scan_ready(self, stamp: int) -> bool:
         """Lockstep: is the scan of ``stamp`` in, when one is due? The next scan is expected

@@ -34,8 +34,8 @@ class Offer(enum.Enum):
 @dataclass
 class OdomStream:
     """The state of one input stream. Times: ``stamp`` / ``prev_stamp`` integer ns of the
-    messages used (-1: none), ``received`` node-clock seconds and ``received_wall``
-    monotonic seconds of the last one used (None: never)."""
+    last sample used and of the one before it (-1: none), ``received`` node-clock seconds
+    and ``received_wall`` monotonic seconds of the last one used (None: never)."""
 
     name: str
     stamp: int = -1
@@ -63,7 +63,8 @@ class OdomStream:
             verdict = Offer.RESTART
             self.restarts += 1
             self.forget()
-        self.prev_stamp = self.stamp
+        if stamp_ns != self.stamp:  # the same sample again (a resend) keeps the previous one
+            self.prev_stamp = self.stamp
         self.stamp = stamp_ns
         self.received = now
         self.received_wall = wall

@@ -421,7 +421,8 @@ class SimulatorNode(Rejections, Node):
         connection have matched (the planner -> supervisor link, say), and lockstep would
         otherwise wait for an answer that cannot come. A planner whose own odometry comes
         again sends the answer it gave again
-        (:meth:`apf_multi.fleet.planner.PlannerLogic.on_odometry`: nothing computed twice);
+        (:meth:`apf_multi.fleet.planner.PlannerLogic.on_odometry`: nothing computed twice),
+        or answers without the neighbours' samples it still misses (they are not sent again);
         the robots that answered get no odometry again, so they send no copy that could be
         taken for the next sample's answer."""
         missing = np.flatnonzero(~self.answered)

@@ -464,3 +464,23 @@ def test_state_stays_bounded_over_many_samples():
 
     kept = package_growth(run, warm=1000, more=2000)
     assert kept <= 2048, f"{kept} bytes more kept after 2000 more samples"
+
+
+def test_lockstep_sample_sent_again_is_answered_without_a_missing_neighbour():
+    """A neighbour's sample lost on a connection still matching is not sent again: when the
+    simulator sends the own sample again, the planner answers with what has come, a
+    never-heard neighbour unknown (stop), one heard before at its previous pose, and says so;
+    the neighbour's next sample is waited for again."""
+    logic, clock, notes = make(lockstep=True)
+    assert logic.on_odometry(0, odom(0, 0.0)) is None  # b's first sample lost: waiting
+    first = logic.on_odometry(0, odom(0, 0.0))  # the simulator sends it again
+    assert first is not None and first.stamp_ns == 0 and first.v == 0.0
+    assert "never heard" in first.reason and not first.repeat
+    assert any("t = 0.000 s came again; answering without b odometry" in w
+               for w in notes.warnings)
+    logic.on_odometry(1, odom(S // 20, 2.0, 0.5))
+    nxt = logic.on_odometry(0, odom(S // 20, 0.01))
+    assert nxt is not None and nxt.v > 0 and nxt.stamp_ns == S // 20
+    assert logic.on_odometry(0, odom(2 * S // 20, 0.02)) is None  # b keeps up: waited for
+    again = logic.on_odometry(0, odom(2 * S // 20, 0.02))
+    assert again is not None and again.stamp_ns == 2 * S // 20 and again.v > 0

@@ -14,7 +14,8 @@ def test_late_messages_are_dropped_the_same_stamp_is_used():
     assert s.offer(10 * S + S // 20, now=1.2) is Offer.LATE  # older than the last used
     assert (s.stamp, s.received, s.late) == (10 * S + S // 10, 1.1, 1)
     assert s.offer(10 * S + S // 10, now=1.3) is Offer.USED  # republished sample
-    assert s.prev_stamp == 10 * S + S // 10 and s.count == 3
+    # ... which keeps the sample before it as the previous one (lockstep's "keeps up")
+    assert (s.prev_stamp, s.received, s.count) == (10 * S, 1.3, 3)
 
 
 def test_a_step_back_of_a_second_or_more_is_a_restart():
