@@ -24,13 +24,10 @@ Needs the ``cyclonedds`` wheel (setup.py, extra ``test``); the only skip is its 
 from __future__ import annotations
 
 import math
-import os
-import signal
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 pytest.importorskip("cyclonedds", reason="no `cyclonedds` wheel (PyPI cyclonedds, Eclipse "
@@ -38,9 +35,7 @@ pytest.importorskip("cyclonedds", reason="no `cyclonedds` wheel (PyPI cyclonedds
                     "pip install cyclonedds")
 
 from faults_util import child_env  # noqa: E402
-from test_fleet_e2e import RUN_LIMIT, Fleet, Probe, log_lines  # noqa: E402
-
-from apf_multi.fleet.se2 import compose, inverse  # noqa: E402
+from test_fleet_e2e import RUN_LIMIT, Fleet, Probe, kill_and_restart  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -208,48 +203,5 @@ def test_planners_drive_cyclone_bases_to_their_goals(ros, procs, tmp_path) -> No
 @pytest.mark.isolated
 def test_killed_cyclone_base_stops_its_neighbours_and_they_go_on(ros, procs,
                                                                  tmp_path) -> None:
-    run = CycloneFleet(procs, tmp_path)
-    probe = Probe(run.fleet)
-    probe.attach(ros.node("cyclone_probe_kill"))
-    run.start_all()
-    victim, others = "robot2", [0, 2]
-    vi = run.fleet.names.index(victim)
-    assert ros.wait(lambda: probe.heard.all(), timeout=30), run.describe()
-    start = probe.pose.copy()
-    assert ros.wait(lambda: np.all(np.linalg.norm(probe.pose[:, :2] - start[:, :2], axis=1)
-                                   > 0.5), timeout=30), (probe.pose, run.describe())
-    base = run.bases[victim]
-    os.killpg(base.popen.pid, signal.SIGKILL)
-    base.popen.wait(timeout=10)
-    t_kill = time.monotonic()
-    stood = probe.pose[vi].copy()
-    stop_by = run.fleet.timeout + 1.5  # the planners' timeout + the bases' brake
-    ros.spin_for(stop_by)
-    after = [v for t, v in probe.speeds if t > t_kill + stop_by - 0.3]
-    assert after and all(np.all(v[others] == 0.0) for v in after), \
-        (f"neighbours still moving {stop_by:g} s after {victim}'s Cyclone base died",
-         after[-3:], run.describe())
-    held = probe.pose[others, :2].copy()
-    for i in others:
-        name = run.fleet.names[i]
-        said = [m for _, _, _, m in log_lines(run.planners[name].stderr)
-                if "unknown neighbours" in m and victim in m]
-        assert said, (f"{name}'s planner did not say why it stopped",
-                      run.planners[name].report())
-    w = run.fleet.robot(victim)
-    local = compose(inverse(np.asarray(w.odom_origin, dtype=float)), stood)
-    run.start_base(victim, "--start", ",".join(f"{c:.6f}" for c in local),
-                   label=f"cyclone_{victim}_2")
-    assert ros.wait(lambda: np.all(np.linalg.norm(probe.pose[others, :2] - held, axis=1)
-                                   > 0.2), timeout=20), \
-        ("neighbours did not go on after the restart", probe.pose, run.describe())
-    assert ros.wait(probe.arrived, timeout=RUN_LIMIT), \
-        ("not all arrived after the restart", probe.distances(), run.describe())
-    run.stop()
-    assert probe.min_gap > 0.0, f"robots touched: min gap {probe.min_gap:.3f} m"
-    for i in others:
-        name = run.fleet.names[i]
-        assert any("heard again" in m for _, _, _, m in log_lines(
-            run.planners[name].stderr)), run.planners[name].report()
-    print(f"neighbours stopped within {stop_by:g} s of the Cyclone base's kill and went on "
-          f"after its restart; min gap {probe.min_gap:.3f} m")
+    print("Cyclone base: " + kill_and_restart(ros, CycloneFleet(procs, tmp_path),
+                                              "cyclone_probe_kill"))

@@ -231,12 +231,14 @@ def test_diff_drive_fleet_arrives_without_contact(ros, procs, tmp_path) -> None:
 # -- a base dies and comes back ---------------------------------------------------------
 
 
-@pytest.mark.isolated
-def test_killed_base_stops_its_neighbours_and_they_go_on_after_restart(
-        ros, procs, tmp_path) -> None:
-    run = Fleet(procs, tmp_path)
+def kill_and_restart(ros, run: Fleet, probe_name: str,
+                     restart_env: dict[str, str] | None = None) -> str:
+    """Kill robot2's base (SIGKILL) under way: its neighbours' planners stop within the
+    planners' timeout + the bases' brake and say why, the supervisor stops boosting; restart
+    it where it stood (in its own odom frame): they go on, hear it again and all arrive with
+    no contact. The line to print."""
     probe = Probe(run.fleet)
-    probe.attach(ros.node("fleet_probe_kill"))
+    probe.attach(ros.node(probe_name))
     run.start_all()
     victim, others = "robot2", [0, 2]
     vi = run.fleet.names.index(victim)
@@ -268,11 +270,10 @@ def test_killed_base_stops_its_neighbours_and_they_go_on_after_restart(
     said = [m for _, _, _, m in log_lines(run.supervisor.stderr)
             if m.startswith(f"not boosting: {victim}")]
     assert said, ("the supervisor did not say it stopped boosting", run.supervisor.report())
-    # restart where it stood (in its own odom frame), with a participant id of its own
     w = run.fleet.robot(victim)
     local = compose(inverse(np.asarray(w.odom_origin, dtype=float)), stood)
     run.start_base(victim, "--start", ",".join(f"{c:.6f}" for c in local),
-                   env=child_env(**fresh_participant(tmp_path, 92)), label=f"base_{victim}_2")
+                   env=restart_env, label=f"{victim}_restarted")
     t_restart = time.monotonic()
     assert ros.wait(lambda: np.all(np.linalg.norm(probe.pose[others, :2] - held, axis=1)
                                    > 0.2), timeout=20), \
@@ -286,8 +287,16 @@ def test_killed_base_stops_its_neighbours_and_they_go_on_after_restart(
         name = run.fleet.names[i]
         assert any("heard again" in m for _, _, _, m in log_lines(
             run.planners[name].stderr)), run.planners[name].report()
-    print(f"neighbours stopped within {stop_by:g} s of the kill; went on {went_on:.1f} s "
-          f"after the restart; min gap {probe.min_gap:.3f} m")
+    return (f"neighbours stopped within {stop_by:g} s of the kill; went on {went_on:.1f} s "
+            f"after the restart; min gap {probe.min_gap:.3f} m")
+
+
+@pytest.mark.isolated
+def test_killed_base_stops_its_neighbours_and_they_go_on_after_restart(
+        ros, procs, tmp_path) -> None:
+    # the restarted Fast DDS base gets a participant id of its own
+    print(kill_and_restart(ros, Fleet(procs, tmp_path), "fleet_probe_kill",
+                           child_env(**fresh_participant(tmp_path, 92))))
 
 
 # -- QoS mismatch into the supervisor ---------------------------------------------------
