@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import signal
 import sys
 import threading
@@ -201,11 +202,49 @@ def halt(nodes: Sequence[Any], timeout: float = HALT_ACK_TIMEOUT) -> int:
     return sent
 
 
+HELP_FLAGS = ("-h", "--help")
+
+
+def usage(prog: str, summary: str, parameters: str) -> str:
+    """The ``-h`` text of a node executable: synopsis, what it does, its parameters."""
+    return (f"usage: {prog} [-h] [--ros-args [-p NAME:=VALUE ...] [--params-file FILE] "
+            f"[-r FROM:=TO ...]]\n\n{summary}\n\nparameters (-p NAME:=VALUE or a "
+            f"--params-file; `ros2 param describe` gives the same):\n{parameters}")
+
+
+def plain_arguments(argv: Sequence[str] | None, help_text: Callable[[str], str]) -> int | None:
+    """The arguments outside ``--ros-args``: ``-h``/``--help`` prints ``help_text(prog)``
+    (exit status 0); anything else is one error line (2), since a node takes its settings as
+    ROS parameters and must not start a run on a flag it does not know; none: None (go on).
+    """
+    from rclpy.utilities import remove_ros_args
+
+    args = list(sys.argv if argv is None else argv)
+    prog = args[0].rsplit("/", 1)[-1] if args else "node"
+    try:
+        rest = remove_ros_args(args)[1:]
+    except Exception:  # a ROS argument rcl cannot parse: ros_session says which
+        return None
+    if not rest:
+        return None
+    if any(a in HELP_FLAGS for a in rest):
+        try:
+            print(help_text(prog), flush=True)
+        except BrokenPipeError:  # `... -h | head`: the reader has what it wanted
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    print(f"{prog}: error: unrecognized arguments: {' '.join(rest)} (settings are ROS "
+          f"parameters: {prog} --ros-args -p NAME:=VALUE; {prog} -h lists them)",
+          file=sys.stderr)
+    return 2
+
+
 def run_main(build: Callable[[], Sequence[Any]], argv: Sequence[str] | None,
-             executor_kind: str = "events") -> int:
-    """Shared ``main`` of the single-node executables: init rclpy with ``argv`` (ROS
-    arguments included), build the nodes, spin until Ctrl-C, SIGTERM or shutdown, send the
-    robot a zero (:func:`halt`), clean up; exit status 0.
+             help_text: Callable[[str], str], executor_kind: str = "events") -> int:
+    """Shared ``main`` of the single-node executables: the plain arguments first
+    (:func:`plain_arguments`), then init rclpy with ``argv`` (ROS arguments included),
+    build the nodes, spin until Ctrl-C, SIGTERM or shutdown, send the robot a zero
+    (:func:`halt`), clean up; exit status 0.
 
     A :class:`~apf_multi.errors.UsageError` (bad ROS arguments, a bad parameter or
     scenario) is printed without a traceback and gives exit status 2.
@@ -214,6 +253,9 @@ def run_main(build: Callable[[], Sequence[Any]], argv: Sequence[str] | None,
 
     from apf_multi.errors import UsageError
 
+    status = plain_arguments(argv, help_text)
+    if status is not None:
+        return status
     try:
         with ros_session(argv) as stop:
             nodes: list[Any] = []

@@ -65,9 +65,10 @@ from apf_multi.nodes.graph import (
     node_specs,
     simulator_parameters,
 )
-from apf_multi.nodes.params import Param, declare, load_scenario_param
+from apf_multi.nodes.params import Param, declare, load_scenario_param, parameter_help
 
-__all__ = ["BRINGUP_PARAMS", "build", "escape_roles", "host", "main", "neighbour_radius"]
+__all__ = ["BRINGUP_PARAMS", "build", "escape_roles", "help_text", "host", "main",
+           "neighbour_radius"]
 
 DRAIN_TIME = 0.5
 """Wall seconds the executor keeps spinning after the run so the recorder gets the last
@@ -178,8 +179,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     from rclpy.executors import ExternalShutdownException
 
     from apf_multi.errors import UsageError
-    from apf_multi.nodes import halt, make_executor, ros_session, spin_until
+    from apf_multi.nodes import halt, make_executor, plain_arguments, ros_session, spin_until
 
+    status = plain_arguments(argv, help_text)
+    if status is not None:
+        return status
     try:
         with ros_session(argv) as stop:
             nodes: dict[str, Any] = {}
@@ -221,6 +225,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+
+
+def help_text(prog: str) -> str:
+    """``sim -h``."""
+    from apf_multi.nodes import usage
+
+    return usage(prog, "The whole graph in one process: the simulator, a planner per robot, "
+                 "the master's supervisor and the recorder (each can be left out), run to "
+                 "the end of the scenario; the summary JSON on stdout.",
+                 parameter_help(BRINGUP_PARAMS))
 
 
 def _escape_state(nodes: dict[str, Any], sim) -> tuple[int, bool]:

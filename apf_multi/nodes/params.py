@@ -63,7 +63,6 @@ def _descriptor(p: Param):
     from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
     desc = ParameterDescriptor(description=p.description, read_only=p.read_only)
-    notes = []
     if isinstance(p.default, bool):
         pass
     elif isinstance(p.default, int) and (p.lo is not None or p.hi is not None):
@@ -75,6 +74,14 @@ def _descriptor(p: Param):
         desc.floating_point_range = [FloatingPointRange(
             from_value=float(p.lo if p.lo is not None else -1e300),
             to_value=float(p.hi if p.hi is not None else 1e300), step=0.0)]
+    desc.additional_constraints = "; ".join(_notes(p))
+    return desc
+
+
+def _notes(p: Param, read_only: str = "read-only: set at start-up (-p / --params-file)"
+           ) -> list[str]:
+    """The constraints a descriptor's ``additional_constraints`` states in words."""
+    notes = []
     if p.positive:
         notes.append("must be > 0")
     if p.optional:
@@ -82,9 +89,8 @@ def _descriptor(p: Param):
     if p.choices:
         notes.append("one of " + ", ".join(p.choices))
     if p.read_only:
-        notes.append("read-only: set at start-up (-p / --params-file)")
-    desc.additional_constraints = "; ".join(notes)
-    return desc
+        notes.append(read_only)
+    return notes
 
 
 def refusal(p: Param, value: Any) -> str | None:
@@ -211,8 +217,11 @@ def declare(node, specs: Iterable[Param],
                 node.declare_parameter(p.name, kind, _descriptor(p))
             else:
                 node.declare_parameter(p.name, p.default, _descriptor(p))
-        except InvalidParameterValueException as exc:
-            raise ParameterError(f"{node.get_fully_qualified_name()}: parameter {exc}") from None
+        except InvalidParameterValueException as exc:  # rclpy's range check: our words
+            given = overrides.get(p.name) if isinstance(overrides, dict) else None
+            reason = refusal(p, given.value) if given is not None else None
+            raise ParameterError(f"{node.get_fully_qualified_name()}: "
+                                 f"{reason or f'parameter {exc}'}") from None
         except InvalidParameterTypeException as exc:  # e.g. -p v_max:=fast
             raise ParameterError(f"{node.get_fully_qualified_name()}: parameter {p.name}: "
                                  f"wrong type ({exc})") from None
@@ -230,6 +239,21 @@ def declare(node, specs: Iterable[Param],
     if on_change is not None:
         node.add_post_set_parameters_callback(post_set)
     return values
+
+
+def parameter_help(specs: Iterable[Param]) -> str:
+    """One line per parameter for ``-h``: name, default, description, constraints."""
+    lines = []
+    for p in specs:
+        span = [] if p.lo is None and p.hi is None else [
+            f"{'-inf' if p.lo is None else f'{p.lo:g}'}.."
+            f"{'inf' if p.hi is None else f'{p.hi:g}'}"]
+        notes = "; ".join(span + _notes(p, read_only="read-only"))
+        default = (str(p.default).lower() if isinstance(p.default, bool) else "[]"
+                   if isinstance(p.default, list) and not p.default else repr(p.default))
+        lines.append(f"  {p.name} (default {default}): {p.description}"
+                     + (f" [{notes}]" if notes else ""))
+    return "\n".join(lines)
 
 
 def ros_name(value: Any) -> str | None:

@@ -84,6 +84,7 @@ from apf_multi.nodes.params import (
     declare,
     fleet_and_scenario,
     names_check,
+    parameter_help,
     ros_name,
 )
 from apf_multi.nodes.qos import QosWatch, profile
@@ -109,8 +110,32 @@ def _default_strategy(scenario) -> str:
     return strategy if strategies.get(strategy).in_planners else strategies.NONE
 
 
-def planner_params(node: Node, scenario, robot: str, fleet: FleetConfig | None = None
-                   ) -> list[Param]:
+def head_params(robot: str) -> list[Param]:
+    """The parameters read first: where the defaults of the others come from, and which
+    robot this is (``robot``: the default name, the namespace's last part)."""
+    return [
+        Param("fleet", "", "fleet file (config/fleets/*.yaml): topics, QoS, frames, "
+              "pose source, goals, gains and strategy of a real fleet; '' = none",
+              read_only=True),
+        Param("scenario", "", "scenario YAML for defaults (goal, gains, limits, robots, "
+              "obstacles until /obstacles arrives); '' = none", read_only=True),
+        Param("robot", robot, "this robot's name (default: the namespace's last part)",
+              read_only=True, check=ros_name),
+    ]
+
+
+def help_text(prog: str) -> str:
+    """``planner -h``: the defaults without a scenario or fleet file (which change them)."""
+    from apf_multi.nodes import usage
+
+    return usage(prog, "One robot's APF planner: its odometry, the neighbours' poses and the "
+                 "obstacles in, cmd_vel out. Run one per robot in its namespace "
+                 "(-r __ns:=/NAME); defaults below are without a scenario or fleet file, "
+                 "which give their own.",
+                 parameter_help([*head_params("NAME"), *planner_params(None, "NAME")]))
+
+
+def planner_params(scenario, robot: str, fleet: FleetConfig | None = None) -> list[Param]:
     """The planner's parameters, with defaults from ``fleet`` or ``scenario`` (or the
     core's). With a fleet file the topics, QoS, frame, command type, rate, timeout and
     strategy default to the file's."""
@@ -228,16 +253,7 @@ class PlannerNode(Managed, Rejections, Node):
                  fleet: FleetConfig | None = None) -> None:
         Node.__init__(self, node_name, namespace=namespace, context=context,
                       parameter_overrides=parameter_overrides or [])
-        head = declare(self, [
-            Param("fleet", "", "fleet file (config/fleets/*.yaml): topics, QoS, frames, "
-                  "pose source, goals, gains and strategy of a real fleet; '' = none",
-                  read_only=True),
-            Param("scenario", "", "scenario YAML for defaults (goal, gains, limits, robots, "
-                  "obstacles until /obstacles arrives); '' = none", read_only=True),
-            Param("robot", _namespace_basename(self.get_namespace()),
-                  "this robot's name (default: the namespace's last part)", read_only=True,
-                  check=ros_name),
-        ])
+        head = declare(self, head_params(_namespace_basename(self.get_namespace())))
         self.robot = head["robot"]
         fleet, scenario = fleet_and_scenario(self, head, fleet, scenario)
         if fleet is not None and self.robot not in fleet.names:
@@ -246,7 +262,7 @@ class PlannerNode(Managed, Rejections, Node):
                                  f"({', '.join(fleet.names)}); run it with -r __ns:=/NAME "
                                  "or -p robot:=NAME")
         self.fleet, self.scenario = fleet, scenario
-        self.p = p = declare(self, planner_params(self, scenario, self.robot, fleet),
+        self.p = p = declare(self, planner_params(scenario, self.robot, fleet),
                              self._on_param)
         self._init_rejections()
         self.logic = self._make_logic()
@@ -639,7 +655,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``planner`` executable: one PlannerNode (use ``--ros-args -r __ns:=/NAME``)."""
     from apf_multi.nodes import run_main
 
-    return run_main(lambda: [PlannerNode()], argv)
+    return run_main(lambda: [PlannerNode()], argv, help_text)
 
 
 if __name__ == "__main__":

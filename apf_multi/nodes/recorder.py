@@ -57,7 +57,6 @@ from pathlib import Path
 from typing import Any
 
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -75,6 +74,7 @@ from apf_multi.bag.writer import (
 )
 from apf_multi.errors import BagError, UsageError
 from apf_multi.nodes.conversions import message_class
+from apf_multi.nodes.params import Param, declare, parameter_help
 from apf_multi.wire import names as msgs
 
 LATCHED_TOPICS = msgs.LATCHED_TOPICS
@@ -140,6 +140,48 @@ class _Recorded:
     failed: bool = False
 
 
+def recorder_params(scenario: str = "", bag_dir: str = "bags/", topics: list[str] | None = None,
+                    cmd_vel_stamped: bool = False, scan: bool = False,
+                    flush_period: float = 0.5, queue_depth: int = 1000,
+                    discovery_period: float = 0.5) -> list[Param]:
+    """The recorder's parameters (but ``supervisor``, whose default is the scenario's),
+    with the given defaults."""
+    return [
+        Param("scenario", scenario, "scenario YAML: the run's topics and the bag's metadata",
+              read_only=True),
+        Param("fleet", "", "fleet file: record its topics", read_only=True),
+        Param("bag_dir", bag_dir, "bag folder, or a parent ending in / for a new "
+              "NAME_STAMP folder", read_only=True),
+        Param("topics", list(topics or []), "record these topics instead (types as "
+              "discovered)", read_only=True, type_="string_array"),
+        Param("cmd_vel_stamped", cmd_vel_stamped, "the scenario's cmd_vel are TwistStamped",
+              read_only=True),
+        Param("scan", scan, "record the LaserScans too", read_only=True),
+        Param("flush_period", float(flush_period), "wall s between chunk flushes",
+              lo=0.0, hi=3600.0, positive=True, read_only=True),
+        Param("queue_depth", int(queue_depth), "subscription queue depth", lo=1, hi=1_000_000,
+              read_only=True),
+        Param("discovery_period", float(discovery_period), "wall s between looks for the "
+              "types of topics given by name", lo=0.0, hi=3600.0, positive=True,
+              read_only=True),
+    ]
+
+
+def supervisor_param(default: bool) -> Param:
+    """Declared once the scenario is read: its default is the scenario's."""
+    return Param("supervisor", default, "the run had the supervisor (the bag's metadata "
+                 "says so; default: the scenario's supervisor.enabled)", read_only=True)
+
+
+def help_text(prog: str) -> str:
+    """``recorder -h``."""
+    from apf_multi.nodes import usage
+
+    return usage(prog, "Records a run's topics into a rosbag2 MCAP bag as they arrive (a "
+                 "scenario, a fleet file or a list of topics says which); Ctrl-C closes it.",
+                 parameter_help([*recorder_params(), supervisor_param(False)]))
+
+
 class RecorderNode(Node):
     """Records the run's topics into one bag; call :meth:`close` (idempotent) to finish it.
 
@@ -158,20 +200,14 @@ class RecorderNode(Node):
         self._closed = False
         self.failure: str | None = None  # why recording stopped early (disk full, ...)
         self._topics: dict[str, _Recorded] = {}
-        scenario_file = str(self.declare_parameter("scenario", scenario_path or "").value)
-        fleet_file = str(self.declare_parameter("fleet", "").value)
-        out_dir = str(self.declare_parameter("bag_dir", bag_dir or "bags/").value)
-        if topics:
-            explicit = list(self.declare_parameter("topics", list(topics)).value or [])
-        else:
-            explicit = list(self.declare_parameter(
-                "topics", Parameter.Type.STRING_ARRAY).value or [])
-        stamped = bool(self.declare_parameter("cmd_vel_stamped", bool(cmd_vel_stamped)).value)
-        with_scan = bool(self.declare_parameter("scan", bool(scan)).value)
-        period = float(self.declare_parameter("flush_period", float(flush_period)).value)
-        self._depth = int(self.declare_parameter("queue_depth", int(queue_depth)).value)
-        discovery = float(self.declare_parameter("discovery_period",
-                                                 float(discovery_period)).value)
+        p = declare(self, recorder_params(scenario_path or "", bag_dir or "bags/",
+                                          list(topics or []), cmd_vel_stamped, scan,
+                                          flush_period, queue_depth, discovery_period))
+        scenario_file, fleet_file, out_dir = p["scenario"], p["fleet"], p["bag_dir"]
+        explicit = list(p["topics"])
+        stamped, with_scan = bool(p["cmd_vel_stamped"]), bool(p["scan"])
+        period, discovery = float(p["flush_period"]), float(p["discovery_period"])
+        self._depth = int(p["queue_depth"])
 
         scenario = None
         fleet_specs: list[TopicSpec] = []
@@ -186,8 +222,8 @@ class RecorderNode(Node):
 
             scenario = load_scenario(scenario_file)
         default_sup = scenario.supervisor.enabled if scenario is not None else False
-        use_sup = bool(self.declare_parameter(
-            "supervisor", default_sup if supervisor is None else bool(supervisor)).value)
+        use_sup = bool(declare(self, [supervisor_param(
+            default_sup if supervisor is None else bool(supervisor))])["supervisor"])
         if scenario is None and not fleet_specs and not explicit:
             raise UsageError("recorder: give a scenario file (parameter scenario), a fleet "
                              "file (parameter fleet) or a list of topics (parameter topics)")
@@ -392,7 +428,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"recorder: bag {node.bag_path}", flush=True)
         return [node]
 
-    return run_main(build, argv, executor_kind=os.environ.get("APF_RECORDER_EXECUTOR", "events"))
+    return run_main(build, argv, help_text,
+                    executor_kind=os.environ.get("APF_RECORDER_EXECUTOR", "events"))
 
 
 if __name__ == "__main__":

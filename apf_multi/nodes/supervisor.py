@@ -70,6 +70,7 @@ from apf_multi.nodes.params import (
     declare,
     fleet_and_scenario,
     names_check,
+    parameter_help,
     ros_name,
 )
 from apf_multi.nodes.qos import QosWatch
@@ -94,6 +95,80 @@ class Wire:
     pose_qos: str = "reliable"
 
 
+HEAD_PARAMS = [
+    Param("scenario", "", "scenario YAML for defaults ('' = none)", read_only=True),
+    Param("fleet", "", "fleet file: robots, topics, QoS, frames, goals, strategy "
+          "('' = none; then scenario and the topic parameters)", read_only=True),
+    Param(MANAGED_PARAM, False, MANAGED_DESCRIPTION, read_only=True),
+]
+"""The parameters read first: where the defaults of the others come from."""
+
+
+def supervisor_params(s: Any, fleet: FleetConfig | None) -> list[Param]:
+    """The supervisor's parameters, with defaults from scenario ``s`` (None: the core's)
+    and ``fleet``."""
+    m = s.master_index if s is not None else None
+    master_default = s.names[m] if m is not None else "robot1"
+    sup = s.supervisor if s is not None else SupervisorSpec()
+    stuck = s.stuck if s is not None else StuckParams()
+    pos = {"lo": 0.0, "hi": 1e9, "positive": True}
+    enabled_default = (bool(sup.enabled and not strategies.get(sup.strategy).in_planners)
+                       if s is not None else True)
+    return [
+        Param("master", master_default, "the master robot's name", read_only=True,
+              check=ros_name),
+        Param("robots", list(s.names) if s is not None else [], "every robot's name, for "
+              "the status ('' = the master only)", read_only=True, check=names_check,
+              type_="string_array"),
+        Param("enabled", enabled_default,
+              "apply the non-minimum speed rule, else pass the command through "
+              "(default: the scenario's supervisor.enabled, false when its strategy "
+              "runs in the planners)"),
+        Param("v_min", float(sup.v_min), "minimum master speed (m/s)", **pos),
+        Param("d_min", float(sup.d_min), "the rule ends within this distance (m)", **pos),
+        Param("goal_x", math.nan, "master goal x (default: the scenario's)",
+              lo=-conv.MAX_COORDINATE, hi=conv.MAX_COORDINATE, optional=True),
+        Param("goal_y", math.nan, "master goal y (default: the scenario's)",
+              lo=-conv.MAX_COORDINATE, hi=conv.MAX_COORDINATE, optional=True),
+        Param("goal_tolerance", float(s.control.goal_tolerance) if s else 0.5,
+              "a robot this close to its goal has reached it (m)", **pos),
+        Param("odom_timeout", float(fleet.timeout) if fleet is not None else 0.5,
+              "stale master odometry (s, node clock) -> stop boosting; 0 = never "
+              "(default: the fleet's timeout, else 0.5)", lo=0.0, hi=3600.0),
+        Param("silence", 1.0, "no master odometry or no command for this long (s, wall) "
+              "is reported on the status and in the log", lo=0.05, hi=3600.0,
+              read_only=True),
+        Param("stuck_speed_fraction", float(stuck.speed_fraction), "stuck: |v| below this "
+              "fraction of v_max ...", lo=0.0, hi=1.0, positive=True),
+        Param("stuck_window", float(stuck.window), "... for this long (s)", **pos),
+        Param("progress_window", 30.0, "status key no_progress: robots that came no "
+              "PROGRESS_STEP closer to their goal for this long (sim s; e.g. jostled in a "
+              "crowd, never slow enough to count as stuck); 0 = off", lo=0.0, hi=1e6),
+        Param("cmd_vel_stamped", False, "commands are TwistStamped (else Twist; with "
+              "fleet: the master's command type)", read_only=True),
+        Param("odom_frame", "odom", "frame of odometry and goals (with fleet: the "
+              "fleet's frames)", read_only=True),
+        Param("input_topic", "cmd_vel_nav", "the master planner's command, under /MASTER "
+              "(with fleet: the fleet's planner output)", read_only=True),
+        Param("output_topic", "cmd_vel", "the master base's command, under /MASTER "
+              "(with fleet: the master's cmd_vel topic)", read_only=True),
+        Param("status_topic", "/supervisor/status", "status topic", read_only=True),
+        Param("status_rate", 5.0, "status messages per second (node clock)", lo=0.0,
+              hi=1000.0, positive=True, read_only=True),
+    ]
+
+
+def help_text(prog: str) -> str:
+    """``supervisor -h``: the defaults without a scenario or fleet file."""
+    from apf_multi.nodes import usage
+
+    return usage(prog, "The master robot's supervisor: the paper's non-minimum speed rule "
+                 "between the master's planner (input_topic) and its base (output_topic), "
+                 "and the fleet's status. Defaults below are without a scenario or fleet "
+                 "file, which give their own.",
+                 parameter_help([*HEAD_PARAMS, *supervisor_params(None, None)]))
+
+
 class SupervisorNode(Managed, Rejections, Node):
     """The master's supervisor (``scenario`` / ``fleet``: already loaded ones, for tests and
     the bring-up)."""
@@ -103,66 +178,13 @@ class SupervisorNode(Managed, Rejections, Node):
                  fleet: FleetConfig | None = None) -> None:
         Node.__init__(self, node_name, namespace=namespace, context=context,
                       parameter_overrides=parameter_overrides or [])
-        head = declare(self, [
-            Param("scenario", "", "scenario YAML for defaults ('' = none)", read_only=True),
-            Param("fleet", "", "fleet file: robots, topics, QoS, frames, goals, strategy "
-                  "('' = none; then scenario and the topic parameters)", read_only=True),
-            Param(MANAGED_PARAM, False, MANAGED_DESCRIPTION, read_only=True),
-        ])
+        head = declare(self, HEAD_PARAMS)
         fleet, s = fleet_and_scenario(self, head, fleet, scenario)
         self.fleet, self.scenario = fleet, s
         if fleet is not None and fleet.master is None:
             raise ParameterError(f"{fleet.source}: robots: no robot is the master "
                                  "(master: true): nothing to supervise")
-        m = s.master_index if s is not None else None
-        master_default = s.names[m] if m is not None else "robot1"
-        sup = s.supervisor if s is not None else SupervisorSpec()
-        stuck = s.stuck if s is not None else StuckParams()
-        pos = {"lo": 0.0, "hi": 1e9, "positive": True}
-        enabled_default = (bool(sup.enabled and not strategies.get(sup.strategy).in_planners)
-                           if s is not None else True)
-        p = declare(self, [
-            Param("master", master_default, "the master robot's name", read_only=True,
-                  check=ros_name),
-            Param("robots", list(s.names) if s is not None else [], "every robot's name, for "
-                  "the status ('' = the master only)", read_only=True, check=names_check,
-                  type_="string_array"),
-            Param("enabled", enabled_default,
-                  "apply the non-minimum speed rule, else pass the command through "
-                  "(default: the scenario's supervisor.enabled, false when its strategy "
-                  "runs in the planners)"),
-            Param("v_min", float(sup.v_min), "minimum master speed (m/s)", **pos),
-            Param("d_min", float(sup.d_min), "the rule ends within this distance (m)", **pos),
-            Param("goal_x", math.nan, "master goal x (default: the scenario's)",
-                  lo=-conv.MAX_COORDINATE, hi=conv.MAX_COORDINATE, optional=True),
-            Param("goal_y", math.nan, "master goal y (default: the scenario's)",
-                  lo=-conv.MAX_COORDINATE, hi=conv.MAX_COORDINATE, optional=True),
-            Param("goal_tolerance", float(s.control.goal_tolerance) if s else 0.5,
-                  "a robot this close to its goal has reached it (m)", **pos),
-            Param("odom_timeout", float(fleet.timeout) if fleet is not None else 0.5,
-                  "stale master odometry (s, node clock) -> stop boosting; 0 = never "
-                  "(default: the fleet's timeout, else 0.5)", lo=0.0, hi=3600.0),
-            Param("silence", 1.0, "no master odometry or no command for this long (s, wall) "
-                  "is reported on the status and in the log", lo=0.05, hi=3600.0,
-                  read_only=True),
-            Param("stuck_speed_fraction", float(stuck.speed_fraction), "stuck: |v| below this "
-                  "fraction of v_max ...", lo=0.0, hi=1.0, positive=True),
-            Param("stuck_window", float(stuck.window), "... for this long (s)", **pos),
-            Param("progress_window", 30.0, "status key no_progress: robots that came no "
-                  "PROGRESS_STEP closer to their goal for this long (sim s; e.g. jostled in a "
-                  "crowd, never slow enough to count as stuck); 0 = off", lo=0.0, hi=1e6),
-            Param("cmd_vel_stamped", False, "commands are TwistStamped (else Twist; with "
-                  "fleet: the master's command type)", read_only=True),
-            Param("odom_frame", "odom", "frame of odometry and goals (with fleet: the "
-                  "fleet's frames)", read_only=True),
-            Param("input_topic", "cmd_vel_nav", "the master planner's command, under /MASTER "
-                  "(with fleet: the fleet's planner output)", read_only=True),
-            Param("output_topic", "cmd_vel", "the master base's command, under /MASTER "
-                  "(with fleet: the master's cmd_vel topic)", read_only=True),
-            Param("status_topic", "/supervisor/status", "status topic", read_only=True),
-            Param("status_rate", 5.0, "status messages per second (node clock)", lo=0.0,
-                  hi=1000.0, positive=True, read_only=True),
-        ], self._on_param)
+        p = declare(self, supervisor_params(s, fleet), self._on_param)
         self.p = p
         self.master = p["master"]
         names = list(p["robots"]) or [self.master]
@@ -633,7 +655,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``supervisor`` executable: one SupervisorNode."""
     from apf_multi.nodes import run_main
 
-    return run_main(lambda: [SupervisorNode()], argv)
+    return run_main(lambda: [SupervisorNode()], argv, help_text)
 
 
 if __name__ == "__main__":

@@ -178,7 +178,7 @@ def test_launch_file_gives_planner_strategies_to_the_planners(tmp_path, monkeypa
     publishes ``cmd_vel`` itself and no supervisor node is started (a params file would
     silently carry a misspelt name, so the names are checked against the planner's)."""
     from apf_multi.core.families import generate, to_yaml
-    from apf_multi.nodes.planner import planner_params
+    from apf_multi.nodes.planner import head_params, planner_params
 
     _stand_ins(monkeypatch)
     path = tmp_path / "corridor.yaml"
@@ -190,8 +190,8 @@ def test_launch_file_gives_planner_strategies_to_the_planners(tmp_path, monkeypa
     nodes = module._nodes(context)
     planners = [n for n in nodes if n.kwargs["executable"] == "planner"]
     assert sorted(n.kwargs["executable"] for n in nodes) == ["planner", "planner", "sim"]
-    declared = {p.name for p in planner_params(None, None, "robot1")} | {
-        "scenario", "robot", "use_sim_time"}
+    declared = {p.name for p in [*head_params("robot1"), *planner_params(None, "robot1")]} | {
+        "use_sim_time"}
     for node in planners:
         params = node.kwargs["parameters"][0]
         assert params["strategy"] == "vortex_follow" and params["cmd_vel_topic"] == "cmd_vel"
