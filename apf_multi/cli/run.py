@@ -19,7 +19,8 @@ if TYPE_CHECKING:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", help="scenario YAML file")
+    p.add_argument("scenario", help="scenario YAML file (or a fleet file: its scenario, in "
+                   "the fleet frame; the fleet: section is the ROS nodes' wiring)")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--no-supervisor", dest="supervisor", action="store_false", default=None,
                        help="switch the master supervisor off")
@@ -37,14 +38,26 @@ def load_with_warnings(path: str) -> Scenario:
     import warnings
 
     from apf_multi.core.feasibility import ScenarioWarning
-    from apf_multi.core.scenario import load_scenario
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ScenarioWarning)
-        scenario = load_scenario(path)
+        scenario = _scenario_of(path)
     for message in scenario.warnings:
         print(f"apf-multi: warning: {one_line(f'{path}: {message}')}", file=sys.stderr)
     return scenario
+
+
+def _scenario_of(path: str) -> Scenario:
+    """A scenario file's scenario, or a fleet file's (a scenario plus a ``fleet:`` section:
+    README says so, and a fleet is tried headless before it drives robots)."""
+    from apf_multi.core.scenario import load_scenario, load_yaml_text, read_scenario_file
+
+    data = load_yaml_text(read_scenario_file(path), path)
+    if isinstance(data, dict) and "fleet" in data:
+        from apf_multi.fleet import load_fleet
+
+        return load_fleet(path).scenario
+    return load_scenario(path)
 
 
 def run(args: argparse.Namespace) -> int:

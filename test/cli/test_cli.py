@@ -129,3 +129,20 @@ def test_analyze_imports_numpy_without_huge_pages_and_leaves_the_environment() -
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, env={**env, "NUMPY_MADVISE_HUGEPAGE": "1"}).stdout.split()
     assert out == ["True", "1"]
+
+
+@pytest.mark.parametrize("fleet", ["diff_drive", "nav2"])
+def test_run_takes_a_fleet_file_and_runs_its_scenario(fleet: str, capsys) -> None:
+    """A fleet file is a scenario plus a fleet: section (README): `apf-multi run` runs its
+    scenario headless, the summary equal to the library's run of ``load_fleet(...).scenario``."""
+    import json
+
+    from apf_multi.core.runner import run
+    from apf_multi.fleet import load_fleet
+
+    path = PACKAGE.parent / "config" / "fleets" / f"{fleet}.yaml"
+    assert main(["run", str(path), "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    want = run(load_fleet(path).scenario).summary().to_dict()
+    got.pop("wall_time"), want.pop("wall_time")
+    assert got == want and got["scenario"] == fleet
