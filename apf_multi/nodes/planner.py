@@ -276,7 +276,8 @@ class PlannerNode(Managed, Rejections, Node):
         names = list(p["robots"]) or [self.robot]
         if self.robot not in names:
             raise ParameterError(f"{self.get_fully_qualified_name()}: robot {self.robot!r} "
-                                 f"is not in robots {names}")
+                                 f"is not in robots {names}; run it with -r __ns:=/NAME "
+                                 "or -p robot:=NAME")
         n, me = len(names), names.index(self.robot)
         radii = list(p["radii"]) or [p["radius"]] * n
         if len(radii) != n:
