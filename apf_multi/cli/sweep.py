@@ -20,8 +20,12 @@ if TYPE_CHECKING:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("family")
-    p.add_argument("--strategies", default="none,paper", help="comma-separated, or 'all'")
+    from apf_multi.core.families import FAMILIES
+    from apf_multi.sweep import strategy_names
+
+    p.add_argument("family", help="comma-separated, or 'all': " + ", ".join(FAMILIES))
+    p.add_argument("--strategies", default="none,paper",
+                   help="comma-separated, or 'all': " + ", ".join(strategy_names()))
     p.add_argument("--seeds", type=int, default=100)
     p.add_argument("--n", type=int, default=None, help="number of robots")
     p.add_argument("--workers", type=int, default=None,
