@@ -13,7 +13,9 @@
 #   waiting beside the door pushes the other against the far post. Robot 1 needs about 33 s
 #   to reach the door; from (120, 20) robot 2 needs about the same. They arrive together,
 #   each closes the door to the other, and attraction, wall and robot repulsions cancel for
-#   both: a local minimum of the joint field (speeds stay ~0 from t = 36 s on).
+#   both: a local minimum of the joint field (in case 2 without the supervisor: stuck from
+#   32.7 s and 35.9 s, both robots below 0.002 m/s from t = 50 s on; README's paper table has
+#   the commands).
 # - From (140, 20) (case 1) robot 2 arrives about 9 s after robot 1, which is already
 #   through the door: both arrive.
 # - With the supervisor the master never drops below v_min = 0.8 m/s while it is d_min or
@@ -63,4 +65,5 @@ supervisor:
   # strategy is changed (vortex_follow's boundary following relies on the governor).
 stuck:
   speed_fraction: 0.05  # stuck: |v| < 5 % of v_max ...
-  window: 5.0           # ... for 5 s, farther than d_min from the goal
+  window: 5.0           # ... for 5 s, while not at its goal (farther than goal_tolerance,
+                        # whatever the supervisor's d_min)
