@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -19,6 +20,8 @@ from apf_multi.fleet.fleetfile import parse_fleet_text
 REPO = Path(__file__).resolve().parents[2]
 FLEETS = REPO / "config" / "fleets"
 DIFF_DRIVE = FLEETS / "diff_drive.yaml"
+README_FLEET_MARKER = "<!-- fleet-file -->"
+"""README's fleet file block (section "Real robots: a fleet file") follows this marker."""
 
 
 def diff_drive_data() -> dict:
@@ -194,3 +197,28 @@ def test_a_plain_scenario_is_not_a_fleet():
     with pytest.raises(ScenarioError) as err:
         load_fleet(REPO / "config" / "case2.yaml")
     assert err.value.field == "fleet"
+
+
+def readme_fleet_block() -> str:
+    """The fenced YAML block after README's :data:`README_FLEET_MARKER`."""
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    at = text.find(README_FLEET_MARKER)
+    assert at >= 0, f"README.md has no {README_FLEET_MARKER} block"
+    block = re.match(r"\s*```yaml\n(.*?)```", text[at + len(README_FLEET_MARKER):], re.S)
+    assert block, f"no ```yaml block right after {README_FLEET_MARKER}"
+    return block.group(1)
+
+
+def test_readme_fleet_block_loads_and_is_diff_drive_yaml(tmp_path):
+    """README shows config/fleets/diff_drive.yaml with the two defaults it leaves out
+    written out: the block must load as a fleet file and hold the file's data."""
+    path = tmp_path / "diff_drive.yaml"
+    path.write_text(readme_fleet_block(), encoding="utf-8")
+    shown = load_fleet(path)  # not valid YAML / not a valid fleet: ScenarioError here
+    file = load_fleet(DIFF_DRIVE)
+    assert (shown.timeout, shown.unknown_neighbour) == (file.timeout, file.unknown_neighbour)
+    assert shown.robots == file.robots and shown.scenario.robots == file.scenario.robots
+    data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    expected = diff_drive_data()
+    expected["fleet"] = {**expected["fleet"], "timeout": 0.5, "unknown_neighbour": "stop"}
+    assert data == expected
