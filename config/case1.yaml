@@ -19,8 +19,10 @@
 # - From (140, 20) (case 1) robot 2 arrives about 9 s after robot 1, which is already
 #   through the door: both arrive.
 # - With the supervisor the master never drops below v_min = 0.8 m/s while it is d_min or
-#   farther from its goal; the field still steers it, so it circles at the door mouth, the
-#   circle carries it into the door, it passes, and robot 2 follows (the paper's fig. 11).
+#   farther from its goal (once it has reached v_min, 0.4 s after its start from rest;
+#   README's paper table has the command); the field still steers it, so it circles at the
+#   door mouth, the circle carries it into the door, it passes, and robot 2 follows (the
+#   paper's fig. 11).
 # The outcomes hold for every gain, the door width and v_min changed by 10 % either way
 # (test/core/test_paper_cases.py checks a sample of these).
 name: case1
