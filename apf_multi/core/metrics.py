@@ -8,7 +8,8 @@ The result is a typed :class:`RunSummary`; its :meth:`RunSummary.to_dict` is the
 Definitions:
 - ``reached``/``time_to_goal``: first sample within ``control.goal_tolerance`` of the goal;
 - ``path_length``: sum of distances between consecutive samples;
-- ``min_obstacle_clearance``: smallest disc-to-surface distance over the run (inf: none);
+- ``min_obstacle_clearance``: smallest disc-to-surface distance over the run (None, null in
+  JSON: no obstacle within any influence);
 - ``min_separation``: smallest disc-to-disc gap between two robots (negative: overlap);
 - ``collisions``: contacts that begin (robot-robot or robot-obstacle pairs going from a gap
   to an overlap), counted once per contact, not once per sample;
