@@ -127,3 +127,21 @@ def test_hostile_numbers_and_duplicate_keys(text, field, reason):
 def test_unsigned_exponents_are_numbers():
     s = parse_scenario_text("duration: 1e2\nrobots:\n  - {name: a, start: [0, 0], goal: [4, 0]}\n")
     assert s.duration == 100.0
+
+
+def test_every_yaml_block_in_readme_is_a_valid_scenario_or_fleet_file():
+    """README's YAML examples are files a user copies: each must load (a fleet file when it
+    has a fleet: section, else a scenario), so none can go stale unnoticed."""
+    import re
+
+    from apf_multi.fleet.fleetfile import parse_fleet_text
+
+    blocks = re.findall(r"```yaml\n(.*?)```", (REPO / "README.md").read_text("utf-8"), re.S)
+    assert len(blocks) >= 2, "README's scenario and fleet examples not found"
+    for i, text in enumerate(blocks):
+        data = yaml.safe_load(text)
+        source = f"README.md yaml block {i + 1}"
+        if isinstance(data, dict) and "fleet" in data:
+            parse_fleet_text(text, source)
+        else:
+            parse_scenario_text(text, source)
