@@ -56,7 +56,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser(argv)
     args, extra = parser.parse_known_args(argv)
     if extra and not getattr(args, "accepts_ros_args", False):
-        parser.error(f"unrecognized arguments: {' '.join(extra)}")
+        # the sub-command's parser: its usage line, not the top level's
+        commands = next(a for a in parser._actions
+                        if isinstance(a, argparse._SubParsersAction))
+        commands.choices[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     args.ros_args = extra
     func: Callable[[argparse.Namespace], int] = args.func
     try:

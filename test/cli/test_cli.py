@@ -32,7 +32,10 @@ def test_other_commands_refuse_unknown_arguments(capsys) -> None:
     with pytest.raises(SystemExit) as info:
         main(["run", "x.yaml", "--ros-args"])
     assert info.value.code == 2
-    assert "unrecognized arguments" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    # said by the sub-command, with its usage (not the top level's list of commands)
+    assert "apf-multi run: error: unrecognized arguments: --ros-args" in err, err
+    assert err.startswith("usage: apf-multi run "), err
 
 
 @pytest.mark.parametrize("folder", ["bag", "wire"])
