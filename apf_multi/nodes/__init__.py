@@ -216,6 +216,7 @@ def plain_arguments(argv: Sequence[str] | None, help_text: Callable[[str], str])
     """The arguments outside ``--ros-args``: ``-h``/``--help`` prints ``help_text(prog)``
     (exit status 0); anything else is one error line (2), since a node takes its settings as
     ROS parameters and must not start a run on a flag it does not know; none: None (go on).
+    ROS arguments rcl cannot parse (a missing --params-file) are one error line too (2).
     """
     from rclpy.utilities import remove_ros_args
 
@@ -223,8 +224,11 @@ def plain_arguments(argv: Sequence[str] | None, help_text: Callable[[str], str])
     prog = args[0].rsplit("/", 1)[-1] if args else "node"
     try:
         rest = remove_ros_args(args)[1:]
-    except Exception:  # a ROS argument rcl cannot parse: ros_session says which
-        return None
+    except Exception as exc:  # rclpy's RCLInvalidROSArgsError: say it before rcl_init would
+        # (which logs an [ERROR] line of its own besides)
+        reason = str(exc).split(", at ")[0].removeprefix("Failed to parse ROS arguments: ")
+        print(f"error: ROS arguments: {reason}", file=sys.stderr)
+        return 2
     if not rest:
         return None
     if any(a in HELP_FLAGS for a in rest):

@@ -68,3 +68,16 @@ def test_help_lists_every_parameter_the_nodes_declare(ros, tmp_path: Path) -> No
         assert len(listed) == len(set(listed)), (module, listed)
         assert set(listed) == declared[module], (
             module, set(listed) ^ declared[module])
+
+
+@pytest.mark.parametrize("module", EXECUTABLES)
+def test_ros_arguments_rcl_cannot_parse_are_one_line_and_exit_2(module: str,
+                                                                tmp_path: Path) -> None:
+    """A missing --params-file: our one line, before rcl_init (which logs an [ERROR] of its
+    own besides)."""
+    out = run(module, "--ros-args", "--params-file", str(tmp_path / "missing.yaml"),
+              cwd=tmp_path)
+    assert out.returncode == 2, (out.stdout, out.stderr)
+    lines = out.stderr.strip().splitlines()
+    assert lines == [lines[0]] and lines[0].startswith("error: ROS arguments: "), out.stderr
+    assert "missing.yaml" in lines[0] and "[ERROR]" not in out.stderr, out.stderr
