@@ -317,12 +317,18 @@ def test_empty_and_oversized_obstacle_arrays(ros, tmp_path, faults) -> None:
     t0 = time.monotonic()
     pub.publish(big)
     faults.inject()
-    assert ros.wait(lambda: pl.rejected["obstacles"] >= 2, 20), "20 000 markers were taken"
+    # both planners decode the 20k markers (in this one thread): the rate is measured once
+    # both have refused them, or the other one's decoding stalls the window
+    assert ros.wait(lambda: all(p.rejected["obstacles"] >= 2 for p in planners), 20), \
+        ("20 000 markers were taken", [p.rejected["obstacles"] for p in planners])
     assert pl.obstacles is known
-    n0, t0 = len(sent), time.monotonic()  # (decoding 20k markers in Python takes a while)
-    ros.spin_for(1.0)
+    n0, t0 = len(sent), time.monotonic()
+    ros.spin_for(2.0)
     rate = (len(sent) - n0) / (time.monotonic() - t0)
-    assert rate > 40, f"planners stalled: {rate:.1f} commands/s (2 x 20 Hz x rtf 4 expected)"
+    # the planners' control timers run on the wall clock (no use_sim_time): 2 x 20 Hz = 40/s
+    # nominal, and this process hosts the simulator at rtf 4 too; 3/4 of nominal allows for a
+    # loaded 2-core machine (a stalled planner gives ~0)
+    assert rate > 30, f"planners stalled: {rate:.1f} commands/s (2 x 20 Hz expected)"
     assert np.all(np.isfinite(sim.base.pose)) and sim.base.v.min() > 0.3
     faults.survive()
     faults.note = f"commands kept at {rate:.0f}/s (2 planners) with 20k markers"
