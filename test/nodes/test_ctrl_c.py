@@ -52,6 +52,14 @@ def _ctrl_c_twice(proc, gap: float, first: int = signal.SIGINT) -> int | None:
     return proc.wait(20)
 
 
+def _last_is_zero(ros, seen: list[tuple[float, float]]) -> bool:
+    """The node has exited: its zero, sent on the way out, is the last command here once it
+    has come (a fixed 0.5 s spin was a guess at when; on a loaded machine this process may
+    take longer to be scheduled). Nothing sends on the topic any more, so the last one
+    heard is the last one sent."""
+    return ros.wait(lambda: bool(seen) and seen[-1] == (0.0, 0.0), 10)
+
+
 def _assert_clean(proc, code: int | None) -> None:
     assert code == 0, proc.report()
     assert "Traceback" not in proc.stderr, proc.report()
@@ -93,9 +101,8 @@ def test_planner_sends_zero_and_exits_0(procs, ros, tmp_path, first, gap) -> Non
                      "-r", "__ns:=/solo"], _env(), "planner")
     assert ros.wait(lambda: sum(v > 0.1 for v, _ in seen) >= 5, 60), planner.report()
     code = _ctrl_c_twice(planner, gap, first)
-    ros.spin_for(0.5)
     _assert_clean(planner, code)
-    assert seen[-1] == (0.0, 0.0), seen[-5:]
+    assert _last_is_zero(ros, seen), seen[-5:]
 
 
 @pytest.mark.timeout(120)
@@ -110,9 +117,8 @@ def test_supervisor_sends_zero_and_exits_0(procs, ros, tmp_path) -> None:
                        _env(), "supervisor")
     assert ros.wait(lambda: sum(v > 0.1 for v, _ in seen) >= 5, 60), supervisor.report()
     code = _ctrl_c_twice(supervisor, 0.05)
-    ros.spin_for(0.5)
     _assert_clean(supervisor, code)
-    assert seen[-1] == (0.0, 0.0), seen[-5:]
+    assert _last_is_zero(ros, seen), seen[-5:]
 
 
 @pytest.mark.timeout(120)
