@@ -147,6 +147,7 @@ class Listener:
         self.executor.add_node(self.node)
         self.got: dict[str, list[tuple[float, bytes]]] = {t: [] for t in topics}
         self.lock = threading.Lock()
+        self.matched: dict[str, int] = {}  # key -> publishers matched (this reader's side)
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         for topic, cls in topics.items():
             self.subscribe(topic, cls, qos)
@@ -154,14 +155,32 @@ class Listener:
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
 
-    def subscribe(self, topic: str, cls: Any, qos: Any) -> None:
-        self.got.setdefault(topic, [])
+    def subscribe(self, topic: str, cls: Any, qos: Any, key: str | None = None) -> None:
+        """A raw subscription; what it receives is ``got[key]`` (``key`` default: topic)."""
+        from rclpy.event_handler import SubscriptionEventCallbacks
 
-        def on_message(data: bytes, topic: str = topic) -> None:
+        key = key or topic
+        self.got.setdefault(key, [])
+
+        def on_message(data: bytes, key: str = key) -> None:
             with self.lock:
-                self.got[topic].append((time.monotonic(), bytes(data)))
+                self.got[key].append((time.monotonic(), bytes(data)))
 
-        self.node.create_subscription(cls, topic, on_message, qos, raw=True)
+        def on_matched(info, key: str = key) -> None:
+            with self.lock:
+                self.matched[key] = info.current_count
+
+        self.node.create_subscription(cls, topic, on_message, qos, raw=True,
+                                      event_callbacks=SubscriptionEventCallbacks(
+                                          matched=on_matched))
+
+    def readers_matched(self, keys) -> bool:
+        """Each of these readers has matched a publisher on its own side of the connection.
+        A publisher's subscription count is only the other side: in Fast DDS a volatile
+        reader drops the samples that come before it has matched the writer, so a replay
+        that starts when it sees a subscriber can lose its first message."""
+        with self.lock:
+            return all(self.matched.get(k, 0) >= 1 for k in keys)
 
     def _spin(self) -> None:
         while self.running:
@@ -188,6 +207,23 @@ class Listener:
         self.node.destroy_node()
         self.executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown(context=self.context)
+
+
+GATE = "/obstacles"  # latched: a reader that joins late gets it anyway, so it can be the gate
+
+
+def wait_for_all(counted) -> list[str]:
+    """``--wait-for`` each counted topic and the gate."""
+    return [arg for topic in (*counted, GATE) for arg in ("--wait-for", topic)]
+
+
+def open_gate(listener: Listener, counted, latched, cls) -> None:
+    """Subscribe the gate once every counted reader has matched the replay's writers on its
+    own side: the replay (``--wait-for`` all of them and the gate) plays only when it sees
+    the gate's subscriber, i.e. when both sides of every counted topic have matched, so an
+    exact count cannot miss a first message to discovery."""
+    assert listener.wait(lambda: listener.readers_matched(counted), 30), listener.matched
+    listener.subscribe(GATE, cls, latched, key="gate")
 
 
 @pytest.fixture
@@ -222,14 +258,15 @@ def test_replay_publishes_the_recorded_bytes_at_the_recorded_rate(tmp_path, list
 
     steps = 60  # 2.95 s of recording
     recorded = write_bag(tmp_path / "bag", steps)
+    counted = (ODOM[0], ODOM[1], "/clock")
     listener = listener_factory({ODOM[0]: Odometry, ODOM[1]: Odometry, "/clock": Clock})
-    proc = start_replay(tmp_path / "bag", "--rate", "1.0", "--wait-for", ODOM[0],
-                        "--wait-for", ODOM[1], "--wait-for", "/clock")
-    children.append(proc)
-    assert listener.wait(lambda: listener.count(ODOM[0]) >= 1, 30), "no odometry replayed"
-    # a late joiner still gets the obstacles: they are re-published transient-local
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    proc = start_replay(tmp_path / "bag", "--rate", "1.0", *wait_for_all(counted))
+    children.append(proc)
+    open_gate(listener, counted, latched, MarkerArray)
+    assert listener.wait(lambda: listener.count(ODOM[0]) >= 1, 30), "no odometry replayed"
+    # a late joiner still gets the obstacles: they are re-published transient-local
     listener.subscribe("/obstacles", MarkerArray, latched)
     assert listener.wait(lambda: listener.count("/obstacles") == 1, 20), "no latched obstacles"
     assert listener.wait(lambda: all(listener.count(t) == steps for t in ODOM + ("/clock",)),
@@ -252,11 +289,16 @@ def test_rate_scales_playback(tmp_path, listener_factory, children):
 
     steps = 60
     write_bag(tmp_path / "bag", steps)
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from visualization_msgs.msg import MarkerArray
+
     listener = listener_factory({ODOM[0]: Odometry, ODOM[1]: Odometry})
     began = time.monotonic()
-    proc = start_replay(tmp_path / "bag", "--rate", "4", "--wait-for", ODOM[0],
-                        "--wait-for", ODOM[1], "--quiet")
+    proc = start_replay(tmp_path / "bag", "--rate", "4", *wait_for_all(ODOM), "--quiet")
     children.append(proc)
+    open_gate(listener, ODOM, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                         durability=DurabilityPolicy.TRANSIENT_LOCAL),
+              MarkerArray)
     assert listener.wait(lambda: listener.count(ODOM[1]) == steps, 30)
     proc.communicate(timeout=30)
     assert proc.returncode == 0
