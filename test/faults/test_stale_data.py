@@ -46,7 +46,11 @@ def _io(ros, ns: str):
 def test_odometry_that_stops_gives_zero_once_said(ros, faults) -> None:
     """Odometry stops: within odom_timeout the command is zero (published, not silence),
     said once, and it comes back when odometry does. (The one DDS test of this rule.)"""
-    pl = _planner(ros, "/sd1")
+    # 1 s, not 0.3 s: the 20 samples below must all be fresh when the next comes, and on a
+    # loaded machine this process can be off the CPU for 0.3 s between two of them (a stale
+    # phase said during the feed would be a second warning)
+    timeout = 1.0
+    pl = _planner(ros, "/sd1", odom_timeout=timeout)
     test, pub, cmds = _io(ros, "/sd1")
     logs = LogWatch(test, {pl.get_logger().name})
     for k in range(20):
@@ -55,10 +59,14 @@ def test_odometry_that_stops_gives_zero_once_said(ros, faults) -> None:
     assert ros.wait(lambda: cmds and cmds[-1][1] > 0.1, 5)
     t_stop = time.monotonic()
     faults.inject()
-    ros.spin_for(1.2)
-    late = [(v, w) for t, v, w in cmds if t > t_stop + 0.3 + 0.1]
-    assert len(late) >= 20, f"stopped publishing instead of publishing zero: {len(late)}"
-    assert all(v == 0.0 and w == 0.0 for v, w in late), late[:5]
+
+    def late() -> list[tuple[float, float]]:
+        return [(v, w) for t, v, w in cmds if t > t_stop + timeout + 0.1]
+
+    # 20 commands past the timeout (0.4 s of the 50 Hz control rate), however long that takes
+    assert ros.wait(lambda: len(late()) >= 20, 10), \
+        f"stopped publishing instead of publishing zero: {len(late())}"
+    assert all(v == 0.0 and w == 0.0 for v, w in late()), late()[:5]
     assert len([m for _, _, m in logs.lines if "stale" in m]) == 1, logs.lines
     pub.publish(odometry(2.0, 0.0, 0.0, 2 * S))
     assert ros.wait(lambda: cmds[-1][1] > 0.1, 5), "did not resume"

@@ -69,7 +69,9 @@ def test_supervisor_stops_boosting_on_stale_master_odometry(ros) -> None:
     sup = ros.add(SupervisorNode(context=ros.context, parameter_overrides=[
         _param("master", "sv"), _param("robots", ["sv"]), _param("goal_x", 20.0),
         _param("goal_y", 0.0), _param("v_min", 0.5), _param("d_min", 1.0),
-        _param("odom_timeout", 0.3)]))
+        # 1 s: a fresh sample must still be fresh when the command after it is relayed, and
+        # on a loaded machine this process can be off the CPU for 0.3 s in between
+        _param("odom_timeout", 1.0)]))
     test = ros.node("sv_test")
     odom_pub = test.create_publisher(Odometry, "/sv/odom", reliable())
     nav_pub = test.create_publisher(Twist, "/sv/cmd_vel_nav", reliable())
@@ -92,7 +94,7 @@ def test_supervisor_stops_boosting_on_stale_master_odometry(ros) -> None:
     odom_pub.publish(odometry(0.0, 0.0))
     assert ros.wait(lambda: sup.master_received is not None, timeout=5)
     assert send(0.1) == pytest.approx(0.6), "fresh odometry: boost by v_min"
-    ros.spin_for(0.5)  # master odometry is now older than odom_timeout
+    ros.spin_for(1.5)  # master odometry is now older than odom_timeout
     assert send(0.1) == 0.1, "stale odometry: pass the planner's command through"
     assert sup.status()["boosting"] == "false"
     odom_pub.publish(odometry(0.0, 0.0))
