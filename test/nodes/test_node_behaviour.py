@@ -325,6 +325,8 @@ def test_fleet_planner_wiring_frames_stamps_and_rate(ros, tmp_path) -> None:
                              reliable(100))
     assert ros.wait(lambda: all(p.get_subscription_count() for p in pubs.values()), 10)
     frames = {1: f"{tag}1/odom", 2: f"{tag}2/odom", 3: f"{tag}3/odom"}
+    topic3 = f"/{tag}3/diff_drive_controller/odom"
+    refused_at: list[float] = []  # wall time this thread first saw robot3's odometry refused
 
     def feed(seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -333,6 +335,8 @@ def test_fleet_planner_wiring_frames_stamps_and_rate(ros, tmp_path) -> None:
             for i, pub in pubs.items():  # each base at its odom origin
                 pub.publish(odometry(0.0, 0.0, 0.0, stamp, frame=frames[i]))
             ros.spin_for(0.05)
+            if not refused_at and pl.rejected[topic3] > 0:
+                refused_at.append(time.time())
 
     feed(1.0)
     assert cmds and cmds[-1][2] > 0.05, cmds[-3:]  # robot2 heads -y in map, its goal
@@ -341,13 +345,22 @@ def test_fleet_planner_wiring_frames_stamps_and_rate(ros, tmp_path) -> None:
     n0 = len(cmds)
     t0 = time.time()
     feed(1.0)
-    late = [c for c in cmds[n0:] if c[0] > t0 + 0.3]
+    assert pl.rejected[topic3] > 0 and refused_at
+    # 0.3 s from when the refusal had happened (not from t0: on a loaded machine the first
+    # wrong-frame sample can be taken a while after t0, and the commands before it drive)
+    late = [c for c in cmds[n0:] if c[0] > refused_at[0] + 0.3]
     assert late and all(c[2] == 0.0 and c[3] == 0.0 for c in late), late[:3]
-    assert pl.rejected[f"/{tag}3/diff_drive_controller/odom"] > 0
     assert [m for m in logs if "expected 'fw3/odom'" in m], logs
     assert len([m for m in logs if "unknown neighbours" in m and "fw3" in m]) == 1, logs
-    rate = len([c for c in cmds if c[0] > t0]) / (time.time() - t0)
-    assert 14 < rate < 26, f"{rate:.1f} commands/s, not one per 20 Hz tick"
+    since = [c for c in cmds if c[0] > t0]
+    rate = len(since) / (time.time() - t0)
+    # one per tick: never more than 20/s, and 50 ms between most consecutive stamps (the
+    # node's clock at each tick). Not a lower bound on the count: a tick this process is
+    # too loaded to run on time is skipped (rcl timers do not catch up), 0.3 s off the CPU
+    # is 6 of 20
+    gap = float(np.median(np.diff([c[1] for c in since])))
+    assert rate < 26 and gap == pytest.approx(0.05, rel=0.1), \
+        f"{rate:.1f} commands/s, median stamp gap {gap * 1e3:.1f} ms: not one per 20 Hz tick"
     frames[3] = f"{tag}3/odom"
     feed(1.0)
     assert cmds[-1][2] > 0.05, "did not resume with the configured frame"
