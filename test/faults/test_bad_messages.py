@@ -355,14 +355,17 @@ def test_cmd_vel_flood_at_1khz(ros, tmp_path, faults) -> None:
 
     timer = test.create_timer(0.01, fire)
     n0, k0, t0 = sim.cmd_count[1], sim.k, time.monotonic()
-    ros.spin_for(2.0)
+    # 2000 messages, however long they take (2 s at 1 kHz): a timer tick this loaded process
+    # misses is skipped, not made up, so a fixed 2 s window held 1500 only if it was on the
+    # CPU for 3/4 of it
+    assert ros.wait(lambda: count[0] >= 2000, 20), count[0]
     test.destroy_timer(timer)
     wall = time.monotonic() - t0
     got = int(sim.cmd_count[1] - n0)
     rtf = (sim.k - k0) * sim.dt / wall
     faults.inject(count[0])
     faults.lost = max(0, count[0] - got)  # flood messages beyond the history depth
-    assert count[0] >= 1500, count[0]
+    assert count[0] / wall >= 500, f"not a flood: {count[0] / wall:.0f}/s"
     assert rtf > 2.0, f"simulator slowed to real-time factor {rtf:.2f} (asked 4)"
     assert got > count[0] // 4, (got, count[0])
     assert np.all(np.isfinite(sim.base.pose)) and not sim.finished
