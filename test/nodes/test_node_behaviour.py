@@ -260,7 +260,10 @@ def test_twist_stamped_lockstep(ros, tmp_path) -> None:
                              lambda m: cmd_stamps.append(stamp_to_ns(m.header.stamp)),
                              reliable(1000))
     assert ros.wait(lambda: sim.finished, timeout=30), sim.k
-    ros.spin_for(0.2)
+    # the answer to the last sample comes after the simulator has finished: wait for it (a
+    # fixed 0.2 s spin was a guess), then compare exactly
+    ros.wait(lambda: len(odom_stamps) == sim.k + 1 and len(cmd_stamps) == len(odom_stamps),
+             10)
     types = dict(test.get_topic_names_and_types())
     assert types["/ts/cmd_vel"] == ["geometry_msgs/msg/TwistStamped"]
     assert sim.summary(False).to_dict()["robots"]["ts"]["reached"]
