@@ -418,7 +418,10 @@ def test_simulator_publishes_what_a_fleet_would(procs, tmp_path, example) -> Non
             fleet=path, planners=False, supervisor=False, record=False, exit_when_done=False,
             cmd_timeout=0.0, real_time_factor=2.0)], dict(os.environ), "sim")
         assert ros.wait(lambda: all(len(v) >= 5 for v in odom.values()), 60), sim.report()
-        assert all(pub.get_subscription_count() > 0 for pub in commands)
+        # this side's writers match the simulator's readers on their own discovery message,
+        # which can come after its odometry has: wait for them too
+        assert ros.wait(lambda: all(pub.get_subscription_count() > 0 for pub in commands),
+                        10), [pub.get_subscription_count() for pub in commands]
         ros.spin_for(0.3)
     finally:
         ros.close()
