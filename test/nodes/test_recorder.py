@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 import yaml
 from mcap.reader import make_reader
-from nodes_util import REPO, python_module
+from nodes_util import REPO, python_module, reliable
 
 from apf_multi.bag import messages as msgs
 from apf_multi.bag.repair import repair_bag, scan_bag
@@ -178,7 +178,7 @@ def test_follows_the_publishers_types_and_qos(ros, other_context, scenario: Path
     context, nodes = other_context
     pub = Node("publisher", context=context)
     nodes.append(pub)
-    cmd = pub.create_publisher(TwistStamped, "/r2/cmd_vel", 10)
+    cmd = pub.create_publisher(TwistStamped, "/r2/cmd_vel", reliable(100))  # 20 in a burst
     clock = pub.create_publisher(Clock, "/clock", QoSProfile(
         depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
     assert ros.wait(lambda: cmd.get_subscription_count() >= 1
@@ -316,7 +316,9 @@ def test_signal_closes_the_bag(ros, procs, scenario: Path, tmp_path: Path, sig) 
 
     bag = tmp_path / "bag"
     rec = start_recorder(procs, scenario, bag)
-    pub = ros.node("publisher").create_publisher(Odometry, "/r1/odom", 10)
+    # depth 200: the 100 below go out in a burst to another process, and a keep-last-10
+    # writer drops the oldest of them, acknowledged or not, if the recorder is slow to ack
+    pub = ros.node("publisher").create_publisher(Odometry, "/r1/odom", reliable(200))
     assert ros.wait(lambda: pub.get_subscription_count() >= 1, 30.0), rec.report()
     probe = Odometry()
     probe.pose.pose.position.x = -1.0
