@@ -74,24 +74,32 @@ def test_the_process_speaks_the_controllers_topics_and_frames(ros, procs, tmp_pa
     assert (odom[-1].header.frame_id, odom[-1].child_frame_id) == ("ddb/odom", "ddb/base_link")
     assert odom[-1].pose.pose.position.x == 0.0
 
-    def command(v: float, age: float) -> None:
+    def command(v: float, age: float) -> float:
         msg = TwistStamped()
-        stamp = node.get_clock().now().nanoseconds - int(age * NS)
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, NS)
+        now = node.get_clock().now().nanoseconds
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now - int(age * NS), NS)
         msg.twist.linear.x = v
         pub.publish(msg)
+        return now / NS
 
+    fresh = []
     for _ in range(20):  # 20 fresh commands at ~20 Hz (a count, not a time: a slow loop
-        command(0.4, 0.0)  # under load sends fewer in 1 s, and each is still fresh)
+        fresh.append(command(0.4, 0.0))  # under load sends fewer in 1 s, each still fresh)
         ros.spin_for(0.05)
     assert ros.wait(lambda: odom[-1].twist.twist.linear.x == 0.4, 2)
     for _ in range(10):  # 0.6 s old: ignored; the base brakes 0.5 s after the last good one
         command(1.0, 0.6)
         ros.spin_for(0.05)
-    ros.spin_for(0.5)
-    assert odom[-1].twist.twist.linear.x == 0.0, "did not brake after cmd_vel_timeout"
+    assert ros.wait(lambda: odom[-1].twist.twist.linear.x == 0.0, 5), \
+        "did not brake after cmd_vel_timeout"
     x = odom[-1].pose.pose.position.x
-    assert 0.3 < x < 0.7, x
+    # 0.4 m/s from the first fresh command to 0.5 s after the last (their stamps), however
+    # long the loop took: on a loaded machine it takes longer than 20 x 0.05 s, and the old
+    # fixed bound (x < 0.7, for 1 s + 0.5 s) failed with the base right. The stale ones,
+    # applied, would add 1 m/s for 0.5 s; the first fresh one may be lost to the matching
+    # (-0.02 m), the base integrates at 50 Hz (0.008 m a step); measured |x - want| < 0.001
+    want = 0.4 * (fresh[-1] - fresh[0] + 0.5)
+    assert abs(x - want) < 0.05, (x, want)
 
     def reported() -> dict:
         try:
