@@ -96,10 +96,11 @@ def test_the_process_speaks_the_controllers_topics_and_frames(ros, procs, tmp_pa
     # 0.4 m/s from the first fresh command to 0.5 s after the last (their stamps), however
     # long the loop took: on a loaded machine it takes longer than 20 x 0.05 s, and the old
     # fixed bound (x < 0.7, for 1 s + 0.5 s) failed with the base right. The stale ones,
-    # applied, would add 1 m/s for 0.5 s; the first fresh one may be lost to the matching
-    # (-0.02 m), the base integrates at 50 Hz (0.008 m a step); measured |x - want| < 0.001
+    # applied, would add 1 m/s for 0.5 s (+0.5 m), braking at once -0.2 m; the first fresh
+    # ones may be lost to the matching (-0.02 m each), the base integrates at 50 Hz (0.008 m
+    # a step); measured |x - want| < 0.001
     want = 0.4 * (fresh[-1] - fresh[0] + 0.5)
-    assert abs(x - want) < 0.05, (x, want)
+    assert want - 0.1 < x < want + 0.05, (x, want)
 
     def reported() -> dict:
         try:
