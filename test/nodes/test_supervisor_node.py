@@ -17,6 +17,12 @@ S = 1_000_000_000
 FLEET = "config/fleets/diff_drive.yaml"
 
 
+# the boost needs every robot's odometry fresh when the command after it is relayed: the
+# fleet's 0.5 s timeout would fail a check here whenever this process is off the CPU for
+# 0.45 s between the two (a loaded machine), so the tests that expect a boost allow 2 s
+FRESH = 2.0
+
+
 def _fleet():
     from pathlib import Path
 
@@ -78,10 +84,13 @@ class Rig:
 
 
 def test_fleet_wiring_boosts_and_restamps_with_the_node_clock(ros) -> None:
+    from rclpy.parameter import Parameter
+
     from apf_multi.nodes.supervisor import SupervisorNode
 
     fleet = _fleet()
-    sup = ros.add(SupervisorNode(context=ros.context, fleet=fleet))
+    sup = ros.add(SupervisorNode(context=ros.context, fleet=fleet, parameter_overrides=[
+        Parameter("odom_timeout", value=FRESH)]))
     assert (sup.input_topic, sup.output_topic) == ("/robot1/cmd_vel_nav",
                                                   "/robot1/diff_drive_controller/cmd_vel")
     rig = Rig(ros, sup, fleet)
@@ -140,7 +149,10 @@ def test_localization_and_mocap_pose_sources(ros, example) -> None:
     from apf_multi.nodes.supervisor import SupervisorNode
 
     fleet = load_fleet(Path(__file__).resolve().parents[2] / f"config/fleets/{example}.yaml")
-    sup = ros.add(SupervisorNode(context=ros.context, fleet=fleet, node_name=f"sup_{example}"))
+    from rclpy.parameter import Parameter
+
+    sup = ros.add(SupervisorNode(context=ros.context, fleet=fleet, node_name=f"sup_{example}",
+                                 parameter_overrides=[Parameter("odom_timeout", value=FRESH)]))
     node = ros.node(f"rig_{example}")
     odom = {n: node.create_publisher(Odometry, fleet.robot(n).odom_topic, reliable())
             for n in fleet.names}
