@@ -179,6 +179,22 @@ def _graph(ros, tmp_path, name: str, record: bool = False):
     return sim, planners, sup, rec, (m, b), sent
 
 
+def _mark(sim) -> tuple[float, np.ndarray]:
+    return sim.sim_time, sim.base.pose[:, 0].copy()
+
+
+def _drove_on(sim, since: tuple[float, np.ndarray]) -> None:
+    """Since ``since``, each robot has covered at least half the distance full speed would in
+    +x (towards its goal), not one reading of v > 0.3: at rtf 4 the simulator's watchdog
+    (0.5 sim s = 0.125 wall s) brakes a robot for a moment whenever a command is late, as it
+    is on a loaded machine, and a reading then fails with the behaviour right."""
+    t0, x0 = since
+    seconds = sim.sim_time - t0
+    moved = sim.base.pose[:, 0] - x0
+    assert seconds > 2.0 and np.all(moved > 0.5 * seconds * sim.base.limits.v_max), \
+        (f"moved {moved} m in {seconds:.2f} sim s", sim.base.v)
+
+
 def _throttled(logs: LogWatch) -> dict[tuple[str, str], list[float]]:
     by: dict[tuple[str, str], list[float]] = defaultdict(list)
     for t, node, text in logs.lines:
@@ -221,6 +237,7 @@ def test_bad_messages_over_dds_never_reach_a_robot_or_a_bag(ros, tmp_path, fault
                                                 else reliable(1000))
     assert ros.wait(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 10)
     before = {k: dict(n.rejected) for k, n in (("sim", sim), ("sup", sup))}
+    since = _mark(sim)
     n_sent = 0
     for kind, (_cls, topics) in targets.items():
         base, paths = kinds[kind]
@@ -249,7 +266,7 @@ def test_bad_messages_over_dds_never_reach_a_robot_or_a_bag(ros, tmp_path, fault
         assert np.all(np.isfinite(pl.pose)) and np.all(np.isfinite(pl.goal))
     assert np.all(np.isfinite(sup.goals))
     # the robots still drive towards the scenario's goals (+x), not to a bogus one
-    assert sim.base.v.min() > 0.3, sim.base.v
+    _drove_on(sim, since)
     # rejected where used, and each kind of rejection said at most once a second
     assert sum(sim.rejected.values()) > sum(before["sim"].values())
     assert any("goal_pose" in k for k in planners[0].rejected)
@@ -323,13 +340,15 @@ def test_empty_and_oversized_obstacle_arrays(ros, tmp_path, faults) -> None:
         ("20 000 markers were taken", [p.rejected["obstacles"] for p in planners])
     assert pl.obstacles is known
     n0, t0 = len(sent), time.monotonic()
+    since = _mark(sim)
     ros.spin_for(2.0)
     rate = (len(sent) - n0) / (time.monotonic() - t0)
     # the planners' control timers run on the wall clock (no use_sim_time): 2 x 20 Hz = 40/s
     # nominal, and this process hosts the simulator at rtf 4 too; 3/4 of nominal allows for a
     # loaded 2-core machine (a stalled planner gives ~0)
     assert rate > 30, f"planners stalled: {rate:.1f} commands/s (2 x 20 Hz expected)"
-    assert np.all(np.isfinite(sim.base.pose)) and sim.base.v.min() > 0.3
+    assert np.all(np.isfinite(sim.base.pose))
+    _drove_on(sim, since)
     faults.survive()
     faults.note = f"commands kept at {rate:.0f}/s (2 planners) with 20k markers"
 
