@@ -193,7 +193,16 @@ def _scenario_run(hosts: Hosts, procs, tmp_path: Path, faults) -> None:
     assert _wait(lambda: now() > t_cut + 4.0, 20), "simulator stalled"
     stopped = speed("na", t_cut + 1.2)
     assert stopped and all(v == 0.0 for v in stopped), f"robot na drove on blind: {stopped}"
-    assert min(speed("nb", t_cut + 1.2)) > 0.5, "the other robot stopped too"
+    # the other robot drives on: at least half the distance full speed (1 m/s) would cover
+    # over the window, from its odometry's speeds and sim-time stamps (not min(v) > 0.5: at
+    # rtf 2 the simulator's watchdog brakes it for a moment when one of its commands is
+    # 0.25 wall s late, as on a loaded machine)
+    drove = [(t, v) for t, v in _samples(log).get("nb", []) if t >= t_cut + 1.2]
+    span = drove[-1][0] - drove[0][0]
+    covered = sum(v * (b[0] - t) for (t, v), b in zip(drove, drove[1:], strict=False))
+    assert span > 2.0 and covered > 0.5 * span, \
+        (f"the other robot stopped too: {covered:.2f} m in {span:.2f} sim s",
+         [v for _, v in drove][-10:])
     hosts.cut("a", up=True)
     t_up = now()
     assert _wait(lambda: speed("na", t_up)[-1:] > [0.5], 60), \
