@@ -48,11 +48,17 @@ def test_watchdog_stops_a_robot_without_commands(ros, tmp_path) -> None:
     assert ros.wait(lambda: bool(samples) and samples[-1][0] >= 4.5, timeout=20), samples[-3:]
     t, x, v = (np.array(c) for c in zip(*samples, strict=True))
     assert v[(t > 1.0) & (t < 2.0)].min() == pytest.approx(1.0), "never drove"
-    # last command at t < 2.0; stale after 0.5 s; a_max = 2 m/s^2 brings 1 m/s to 0 in 0.5 s
-    rest = t >= 3.2
+    # last command sent at t < 2.0; it arrives at the step the simulator has reached then
+    # (2.0 here; a step or two later on a loaded machine, when the simulator's timer comes
+    # before the command in the queue): the watchdog counts from that arrival
+    arrived = float(sim.cmd_time[0])
+    assert 1.9 <= arrived <= 2.3, arrived
+    # stale 0.5 s after it; a_max = 2 m/s^2 brings 1 m/s to 0 in 0.5 s; + 0.2 s (4 steps)
+    rest = t >= arrived + 1.2
     assert np.all(v[rest] == 0.0), f"still moving after the watchdog: {v[rest][:5]}"
     assert np.ptp(x[rest]) == 0.0
-    assert np.all(v[(t >= 2.0) & (t <= 2.45)] == pytest.approx(1.0)), "stopped too early"
+    assert np.all(v[(t >= 2.0) & (t <= arrived + 0.45)] == pytest.approx(1.0)), \
+        "stopped too early"
     assert not sim.finished
 
 
