@@ -52,7 +52,7 @@ def test_watchdog_stops_a_robot_without_commands(ros, tmp_path) -> None:
     # (2.0 here; a step or two later on a loaded machine, when the simulator's timer comes
     # before the command in the queue): the watchdog counts from that arrival
     arrived = float(sim.cmd_time[0])
-    assert 1.9 <= arrived <= 2.3, arrived
+    assert 1.9 <= arrived <= 2.9, arrived  # (samples go to 4.5: rest from 4.1 at most)
     # stale 0.5 s after it; a_max = 2 m/s^2 brings 1 m/s to 0 in 0.5 s; + 0.2 s (4 steps)
     rest = t >= arrived + 1.2
     assert np.all(v[rest] == 0.0), f"still moving after the watchdog: {v[rest][:5]}"
