@@ -48,11 +48,17 @@ def test_watchdog_stops_a_robot_without_commands(ros, tmp_path) -> None:
     assert ros.wait(lambda: bool(samples) and samples[-1][0] >= 4.5, timeout=20), samples[-3:]
     t, x, v = (np.array(c) for c in zip(*samples, strict=True))
     assert v[(t > 1.0) & (t < 2.0)].min() == pytest.approx(1.0), "never drove"
-    # last command at t < 2.0; stale after 0.5 s; a_max = 2 m/s^2 brings 1 m/s to 0 in 0.5 s
-    rest = t >= 3.2
+    # last command sent at t < 2.0; it arrives at the step the simulator has reached then
+    # (2.0 here; a step or two later on a loaded machine, when the simulator's timer comes
+    # before the command in the queue): the watchdog counts from that arrival
+    arrived = float(sim.cmd_time[0])
+    assert 1.9 <= arrived <= 2.9, arrived  # (samples go to 4.5: rest from 4.1 at most)
+    # stale 0.5 s after it; a_max = 2 m/s^2 brings 1 m/s to 0 in 0.5 s; + 0.2 s (4 steps)
+    rest = t >= arrived + 1.2
     assert np.all(v[rest] == 0.0), f"still moving after the watchdog: {v[rest][:5]}"
     assert np.ptp(x[rest]) == 0.0
-    assert np.all(v[(t >= 2.0) & (t <= 2.45)] == pytest.approx(1.0)), "stopped too early"
+    assert np.all(v[(t >= 2.0) & (t <= arrived + 0.45)] == pytest.approx(1.0)), \
+        "stopped too early"
     assert not sim.finished
 
 
@@ -69,7 +75,9 @@ def test_supervisor_stops_boosting_on_stale_master_odometry(ros) -> None:
     sup = ros.add(SupervisorNode(context=ros.context, parameter_overrides=[
         _param("master", "sv"), _param("robots", ["sv"]), _param("goal_x", 20.0),
         _param("goal_y", 0.0), _param("v_min", 0.5), _param("d_min", 1.0),
-        _param("odom_timeout", 0.3)]))
+        # 1 s: a fresh sample must still be fresh when the command after it is relayed, and
+        # on a loaded machine this process can be off the CPU for 0.3 s in between
+        _param("odom_timeout", 1.0)]))
     test = ros.node("sv_test")
     odom_pub = test.create_publisher(Odometry, "/sv/odom", reliable())
     nav_pub = test.create_publisher(Twist, "/sv/cmd_vel_nav", reliable())
@@ -92,7 +100,7 @@ def test_supervisor_stops_boosting_on_stale_master_odometry(ros) -> None:
     odom_pub.publish(odometry(0.0, 0.0))
     assert ros.wait(lambda: sup.master_received is not None, timeout=5)
     assert send(0.1) == pytest.approx(0.6), "fresh odometry: boost by v_min"
-    ros.spin_for(0.5)  # master odometry is now older than odom_timeout
+    ros.spin_for(1.5)  # master odometry is now older than odom_timeout
     assert send(0.1) == 0.1, "stale odometry: pass the planner's command through"
     assert sup.status()["boosting"] == "false"
     odom_pub.publish(odometry(0.0, 0.0))
@@ -258,7 +266,10 @@ def test_twist_stamped_lockstep(ros, tmp_path) -> None:
                              lambda m: cmd_stamps.append(stamp_to_ns(m.header.stamp)),
                              reliable(1000))
     assert ros.wait(lambda: sim.finished, timeout=30), sim.k
-    ros.spin_for(0.2)
+    # the answer to the last sample comes after the simulator has finished: wait for it (a
+    # fixed 0.2 s spin was a guess), then compare exactly
+    ros.wait(lambda: len(odom_stamps) == sim.k + 1 and len(cmd_stamps) == len(odom_stamps),
+             10)
     types = dict(test.get_topic_names_and_types())
     assert types["/ts/cmd_vel"] == ["geometry_msgs/msg/TwistStamped"]
     assert sim.summary(False).to_dict()["robots"]["ts"]["reached"]
@@ -323,6 +334,8 @@ def test_fleet_planner_wiring_frames_stamps_and_rate(ros, tmp_path) -> None:
                              reliable(100))
     assert ros.wait(lambda: all(p.get_subscription_count() for p in pubs.values()), 10)
     frames = {1: f"{tag}1/odom", 2: f"{tag}2/odom", 3: f"{tag}3/odom"}
+    topic3 = f"/{tag}3/diff_drive_controller/odom"
+    refused_at: list[float] = []  # wall time this thread first saw robot3's odometry refused
 
     def feed(seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -331,6 +344,8 @@ def test_fleet_planner_wiring_frames_stamps_and_rate(ros, tmp_path) -> None:
             for i, pub in pubs.items():  # each base at its odom origin
                 pub.publish(odometry(0.0, 0.0, 0.0, stamp, frame=frames[i]))
             ros.spin_for(0.05)
+            if not refused_at and pl.rejected[topic3] > 0:
+                refused_at.append(time.time())
 
     feed(1.0)
     assert cmds and cmds[-1][2] > 0.05, cmds[-3:]  # robot2 heads -y in map, its goal
@@ -339,13 +354,22 @@ def test_fleet_planner_wiring_frames_stamps_and_rate(ros, tmp_path) -> None:
     n0 = len(cmds)
     t0 = time.time()
     feed(1.0)
-    late = [c for c in cmds[n0:] if c[0] > t0 + 0.3]
+    assert pl.rejected[topic3] > 0 and refused_at
+    # 0.3 s from when the refusal had happened (not from t0: on a loaded machine the first
+    # wrong-frame sample can be taken a while after t0, and the commands before it drive)
+    late = [c for c in cmds[n0:] if c[0] > refused_at[0] + 0.3]
     assert late and all(c[2] == 0.0 and c[3] == 0.0 for c in late), late[:3]
-    assert pl.rejected[f"/{tag}3/diff_drive_controller/odom"] > 0
     assert [m for m in logs if "expected 'fw3/odom'" in m], logs
     assert len([m for m in logs if "unknown neighbours" in m and "fw3" in m]) == 1, logs
-    rate = len([c for c in cmds if c[0] > t0]) / (time.time() - t0)
-    assert 14 < rate < 26, f"{rate:.1f} commands/s, not one per 20 Hz tick"
+    since = [c for c in cmds if c[0] > t0]
+    rate = len(since) / (time.time() - t0)
+    # one per tick: never more than 20/s, and 50 ms between most consecutive stamps (the
+    # node's clock at each tick). Not a lower bound on the count: a tick this process is
+    # too loaded to run on time is skipped (rcl timers do not catch up), 0.3 s off the CPU
+    # is 6 of 20
+    gap = float(np.median(np.diff([c[1] for c in since])))
+    assert rate < 26 and gap == pytest.approx(0.05, rel=0.1), \
+        f"{rate:.1f} commands/s, median stamp gap {gap * 1e3:.1f} ms: not one per 20 Hz tick"
     frames[3] = f"{tag}3/odom"
     feed(1.0)
     assert cmds[-1][2] > 0.05, "did not resume with the configured frame"
