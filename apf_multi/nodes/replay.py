@@ -15,8 +15,10 @@ recorded rate (the bag's receive times) scaled by ``--rate``.
   receive times before every message whose time advanced. Subscribers use
   ``use_sim_time:=true`` to follow it.
 * ``--wait-for TOPIC`` (repeatable): before playing, wait until each of these topics has a
-  subscriber (at most ``--wait-timeout`` seconds, then play anyway), so that nothing a
-  known listener wants is lost to discovery. Latched topics need no waiting.
+  subscriber (at most ``--wait-timeout`` seconds, then play anyway), then :data:`SETTLE`
+  seconds more, so that nothing a known listener wants is lost to discovery (the
+  publisher sees the match first; a reliable volatile subscriber gets only what is sent
+  after its own side has matched too). Latched topics need no waiting.
 * Ctrl-C / SIGTERM (once or twice) stop playback cleanly (exit status 0, no traceback);
   each replayed Twist/TwistStamped topic then gets one zero command, so a robot that obeyed
   the replayed ``cmd_vel`` stops. A bag that cannot be read exits with status 2 and one
@@ -40,6 +42,9 @@ from apf_multi.wire.names import OBSTACLES_TOPIC as OBSTACLES
 
 DEPTH = 100
 EXIT_BAD_INPUT = 2
+SETTLE = 0.5
+"""Wall seconds between every ``--wait-for`` topic's match and the first message (the
+simulator's ``startup_settle``)."""
 
 
 def _qos(topic: str, offered: list[Any]) -> Any:
@@ -165,6 +170,8 @@ def _play(node: Any, source: Any, conns: list[Any], args: ReplayOptions,
                                     args.wait_timeout, stop)
     if missing:
         say(f"no subscriber on {', '.join(missing)} after {args.wait_timeout:g} s; playing")
+    elif args.wait_for:
+        stop.wait(SETTLE)  # the subscribers' side of the match
 
     sent = 0
     first_log: int | None = None

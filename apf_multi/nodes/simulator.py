@@ -93,8 +93,9 @@ PARAMS = [
           "subscribe to every robot's odometry before the first sample (a recorder in its "
           "own process would miss the first samples otherwise)", read_only=True,
           type_="string_array"),
-    Param("startup_settle", 0.25, "wall seconds between 'every planner matched' and the "
-          "first sample (lets both ends of each connection finish matching)", lo=0.0,
+    Param("startup_settle", 0.5, "wall seconds between 'every planner matched' and the "
+          "first sample (lets both ends of each connection finish matching: a publisher "
+          "sees the match before its subscriber does)", lo=0.0,
           hi=60.0, read_only=True),
     Param("cmd_timeout", 0.5, "a robot with no command for this long (sim s) stops; 0 = "
           "never", lo=0.0, hi=3600.0),

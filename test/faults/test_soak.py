@@ -29,7 +29,11 @@ import numpy as np
 import pytest
 
 WALL = 1200.0  # wall s the run may take: its checks are in sim time (~740 s at load 9-12)
-pytestmark = [pytest.mark.ros, pytest.mark.soak, pytest.mark.timeout(WALL + 60)]
+# isolated (a pytest process of its own): the memory measured is this run's, not what the
+# hundreds of tests before it left in the process (in the full suite's process CI measured
+# +0.46-0.47 MB/sim-min, near MARGIN, against -0.00 alone)
+pytestmark = [pytest.mark.ros, pytest.mark.soak, pytest.mark.timeout(WALL + 60),
+              pytest.mark.isolated]
 
 N = 20
 STEP = 0.1
