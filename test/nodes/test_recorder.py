@@ -386,6 +386,9 @@ while not os.path.exists(sys.argv[2]):
     time.sleep(0.05)
 print("publishing", flush=True)
 log = {t: [] for t, *_ in plan}  # publish wall time of seq k at index k
+# each message's line goes out before it is published ("TOPIC K NS"): the log is complete
+# even if this process must be killed (a writer may block on a SIGKILLed peer's port)
+out = open(sys.argv[1], "w", buffering=1)
 start = time.monotonic()
 tick = 0
 try:
@@ -406,14 +409,27 @@ try:
             else:
                 msg.clock.nanosec = k
             log[topic].append(time.time_ns())
+            out.write(f"{topic} {k} {log[topic][-1]}\n")
             pub.publish(msg)
         tick += 1
 except KeyboardInterrupt:
     pass
-with open(sys.argv[1], "w") as fh:
-    json.dump(log, fh)
+out.close()
 print("done", flush=True)
 """
+
+
+def published_log(path: Path) -> dict[str, list[int]]:
+    """The publisher's log: per topic, the wall time (ns) at which seq k was published."""
+    log: dict[str, list[int]] = {}
+    for line in path.read_text().splitlines():
+        parts = line.split()
+        if len(parts) != 3:  # a line cut by a kill
+            continue
+        topic, k, t = parts[0], int(parts[1]), int(parts[2])
+        assert k == len(log.setdefault(topic, [])), (topic, k)
+        log[topic].append(t)
+    return log
 
 
 def seq_of(msgtype: str, msg) -> int:
@@ -429,7 +445,7 @@ def test_sigkill_then_repair_recovers_99_percent(procs, scenario: Path,
     from rosbags.highlevel import AnyReader
 
     bag = tmp_path / "bag"
-    log_file = tmp_path / "published.json"
+    log_file = tmp_path / "published.txt"
     rec = start_recorder(procs, scenario, bag)
     go = tmp_path / "go"
     pub = procs([sys.executable, "-c", PUBLISHER, str(log_file), str(go)], env=child_env(),
@@ -448,8 +464,15 @@ def test_sigkill_then_repair_recovers_99_percent(procs, scenario: Path,
     os.kill(rec.popen.pid, signal.SIGKILL)
     assert rec.wait(10.0) == -signal.SIGKILL
     os.killpg(pub.popen.pid, signal.SIGINT)
-    assert pub.wait(20.0) == 0, pub.report()
-    published = json.loads(log_file.read_text())
+    if pub.wait(20.0) is None:
+        # not what is tested (the recorder's bag is): a Fast DDS writer may block for a while
+        # on the SIGKILLed reader's shared-memory port (README, "SIGKILLed peers"); its log
+        # is written line by line before each publish, so nothing of it is lost
+        os.killpg(pub.popen.pid, signal.SIGKILL)
+        print("\nthe publisher did not end within 20 s of Ctrl-C: killed (its log is whole)")
+    else:
+        assert pub.popen.returncode == 0, pub.report()
+    published = published_log(log_file)
 
     with pytest.raises(Exception), AnyReader([bag]) as reader:  # noqa: B017 - killed: no summary
         list(reader.messages())
