@@ -27,6 +27,7 @@ from collections import deque
 
 import numpy as np
 import pytest
+from numpy.lib.array_utils import byte_bounds
 
 WALL = 1200.0  # wall s the run may take: its checks are in sim time (~740 s at load 9-12)
 # isolated (a pytest process of its own): the memory measured is this run's, not what the
@@ -124,8 +125,12 @@ def _resident_mb(arrays) -> float:
     page = os.sysconf("SC_PAGE_SIZE")
     pages = []
     for a in arrays:
-        start = a.ctypes.data // page * page
-        n = (a.ctypes.data + a.nbytes - start + page - 1) // page
+        # the bytes the array spans, not nbytes: a broadcast view (the trace's NaN v_nav of
+        # a run without a navigation command) spans one element however large its shape,
+        # and [data, data + nbytes) then runs into unmapped memory (mincore: ENOMEM)
+        low, high = byte_bounds(a)
+        start = low // page * page
+        n = (high - start + page - 1) // page
         vec = (ctypes.c_ubyte * n)()
         if libc.mincore(ctypes.c_void_p(start), ctypes.c_size_t(n * page), vec) != 0:
             raise OSError(ctypes.get_errno(), "mincore failed")
