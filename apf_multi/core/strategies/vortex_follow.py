@@ -9,14 +9,20 @@
 3. Boundary following, Bug-style, for a robot near an obstacle that has not come
    ``follow_progress`` m closer to its goal for ``follow_window`` s (stuck, or circling
    under the boost). While it follows, its attraction is replaced by a pull of the same
-   size along the nearest obstacle's boundary that holds half the obstacle influence
+   size along the boundary of the wall it follows that holds half the obstacle influence
    distance of clearance (turning out as the clearance shrinks, in by up to
    ``atan(1 / follow_vortex)`` as it grows), the obstacles repel it only within that half,
-   and the master's boost pauses. It leaves once it is ``follow_leave`` m closer to its
+   and the master's boost pauses. The followed wall is kept: it is the nearest obstacle
+   whose tangent on the robot's side does not point back (more than 90 degrees) against
+   the robot's way at the previous step, so a follower that crosses a channel's middle
+   does not take the opposite wall, whose tangent points the other way, and circle (a
+   wall kept past a nearer one gets a pure along-the-wall pull); the way resets when a
+   follow starts and at each turn. It leaves once it is ``follow_leave`` m closer to its
    goal than it ever was (Bug2's leave rule), or where the straight way toward the goal
    opens, free for the influence distance plus a diameter, to a point that much closer
-   (TangentBug's): then it drives through the opening with the obstacles repelling only
-   within half a radius (the probes found room for its disc) for that length.
+   (TangentBug's), or where that way is clear all the way to the goal: then it drives
+   through the opening with the obstacles repelling only within half a radius (the
+   probes found room for its disc) for that length.
 
    Which way: the side whose tangent points toward the goal (the goal's side), so robot 2
    of the paper's case 2 slides toward the door, not away. If that side is wrong (a long
@@ -93,6 +99,7 @@ class VortexFollow(Strategy[VortexFollowParams]):
         self.parked = np.zeros(n, dtype=bool)
         self.closest = np.full(n, np.inf)  # the closest each robot ever came to its goal
         self.pass_left = np.zeros(n)  # > 0: m left to drive through an opening
+        self.way = np.zeros(n, dtype=complex)  # a follower's way at its last step (0: none)
         self.follows = 0  # times some robot started following
         self.turns = 0  # times a follower turned back
         self.pose = np.asarray(fleet.goals, dtype=float)[:, :2]  # replaced in before_plan
@@ -118,10 +125,16 @@ class VortexFollow(Strategy[VortexFollowParams]):
     def _reach(self) -> float:
         return float(self.gains.rho0_obstacle)
 
-    def _boundary(self, rows: np.ndarray, pose: FloatArray) -> tuple[np.ndarray, np.ndarray,
-                                                                      np.ndarray]:
+    def _boundary(self, rows: np.ndarray, pose: FloatArray, along: ComplexArray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For robots ``rows``: is an obstacle within the influence distance, the outward
-        unit normal of the nearest one (complex) and its clearance (m)."""
+        unit normal of the nearest one (complex) and its clearance (m).
+
+        With ``along`` (each row's way at the step before, complex, 0: none) the nearest
+        obstacle whose boundary on the row's side does not point back (its tangent more
+        than 90 degrees from that way), if there is one: a follower in a channel keeps the
+        wall it follows rather than taking the opposite wall, whose tangent on its side
+        points the other way (crossing the channel's middle would reverse it)."""
         normal = np.zeros(len(rows), dtype=complex)
         clearance = np.full(len(rows), np.inf)
         if not len(rows) or not self.obstacles.count:
@@ -129,13 +142,27 @@ class VortexFollow(Strategy[VortexFollowParams]):
         near = obstacle_pairs(pose[rows, :2], self.fleet.radii[rows], self.obstacles,
                               self._reach())
         if len(near.robot):
-            order = np.lexsort((near.clearance, near.robot))  # nearest first per robot
+            back = np.zeros(len(near.robot), dtype=bool)
+            if along is not None:
+                tangent = (1j * self.side[rows[near.robot]]
+                           * (near.normal[:, 0] + 1j * near.normal[:, 1]))
+                back = (np.conj(tangent) * along[near.robot]).real < 0.0
+                kept = np.zeros(len(rows), dtype=bool)
+                kept[near.robot[~back]] = True
+                back &= kept[near.robot]  # a row with only such obstacles keeps them
+            # nearest first per robot, the ones pointing back last
+            order = np.lexsort((near.clearance, back, near.robot))
             robot = near.robot[order]
             first = np.ones(len(robot), dtype=bool)
             first[1:] = robot[1:] != robot[:-1]
             pick = order[first]
             normal[near.robot[pick]] = near.normal[pick, 0] + 1j * near.normal[pick, 1]
             clearance[near.robot[pick]] = near.clearance[pick]
+            if along is not None:  # a wall kept past a nearer one: held, not turned from
+                nearest = np.full(len(rows), np.inf)
+                np.minimum.at(nearest, near.robot, near.clearance)
+                skipped = nearest[near.robot[pick]] < near.clearance[pick]
+                clearance[near.robot[pick[skipped]]] = 0.5 * self._reach()
         return np.isfinite(clearance), normal, clearance
 
     def _way_clear(self, rows: np.ndarray, pose: FloatArray, distance: FloatArray
@@ -184,7 +211,9 @@ class VortexFollow(Strategy[VortexFollowParams]):
             rows = np.flatnonzero(following & ~done)
             clear, seen = self._way_clear(rows, pose, distance)
             reach = distance[rows] - seen + 2.0 * self.fleet.radii[rows]
-            opening = clear & (reach < self.leave_at[rows])
+            # (or the goal itself is in sight: within a diameter plus the leave distance of
+            # the goal no point of the way is that much closer, yet the way is open)
+            opening = clear & ((reach < self.leave_at[rows]) | (seen >= distance[rows]))
             done[rows[opening]] = True
             # through the opening: the walls repel only within half a radius (the probes
             # found room for the disc) for the probed length plus a diameter
@@ -205,6 +234,7 @@ class VortexFollow(Strategy[VortexFollowParams]):
                                                  2.0 * self.leg_length[turn],
                                                  self.leg_length[turn] + self.leg[turn])
                 self.leg[turn] = 0.0
+                self.way[turn] = 0.0
                 self.leg_progress.restart(turn, t, -self.leg)
                 self.turns += int(turn.sum())
         candidates = np.flatnonzero(~self.following & ~self.parked & (distance > p.d_min)
@@ -224,6 +254,7 @@ class VortexFollow(Strategy[VortexFollowParams]):
         # circled before it followed does not leave on the near side of its circle)
         self.leave_at[start] = self.closest[start] - p.follow_leave
         self.leg[start] = 0.0
+        self.way[start] = 0.0
         # the first leg: three times the goal distance (the scale of a detour round what
         # stands between), but at least follow_distance; a robot that left through an
         # opening without getting closer keeps the legs it had
@@ -245,8 +276,9 @@ class VortexFollow(Strategy[VortexFollowParams]):
             extra[moving] += 1j * self.params.robot_vortex * push
         rows = np.flatnonzero(self.following)
         if len(rows):
-            near, normal, clearance = self._boundary(rows, self.pose)
+            near, normal, clearance = self._boundary(rows, self.pose, self.way[rows])
             rows, normal, clearance = rows[near], normal[near], clearance[near]
+            self.way[self.following] = 0.0
             if len(rows):
                 # the follower's attraction is replaced by a pull of the attraction's size
                 # along the boundary that holds half the influence distance of clearance,
@@ -256,7 +288,8 @@ class VortexFollow(Strategy[VortexFollowParams]):
                 xy = pos[rows]
                 attraction = k_att * ((goals[:, 0] - xy[:, 0]) + 1j * (goals[:, 1] - xy[:, 1]))
                 walls, held = self._parts().walls, self._parts().held
-                extra[rows] += (np.abs(attraction) * self._way(normal, clearance, rows)
+                self.way[rows] = self._way(normal, clearance, rows)
+                extra[rows] += (np.abs(attraction) * self.way[rows]
                                 - attraction
                                 - field_force(xy, xy, radii[rows], self.obstacles, walls)
                                 + field_force(xy, xy, radii[rows], self.obstacles, held))
