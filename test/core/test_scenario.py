@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from yaml_edit import mutated
 
 from apf_multi.core.scenario import (
     ScenarioError,
@@ -25,15 +26,7 @@ def case2_data() -> dict:
 
 
 def mutate(path: list, value, delete: bool = False) -> dict:
-    data = case2_data()
-    node = data
-    for key in path[:-1]:
-        node = node[key]
-    if delete:
-        del node[path[-1]]
-    else:
-        node[path[-1]] = value
-    return data
+    return mutated(case2_data(), path, value, delete)
 
 
 BAD = {

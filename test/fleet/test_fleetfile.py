@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from yaml_edit import mutated
 
 from apf_multi.core import strategies
 from apf_multi.core.runner import run
@@ -29,15 +30,7 @@ def diff_drive_data() -> dict:
 
 
 def mutate(path: list, value, delete: bool = False) -> dict:
-    data = diff_drive_data()
-    node = data
-    for key in path[:-1]:
-        node = node[key]
-    if delete:
-        del node[path[-1]]
-    else:
-        node[path[-1]] = value
-    return data
+    return mutated(diff_drive_data(), path, value, delete)
 
 
 def test_diff_drive_is_the_fleet_of_issue_9():
