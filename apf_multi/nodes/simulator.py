@@ -22,7 +22,9 @@ Stepping:
   any command received after sample k went out), then steps at once. After
   ``lockstep_timeout`` wall seconds it steps anyway and says which robots did not answer;
   every ``lockstep_resend`` seconds before that it publishes the sample again (a message
-  lost on a connection still matching). The order of one step is the headless runner's, so
+  lost on a connection still matching), and then waits for a Twist robot's answer to each
+  copy it sent (up to ``lockstep_resend`` more), so that no copy is taken for the next
+  sample's answer. The order of one step is the headless runner's, so
   a lockstep run reproduces it.
 
 With ``publish_scan`` it also publishes a simulated sensor_msgs/LaserScan per robot on
@@ -205,6 +207,12 @@ class SimulatorNode(Rejections, Node):
         self.cmd_time = np.zeros(n)  # sim time each robot's last command arrived
         self.stale = np.zeros(n, dtype=bool)  # watchdog has stopped this robot
         self.answered = np.zeros(n, dtype=bool)
+        # lockstep, per robot: copies of the current sample's odometry sent to it (1 + its
+        # resends) and Twist answers heard (a planner answers each copy it gets; an
+        # unstamped copy of an answer must not be taken for the next sample's)
+        self.copies_sent = np.ones(n, dtype=np.int64)
+        self.answers_heard = np.zeros(n, dtype=np.int64)
+        self.unstamped = np.array([not r.stamped for r in self.robots], dtype=bool)
         self.cmd_count = np.zeros(n, dtype=np.int64)  # valid commands received per robot
         self.started = False
         self.finished = False
@@ -374,13 +382,28 @@ class SimulatorNode(Rejections, Node):
         if self.stale[i]:
             self.stale[i] = False
             self.get_logger().info(f"{self.names[i]}: commands again")
-        if not (self.lockstep and self.started) or self.finished or self.answered[i]:
+        if not (self.lockstep and self.started) or self.finished:
             return
         if stamp is not None and stamp != self.k * self.dt_ns:
             return  # answers another sample
+        if stamp is None:
+            self.answers_heard[i] += 1
+        elif self.answered[i]:
+            return
         self.answered[i] = True
-        if self.answered.all():
-            self._advance()
+        self._step_if_answered()
+
+    def _step_if_answered(self) -> None:
+        """Lockstep: step once every robot has answered the sample, and every Twist robot
+        the sample was sent to again has sent its copies too (one per copy it got), or
+        ``lockstep_resend`` has passed since the last resend (a copy of the odometry lost
+        as well): a copy that came after the step would be taken for the next answer."""
+        if not self.answered.all():
+            return
+        copies_due = self.unstamped & (self.answers_heard < self.copies_sent)
+        if copies_due.any() and time.monotonic() - self._resent_at < self.lockstep_resend:
+            return
+        self._advance()
 
     def _on_goal(self, i: int, msg) -> None:
         try:
@@ -413,6 +436,8 @@ class SimulatorNode(Rejections, Node):
                                    f"{', '.join(missing)}; stepping without them "
                                    f"({self.lockstep_timeouts} so far)")
             self._advance()
+        elif self.answered.all():
+            self._step_if_answered()  # waiting only for copies of answers given
         elif self.lockstep_resend > 0 and now - self._resent_at >= self.lockstep_resend:
             self._resend()
 
@@ -425,9 +450,11 @@ class SimulatorNode(Rejections, Node):
         (:meth:`apf_multi.fleet.planner.PlannerLogic.on_odometry`: nothing computed twice),
         or answers without the neighbours' samples it still misses (they are not sent again);
         the robots that answered get no odometry again, so they send no copy that could be
-        taken for the next sample's answer."""
+        taken for the next sample's answer. A Twist robot's answer that was only slow then
+        comes twice; the step waits for the copy (:meth:`_step_if_answered`)."""
         missing = np.flatnonzero(~self.answered)
         self.lockstep_resends += 1
+        self.copies_sent[missing] += 1
         self._resent_at = time.monotonic()
         self._warn("lockstep resend", (
             f"lockstep: no answer to t = {self.k * self.dt:.3f} s from "
@@ -459,6 +486,8 @@ class SimulatorNode(Rejections, Node):
         self._publish_state()
         self._sample_wall = self._resent_at = time.monotonic()
         self.answered[:] = False
+        self.copies_sent[:] = 1
+        self.answers_heard[:] = 0
         self._check_end()
 
     def _publish_state(self, odometry_of: np.ndarray | None = None) -> None:

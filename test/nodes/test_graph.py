@@ -454,6 +454,54 @@ def _ns(stamp) -> int:
 
 
 @pytest.mark.timeout(120)
+def test_a_slow_twist_answer_and_its_copy_are_one_answer(tmp_path) -> None:
+    """A Twist answer that was only slow: the simulator has sent the sample again before the
+    answer came, so the planner sends it twice (once per copy of the odometry). Both answer
+    that sample; the step waits for the copy, so the copy is not taken for the next
+    sample's answer (unstamped, nothing else tells them apart)."""
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from nodes_util import write_scenario
+    from rclpy.parameter import Parameter
+
+    from apf_multi.nodes.simulator import SimulatorNode
+
+    path = write_scenario(tmp_path, "slow", goal=(4.0, 0.0), duration=20.0)
+    ros = Ros()
+    try:
+        planner = ros.node("slow_planner")  # a planner whose first answer is late
+        pub = planner.create_publisher(Twist, "/slow/cmd_vel", reliable())
+        stamps: list[int] = []
+        planner.create_subscription(Odometry, "/slow/odom",
+                                    lambda m: stamps.append(_ns(m.header.stamp)), reliable(100))
+        sim = ros.add(SimulatorNode(context=ros.context, parameter_overrides=[
+            Parameter("scenario", value=str(path)), Parameter("real_time_factor", value=0.0),
+            Parameter("startup_timeout", value=10.0), Parameter("lockstep_timeout", value=20.0),
+            Parameter("lockstep_resend", value=0.5), Parameter("exit_when_done", value=False)]))
+
+        def answer(v: float) -> None:
+            msg = Twist()
+            msg.linear.x = v
+            pub.publish(msg)
+
+        # sample 0 and, after lockstep_resend without an answer, its copy
+        assert ros.wait(lambda: len(stamps) >= 2, timeout=30), stamps
+        assert stamps[:2] == [0, 0] and sim.k == 0
+        answer(0.1)  # the slow original ...
+        answer(0.1)  # ... and the answer to the copy
+        assert ros.wait(lambda: any(s > 0 for s in stamps), timeout=10), stamps
+        assert sim.k == 1
+        ros.spin_for(0.2)
+        assert sim.k == 1, "stepped on without an answer to sample 1 (took the copy for it)"
+        answer(0.3)
+        assert ros.wait(lambda: sim.k >= 2, timeout=10)
+        v_cmd = sim.trace().v_cmd[:2, 0].tolist()
+    finally:
+        ros.close()
+    assert sim.lockstep_resends == 1 and sim.lockstep_timeouts == 0
+    assert v_cmd == [0.1, 0.3], v_cmd  # the copy's 0.1 would have been sample 1's
+
+
 def test_lockstep_resends_a_sample_whose_answer_was_lost(tmp_path) -> None:
     """The CI failure of 2026-12-18: the planner answers the first sample before the node
     it publishes to has matched, so the answer is lost and lockstep waited for it until
