@@ -46,6 +46,7 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     chosen = None if argv is None else _chosen(argv)
     for name, help_line in COMMANDS.items():
         p = sub.add_parser(name, help=help_line)
+        p.set_defaults(parser=p)  # its own usage line for what it refuses
         if argv is None or name == chosen:
             importlib.import_module(f"apf_multi.cli.{name}").add_arguments(p)
     return parser
@@ -56,10 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser(argv)
     args, extra = parser.parse_known_args(argv)
     if extra and not getattr(args, "accepts_ros_args", False):
-        # the sub-command's parser: its usage line, not the top level's
-        commands = next(a for a in parser._actions
-                        if isinstance(a, argparse._SubParsersAction))
-        commands.choices[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
+        args.parser.error(f"unrecognized arguments: {' '.join(extra)}")
     args.ros_args = extra
     func: Callable[[argparse.Namespace], int] = args.func
     try:

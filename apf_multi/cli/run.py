@@ -38,26 +38,14 @@ def load_with_warnings(path: str) -> Scenario:
     import warnings
 
     from apf_multi.core.feasibility import ScenarioWarning
+    from apf_multi.fleet.fleetfile import load_scenario_or_fleet
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ScenarioWarning)
-        scenario = _scenario_of(path)
+        scenario = load_scenario_or_fleet(path)
     for message in scenario.warnings:
         print(f"apf-multi: warning: {one_line(f'{path}: {message}')}", file=sys.stderr)
     return scenario
-
-
-def _scenario_of(path: str) -> Scenario:
-    """A scenario file's scenario, or a fleet file's (a scenario plus a ``fleet:`` section:
-    README says so, and a fleet is tried headless before it drives robots)."""
-    from apf_multi.core.scenario import load_scenario, load_yaml_text, read_scenario_file
-
-    data = load_yaml_text(read_scenario_file(path), path)
-    if isinstance(data, dict) and "fleet" in data:
-        from apf_multi.fleet import load_fleet
-
-        return load_fleet(path).scenario
-    return load_scenario(path)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -184,6 +184,19 @@ def load_fleet(path: str | Path) -> FleetConfig:
     return replace(fleet, scenario=with_feasibility_warnings(fleet.scenario, str(path)))
 
 
+def load_scenario_or_fleet(path: str | Path) -> Scenario:
+    """A scenario file's scenario, or a fleet file's (a scenario plus a ``fleet:``
+    section), the file read and parsed once; with its load-time warnings."""
+    source, stem = str(path), Path(path).stem
+    text = read_scenario_file(path)
+    data = load_yaml_text(text, source)
+    if isinstance(data, dict) and "fleet" in data:
+        scenario = parse_fleet(data, source, text=text, default_name=stem).scenario
+    else:
+        scenario = parse_scenario(data, source, text=text, default_name=stem)
+    return with_feasibility_warnings(scenario, source)
+
+
 def parse_fleet_text(text: str, source: str = "<fleet>", default_name: str = "fleet"
                      ) -> FleetConfig:
     """A fleet from YAML text (the scenario's safe loader: no tags, no duplicate keys)."""

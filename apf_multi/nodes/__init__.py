@@ -19,7 +19,7 @@ import sys
 import threading
 import time
 from collections import Counter
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 
 WARN_PERIOD = 5.0
@@ -205,11 +205,15 @@ def halt(nodes: Sequence[Any], timeout: float = HALT_ACK_TIMEOUT) -> int:
 HELP_FLAGS = ("-h", "--help")
 
 
-def usage(prog: str, summary: str, parameters: str) -> str:
-    """The ``-h`` text of a node executable: synopsis, what it does, its parameters."""
+def usage(prog: str, summary: str, parameters: Iterable[Any]) -> str:
+    """The ``-h`` text of a node executable: synopsis, what it does, its parameters
+    (:class:`~apf_multi.nodes.params.Param`, one line each)."""
+    from apf_multi.nodes.params import parameter_help
+
     return (f"usage: {prog} [-h] [--ros-args [-p NAME:=VALUE ...] [--params-file FILE] "
             f"[-r FROM:=TO ...]]\n\n{summary}\n\nparameters (-p NAME:=VALUE or a "
-            f"--params-file; `ros2 param describe` gives the same):\n{parameters}")
+            f"--params-file; `ros2 param describe` gives the same):\n"
+            f"{parameter_help(parameters)}")
 
 
 def plain_arguments(argv: Sequence[str] | None, help_text: Callable[[str], str]) -> int | None:

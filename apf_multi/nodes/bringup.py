@@ -65,7 +65,7 @@ from apf_multi.nodes.graph import (
     node_specs,
     simulator_parameters,
 )
-from apf_multi.nodes.params import Param, declare, load_scenario_param, parameter_help
+from apf_multi.nodes.params import Param, declare, load_scenario_param
 
 __all__ = ["BRINGUP_PARAMS", "build", "escape_roles", "help_text", "host", "main",
            "neighbour_radius"]
@@ -234,7 +234,7 @@ def help_text(prog: str) -> str:
     return usage(prog, "The whole graph in one process: the simulator, a planner per robot, "
                  "the master's supervisor and the recorder (each can be left out), run to "
                  "the end of the scenario; the summary JSON on stdout.",
-                 parameter_help(BRINGUP_PARAMS))
+                 BRINGUP_PARAMS)
 
 
 def _escape_state(nodes: dict[str, Any], sim) -> tuple[int, bool]:

@@ -84,7 +84,6 @@ from apf_multi.nodes.params import (
     declare,
     fleet_and_scenario,
     names_check,
-    parameter_help,
     ros_name,
 )
 from apf_multi.nodes.qos import QosWatch, profile
@@ -132,7 +131,7 @@ def help_text(prog: str) -> str:
                  "obstacles in, cmd_vel out. Run one per robot in its namespace "
                  "(-r __ns:=/NAME); defaults below are without a scenario or fleet file, "
                  "which give their own.",
-                 parameter_help([*head_params("NAME"), *planner_params(None, "NAME")]))
+                 [*head_params("NAME"), *planner_params(None, "NAME")])
 
 
 def planner_params(scenario, robot: str, fleet: FleetConfig | None = None) -> list[Param]:

@@ -74,7 +74,7 @@ from apf_multi.bag.writer import (
 )
 from apf_multi.errors import BagError, UsageError
 from apf_multi.nodes.conversions import message_class
-from apf_multi.nodes.params import Param, declare, parameter_help
+from apf_multi.nodes.params import Param, declare
 from apf_multi.wire import names as msgs
 
 LATCHED_TOPICS = msgs.LATCHED_TOPICS
@@ -179,7 +179,7 @@ def help_text(prog: str) -> str:
 
     return usage(prog, "Records a run's topics into a rosbag2 MCAP bag as they arrive (a "
                  "scenario, a fleet file or a list of topics says which); Ctrl-C closes it.",
-                 parameter_help([*recorder_params(), supervisor_param(False)]))
+                 [*recorder_params(), supervisor_param(False)])
 
 
 class RecorderNode(Node):

@@ -70,7 +70,6 @@ from apf_multi.nodes.params import (
     declare,
     fleet_and_scenario,
     names_check,
-    parameter_help,
     ros_name,
 )
 from apf_multi.nodes.qos import QosWatch
@@ -166,7 +165,7 @@ def help_text(prog: str) -> str:
                  "between the master's planner (input_topic) and its base (output_topic), "
                  "and the fleet's status. Defaults below are without a scenario or fleet "
                  "file, which give their own.",
-                 parameter_help([*HEAD_PARAMS, *supervisor_params(None, None)]))
+                 [*HEAD_PARAMS, *supervisor_params(None, None)])
 
 
 class SupervisorNode(Managed, Rejections, Node):
