@@ -5,7 +5,10 @@ from __future__ import annotations
 import math
 import os
 import sys
+import time
 from pathlib import Path
+
+import numpy as np
 
 TWO_ROBOTS = """\
 name: {name}
@@ -107,3 +110,21 @@ class LogWatch:
 
     def matching(self, text: str) -> list[tuple[float, str, str]]:
         return [line for line in self.lines if text in line[2]]
+
+
+def mark(sim) -> tuple[float, float, np.ndarray]:
+    """Where a run is now, for :func:`drove_on`: wall time, sim time, the robots' x."""
+    return time.monotonic(), sim.sim_time, sim.base.pose[:, 0].copy()
+
+
+def drove_on(sim, since: tuple[float, float, np.ndarray], seconds: float | None = None
+             ) -> None:
+    """Since ``since`` (:func:`mark`) each robot has covered in +x (towards its goal) at
+    least half what full speed would in ``seconds`` (default: the sim time since), not one
+    reading of v: on a loaded machine a late command has the simulator's watchdog brake a
+    robot for a moment, and a reading then fails with the behaviour right."""
+    _, t0, x0 = since
+    seconds = sim.sim_time - t0 if seconds is None else seconds
+    moved = sim.base.pose[:, 0] - x0
+    assert np.all(moved > 0.5 * seconds * sim.base.limits.v_max), \
+        (f"moved {moved} m in {seconds:.2f} sim s", sim.base.v)

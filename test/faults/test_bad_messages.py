@@ -16,7 +16,7 @@ from collections import defaultdict
 
 import numpy as np
 import pytest
-from faults_util import LogWatch, two_robots
+from faults_util import LogWatch, drove_on, mark, two_robots
 from nodes_util import reliable
 
 pytestmark = pytest.mark.ros
@@ -179,20 +179,11 @@ def _graph(ros, tmp_path, name: str, record: bool = False):
     return sim, planners, sup, rec, (m, b), sent
 
 
-def _mark(sim) -> tuple[float, np.ndarray]:
-    return sim.sim_time, sim.base.pose[:, 0].copy()
-
-
-def _drove_on(sim, since: tuple[float, np.ndarray]) -> None:
-    """Since ``since``, each robot has covered at least half the distance full speed would in
-    +x (towards its goal), not one reading of v > 0.3: at rtf 4 the simulator's watchdog
-    (0.5 sim s = 0.125 wall s) brakes a robot for a moment whenever a command is late, as it
-    is on a loaded machine, and a reading then fails with the behaviour right."""
-    t0, x0 = since
-    seconds = sim.sim_time - t0
-    moved = sim.base.pose[:, 0] - x0
-    assert seconds > 2.0 and np.all(moved > 0.5 * seconds * sim.base.limits.v_max), \
-        (f"moved {moved} m in {seconds:.2f} sim s", sim.base.v)
+def _drove_on(sim, since: tuple[float, float, np.ndarray]) -> None:
+    """Over more than 2 sim s since ``since``, the robots drove on (:func:`drove_on`: at rtf
+    4 the watchdog brakes for 0.125 wall s whenever a command is late)."""
+    assert sim.sim_time - since[1] > 2.0, (sim.sim_time, since[1])
+    drove_on(sim, since)
 
 
 def _throttled(logs: LogWatch) -> dict[tuple[str, str], list[float]]:
@@ -237,7 +228,7 @@ def test_bad_messages_over_dds_never_reach_a_robot_or_a_bag(ros, tmp_path, fault
                                                 else reliable(1000))
     assert ros.wait(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 10)
     before = {k: dict(n.rejected) for k, n in (("sim", sim), ("sup", sup))}
-    since = _mark(sim)
+    since = mark(sim)
     n_sent = 0
     for kind, (_cls, topics) in targets.items():
         base, paths = kinds[kind]
@@ -340,7 +331,7 @@ def test_empty_and_oversized_obstacle_arrays(ros, tmp_path, faults) -> None:
         ("20 000 markers were taken", [p.rejected["obstacles"] for p in planners])
     assert pl.obstacles is known
     n0, t0 = len(sent), time.monotonic()
-    since = _mark(sim)
+    since = mark(sim)
     ros.spin_for(2.0)
     rate = (len(sent) - n0) / (time.monotonic() - t0)
     # the planners' control timers run on the wall clock (no use_sim_time): 2 x 20 Hz = 40/s

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 import pytest
-from faults_util import LogWatch, child_env, module_cmd, ros_args, two_robots
+from faults_util import LogWatch, child_env, drove_on, mark, module_cmd, ros_args, two_robots
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(90)]
 
@@ -43,23 +43,17 @@ def _run(ros, tmp_path, name: str, rtf: float = RTF):
     return sim, path
 
 
-def _mark(sim) -> tuple[float, float, np.ndarray]:
-    """Where the run is now: wall time, sim time, the robots' x."""
-    return time.monotonic(), sim.sim_time, sim.base.pose[:, 0].copy()
-
-
 def _run_goes_on(ros, sim, since: tuple[float, float, np.ndarray], rtf: float = RTF,
                  seconds: float = 4.0) -> None:
     """From ``since`` (the fault) on, the run keeps going for ``seconds`` of sim time: at a
     quarter of its real-time factor at least (nothing stalls it), each robot covering half
     the distance full speed would (one reading of v fails on a loaded machine, when a late
     command has the watchdog brake for a moment)."""
-    wall0, t0, x0 = since
+    wall0, t0, _ = since
     assert ros.wait(lambda: sim.sim_time > t0 + seconds, timeout=10 + 3 * seconds), "run stopped"
     kept = (sim.sim_time - t0) / (time.monotonic() - wall0)
     assert kept >= rtf / 4, f"the run stalled: real-time factor {kept:.2f} (asked {rtf:g})"
-    moved = sim.base.pose[:, 0] - x0
-    assert np.all(moved > 0.5 * seconds * sim.base.limits.v_max), (moved, sim.base.v)
+    drove_on(sim, since, seconds)
     assert not sim.finished
 
 
@@ -105,7 +99,7 @@ def test_disk_full_stops_the_bag_not_the_run(ros, tmp_path, faults) -> None:
                                    flush_period=0.2, context=ros.context))
         logs = LogWatch(ros.node("df_test"), {rec.get_logger().name})
         marks = []  # where the run was at each spin: the last one before the failure is seen
-        assert ros.wait(lambda: marks.append(_mark(sim)) or rec.failure is not None,
+        assert ros.wait(lambda: marks.append(mark(sim)) or rec.failure is not None,
                         timeout=40), f"tmpfs never filled: {rec.counts()}"
         faults.inject()
         t_fail = sim.sim_time
@@ -133,7 +127,7 @@ def test_bag_folder_removed_mid_run(ros, tmp_path, faults) -> None:
     rec = ros.add(RecorderNode(scenario_path=str(path), bag_dir=str(tmp_path / "bag"),
                                flush_period=0.2, context=ros.context))
     assert ros.wait(lambda: sum(rec.counts().values()) > 200, timeout=20)
-    since = _mark(sim)
+    since = mark(sim)
     shutil.rmtree(tmp_path / "bag")
     faults.inject()
     assert ros.wait(lambda: rec.failure is not None, timeout=10), "removal never noticed"
@@ -157,7 +151,7 @@ def test_sigkilled_recorder_leaves_a_repairable_bag_and_the_run_goes_on(
                     and any(bag.glob("*.mcap")) and next(bag.glob("*.mcap")).stat().st_size
                     > 20000, timeout=40), rec.report()
     ros.spin_for(3 * 0.25)  # (the size grows at a flush: kill later, at any phase of them)
-    since = _mark(sim)
+    since = mark(sim)
     os.killpg(rec.popen.pid, signal.SIGKILL)
     faults.inject()
     t_kill = sim.sim_time
