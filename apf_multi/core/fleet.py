@@ -14,6 +14,7 @@ get zero); ``v_nav`` is that linear command; then the strategy's speed rules cha
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -25,7 +26,7 @@ from apf_multi.core.frames import observed_yaw
 from apf_multi.core.geometry import Obstacles, ObstacleStack
 from apf_multi.core.scenario import Scenario
 from apf_multi.core.strategies import Fleet, Strategy, StrategyInfo, StrategyParams
-from apf_multi.core.types import BoolArray, ComplexArray, FloatArray, IntArray
+from apf_multi.core.types import BoolArray, ComplexArray, FloatArray
 
 
 def plan(
@@ -111,7 +112,6 @@ class FleetController:
         self.control = fleet.control
         self.limits = fleet.limits
         self.boosts = 0  # boosted robot-steps
-        self.row_boosts: IntArray = np.zeros(fleet.n, dtype=np.int64)  # ... per robot
 
     @classmethod
     def for_scenario(cls, scenario: Scenario, enabled: bool = True,
@@ -194,8 +194,44 @@ class FleetController:
         s = self.strategy
         boosted = (s.command(v, w, seen, distance, active) if governor
                    else s.steer(v, w, seen, distance, active))
-        count = int(np.count_nonzero(boosted))
-        if count:
-            self.boosts += count
-            self.row_boosts += boosted
+        self.boosts += int(np.count_nonzero(boosted))
         return boosted
+
+    def fixed_preparation(self) -> tuple[Obstacles, Gains, None] | None:
+        """What :meth:`prepare` gives at every step when that never changes (the strategy
+        has no :meth:`~Strategy.before_plan`, :meth:`~Strategy.extra_force` nor
+        :meth:`~Strategy.field_gains` of its own), else None: a batched runner then
+        prepares once."""
+        cls = type(self.strategy)
+        if any(getattr(cls, hook) is not getattr(Strategy, hook)
+               for hook in ("before_plan", "extra_force", "field_gains")):
+            return None
+        return self.strategy.obstacles, self.strategy.gains, None
+
+
+def steer_runs(controllers: Sequence[FleetController], v: FloatArray, w: FloatArray,
+               seen: FloatArray, distance: FloatArray, active: BoolArray, radii: FloatArray,
+               obstacles: ObstacleStack) -> BoolArray:
+    """:meth:`FleetController.finish` without the governor (``governor=False``) of several
+    runs at once, in place on ``v``, ``w`` ``(B, N)``: each strategy class's rules in one
+    call over its runs (:meth:`Strategy.steer_runs`), boosts counted per controller.
+    ``radii`` ``(B, N)``, ``obstacles`` the runs' own, stacked. Which runs boosted some
+    robot ``(B,)``."""
+    by_class: dict[type[Strategy[StrategyParams]], list[int]] = {}
+    for j, c in enumerate(controllers):
+        by_class.setdefault(type(c.strategy), []).append(j)
+    boosted = np.zeros(v.shape, dtype=bool)
+    for cls, rows in by_class.items():
+        runs = [controllers[j].strategy for j in rows]
+        if len(rows) == len(controllers):
+            boosted = cls.steer_runs(runs, v, w, seen, distance, active, radii, obstacles)
+            continue
+        v_at, w_at = v[rows], w[rows]
+        boosted[rows] = cls.steer_runs(runs, v_at, w_at, seen[rows], distance[rows],
+                                       active[rows], radii[rows], obstacles.take(rows))
+        v[rows], w[rows] = v_at, w_at
+    counts = np.count_nonzero(boosted, axis=-1)
+    for j in np.flatnonzero(counts).tolist():
+        controllers[j].boosts += int(counts[j])
+    out: BoolArray = counts > 0
+    return out

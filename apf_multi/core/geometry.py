@@ -95,6 +95,13 @@ class Obstacles:
         """The capsule arrays of a dense pass, with a leading axis (see :class:`Capsules`)."""
         return self.capsules.broadcast
 
+    @property
+    def stack(self) -> ObstacleStack:
+        """These obstacles as a stack of one run (computed once)."""
+        caps = self.capsules
+        return self._cached("_stack", lambda: ObstacleStack(
+            self.count, self.elements, caps.broadcast, caps.centroid[None], caps.bound[None]))
+
 
 @dataclass(frozen=True)
 class ObstacleStack:
@@ -117,6 +124,12 @@ class ObstacleStack:
                              cast(CapsuleArrays, tuple(np.stack(a) for a in arrays)),
                              np.stack([o.capsules.centroid for o in runs]),
                              np.stack([o.capsules.bound for o in runs]))
+
+    def take(self, rows: Sequence[int] | IntArray) -> ObstacleStack:
+        """The stack of runs ``rows`` only."""
+        return ObstacleStack(self.count, self.elements,
+                             cast(CapsuleArrays, tuple(a[rows] for a in self.broadcast)),
+                             self.centroid[rows], self.bound[rows])
 
 
 def stack_key(obstacles: Obstacles) -> tuple[int, ...]:

@@ -28,13 +28,19 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 import numpy as np
 
 from apf_multi.core.control import ControlGains, Limits, limit_command
 from apf_multi.core.fields import DENSE_ELEMENTS, Gains, field_force, stack_gains
-from apf_multi.core.fleet import FleetController, field_command, goal_distances, observe
+from apf_multi.core.fleet import (
+    FleetController,
+    field_command,
+    goal_distances,
+    observe,
+    steer_runs,
+)
 from apf_multi.core.geometry import DENSE_ROBOT_LIMIT, Obstacles, ObstacleStack, stack_key
 from apf_multi.core.kinematics import integrate_unicycle
 from apf_multi.core.metrics import RunSummary, summarize
@@ -383,6 +389,9 @@ class Simulation:
         return self.batch.trace(0)
 
 
+Preparation = tuple[Obstacles, Gains, ComplexArray | None]
+"""What a run plans a step with (:meth:`FleetController.prepare`)."""
+
 _Group = tuple[list[int] | None, Obstacles | ObstacleStack, Gains]
 """Runs planned in one pass (None: every run of the batch), what they plan with (a stack
 of obstacles and per-run gains, :func:`stack_gains`, for a pass over several runs)."""
@@ -400,7 +409,7 @@ class _Planner:
         self._groups: list[_Group] = []
         self._keep: list[object] = []  # the objects whose ids _seen holds
 
-    def _plan(self, preps: list[tuple[Obstacles, Gains, ComplexArray | None]], n: int
+    def _plan(self, preps: list[Preparation], n: int
               ) -> list[_Group]:
         by_key: dict[tuple[Any, ...], list[int]] = {}
         for j, (obstacles, gains, _) in enumerate(preps):
@@ -418,7 +427,7 @@ class _Planner:
         return groups
 
     def forces(self, seen: FloatArray, goals: FloatArray, radii: FloatArray,
-               preps: list[tuple[Obstacles, Gains, ComplexArray | None]]) -> ComplexArray:
+               preps: list[Preparation]) -> ComplexArray:
         """The field force on every robot of every run ``(B, N)`` (extra forces added)."""
         runs, n = radii.shape
         if runs == 1:
@@ -458,20 +467,36 @@ class _Planner:
         rules then the governor, as :meth:`FleetController.finish` applies it otherwise.
         Which runs boosted some robot ``(B,)``."""
         boosted = np.zeros(len(fleets), dtype=bool)
-        batched = np.zeros(len(fleets), dtype=bool)
-        for rows, obstacles, _ in self._groups:
-            if isinstance(obstacles, ObstacleStack):
-                batched[slice(None) if rows is None else rows] = True
         governs = np.zeros(len(fleets), dtype=bool)
         margin = np.zeros(len(fleets))
-        for j, f in enumerate(fleets):
-            s = f.strategy
-            alone = not (batched[j] and s.command_is_rules_then_governor)
+        alone = np.ones(len(fleets), dtype=bool)
+        for rows, obstacles, _ in self._groups:
+            if not isinstance(obstacles, ObstacleStack):
+                continue
+            members = list(range(len(fleets))) if rows is None else rows
+            picked = [k for k, j in enumerate(members)
+                      if fleets[j].strategy.command_is_rules_then_governor]
+            if not picked:
+                continue
+            steered = [members[k] for k in picked]
+            alone[steered] = False
+            for j in steered:
+                params = fleets[j].strategy.params
+                governs[j], margin[j] = params.governor, params.governor_margin
+            if len(steered) == len(fleets):  # the whole batch: no copies
+                boosted = steer_runs(fleets, v, w, seen, distance, active, radii, obstacles)
+                continue
+            stack = obstacles if len(picked) == len(members) else obstacles.take(picked)
+            v_at, w_at = v[steered], w[steered]
+            boosted[steered] = steer_runs([fleets[j] for j in steered], v_at, w_at,
+                                          seen[steered], distance[steered], active[steered],
+                                          radii[steered], stack)
+            v[steered], w[steered] = v_at, w_at
+        for j in np.flatnonzero(alone).tolist():
+            f = fleets[j]
             before = f.boosts
-            f.finish(v[j], w[j], seen[j], distance[j], active[j], governor=alone)
+            f.finish(v[j], w[j], seen[j], distance[j], active[j])
             boosted[j] = f.boosts != before
-            if not alone and s.params.governor:
-                governs[j], margin[j] = True, s.params.governor_margin
         if governs.any():
             a_max = np.stack([f.fleet.limits.a_max for f in fleets])
             for rows, obstacles, _ in self._groups:
@@ -536,6 +561,10 @@ def _lockstep(scenarios: list[Scenario], supervisor: bool | None, max_steps: int
     results: list[RunResult | None] = [None] * len(scenarios)
     share = 1.0 / len(scenarios)
 
+    fixed_preps = [f.fixed_preparation() for f in fleets]
+    fixed = None if None in fixed_preps else cast(list[Preparation], fixed_preps)
+    # ... every run's preparation, when no strategy of the batch prepares anything
+
     def finish_ended() -> None:
         nonlocal radii, limits, control, live
         if not sim.any_ended:
@@ -548,6 +577,8 @@ def _lockstep(scenarios: list[Scenario], supervisor: bool | None, max_steps: int
                                       fleet.strategy.added_obstacles)
         keep = ~sim.ended
         live = [f for f, k in zip(live, keep, strict=True) if k]
+        if fixed is not None:
+            fixed[:] = [prep for prep, k in zip(fixed, keep, strict=True) if k]
         radii, limits, control = radii[keep], _take_limits(limits, keep), _take_rows(control, keep)
         sim.drop(keep)
 
@@ -556,8 +587,8 @@ def _lockstep(scenarios: list[Scenario], supervisor: bool | None, max_steps: int
         times: list[float] = sim.times.tolist()
         pose, speed, distance, active = sim.base.pose, sim.base.v, sim.distance, sim.active
         seen = observe(pose)
-        preps = [f.prepare(times[j], pose[j], speed[j], distance[j])
-                 for j, f in enumerate(live)]
+        preps = fixed if fixed is not None else [
+            f.prepare(times[j], pose[j], speed[j], distance[j]) for j, f in enumerate(live)]
         force = planner.forces(seen, sim.goals, radii, preps)
         v, w = field_command(force, seen, control, limits, active)
         v_nav = v.copy()

@@ -109,7 +109,8 @@ def _assert_same_run(alone, batched, label):
 
 
 @pytest.mark.parametrize("family,strategy", [
-    ("door", "none"), ("door", "vortex_follow"), ("utrap", "paper"),
+    ("door", "none"), ("door", "vortex_follow"), ("utrap", "paper"), ("door", "paper"),
+    ("door", "paper_safe"), ("antipodal", "paper_safe"), ("door", "vmin_all"),
     ("clutter", "virtual_obstacle"), ("corridor", "random"), ("antipodal", "vortex")])
 def test_a_batch_of_runs_equals_each_run_alone_bit_for_bit(family, strategy):
     """run_batch steps the runs together (one field pass per step over runs of equal

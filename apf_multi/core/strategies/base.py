@@ -19,6 +19,7 @@ there (:mod:`apf_multi.core.strategies`).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar, Generic, Literal, TypeVar
 
@@ -26,7 +27,7 @@ import numpy as np
 
 from apf_multi.core.control import ControlGains, Limits
 from apf_multi.core.fields import Gains
-from apf_multi.core.geometry import Obstacles
+from apf_multi.core.geometry import Obstacles, ObstacleStack
 from apf_multi.core.strategies import governor
 from apf_multi.core.strategies.governor import GOVERNOR_MARGIN
 from apf_multi.core.supervisor import StuckDetector, StuckParams
@@ -175,6 +176,24 @@ class Strategy(Generic[P]):
               active: BoolArray) -> BoolArray:
         """The strategy's own speed rules, in place; the robots boosted (default: none)."""
         return np.zeros(len(v), dtype=bool)
+
+    @classmethod
+    def steer_runs(cls, runs: Sequence[Strategy[StrategyParams]], v: FloatArray,
+                   w: FloatArray, pose: FloatArray, distance: FloatArray, active: BoolArray,
+                   radii: FloatArray, obstacles: ObstacleStack) -> BoolArray:
+        """:meth:`steer` of several runs of this class at once, in place on ``v``, ``w``
+        ``(B, N)`` (``pose`` ``(B, N, 3)``, ``radii`` ``(B, N)``; ``obstacles`` every run's,
+        stacked: what each run's field planned with); the robots boosted ``(B, N)``.
+
+        The batched runner's call, one per step instead of one per run. Default: each
+        run's :meth:`steer`. A class overrides it with one vectorized pass that gives each
+        run the numbers its own :meth:`steer` gives, to the bit."""
+        boosted = np.zeros(v.shape, dtype=bool)
+        if cls.steer is Strategy.steer:
+            return boosted
+        for j, run in enumerate(runs):
+            boosted[j] = run.steer(v[j], w[j], pose[j], distance[j], active[j])
+        return boosted
 
 
 class NewlyStuck:

@@ -4,15 +4,18 @@ master turns toward free space (the direction of its net repulsion) instead."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
 from apf_multi.core.control import wrap_angle
-from apf_multi.core.strategies.base import Fleet, Strategy, knob
+from apf_multi.core.geometry import ObstacleStack
+from apf_multi.core.strategies.base import Fleet, Strategy, StrategyParams, knob
 from apf_multi.core.strategies.paper import MasterBoost, PaperParams
 from apf_multi.core.strategies.registry import register
-from apf_multi.core.strategies.safety import boost_unsafe, net_repulsion
+from apf_multi.core.strategies.safety import boost_unsafe, boost_unsafe_runs, net_repulsion
 from apf_multi.core.types import BoolArray, FloatArray
 
 
@@ -43,14 +46,38 @@ class PaperSafe(Strategy[PaperSafeParams]):
               active: BoolArray) -> BoolArray:
         m = self.fleet.master
         if m is not None and active[m] and self.unsafe(m, v, pose, distance):
-            f = self.fleet
-            heading = float(np.angle(net_repulsion(m, pose, f.goals, f.radii, self.obstacles,
-                                                   self.gains)))
-            turn = f.control.k_w * float(wrap_angle(heading - pose[m, 2]))
-            w_max = f.limits.w_max[m]
-            w[m] = min(max(turn, -w_max), w_max)
+            self.turn_to_free_space(m, w, pose)
             return np.zeros(len(v), dtype=bool)
         return self.boost.apply(v, distance, active)
+
+    def turn_to_free_space(self, m: int, w: FloatArray, pose: FloatArray) -> None:
+        """Instead of an unsafe boost: turn the master toward its net repulsion."""
+        f = self.fleet
+        heading = float(np.angle(net_repulsion(m, pose, f.goals, f.radii, self.obstacles,
+                                               self.gains)))
+        turn = f.control.k_w * float(wrap_angle(heading - pose[m, 2]))
+        w_max = f.limits.w_max[m]
+        w[m] = min(max(turn, -w_max), w_max)
+
+    @classmethod
+    def steer_runs(cls, runs: Sequence[Strategy[StrategyParams]], v: FloatArray,
+                   w: FloatArray, pose: FloatArray, distance: FloatArray, active: BoolArray,
+                   radii: FloatArray, obstacles: ObstacleStack) -> BoolArray:
+        mine = [cast(PaperSafe, r) for r in runs]
+        masters = [r.fleet.master for r in mine]
+        if None in masters:
+            return super().steer_runs(runs, v, w, pose, distance, active, radii, obstacles)
+        m = np.array(masters)
+        params = [r.params for r in mine]
+        unsafe = active[np.arange(len(m)), m] & boost_unsafe_runs(
+            m, v, pose, distance, radii, obstacles,
+            v_min=np.array([p.v_min for p in params]), d_min=np.array([p.d_min for p in params]),
+            safety_distance=np.array([p.safety_distance for p in params]),
+            horizon=np.array([p.horizon for p in params]),
+            rule_done=np.array([r.boost.rule.done for r in mine]))
+        for j in np.flatnonzero(unsafe):
+            mine[j].turn_to_free_space(int(m[j]), w[j], pose[j])
+        return MasterBoost.apply_runs([r.boost for r in mine], v, distance, active, unsafe)
 
 
 INFO = register("paper_safe", PaperSafe, runs_in="headless", boosts="master",

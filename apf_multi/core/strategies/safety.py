@@ -4,32 +4,83 @@ master cornered, and where is free space. Pure functions of the fleet's arrays."
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import cast
 
 import numpy as np
 
 from apf_multi.core.fields import Gains, field_force
-from apf_multi.core.geometry import Obstacles, obstacle_pairs
-from apf_multi.core.types import FloatArray
+from apf_multi.core.geometry import (
+    CapsuleArrays,
+    Obstacles,
+    ObstacleStack,
+    as_complex,
+    obstacle_pairs,
+    surface_distance,
+)
+from apf_multi.core.types import BoolArray, FloatArray, IntArray
 
 
 def boost_unsafe(m: int, v: FloatArray, pose: FloatArray, distance: FloatArray,
                  radii: FloatArray, obstacles: Obstacles, *, v_min: float, d_min: float,
                  safety_distance: float, horizon: float, rule_done: bool) -> bool:
     """Would the boosted master come within ``safety_distance`` of an obstacle or a robot
-    within ``horizon`` seconds (straight ahead, five probes)? False when no boost is due."""
+    within ``horizon`` seconds (straight ahead, five probes)? False when no boost is due.
+    (:func:`boost_unsafe_runs` of one run.)"""
     if rule_done or distance[m] < d_min or v[m] >= v_min:
         return False
-    travel = (v[m] + v_min) * horizon
-    ahead = pose[m, :2] + travel * np.array([np.cos(pose[m, 2]), np.sin(pose[m, 2])])
-    probe = np.linspace(0.0, 1.0, 5)[:, None] * (ahead - pose[m, :2]) + pose[m, :2]
-    radius = np.full(len(probe), radii[m])
-    near = obstacle_pairs(probe, radius, obstacles, safety_distance)
-    if len(near.robot):
-        return True
-    others = np.delete(np.arange(len(pose)), m)
-    gaps = (np.linalg.norm(probe[:, None, :] - pose[None, others, :2], axis=2)
-            - radii[m] - radii[others][None, :])
-    return bool(np.any(gaps < safety_distance))
+    return bool(boost_unsafe_runs(
+        np.array([m]), v[None], pose[None], distance[None], radii[None], obstacles.stack,
+        v_min=v_min, d_min=d_min, safety_distance=safety_distance, horizon=horizon,
+        rule_done=np.zeros(1, dtype=bool))[0])
+
+
+PROBES = np.linspace(0.0, 1.0, 5)[None, :, None]
+"""Where the look-ahead of :func:`boost_unsafe_runs` probes, as fractions of its travel."""
+
+
+def boost_unsafe_runs(m: IntArray, v: FloatArray, pose: FloatArray, distance: FloatArray,
+                      radii: FloatArray, obstacles: ObstacleStack, *,
+                      v_min: float | FloatArray, d_min: float | FloatArray,
+                      safety_distance: float | FloatArray, horizon: float | FloatArray,
+                      rule_done: BoolArray) -> BoolArray:
+    """:func:`boost_unsafe` of ``B`` runs at once: ``m`` ``(B,)`` each run's master, ``v``,
+    ``distance``, ``radii`` ``(B, N)``, ``pose`` ``(B, N, 3)``, the runs' obstacles
+    stacked, the parameters floats or ``(B,)``; ``(B,)``.
+
+    Dense over every probe and obstacle of a run, with the pruning of
+    :func:`~apf_multi.core.geometry.obstacle_pairs` as a mask (bounding circles, then the
+    clearance), so each run's answer is the one the pruned pass gives."""
+    runs = np.arange(len(m))
+    v_m, d = v[runs, m], distance[runs, m]
+    unsafe = np.zeros(len(m), dtype=bool)
+    due = ~rule_done & ~(d < d_min) & ~(v_m >= v_min)
+    if not due.any():
+        return unsafe
+    at = np.flatnonzero(due)
+    m_at, here = m[at], pose[at, m[at]]
+    r_m = radii[at, m_at]
+    cut = np.broadcast_to(safety_distance, len(m))[at][:, None, None]
+    travel = (v_m[at] + np.broadcast_to(v_min, len(m))[at]) * np.broadcast_to(horizon,
+                                                                             len(m))[at]
+    heading = np.stack([np.cos(here[:, 2]), np.sin(here[:, 2])], axis=-1)
+    ahead = here[:, :2] + travel[:, None] * heading
+    probe = PROBES * (ahead - here[:, :2])[:, None, :] + here[:, None, :2]  # (B', 5, 2)
+    hit = np.zeros(len(at), dtype=bool)
+    if obstacles.count:
+        delta = probe[:, :, None, :] - obstacles.centroid[at][:, None, :, :]
+        near = (np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)
+                - obstacles.bound[at][:, None, :] - r_m[:, None, None]) <= cut
+        if near.any():
+            caps = cast(CapsuleArrays, tuple(a[at] for a in obstacles.broadcast))
+            surface, _ = surface_distance(as_complex(probe)[..., None, None], *caps)
+            hit = (near & (surface - r_m[:, None, None] <= cut)).any(axis=(1, 2))
+    if pose.shape[1] > 1:
+        gaps = (np.linalg.norm(probe[:, :, None, :] - pose[at][:, None, :, :2], axis=-1)
+                - r_m[:, None, None] - radii[at][:, None, :])  # (B', 5, N)
+        gaps[np.arange(len(at)), :, m_at] = np.inf  # not the master itself
+        hit |= (gaps < cut).any(axis=(1, 2))
+    unsafe[at] = hit
+    return unsafe
 
 
 def cornered(m: int, v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: FloatArray,

@@ -3,11 +3,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
-from apf_multi.core.strategies.base import Fleet, Strategy
+from apf_multi.core.geometry import ObstacleStack
+from apf_multi.core.strategies.base import Fleet, Strategy, StrategyParams
 from apf_multi.core.strategies.paper import PaperParams
 from apf_multi.core.strategies.registry import register
 from apf_multi.core.types import BoolArray, FloatArray
@@ -32,6 +35,20 @@ class VminAll(Strategy[VminAllParams]):
         self.done |= distance < self.params.d_min
         boost: BoolArray = active & ~self.done & (v < self.params.v_min)
         v += boost * self.params.v_min
+        return boost
+
+    @classmethod
+    def steer_runs(cls, runs: Sequence[Strategy[StrategyParams]], v: FloatArray,
+                   w: FloatArray, pose: FloatArray, distance: FloatArray, active: BoolArray,
+                   radii: FloatArray, obstacles: ObstacleStack) -> BoolArray:
+        mine = [cast(VminAll, r) for r in runs]
+        d_min = np.array([[r.params.d_min] for r in mine])
+        v_min = np.array([[r.params.v_min] for r in mine])
+        done = np.stack([r.done for r in mine]) | (distance < d_min)
+        for r, row in zip(mine, done, strict=True):
+            r.done = row
+        boost: BoolArray = active & ~done & (v < v_min)
+        v += boost * v_min
         return boost
 
 
