@@ -4,7 +4,8 @@ One module per message family, each holding its CDR layout once (named offsets) 
 scalar path (one message: nodes) and the numpy batch path (many messages: bags) built on it:
 
 * :mod:`~apf_multi.wire.cdr` - encapsulation header (CDR_LE / CDR_BE only, anything else
-  refused by name), alignment, strings, numpy gathers;
+  refused by name), alignment, strings, numpy gathers, the batch decoders' byte-order loop
+  (:func:`~apf_multi.wire.cdr.decode_batches`) and the batch encoders' column writes;
 * :mod:`~apf_multi.wire.odometry` - ``nav_msgs/Odometry``;
 * :mod:`~apf_multi.wire.twist` - ``geometry_msgs/Twist`` and ``TwistStamped``;
 * :mod:`~apf_multi.wire.poses` - ``PoseArray`` (``/robot_poses``), ``PoseStamped`` (goals),

@@ -1,5 +1,7 @@
 """CDR basics shared by every message layout: the encapsulation header, alignment, strings,
-and numpy gathers of fixed-size fields at many message offsets at once.
+numpy gathers of fixed-size fields at many message offsets at once, and what every batch
+decoder (:class:`Batch`, :func:`decode_batches`) and batch encoder (:func:`put_f64`, ...)
+does the same way.
 
 A serialized ROS 2 message starts with a 4-byte encapsulation header: two bytes naming the
 representation (big-endian on the wire) and two option bytes. Only plain CDR is laid out the
@@ -13,9 +15,11 @@ header (the body).
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
+from typing import TypeVar
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 HEADER_SIZE = 4
 CDR_BE = 0x0000
@@ -165,6 +169,71 @@ def batch_string_end(buf: U8, starts: I64, lengths: I64, offset: I64, ok: Mask, 
     end = rel + 4 + n
     ok &= (n >= 1) & (end <= body_len)
     return np.where(ok, end, rel), ok
+
+
+class Batch:
+    """Many decoded messages: one numpy array per field, a row per message, and ``ok``,
+    False where a message could not be taken (its row is zeros)."""
+
+    stamp_ns: I64
+    ok: Mask
+
+    def put(self, rows: Mask, part: Batch) -> None:
+        """``part``'s rows where ``rows`` copied into this batch (same class, length)."""
+        for name, column in vars(part).items():
+            getattr(self, name)[rows] = column[rows]
+
+    def __len__(self) -> int:
+        return len(self.stamp_ns)
+
+
+B = TypeVar("B", bound=Batch)
+
+
+def decode_batches(buf: U8, starts: ArrayLike, lengths: ArrayLike, zeros: Callable[[int], B],
+                   decode: Callable[[U8, I64, I64, Mask, str, U8], B]) -> B:
+    """The messages at ``starts`` (each ``lengths`` bytes, from the encapsulation header) in
+    ``buf`` decoded by ``decode(buf, starts, lengths, rows, order, heads)``, called once per
+    byte order present (``rows``: the messages in that order; ``heads``: their
+    :func:`batch_heads` bytes), which returns a batch of all messages, ``ok`` where taken.
+    CDR_LE and CDR_BE rows; anything else ``ok`` False and zeros (``zeros(n)``)."""
+    s = np.asarray(starts, dtype=np.int64)
+    n_ = np.asarray(lengths, dtype=np.int64)
+    n = len(s)
+    if n == 0:
+        return zeros(0)
+    out: B | None = None
+    little, big, heads = batch_heads(buf, s, n_)
+    for order, rows in (("<", little), (">", big)):
+        if not rows.any():
+            continue
+        part = decode(buf, s, n_, rows, order, heads)
+        if part.ok.all():  # the usual case: every message little-endian and well formed
+            return part
+        if out is None:  # rows of both orders, or refused rows: zeros where not decoded
+            out = zeros(n)
+        out.put(part.ok, part)
+    return zeros(n) if out is None else out  # None: no plain CDR at all
+
+
+def template_rows(template: Bytes, n: int) -> U8:
+    """``n`` copies of a serialized message, a row each, to be patched column by column."""
+    return np.tile(np.frombuffer(bytes(template), dtype=np.uint8), (n, 1))
+
+
+def put_stamps(rows: U8, stamps_ns: ArrayLike) -> None:
+    """The stamps (ns) into little-endian rows that start with a std_msgs/Header."""
+    sec, nanosec = split_stamps(np.asarray(stamps_ns))
+    n = len(rows)
+    rows[:, 4:8] = sec.astype("<i4").view(np.uint8).reshape(n, 4)
+    rows[:, 8:12] = nanosec.astype("<u4").view(np.uint8).reshape(n, 4)
+
+
+def put_f64(rows: U8, at: int, values: ArrayLike) -> None:
+    """A little-endian float64 at byte ``at`` of every row: ``values`` one per row, or one."""
+    n = len(rows)
+    column = np.ascontiguousarray(np.broadcast_to(np.asarray(values, dtype="<f8"), (n,)))
+    rows[:, at:at + 8] = column.view(np.uint8).reshape(n, 8)
 
 
 def split_stamp(stamp_ns: int) -> tuple[int, int]:

@@ -30,13 +30,15 @@ from apf_multi.wire.cdr import (
     Mask,
     align,
     batch_header,
-    batch_heads,
     batch_string_end,
     byte_order,
+    decode_batches,
+    put_f64,
+    put_stamps,
     read_string,
     split_stamp,
-    split_stamps,
     take,
+    template_rows,
     write_string,
 )
 from apf_multi.wire.checks import (
@@ -47,6 +49,7 @@ from apf_multi.wire.checks import (
     check_frame,
     check_quaternion,
 )
+from apf_multi.wire.twist import TwistRows
 
 # offsets (bytes) inside the fixed block
 POSITION = 0  # 3 float64
@@ -72,7 +75,7 @@ class OdometryValues:
 
 
 @dataclass
-class OdometryBatch:
+class OdometryBatch(TwistRows):
     """Many decoded Odometry messages; ``ok`` False where a message could not be taken
     (not plain CDR, malformed): its row is zeros. ``pose`` holds position and orientation
     as they lie in the message (7 float64), ``twist`` linear and angular (6)."""
@@ -95,16 +98,6 @@ class OdometryBatch:
     def orientation(self) -> F64:  # x y z w
         return self.pose[:, 3:7]
 
-    @property
-    def linear(self) -> F64:
-        return self.twist[:, :3]
-
-    @property
-    def angular(self) -> F64:
-        return self.twist[:, 3:6]
-
-    def __len__(self) -> int:
-        return len(self.stamp_ns)
 
 
 def block_offset(frame_id: str, child_frame_id: str) -> int:
@@ -149,26 +142,16 @@ def encode_batch(stamps_ns: ArrayLike, x: ArrayLike, y: ArrayLike, yaw: ArrayLik
                  v: ArrayLike, w: ArrayLike, frame_id: str, child_frame_id: str
                  ) -> list[bytes]:
     """One Odometry per sample (same bytes as :class:`OdometryEncoder`), filled with numpy."""
-    sec, nanosec = split_stamps(np.asarray(stamps_ns))
-    n = len(sec)
-    base = np.frombuffer(bytes(template(frame_id, child_frame_id)), dtype=np.uint8)
-    rows = np.tile(base, (n, 1))
+    rows = template_rows(template(frame_id, child_frame_id), len(np.asarray(stamps_ns)))
     p = HEADER_SIZE + block_offset(frame_id, child_frame_id)
-    rows[:, 4:8] = sec.astype("<i4").view(np.uint8).reshape(n, 4)
-    rows[:, 8:12] = nanosec.astype("<u4").view(np.uint8).reshape(n, 4)
+    put_stamps(rows, stamps_ns)
     _, _, qz, qw = yaw_to_quaternion(np.asarray(yaw, dtype=float))
-
-    def put(offset: int, values: ArrayLike) -> None:
-        col = np.broadcast_to(np.asarray(values, dtype="<f8"), (n,))
-        rows[:, p + offset:p + offset + 8] = np.ascontiguousarray(col).view(np.uint8
-                                                                          ).reshape(n, 8)
-
-    put(POSITION, x)
-    put(POSITION + 8, y)
-    put(ORIENTATION + 16, qz)
-    put(ORIENTATION + 24, qw)
-    put(LINEAR, v)
-    put(ANGULAR + 16, w)
+    put_f64(rows, p + POSITION, x)
+    put_f64(rows, p + POSITION + 8, y)
+    put_f64(rows, p + ORIENTATION + 16, qz)
+    put_f64(rows, p + ORIENTATION + 24, qw)
+    put_f64(rows, p + LINEAR, v)
+    put_f64(rows, p + ANGULAR + 16, w)
     return [row.tobytes() for row in rows]
 
 
@@ -196,36 +179,24 @@ def decode(data: Bytes, frame: str | None = None) -> OdometryValues:
                           twist[5])
 
 
+def _decode_rows(buf: U8, s: I64, n_: I64, rows: Mask, order: str, heads: U8
+                 ) -> OdometryBatch:
+    """The Odometry among ``rows`` (all in byte ``order``): :func:`decode_batch`'s step."""
+    stamp, end1, ok = batch_header(buf, s, n_, rows, order, heads)
+    end2, ok = batch_string_end(buf, s, n_, end1, ok, order)
+    block = (end2 + 7) & ~7
+    ok &= block + FIXED_SIZE <= n_ - HEADER_SIZE
+    at = s + HEADER_SIZE + block
+    pose = take(buf, at + POSITION, ok, 56, order + "f8")
+    twist = take(buf, at + LINEAR, ok, 48, order + "f8")
+    return OdometryBatch(stamp, pose.astype(np.float64, copy=False),
+                         twist.astype(np.float64, copy=False), ok)
+
+
 def decode_batch(buf: U8, starts: ArrayLike, lengths: ArrayLike) -> OdometryBatch:
     """Decode the Odometry messages at ``starts`` (each ``lengths`` bytes, from the
     encapsulation header) in ``buf``; CDR_LE and CDR_BE rows, anything else ``ok`` False.
 
     Four gathers per batch: the first 16 bytes (encapsulation, stamp, frame_id length),
     child_frame_id's length, the pose and the twist."""
-    s = np.asarray(starts, dtype=np.int64)
-    n_ = np.asarray(lengths, dtype=np.int64)
-    n = len(s)
-    if n == 0:
-        return OdometryBatch.zeros(0)
-    out: OdometryBatch | None = None
-    little, big, heads = batch_heads(buf, s, n_)
-    for order, rows in (("<", little), (">", big)):
-        if not rows.any():
-            continue
-        stamp, end1, ok = batch_header(buf, s, n_, rows, order, heads)
-        end2, ok = batch_string_end(buf, s, n_, end1, ok, order)
-        block = (end2 + 7) & ~7
-        ok &= block + FIXED_SIZE <= n_ - HEADER_SIZE
-        at = s + HEADER_SIZE + block
-        pose = take(buf, at + POSITION, ok, 56, order + "f8")
-        twist = take(buf, at + LINEAR, ok, 48, order + "f8")
-        if ok.all():  # the usual case: every message little-endian and well formed
-            return OdometryBatch(stamp, pose.astype(np.float64, copy=False),
-                                 twist.astype(np.float64, copy=False), ok)
-        if out is None:  # rows of both orders, or refused rows: zeros where not decoded
-            out = OdometryBatch.zeros(n)
-        out.stamp_ns[ok] = stamp[ok]
-        out.pose[ok] = pose[ok]
-        out.twist[ok] = twist[ok]
-        out.ok |= ok
-    return OdometryBatch.zeros(n) if out is None else out  # None: no plain CDR at all
+    return decode_batches(buf, starts, lengths, OdometryBatch.zeros, _decode_rows)

@@ -19,17 +19,20 @@ from apf_multi.wire.cdr import (
     HEADER_SIZE,
     I64,
     U8,
+    Batch,
     Bytes,
     CdrError,
     Mask,
     align,
     batch_header,
-    batch_heads,
     byte_order,
+    decode_batches,
+    put_f64,
+    put_stamps,
     read_string,
     split_stamp,
-    split_stamps,
     take,
+    template_rows,
     write_string,
 )
 from apf_multi.wire.checks import MAX_SPEED, BadMessage, check_finite
@@ -39,16 +42,11 @@ ANGULAR_Z = 40
 TWIST_SIZE = 48
 
 
-@dataclass
-class TwistBatch:
-    stamp_ns: I64  # zeros for Twist
-    twist: F64  # (n, 6): linear x y z, angular x y z
-    ok: Mask
+class TwistRows(Batch):
+    """A batch holding a ``geometry_msgs/Twist`` per message (its own, or an Odometry's
+    ``twist.twist``) as ``twist`` (n, 6): linear x y z, angular x y z."""
 
-    @classmethod
-    def zeros(cls, n: int) -> TwistBatch:
-        """``n`` rows not decoded (yet)."""
-        return cls(np.zeros(n, np.int64), np.zeros((n, 6)), np.zeros(n, bool))
+    twist: F64
 
     @property
     def linear(self) -> F64:
@@ -58,8 +56,17 @@ class TwistBatch:
     def angular(self) -> F64:
         return self.twist[:, 3:6]
 
-    def __len__(self) -> int:
-        return len(self.stamp_ns)
+
+@dataclass
+class TwistBatch(TwistRows):
+    stamp_ns: I64  # zeros for Twist
+    twist: F64  # (n, 6): linear x y z, angular x y z
+    ok: Mask
+
+    @classmethod
+    def zeros(cls, n: int) -> TwistBatch:
+        """``n`` rows not decoded (yet)."""
+        return cls(np.zeros(n, np.int64), np.zeros((n, 6)), np.zeros(n, bool))
 
 
 def twist_offset(stamped: bool, frame_id: str = "") -> int:
@@ -100,17 +107,13 @@ def encode_batch(v: ArrayLike, w: ArrayLike, stamps_ns: ArrayLike | None = None,
                  frame_id: str = "") -> list[bytes]:
     """One command per sample: Twist, or TwistStamped when ``stamps_ns`` is given."""
     vv = np.asarray(v, dtype="<f8")
-    n = len(vv)
     stamped = stamps_ns is not None
-    rows = np.tile(np.frombuffer(bytes(template(stamped, frame_id)), np.uint8), (n, 1))
+    rows = template_rows(template(stamped, frame_id), len(vv))
     p = HEADER_SIZE + twist_offset(stamped, frame_id)
     if stamps_ns is not None:
-        sec, nanosec = split_stamps(np.asarray(stamps_ns))
-        rows[:, 4:8] = sec.astype("<i4").view(np.uint8).reshape(n, 4)
-        rows[:, 8:12] = nanosec.astype("<u4").view(np.uint8).reshape(n, 4)
-    rows[:, p:p + 8] = np.ascontiguousarray(vv).view(np.uint8).reshape(n, 8)
-    ww = np.ascontiguousarray(np.broadcast_to(np.asarray(w, dtype="<f8"), (n,)))
-    rows[:, p + ANGULAR_Z:p + ANGULAR_Z + 8] = ww.view(np.uint8).reshape(n, 8)
+        put_stamps(rows, stamps_ns)
+    put_f64(rows, p + LINEAR_X, vv)
+    put_f64(rows, p + ANGULAR_Z, w)
     return [row.tobytes() for row in rows]
 
 
@@ -146,28 +149,16 @@ def with_linear_x(data: Bytes, stamped: bool, v: float) -> bytes:
 def decode_batch(buf: U8, starts: ArrayLike, lengths: ArrayLike, stamped: bool
                  ) -> TwistBatch:
     """Decode Twist (``stamped`` False) or TwistStamped messages in ``buf``."""
-    s = np.asarray(starts, dtype=np.int64)
-    n_ = np.asarray(lengths, dtype=np.int64)
-    n = len(s)
-    if n == 0:
-        return TwistBatch.zeros(0)
-    out: TwistBatch | None = None
-    little, big, heads = batch_heads(buf, s, n_)
-    for order, rows in (("<", little), (">", big)):
-        if not rows.any():
-            continue
+
+    def decode(buf: U8, s: I64, n_: I64, rows: Mask, order: str, heads: U8) -> TwistBatch:
         if stamped:
             stamp, end1, ok = batch_header(buf, s, n_, rows, order, heads)
             rel = (end1 + 7) & ~7
         else:
+            n = len(s)
             stamp, ok, rel = np.zeros(n, np.int64), rows.copy(), np.zeros(n, np.int64)
         ok &= rel + TWIST_SIZE <= n_ - HEADER_SIZE
         vals = take(buf, s + HEADER_SIZE + rel, ok, TWIST_SIZE, order + "f8")
-        if ok.all():
-            return TwistBatch(stamp, vals.astype(np.float64, copy=False), ok)
-        if out is None:  # rows of both orders, or refused rows: zeros where not decoded
-            out = TwistBatch.zeros(n)
-        out.stamp_ns[ok] = stamp[ok]
-        out.twist[ok] = vals[ok]
-        out.ok |= ok
-    return TwistBatch.zeros(n) if out is None else out  # None: no plain CDR at all
+        return TwistBatch(stamp, vals.astype(np.float64, copy=False), ok)
+
+    return decode_batches(buf, starts, lengths, TwistBatch.zeros, decode)
