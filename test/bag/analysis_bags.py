@@ -24,41 +24,31 @@ import numpy as np
 from apf_multi.core.frames import yaw_to_quaternion
 from apf_multi.core.runner import RunResult
 
-# Both robots reach their goals (time_to_goal set), the supervisor boosts the master.
-TINY_SCENARIO = """\
-name: tiny
+# Two robots head-on past a circle, with fixed gains; the scenarios below differ only in
+# name, duration, supervisor and robot2's lane (y).
+HEAD_ON = """\
+name: {name}
 # explicit gains: these runs were designed with fixed gains, not the scale-free
 # defaults a scenario without gains gets (apf_multi.core.scale)
-gains: {k_att: 1.0, eta_obstacle: 100.0, rho0_obstacle: 5.0, eta_robot: 100.0, rho0_robot: 5.0}
-control: {k_v: 0.5, k_w: 2.0, goal_tolerance: 0.5}
+gains: {{k_att: 1.0, eta_obstacle: 100.0, rho0_obstacle: 5.0, eta_robot: 100.0, rho0_robot: 5.0}}
+control: {{k_v: 0.5, k_w: 2.0, goal_tolerance: 0.5}}
 step: 0.05
-duration: 25.0
-supervisor: {enabled: true, v_min: 0.3, d_min: 2.0}
-stuck: {speed_fraction: 0.05, window: 1.0}
+duration: {duration}
+supervisor: {{enabled: {supervisor}, v_min: 0.3, d_min: 2.0}}
+stuck: {{speed_fraction: 0.05, window: 1.0}}
 robots:
-  - {name: robot1, start: [0, 0, 0], goal: [10, 0], master: true}
-  - {name: robot2, start: [10, 0.5, 3.14], goal: [0, 0.5]}
+  - {{name: robot1, start: [0, 0, 0], goal: [10, 0], master: true}}
+  - {{name: robot2, start: [10, {lane}, 3.14], goal: [0, {lane}]}}
 obstacles:
-  - circle: {center: [5, 3], radius: 1.0}
+  - circle: {{center: [5, 3], radius: 1.0}}
 """
 
+# Both robots reach their goals (time_to_goal set), the supervisor boosts the master.
+TINY_SCENARIO = HEAD_ON.format(name="tiny", duration="25.0", supervisor="true", lane="0.5")
+
 # Head-on without the supervisor: both robots stall (stuck intervals, a local minimum).
-DEADLOCK_SCENARIO = """\
-name: deadlock
-# explicit gains: these runs were designed with fixed gains, not the scale-free
-# defaults a scenario without gains gets (apf_multi.core.scale)
-gains: {k_att: 1.0, eta_obstacle: 100.0, rho0_obstacle: 5.0, eta_robot: 100.0, rho0_robot: 5.0}
-control: {k_v: 0.5, k_w: 2.0, goal_tolerance: 0.5}
-step: 0.05
-duration: 12.0
-supervisor: {enabled: false, v_min: 0.3, d_min: 2.0}
-stuck: {speed_fraction: 0.05, window: 1.0}
-robots:
-  - {name: robot1, start: [0, 0, 0], goal: [10, 0], master: true}
-  - {name: robot2, start: [10, 0, 3.14], goal: [0, 0]}
-obstacles:
-  - circle: {center: [5, 3], radius: 1.0}
-"""
+DEADLOCK_SCENARIO = HEAD_ON.format(name="deadlock", duration="12.0", supervisor="false",
+                                   lane="0")
 
 
 def stamp(t: float) -> tuple[int, int]:
