@@ -7,11 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
+from bag_read import bag_info, mcap_counts, metadata_counts, read_all, topic_metadata
 
 from apf_multi.bag import messages as msgs
 from apf_multi.bag.headless import write_run_bag
@@ -41,15 +37,6 @@ supervisor: {enabled: true, v_min: 0.3, d_min: 1.0}
 @pytest.fixture(scope="module")
 def result() -> RunResult:
     return run(parse_scenario_text(SCENARIO, "twobots.yaml"))
-
-
-def read_all(bag: Path) -> dict[str, list]:
-    """Topic -> list of (log_time, decoded message) via rosbags' AnyReader."""
-    out: dict[str, list] = {}
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        for conn, t, raw in reader.messages():
-            out.setdefault(conn.topic, []).append((t, reader.deserialize(raw, conn.msgtype)))
-    return out
 
 
 def test_bag_holds_the_trace(result: RunResult, tmp_path: Path) -> None:
@@ -112,16 +99,8 @@ def test_status_replays_the_supervisor(result: RunResult, tmp_path: Path) -> Non
 def test_mcap_reader_decodes_and_counts_match_metadata(result: RunResult,
                                                        tmp_path: Path) -> None:
     bag = write_run_bag(result, tmp_path / "bag")
-    counts: dict[str, int] = {}
-    with next(bag.glob("*.mcap")).open("rb") as fh:
-        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-        for _, channel, _, decoded in reader.iter_decoded_messages():
-            assert decoded is not None
-            counts[channel.topic] = counts.get(channel.topic, 0) + 1
-    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert {t["topic_metadata"]["name"]: t["message_count"]
-            for t in info["topics_with_message_count"]} == counts
-    assert info["message_count"] == sum(counts.values())
+    assert metadata_counts(bag) == mcap_counts(next(bag.glob("*.mcap")))
+    info = bag_info(bag)
     assert info["custom_data"] == {SCENARIO_KEY: SCENARIO, SUPERVISOR_KEY: "true",
                                    SCENARIO_NAME_KEY: "twobots"}
     assert info["duration"]["nanoseconds"] == round(result.trace.t[-1] * 1e9)
@@ -154,11 +133,9 @@ def test_no_supervisor_and_stamped_commands(tmp_path: Path) -> None:
     stamps = [c.header.stamp.sec * 10**9 + c.header.stamp.nanosec for _, c in cmd]
     assert stamps == [t for t, _ in cmd]
     np.testing.assert_array_equal([c.twist.linear.x for _, c in cmd], res.trace.v_cmd[:-1, 1])
-    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    info = bag_info(bag)
     assert info["custom_data"][SUPERVISOR_KEY] == "false"
-    types = {t["topic_metadata"]["name"]: t["topic_metadata"]["type"]
-             for t in info["topics_with_message_count"]}
-    assert types["/r2/cmd_vel"] == msgs.TWIST_STAMPED
+    assert topic_metadata(info)["/r2/cmd_vel"]["type"] == msgs.TWIST_STAMPED
 
 
 def test_cli_run_writes_a_bag(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -12,9 +12,8 @@ import time
 from pathlib import Path
 
 import pytest
-import yaml
+from bag_read import bag_info, mcap_counts, metadata_counts, rosbags_counts
 from mcap.reader import make_reader
-from test_writer import metadata_counts, read_with_mcap, read_with_rosbags
 
 from apf_multi.bag import messages as msgs
 from apf_multi.bag.repair import repair_bag, scan_bag
@@ -64,19 +63,20 @@ def test_killed_bag_does_not_open_but_repairs(killed, tmp_path: Path) -> None:
     bag = tmp_path / "bag"
     copy_cut(src, bag, sizes[-1])
     with pytest.raises(Exception):  # noqa: B017 - rosbags refuses a file without a summary
-        read_with_rosbags(bag)
+        rosbags_counts(bag)
     report = repair_bag(bag)
     assert report.repaired and report.messages == PER_CHUNK * CHUNKS
     assert report.chunks == CHUNKS
     expected = {"/r1/odom": PER_CHUNK * CHUNKS // 2, "/r1/cmd_vel": PER_CHUNK * CHUNKS // 2}
     assert report.topics == expected
-    assert read_with_rosbags(bag) == expected
-    assert read_with_mcap(bag / "bag_0.mcap") == expected
+    assert rosbags_counts(bag) == expected
+    assert mcap_counts(bag / "bag_0.mcap") == expected
     assert metadata_counts(bag) == expected
     # the original is kept OUTSIDE the bag folder; inside: the bag's two files only
     assert (tmp_path / "bag.broken" / "bag_0.mcap").stat().st_size == sizes[-1]
     assert sorted(p.name for p in bag.iterdir()) == ["bag_0.mcap", "metadata.yaml"]
-    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    info = bag_info(bag)
+    assert info["files"][0]["message_count"] == info["message_count"]
     assert info["custom_data"][SCENARIO_KEY] == "name: cut\n"
     assert "cut short" in info["custom_data"][REPAIRED_KEY]
     with (bag / "bag_0.mcap").open("rb") as fh:
@@ -99,8 +99,8 @@ def test_every_finished_chunk_survives_any_cut(killed, tmp_path: Path, fraction:
     # chunks that ended before the cut all come back; at most the one being cut may too
     # (when only its message index was lost)
     assert PER_CHUNK * finished <= report.messages <= PER_CHUNK * (finished + 1)
-    assert read_with_rosbags(bag) == report.topics or report.messages == 0
-    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert rosbags_counts(bag) == report.topics or report.messages == 0
+    info = bag_info(bag)
     assert info["message_count"] == report.messages
     assert info["custom_data"][SCENARIO_KEY] == "name: cut\n"
 

@@ -11,10 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from bag_read import bag_info, mcap_counts, metadata_counts, rosbags_counts, topic_metadata
 from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
-from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
 
 from apf_multi.bag import messages as msgs
 from apf_multi.bag.repair import scan_bag
@@ -61,53 +59,26 @@ def write_sample_bag(path: Path, n: int = 50) -> dict[str, int]:
             "/obstacles": 1, "/clock": n, "/supervisor/status": n}
 
 
-def read_with_rosbags(path: Path) -> dict[str, int]:
-    counts: dict[str, int] = {}
-    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        for conn, _, raw in reader.messages():
-            reader.deserialize(raw, conn.msgtype)  # every message decodes
-            counts[conn.topic] = counts.get(conn.topic, 0) + 1
-    return counts
-
-
-def read_with_mcap(mcap_path: Path) -> dict[str, int]:
-    counts: dict[str, int] = {}
-    with mcap_path.open("rb") as fh:
-        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-        for _, channel, _, decoded in reader.iter_decoded_messages():
-            assert decoded is not None
-            counts[channel.topic] = counts.get(channel.topic, 0) + 1
-    return counts
-
-
-def metadata_counts(path: Path) -> dict[str, int]:
-    info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    counts = {t["topic_metadata"]["name"]: t["message_count"]
-              for t in info["topics_with_message_count"]}
-    assert info["message_count"] == sum(counts.values())
-    assert info["files"][0]["message_count"] == info["message_count"]
-    return counts
-
-
 def test_bag_reads_with_rosbags_and_mcap(tmp_path: Path) -> None:
     bag = tmp_path / "run"
     expected = write_sample_bag(bag)
-    assert read_with_rosbags(bag) == expected
-    assert read_with_mcap(bag / "run_0.mcap") == expected
+    assert rosbags_counts(bag) == expected
+    assert mcap_counts(bag / "run_0.mcap") == expected
     assert metadata_counts(bag) == expected
+    info = bag_info(bag)
+    assert info["files"][0]["message_count"] == info["message_count"]
 
 
 def test_format_is_rosbag2_jazzy(tmp_path: Path) -> None:
     bag = tmp_path / "run"
     write_sample_bag(bag)
-    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    info = bag_info(bag)
     assert info["version"] == 9 and info["storage_identifier"] == "mcap"
     assert info["relative_file_paths"] == ["run_0.mcap"]
     assert info["ros_distro"] == "jazzy"
     assert info["custom_data"] == {SCENARIO_KEY: SCENARIO_TEXT, SUPERVISOR_KEY: "true"}
     assert info["duration"]["nanoseconds"] == 49 * 50_000_000
-    topics = {t["topic_metadata"]["name"]: t["topic_metadata"]
-              for t in info["topics_with_message_count"]}
+    topics = topic_metadata(info)
     obst = topics["/obstacles"]["offered_qos_profiles"]
     assert obst[0]["durability"] == "transient_local" and obst[0]["depth"] == 1
     assert topics["/r1/odom"]["offered_qos_profiles"][0]["reliability"] == "reliable"

@@ -12,8 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-import yaml
-from mcap.reader import make_reader
+from bag_read import bag_info, mcap_counts, metadata_counts, rosbags_counts, topic_metadata
 from nodes_util import REPO, python_module, reliable
 
 from apf_multi.bag import messages as msgs
@@ -53,28 +52,9 @@ def child_env() -> dict[str, str]:
 
 def bag_counts(bag: Path) -> dict[str, int]:
     """Counts read three ways (rosbags, mcap + decoder, metadata.yaml), which must agree."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    from_rosbags: dict[str, int] = {}
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        for conn, _, raw in reader.messages():
-            reader.deserialize(raw, conn.msgtype)
-            from_rosbags[conn.topic] = from_rosbags.get(conn.topic, 0) + 1
-    from mcap_ros2.decoder import DecoderFactory
-
-    from_mcap: dict[str, int] = {}
-    with next(bag.glob("*.mcap")).open("rb") as fh:
-        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-        for _, channel, _, decoded in reader.iter_decoded_messages():
-            assert decoded is not None
-            from_mcap[channel.topic] = from_mcap.get(channel.topic, 0) + 1
-    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    from_metadata = {t["topic_metadata"]["name"]: t["message_count"]
-                     for t in info["topics_with_message_count"] if t["message_count"]}
-    assert from_rosbags == from_mcap == from_metadata
-    assert info["message_count"] == sum(from_metadata.values())
-    return from_rosbags
+    from_metadata = {topic: n for topic, n in metadata_counts(bag).items() if n}
+    assert rosbags_counts(bag) == mcap_counts(next(bag.glob("*.mcap"))) == from_metadata
+    return from_metadata
 
 
 def test_records_every_published_message(ros, scenario: Path, tmp_path: Path) -> None:
@@ -126,11 +106,10 @@ def test_records_every_published_message(ros, scenario: Path, tmp_path: Path) ->
     assert bag == tmp_path / "bag"
     assert bag_counts(bag) == expected
 
-    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    info = bag_info(bag)
     assert info["custom_data"] == {SCENARIO_KEY: SCENARIO, SUPERVISOR_KEY: "true",
                                    SCENARIO_NAME_KEY: "rec2"}
-    topics = {t["topic_metadata"]["name"]: t["topic_metadata"]
-              for t in info["topics_with_message_count"]}
+    topics = topic_metadata(info)
     assert topics["/obstacles"]["offered_qos_profiles"][0]["durability"] == "transient_local"
     assert topics["/r1/odom"]["offered_qos_profiles"][0]["reliability"] == "reliable"
     assert topics["/r1/odom"]["type_description_hash"].startswith("RIHS01_")
@@ -198,9 +177,7 @@ def test_follows_the_publishers_types_and_qos(ros, other_context, scenario: Path
         clock.publish(Clock())
     assert ros.wait(lambda: rec.counts()["/r2/cmd_vel"] == before + 20, 20.0), rec.counts()
     bag = rec.close()
-    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    topics = {t["topic_metadata"]["name"]: t["topic_metadata"]
-              for t in info["topics_with_message_count"]}
+    topics = topic_metadata(bag_info(bag))
     assert topics["/r2/cmd_vel"]["type"] == msgs.TWIST_STAMPED
     assert topics["/clock"]["offered_qos_profiles"][0]["reliability"] == "best_effort"
     bag_counts(bag)
