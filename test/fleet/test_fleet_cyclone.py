@@ -35,7 +35,7 @@ pytest.importorskip("cyclonedds", reason="no `cyclonedds` wheel (PyPI cyclonedds
                     "pip install cyclonedds")
 
 from faults_util import child_env  # noqa: E402
-from test_fleet_e2e import RUN_LIMIT, Fleet, Probe, kill_and_restart  # noqa: E402
+from test_fleet_e2e import Fleet, Probe, kill_and_restart  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -45,13 +45,8 @@ HERE = Path(__file__).resolve().parent
 class CycloneFleet(Fleet):
     """The fleet of test_fleet_e2e with every base on Cyclone DDS."""
 
-    def start_base(self, name: str, *extra: str, env: dict[str, str] | None = None,
-                   label: str | None = None):
-        cmd = [sys.executable, str(HERE / "cyclone_base.py"), "--name", name,
-               "--report", str(self.report_path(name)), *extra]
-        proc = self.procs(cmd, env or child_env(), label or f"cyclone_{name}")
-        self.bases[name] = proc
-        return proc
+    BASE_SCRIPT = "cyclone_base.py"
+    BASE_LABEL = "cyclone"
 
 
 # -- the wire ---------------------------------------------------------------------------
@@ -178,12 +173,7 @@ def test_planners_drive_cyclone_bases_to_their_goals(ros, procs, tmp_path) -> No
     node = ros.node("cyclone_probe")
     probe.attach(node)
     fast_first = first_commands(node, run.fleet)
-    run.start_all()
-    began = time.monotonic()
-    ok = ros.wait(probe.arrived, timeout=RUN_LIMIT)
-    took = time.monotonic() - began
-    assert ok, (f"not all arrived in {RUN_LIMIT:g} s: heard {probe.heard}, distances "
-                f"{probe.distances()}, tolerance {probe.tolerance}", run.describe())
+    took = run.drive_home(ros, probe)
     reports = run.stop()
     assert sorted(reports) == sorted(run.fleet.names), (reports, run.describe())
     rate = 1.0 / run.fleet.scenario.step

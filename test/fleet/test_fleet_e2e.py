@@ -137,7 +137,11 @@ class Probe:
 
 
 class Fleet:
-    """The processes of one fleet run."""
+    """The processes of one fleet run; the bases run ``BASE_SCRIPT`` (in test/fleet), each
+    labelled ``{BASE_LABEL}_{name}`` unless told otherwise."""
+
+    BASE_SCRIPT = "diff_drive_base.py"
+    BASE_LABEL = "base"
 
     def __init__(self, procs, tmp_path: Path, fleet_file: Path = FLEET) -> None:
         self.procs = procs
@@ -154,9 +158,9 @@ class Fleet:
 
     def start_base(self, name: str, *extra: str, env: dict[str, str] | None = None,
                    label: str | None = None):
-        cmd = [sys.executable, str(HERE / "diff_drive_base.py"), "--name", name,
+        cmd = [sys.executable, str(HERE / self.BASE_SCRIPT), "--name", name,
                "--report", str(self.report_path(name)), *extra]
-        proc = self.procs(cmd, env or child_env(), label or f"base_{name}")
+        proc = self.procs(cmd, env or child_env(), label or f"{self.BASE_LABEL}_{name}")
         self.bases[name] = proc
         return proc
 
@@ -178,6 +182,17 @@ class Fleet:
         for name in self.fleet.names:
             self.start_planner(name)
         self.start_supervisor()
+
+    def drive_home(self, ros, probe: Probe) -> float:
+        """Start every process, wait (at most RUN_LIMIT) until ``probe`` has all arrived:
+        the wall time that took."""
+        self.start_all()
+        began = time.monotonic()
+        ok = ros.wait(probe.arrived, timeout=RUN_LIMIT)
+        took = time.monotonic() - began
+        assert ok, (f"not all arrived in {RUN_LIMIT:g} s: heard {probe.heard}, distances "
+                    f"{probe.distances()}, tolerance {probe.tolerance}", self.describe())
+        return took
 
     def reports(self) -> dict[str, dict]:
         return {name: json.loads(self.report_path(name).read_text())
@@ -205,12 +220,7 @@ def test_diff_drive_fleet_arrives_without_contact(ros, procs, tmp_path) -> None:
     run = Fleet(procs, tmp_path)
     probe = Probe(run.fleet)
     probe.attach(ros.node("fleet_probe"))
-    run.start_all()
-    began = time.monotonic()
-    ok = ros.wait(probe.arrived, timeout=RUN_LIMIT)
-    took = time.monotonic() - began
-    assert ok, (f"not all arrived in {RUN_LIMIT:g} s: distances {probe.distances()}, "
-                f"tolerance {probe.tolerance}", run.describe())
+    took = run.drive_home(ros, probe)
     reports = run.stop()
     assert probe.min_gap > 0.0, f"robots touched: min gap {probe.min_gap:.3f} m"
     assert probe.min_obstacle_gap > 0.0, f"pillar touched: {probe.min_obstacle_gap:.3f} m"
