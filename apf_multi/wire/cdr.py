@@ -93,6 +93,21 @@ def write_string(value: str, offset: int) -> tuple[bytes, int]:
     return b"\0" * pad + struct.pack("<I", len(raw)) + raw, offset + pad + 4 + len(raw)
 
 
+def write_header(stamp_ns: int, frame_id: str) -> tuple[bytes, int]:
+    """Little-endian bytes of a std_msgs/Header at the body start (stamp: int32 sec, uint32
+    nanosec; frame_id) and the body offset just past it."""
+    chunk, end = write_string(frame_id, 8)
+    return struct.pack("<iI", *split_stamp(stamp_ns)) + chunk, end
+
+
+def read_header(data: Bytes, order: str) -> tuple[int, str, int]:
+    """``(stamp_ns, frame_id, end)`` of the std_msgs/Header at the body start (``end``: the
+    body offset just past it); :func:`batch_header` is the numpy counterpart."""
+    sec, nanosec = struct.unpack_from(order + "iI", data, HEADER_SIZE)
+    frame_id, end = read_string(data, 8, order)
+    return sec * 1_000_000_000 + nanosec, frame_id, end
+
+
 # ---------------------------------------------------------------------------------------
 # many messages at once: a buffer, message starts (at the encapsulation header) and lengths
 

@@ -35,10 +35,12 @@ from apf_multi.wire.cdr import (
     decode_batches,
     put_f64,
     put_stamps,
+    read_header,
     read_string,
     split_stamp,
     take,
     template_rows,
+    write_header,
     write_string,
 )
 from apf_multi.wire.checks import (
@@ -109,9 +111,7 @@ def block_offset(frame_id: str, child_frame_id: str) -> int:
 
 def template(frame_id: str, child_frame_id: str) -> bytearray:
     """A serialized Odometry: these frames, zero stamp/pose/twist, orientation w = 1."""
-    body = b"\0" * 8
-    chunk, off = write_string(frame_id, 8)
-    body += chunk
+    body, off = write_header(0, frame_id)
     chunk, off = write_string(child_frame_id, off)
     body += chunk
     body += b"\0" * (align(off, 8) - off) + b"\0" * FIXED_SIZE
@@ -159,8 +159,7 @@ def decode(data: Bytes, frame: str | None = None) -> OdometryValues:
     """Checked values of one serialized Odometry (raises :class:`BadMessage`)."""
     try:
         order = byte_order(data, "odometry")
-        sec, nanosec = struct.unpack_from(order + "iI", data, HEADER_SIZE)
-        frame_id, off = read_string(data, 8, order)
+        stamp, frame_id, off = read_header(data, order)
         _, off = read_string(data, align(off, 4), order)
         p = HEADER_SIZE + align(off, 8)
         px, py, pz, qx, qy, qz, qw = struct.unpack_from(order + "7d", data, p + POSITION)
@@ -175,8 +174,7 @@ def decode(data: Bytes, frame: str | None = None) -> OdometryValues:
     # numpy's arctan2, as the core's observe(): math.atan2 differs in the last bit for ~7 %
     # of headings, which is enough for a lockstep run to drift from the headless one
     yaw = float(quaternion_to_yaw(qx, qy, qz, qw))
-    return OdometryValues(sec * 1_000_000_000 + nanosec, frame_id, px, py, yaw, twist[0],
-                          twist[5])
+    return OdometryValues(stamp, frame_id, px, py, yaw, twist[0], twist[5])
 
 
 def _decode_rows(buf: U8, s: I64, n_: I64, rows: Mask, order: str, heads: U8

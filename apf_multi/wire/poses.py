@@ -22,9 +22,9 @@ from apf_multi.wire.cdr import (
     CdrError,
     align,
     byte_order,
-    read_string,
+    read_header,
     split_stamp,
-    write_string,
+    write_header,
 )
 from apf_multi.wire.checks import (
     MAX_COORDINATE,
@@ -35,15 +35,10 @@ from apf_multi.wire.checks import (
 )
 
 
-def _header(stamp_ns: int, frame: str) -> tuple[bytes, int]:
-    chunk, off = write_string(frame, 8)
-    return struct.pack("<iI", *split_stamp(stamp_ns)) + chunk, off
-
-
 def encode_pose_array(pose: NDArray[np.float64], stamp_ns: int, frame: str) -> bytes:
     """Little-endian CDR PoseArray of ``pose`` (N, 3: x, y, yaw)."""
     n = len(pose)
-    head, off = _header(stamp_ns, frame)
+    head, off = write_header(stamp_ns, frame)
     pad = align(off, 4) - off
     head += b"\0" * pad + struct.pack("<I", n)
     off += pad + 4
@@ -60,8 +55,7 @@ def decode_pose_array(data: Bytes) -> tuple[int, str, NDArray[np.float64]]:
     """``(stamp_ns, frame_id, pose (N, 3))`` of a serialized PoseArray, checked."""
     try:
         order = byte_order(data, "robot poses")
-        sec, nanosec = struct.unpack_from(order + "iI", data, HEADER_SIZE)
-        frame, off = read_string(data, 8, order)
+        stamp, frame, off = read_header(data, order)
         off = align(off, 4)
         (n,) = struct.unpack_from(order + "I", data, HEADER_SIZE + off)
         off = align(off + 4, 8)
@@ -78,13 +72,13 @@ def decode_pose_array(data: Bytes) -> tuple[int, str, NDArray[np.float64]]:
     pose[:, 0] = body[:, 0]
     pose[:, 1] = body[:, 1]
     pose[:, 2] = quaternion_to_yaw(body[:, 3], body[:, 4], body[:, 5], body[:, 6])
-    return sec * 1_000_000_000 + nanosec, frame, pose
+    return stamp, frame, pose
 
 
 def encode_pose_stamped(stamp_ns: int, x: float, y: float, yaw: float = 0.0,
                         frame: str = "odom") -> bytes:
     """Little-endian CDR PoseStamped (a goal on ``/NAME/goal_pose``)."""
-    head, off = _header(stamp_ns, frame)
+    head, off = write_header(stamp_ns, frame)
     head += b"\0" * (align(off, 8) - off)
     _, _, qz, qw = yaw_to_quaternion(yaw)
     return CDR_LE_HEADER + head + struct.pack("<7d", x, y, 0.0, 0.0, 0.0, float(qz), float(qw))
@@ -95,8 +89,7 @@ def decode_pose_stamped(data: Bytes, frame: str | None = None
     """``(stamp_ns, frame_id, x, y, yaw)`` of a serialized PoseStamped, checked."""
     try:
         order = byte_order(data, "goal")
-        sec, nanosec = struct.unpack_from(order + "iI", data, HEADER_SIZE)
-        frame_id, off = read_string(data, 8, order)
+        stamp, frame_id, off = read_header(data, order)
         px, py, pz, qx, qy, qz, qw = struct.unpack_from(order + "7d", data,
                                                         HEADER_SIZE + align(off, 8))
     except (CdrError, struct.error, UnicodeDecodeError) as exc:
@@ -105,8 +98,7 @@ def decode_pose_stamped(data: Bytes, frame: str | None = None
         check_frame(frame_id, frame, "goal")
     check_finite((px, py, pz), "goal position", MAX_COORDINATE)
     check_finite((qx, qy, qz, qw), "goal orientation", MAX_QUATERNION)
-    return (sec * 1_000_000_000 + nanosec, frame_id, px, py,
-            float(quaternion_to_yaw(qx, qy, qz, qw)))
+    return stamp, frame_id, px, py, float(quaternion_to_yaw(qx, qy, qz, qw))
 
 
 def encode_clock(stamp_ns: int) -> bytes:

@@ -19,8 +19,9 @@ from apf_multi.wire.cdr import (
     CdrError,
     align,
     byte_order,
+    read_header,
     read_string,
-    split_stamp,
+    write_header,
     write_string,
 )
 from apf_multi.wire.checks import BadMessage
@@ -68,10 +69,7 @@ class StatusMessage:
 def encode_status(stamp_ns: int, values: Mapping[str, str], frame_id: str = "",
                   stale: bool = False) -> bytes:
     """Little-endian CDR of a DiagnosticArray holding the supervisor's status."""
-    sec, nanosec = split_stamp(stamp_ns)
-    body = struct.pack("<iI", sec, nanosec)
-    chunk, off = write_string(frame_id, len(body))
-    body += chunk
+    body, off = write_header(stamp_ns, frame_id)
     pad = align(off, 4) - off
     body += b"\0" * pad + struct.pack("<I", 1)  # one DiagnosticStatus
     off += pad + 4
@@ -94,8 +92,7 @@ def decode_status(data: Bytes) -> list[StatusMessage]:
     """Every DiagnosticStatus of a serialized DiagnosticArray (raises :class:`BadMessage`)."""
     try:
         order = byte_order(data, "status")
-        sec, nanosec = struct.unpack_from(order + "iI", data, 4)
-        _, off = read_string(data, 8, order)
+        stamp, _, off = read_header(data, order)
         off = align(off, 4)
         (count,) = struct.unpack_from(order + "I", data, 4 + off)
         off += 4
@@ -119,8 +116,7 @@ def decode_status(data: Bytes) -> list[StatusMessage]:
                 key, off = read_string(data, align(off, 4), order)
                 value, off = read_string(data, align(off, 4), order)
                 values[key] = value
-            out.append(StatusMessage(sec * 1_000_000_000 + nanosec, texts[0], int(level),
-                                     texts[1], texts[2], values))
+            out.append(StatusMessage(stamp, texts[0], int(level), texts[1], texts[2], values))
         return out
     except (CdrError, struct.error, IndexError, UnicodeDecodeError) as exc:
         raise BadMessage(f"status: malformed ({exc})") from None

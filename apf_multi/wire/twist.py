@@ -29,10 +29,11 @@ from apf_multi.wire.cdr import (
     decode_batches,
     put_f64,
     put_stamps,
-    read_string,
+    read_header,
     split_stamp,
     take,
     template_rows,
+    write_header,
     write_string,
 )
 from apf_multi.wire.checks import MAX_SPEED, BadMessage, check_finite
@@ -81,8 +82,8 @@ def template(stamped: bool, frame_id: str = "") -> bytearray:
     """A serialized Twist / TwistStamped of zeros (and this frame)."""
     body = b""
     if stamped:
-        chunk, off = write_string(frame_id, 8)
-        body = b"\0" * 8 + chunk + b"\0" * (align(off, 8) - off)
+        head, off = write_header(0, frame_id)
+        body = head + b"\0" * (align(off, 8) - off)
     return bytearray(CDR_LE_HEADER + body + b"\0" * TWIST_SIZE)
 
 
@@ -120,9 +121,8 @@ def encode_batch(v: ArrayLike, w: ArrayLike, stamps_ns: ArrayLike | None = None,
 def _offset(data: Bytes, stamped: bool, order: str) -> tuple[int | None, int]:
     if not stamped:
         return None, HEADER_SIZE
-    sec, nanosec = struct.unpack_from(order + "iI", data, HEADER_SIZE)
-    _, end = read_string(data, 8, order)
-    return sec * 1_000_000_000 + nanosec, HEADER_SIZE + align(end, 8)
+    stamp, _, end = read_header(data, order)
+    return stamp, HEADER_SIZE + align(end, 8)
 
 
 def decode(data: Bytes, stamped: bool) -> tuple[float, float, int | None]:

@@ -154,3 +154,57 @@ def test_decode_twist_and_twist_stamped(store):
             assert dec["stamp_ns"].tolist() == [k * 10**9 + 7 for k in range(6)]
 
 
+
+
+def test_scalar_paths_agree_with_rosbags_on_the_header(store):
+    """std_msgs/Header (stamp: sec, nanosec; frame_id) in every message family that has
+    one: what rosbags writes (both byte orders, every frame_id length mod 4, negative sec)
+    the scalar decoders read, and what the encoders write rosbags reads."""
+    from apf_multi.wire import poses, status
+
+    t = store.types
+    pose = t["geometry_msgs/msg/Pose"](
+        position=t["geometry_msgs/msg/Point"](x=1.0, y=2.0, z=0.0),
+        orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))
+    vec = t["geometry_msgs/msg/Vector3"](x=0.5, y=0.0, z=0.0)
+    diag = t["diagnostic_msgs/msg/DiagnosticStatus"](
+        level=0, name="s", message="m", hardware_id="h",
+        values=[t["diagnostic_msgs/msg/KeyValue"](key="k", value="v")])
+    values = status.status_values(master="r1", enabled=True, boosting=False, boosts=0,
+                                  done=False)
+    still = np.zeros(13)
+    still[6] = 1.0  # orientation w
+
+    def cdr(msgtype: str, little: bool, **fields) -> bytes:
+        return bytes(store.serialize_cdr(t[msgtype](**fields), msgtype, little_endian=little))
+
+    for (sec, nsec), frame, little in product(((0, 0), (1, 2), (-3, 999_999_999),
+                                               (2**31 - 1, 5)),
+                                              ("", "o", "od", "odo", "odom"), (True, False)):
+        ns = sec * 10**9 + nsec
+        header = t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](
+            sec=sec, nanosec=nsec), frame_id=frame)
+        odom = odometry.decode(bytes(store.serialize_cdr(
+            _odom(store, frame, "c", still, sec, nsec), ODOMETRY, little_endian=little)))
+        assert (odom.stamp_ns, odom.frame_id) == (ns, frame)
+        assert twist.decode(cdr(TWIST_STAMPED, little, header=header,
+                                twist=t[TWIST](linear=vec, angular=vec)), True)[2] == ns
+        assert poses.decode_pose_stamped(cdr("geometry_msgs/msg/PoseStamped", little,
+                                             header=header, pose=pose))[:2] == (ns, frame)
+        assert poses.decode_pose_array(cdr("geometry_msgs/msg/PoseArray", little,
+                                           header=header, poses=[pose]))[:2] == (ns, frame)
+        assert status.decode_status(cdr("diagnostic_msgs/msg/DiagnosticArray", little,
+                                        header=header, status=[diag]))[0].stamp_ns == ns
+        if not little:
+            continue
+        for raw, msgtype in (
+                (odometry.OdometryEncoder(frame, "c").encode(ns, 1, 2, 0, 1, 0, 0), ODOMETRY),
+                (twist.CommandEncoder(True, frame).encode(0.1, 0.2, ns), TWIST_STAMPED),
+                (poses.encode_pose_stamped(ns, 1, 2, 0, frame),
+                 "geometry_msgs/msg/PoseStamped"),
+                (poses.encode_pose_array(np.zeros((1, 3)), ns, frame),
+                 "geometry_msgs/msg/PoseArray"),
+                (status.encode_status(ns, values, frame),
+                 "diagnostic_msgs/msg/DiagnosticArray")):
+            back = store.deserialize_cdr(raw, msgtype).header
+            assert (back.stamp.sec, back.stamp.nanosec, back.frame_id) == (sec, nsec, frame)
