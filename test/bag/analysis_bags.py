@@ -151,6 +151,13 @@ def _typestore():
     return get_typestore(Stores.ROS2_JAZZY)
 
 
+def run_metadata(result: RunResult) -> dict[str, str]:
+    """The run's scenario and supervisor flag under the keys the package reads (spelled out
+    here, not taken from its writer)."""
+    return {"apf_multi.scenario": result.scenario.text,
+            "apf_multi.supervisor": "true" if result.supervisor else "false"}
+
+
 def write_mcap_ros2(path: Path, result: RunResult, metadata: dict[str, str] | None = None,
                     **kw: Any) -> Path:
     """A bare .mcap written with ``mcap_ros2.writer.Writer``."""
@@ -158,10 +165,7 @@ def write_mcap_ros2(path: Path, result: RunResult, metadata: dict[str, str] | No
 
     store = _typestore()
     schemas: dict[str, Any] = {}
-    meta = {"apf_multi.scenario": result.scenario.text,
-            "apf_multi.supervisor": "true" if result.supervisor else "false"}
-    if metadata is not None:
-        meta = metadata
+    meta = run_metadata(result) if metadata is None else metadata
     with path.open("wb") as fh:
         writer = Writer(fh)
         for topic, msgtype, log, msg in run_messages(result, **kw):
@@ -209,10 +213,7 @@ def write_rosbags(path: Path, result: RunResult, storage: str = "sqlite3",
 
     store = _typestore()
     plugin = StoragePlugin.SQLITE3 if storage == "sqlite3" else StoragePlugin.MCAP
-    custom_data = {"apf_multi.scenario": result.scenario.text,
-                   "apf_multi.supervisor": "true" if result.supervisor else "false"}
-    if custom is not None:
-        custom_data = custom
+    custom_data = run_metadata(result) if custom is None else custom
     conns: dict[str, Any] = {}
     with Writer(path, version=9, storage_plugin=plugin) as writer:
         for key, value in custom_data.items():
