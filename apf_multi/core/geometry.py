@@ -98,9 +98,7 @@ class Obstacles:
     @property
     def stack(self) -> ObstacleStack:
         """These obstacles as a stack of one run (computed once)."""
-        caps = self.capsules
-        return self._cached("_stack", lambda: ObstacleStack(
-            self.count, self.elements, caps.broadcast, caps.centroid[None], caps.bound[None]))
+        return self._cached("_stack", lambda: ObstacleStack.of([self]))
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,6 @@ from apf_multi.core.geometry import (
     Obstacles,
     ObstacleStack,
     as_complex,
-    obstacle_pairs,
     surface_distance,
 )
 from apf_multi.core.types import BoolArray, FloatArray, IntArray
@@ -86,15 +85,38 @@ def boost_unsafe_runs(m: IntArray, v: FloatArray, pose: FloatArray, distance: Fl
 def cornered(m: int, v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: FloatArray,
              obstacles: Obstacles, *, v_min: float, safety_distance: float) -> bool:
     """Is the master already so close to something that, boosted, it could not stop short
-    of it in any direction (``safety_distance`` plus its braking distance)?"""
-    speed = float(v[m]) + v_min
-    reach = safety_distance + speed * speed / (2.0 * float(a_max[m]))
-    here = pose[m : m + 1, :2]
-    if len(obstacle_pairs(here, radii[m : m + 1], obstacles, reach).robot):
-        return True
-    others = np.delete(np.arange(len(pose)), m)
-    gaps = np.linalg.norm(pose[others, :2] - here, axis=1) - radii[m] - radii[others]
-    return bool(np.any(gaps < reach))
+    of it in any direction (``safety_distance`` plus its braking distance)?
+    (:func:`cornered_runs` of one run.)"""
+    return bool(cornered_runs(np.array([m]), v[None], pose[None], radii[None], a_max[None],
+                              obstacles.stack, v_min=v_min,
+                              safety_distance=safety_distance)[0])
+
+
+def cornered_runs(m: IntArray, v: FloatArray, pose: FloatArray, radii: FloatArray,
+                  a_max: FloatArray, obstacles: ObstacleStack, *, v_min: float | FloatArray,
+                  safety_distance: float | FloatArray) -> BoolArray:
+    """:func:`cornered` of ``B`` runs at once (arrays as :func:`boost_unsafe_runs`'),
+    dense over each run's obstacles with :func:`~apf_multi.core.geometry.obstacle_pairs`'
+    pruning as a mask; ``(B,)``."""
+    runs = np.arange(len(m))
+    speed = v[runs, m] + v_min
+    reach = safety_distance + speed * speed / (2.0 * a_max[runs, m])
+    here, r_m = pose[runs, m, :2], radii[runs, m]
+    hit: BoolArray = np.zeros(len(m), dtype=bool)
+    if obstacles.count:
+        delta = here[:, None, :] - obstacles.centroid
+        near = (np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)
+                - obstacles.bound - r_m[:, None]) <= reach[:, None]
+        if near.any():
+            caps = cast(CapsuleArrays, tuple(a[:, 0] for a in obstacles.broadcast))
+            surface, _ = surface_distance(as_complex(here)[:, None, None], *caps)
+            hit = np.any(near & (surface - r_m[:, None] <= reach[:, None]), axis=1)
+    if pose.shape[1] > 1:
+        gaps = (np.linalg.norm(pose[..., :2] - here[:, None, :], axis=-1)
+                - r_m[:, None] - radii)  # (B, N)
+        gaps[runs, m] = np.inf  # not the master itself
+        hit |= (gaps < reach[:, None]).any(axis=1)
+    return hit
 
 
 def net_repulsion(m: int, pose: FloatArray, goals: FloatArray, radii: FloatArray,

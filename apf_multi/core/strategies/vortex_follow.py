@@ -40,17 +40,24 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import cast
 
 import numpy as np
 
 from apf_multi.core.fields import Gains, field_force
-from apf_multi.core.geometry import Obstacles, obstacle_pairs
-from apf_multi.core.strategies.base import Fleet, Strategy, knob
+from apf_multi.core.geometry import Obstacles, ObstacleStack, obstacle_pairs
+from apf_multi.core.strategies.base import Fleet, Strategy, StrategyParams, knob
 from apf_multi.core.strategies.paper import MasterBoost
 from apf_multi.core.strategies.paper_safe import PaperSafeParams
 from apf_multi.core.strategies.registry import register
-from apf_multi.core.strategies.safety import boost_unsafe, cornered
+from apf_multi.core.strategies.safety import (
+    boost_unsafe,
+    boost_unsafe_runs,
+    cornered,
+    cornered_runs,
+)
 from apf_multi.core.supervisor import ProgressTracker
 from apf_multi.core.types import BoolArray, ComplexArray, FloatArray
 
@@ -333,6 +340,37 @@ class VortexFollow(Strategy[VortexFollowParams]):
         if self._may_boost(v, pose, distance, active):
             return self.boost.apply(v, distance, active)
         return np.zeros(len(v), dtype=bool)
+
+    @classmethod
+    def steer_runs(cls, runs: Sequence[Strategy[StrategyParams]], v: FloatArray,
+                   w: FloatArray, pose: FloatArray, distance: FloatArray, active: BoolArray,
+                   radii: FloatArray, obstacles: ObstacleStack) -> BoolArray:
+        """:meth:`steer` of every run at once: :meth:`_may_boost`'s checks over the runs
+        (boost_unsafe_runs, cornered_runs), then their masters' rules."""
+        mine = [cast(VortexFollow, r) for r in runs]
+        masters = [r.fleet.master for r in mine]
+        if None in masters:
+            return super().steer_runs(runs, v, w, pose, distance, active, radii, obstacles)
+        m = np.array(masters)
+        at = np.arange(len(m))
+        held = np.array([bool(r.following[k] or r.pass_left[k] > 0.0)
+                         for r, k in zip(mine, masters, strict=True)])
+        params = [r.params for r in mine]
+        v_min = np.array([p.v_min for p in params])
+        safety = np.array([p.safety_distance for p in params])
+        check = active[at, m] & ~held
+        blocked = active[at, m] & held
+        if check.any():
+            a_max = np.stack([r.fleet.limits.a_max for r in mine])
+            blocked |= check & (
+                boost_unsafe_runs(m, v, pose, distance, radii, obstacles, v_min=v_min,
+                                  d_min=np.array([p.d_min for p in params]),
+                                  safety_distance=safety,
+                                  horizon=np.array([p.horizon for p in params]),
+                                  rule_done=np.array([r.boost.rule.done for r in mine]))
+                | cornered_runs(m, v, pose, radii, a_max, obstacles, v_min=v_min,
+                                safety_distance=safety))
+        return MasterBoost.apply_runs([r.boost for r in mine], v, distance, active, blocked)
 
 
 INFO = register("vortex_follow", VortexFollow, runs_in="planner", boosts="master",
