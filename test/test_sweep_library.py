@@ -19,6 +19,7 @@ from apf_multi.sweep import (
     run_one,
     run_sweep,
 )
+from apf_multi.sweep.chunks import default_chunk_seeds
 from apf_multi.sweep.engines import run_chunk_checked
 from apf_multi.sweep.results import ResultsWriter, prepare_folder
 
@@ -44,6 +45,14 @@ def test_plan_chunks_covers_what_is_missing_seed_blocks_first():
                       Chunk("door", 2, "none", (4,))]
     runs = {(c.strategy, s) for c in chunks for s in c.seeds}
     assert len(runs) == sum(len(c) for c in chunks) == 2 * 5 - len(done)
+
+
+def test_chunks_hold_more_seeds_of_fewer_robots_and_about_six_per_worker():
+    assert default_chunk_seeds(4500, 2, robots=2) == 256  # a big sweep: the cap
+    assert default_chunk_seeds(4500, 2, robots=8) == 64
+    assert default_chunk_seeds(4500, 2, robots=1000) == 1
+    assert default_chunk_seeds(900, 2, robots=2) == 75  # 900 runs / (2 workers x 6)
+    assert default_chunk_seeds(5, 4) == 1
 
 
 def test_the_writer_keeps_each_run_once_and_writes_failures(tmp_path):

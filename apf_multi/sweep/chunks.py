@@ -45,11 +45,13 @@ Row = dict[str, str]
 RunKey = tuple[str, str, str, str]
 """(family, n, strategy, seed) as text: what identifies a run in ``results.csv``."""
 
-MAX_CHUNK_SEEDS = 64
-"""Upper bound on the seeds of one chunk. A chunk's runs step together as one batch
-(:func:`apf_multi.core.runner.run_batch`), and a batch of 64 costs about half as much per
-run as one of 16 (2-robot door runs); a full chunk of the door family is then about 0.5 s
-(``none``) to 10 s (``vortex_follow``) of one core's work here."""
+MAX_CHUNK_ROBOT_RUNS = 512
+"""Upper bound on seeds x robots of one chunk. A chunk's runs step together as one batch
+(:func:`apf_multi.core.runner.run_batch`), and the bigger the batch the less a run costs
+(2-robot door runs, ``none`` and ``paper``: 20 runs/s of one core at 64 seeds, 32 at 256);
+its traces cost memory (about 1.3 MB a 2-robot run of 6,000 steps: 0.5 GB a worker for 256
+seeds), and an interrupted sweep loses at most a chunk in flight: 256 seeds of 2 robots,
+64 of 8."""
 
 
 def strategy_names() -> tuple[str, ...]:
@@ -168,10 +170,12 @@ def robot_count(family: str, n: int | None) -> int:
     return int(family_parameters(family)["n"]) if n is None else n
 
 
-def default_chunk_seeds(runs: int, slots: int) -> int:
+def default_chunk_seeds(runs: int, slots: int, robots: int = 2) -> int:
     """Seeds per chunk: about six chunks per worker slot (to balance uneven run times),
-    at most :data:`MAX_CHUNK_SEEDS` (so an interrupted sweep loses little)."""
-    return max(1, min(MAX_CHUNK_SEEDS, math.ceil(runs / max(slots * 6, 1))))
+    at most :data:`MAX_CHUNK_ROBOT_RUNS` over ``robots`` (the most robots a run of the
+    sweep has)."""
+    cap = max(1, MAX_CHUNK_ROBOT_RUNS // max(robots, 1))
+    return max(1, min(cap, math.ceil(runs / max(slots * 6, 1))))
 
 
 def plan_chunks(families: Iterable[str], n: int | None, seeds: int,

@@ -15,7 +15,14 @@ from pathlib import Path
 from typing import Literal
 
 from apf_multi.core.families import FAMILIES, generate
-from apf_multi.sweep.chunks import Chunk, Row, default_chunk_seeds, plan_chunks, strategy_names
+from apf_multi.sweep.chunks import (
+    Chunk,
+    Row,
+    default_chunk_seeds,
+    plan_chunks,
+    robot_count,
+    strategy_names,
+)
 from apf_multi.sweep.engines import (
     ClusterError,
     DaskEngine,
@@ -171,7 +178,8 @@ def run_sweep(spec: SweepSpec, progress: Progress | None = None) -> SweepResult:
                                size)
 
         todo = sum(len(c) for c in plan(spec.seeds))
-        chunks = plan(spec.chunk_seeds or default_chunk_seeds(todo, engine.slots()))
+        robots = max(robot_count(f, spec.n) for f in spec.families)
+        chunks = plan(spec.chunk_seeds or default_chunk_seeds(todo, engine.slots(), robots))
 
         def report() -> None:
             if progress is not None:
