@@ -26,6 +26,7 @@ from apf_multi.core.frames import observed_yaw
 from apf_multi.core.geometry import Obstacles, ObstacleStack
 from apf_multi.core.scenario import Scenario
 from apf_multi.core.strategies import Fleet, Strategy, StrategyInfo, StrategyParams
+from apf_multi.core.strategies.base import Preparation
 from apf_multi.core.types import BoolArray, ComplexArray, FloatArray
 
 
@@ -171,17 +172,12 @@ class FleetController:
         return StepResult(v_nav, v, w, boosted)
 
     def prepare(self, t: float, pose: FloatArray, speed: FloatArray, distance: FloatArray
-                ) -> tuple[Obstacles, Gains, ComplexArray | None]:
+                ) -> Preparation:
         """The first half of :meth:`step`: the strategy's bookkeeping on the true state,
-        then what the field plans with: obstacles, gains, the strategy's extra force.
-
-        A batched runner calls it per run, plans every run at once (:func:`plan` with a
-        run axis), then calls :meth:`finish` per run.
-        """
-        s = self.strategy
-        s.before_plan(t, pose, speed, distance)
-        gains = s.field_gains(s.gains)
-        return s.obstacles, gains, s.extra_force(t, distance, gains.k_att)
+        then what the field plans with: obstacles, gains, the strategy's extra force
+        (:meth:`Strategy.prepare`; a batched runner calls :func:`prepare_runs`, plans every
+        run at once, then :func:`steer_runs`)."""
+        return self.strategy.prepare(t, pose, speed, distance)
 
     def finish(self, v: FloatArray, w: FloatArray, seen: FloatArray, distance: FloatArray,
                active: BoolArray, governor: bool = True) -> BoolArray:
@@ -197,16 +193,31 @@ class FleetController:
         self.boosts += int(np.count_nonzero(boosted))
         return boosted
 
-    def fixed_preparation(self) -> tuple[Obstacles, Gains, None] | None:
-        """What :meth:`prepare` gives at every step when that never changes (the strategy
-        has no :meth:`~Strategy.before_plan`, :meth:`~Strategy.extra_force` nor
-        :meth:`~Strategy.field_gains` of its own), else None: a batched runner then
-        prepares once."""
-        cls = type(self.strategy)
-        if any(getattr(cls, hook) is not getattr(Strategy, hook)
-               for hook in ("before_plan", "extra_force", "field_gains")):
-            return None
-        return self.strategy.obstacles, self.strategy.gains, None
+def _by_class(controllers: Sequence[FleetController]
+              ) -> dict[type[Strategy[StrategyParams]], list[int]]:
+    """The controllers' indices by strategy class, in order."""
+    by_class: dict[type[Strategy[StrategyParams]], list[int]] = {}
+    for j, c in enumerate(controllers):
+        by_class.setdefault(type(c.strategy), []).append(j)
+    return by_class
+
+
+def prepare_runs(controllers: Sequence[FleetController], t: FloatArray, pose: FloatArray,
+                 speed: FloatArray, distance: FloatArray) -> list[Preparation]:
+    """:meth:`FleetController.prepare` of several runs at once (``t`` ``(B,)``, the state
+    arrays with a leading run axis): each strategy class's hooks in one call over its runs
+    (:meth:`Strategy.prepare_runs`); one preparation per run, in order."""
+    by_class = _by_class(controllers)
+    if len(by_class) == 1:
+        ((cls, _),) = by_class.items()
+        return cls.prepare_runs([c.strategy for c in controllers], t, pose, speed, distance)
+    out: list[Preparation | None] = [None] * len(controllers)
+    for cls, rows in by_class.items():
+        preps = cls.prepare_runs([controllers[j].strategy for j in rows], t[rows], pose[rows],
+                                 speed[rows], distance[rows])
+        for j, prep in zip(rows, preps, strict=True):
+            out[j] = prep
+    return [prep for prep in out if prep is not None]
 
 
 def steer_runs(controllers: Sequence[FleetController], v: FloatArray, w: FloatArray,
@@ -217,11 +228,8 @@ def steer_runs(controllers: Sequence[FleetController], v: FloatArray, w: FloatAr
     call over its runs (:meth:`Strategy.steer_runs`), boosts counted per controller.
     ``radii`` ``(B, N)``, ``obstacles`` the runs' own, stacked. Which runs boosted some
     robot ``(B,)``."""
-    by_class: dict[type[Strategy[StrategyParams]], list[int]] = {}
-    for j, c in enumerate(controllers):
-        by_class.setdefault(type(c.strategy), []).append(j)
     boosted = np.zeros(v.shape, dtype=bool)
-    for cls, rows in by_class.items():
+    for cls, rows in _by_class(controllers).items():
         runs = [controllers[j].strategy for j in rows]
         if len(rows) == len(controllers):
             boosted = cls.steer_runs(runs, v, w, seen, distance, active, radii, obstacles)

@@ -28,17 +28,19 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
-from typing import Any, TypeVar, cast
+from typing import Any, cast
 
 import numpy as np
 
-from apf_multi.core.control import ControlGains, Limits, limit_command
+from apf_multi.core.columns import per_run, take_rows
+from apf_multi.core.control import Limits, limit_command
 from apf_multi.core.fields import DENSE_ELEMENTS, Gains, field_force, stack_gains
 from apf_multi.core.fleet import (
     FleetController,
     field_command,
     goal_distances,
     observe,
+    prepare_runs,
     steer_runs,
 )
 from apf_multi.core.geometry import DENSE_ROBOT_LIMIT, Obstacles, ObstacleStack, stack_key
@@ -46,7 +48,8 @@ from apf_multi.core.kinematics import integrate_unicycle
 from apf_multi.core.metrics import RunSummary, summarize
 from apf_multi.core.scenario import Scenario
 from apf_multi.core.strategies import governor
-from apf_multi.core.supervisor import DeadlockWatch, StuckParams
+from apf_multi.core.strategies.base import Preparation
+from apf_multi.core.supervisor import DeadlockWatch
 from apf_multi.core.trace import Trace, TraceRecorder
 from apf_multi.core.types import BoolArray, ComplexArray, FloatArray, IntArray
 
@@ -88,22 +91,6 @@ def _take_limits(limits: Limits, keep: BoolArray | IntArray) -> Limits:
     return Limits(*(getattr(limits, f.name)[keep] for f in fields(Limits)))
 
 
-_Params = TypeVar("_Params", ControlGains, StuckParams)
-
-
-def per_run(items: Sequence[_Params]) -> _Params:
-    """Per-run parameters (``ControlGains`` or ``StuckParams`` of each run) as one of the
-    same type whose fields are ``(B, 1)`` arrays: the loop's elementwise arithmetic with
-    them broadcasts over a batch's ``(B, N)`` arrays and gives each run the numbers its
-    own scalars give it (the same IEEE operations)."""
-    kind = type(items[0])
-    columns: list[Any] = [np.array([[getattr(x, f.name)] for x in items], dtype=float)
-                          for f in fields(kind)]
-    return kind(*columns)
-
-
-def _take_rows(params: _Params, keep: BoolArray | IntArray) -> _Params:
-    return type(params)(*(getattr(params, f.name)[keep] for f in fields(params)))
 
 
 @dataclass
@@ -294,7 +281,7 @@ class BatchSimulation:
         self._arrived, self._over = self._arrived[keep], self._over[keep]
         if self.deadlock is not None:
             detector = self.deadlock.detector
-            detector.params = _take_rows(detector.params, keep)
+            detector.params = take_rows(detector.params, keep)
             detector.slow_since = detector.slow_since[keep]
             self._watched = detector.slow_since
             detector.v_max = detector.v_max[keep]
@@ -388,9 +375,6 @@ class Simulation:
         """The samples recorded so far."""
         return self.batch.trace(0)
 
-
-Preparation = tuple[Obstacles, Gains, ComplexArray | None]
-"""What a run plans a step with (:meth:`FleetController.prepare`)."""
 
 _Group = tuple[list[int] | None, Obstacles | ObstacleStack, Gains]
 """Runs planned in one pass (None: every run of the batch), what they plan with (a stack
@@ -561,7 +545,7 @@ def _lockstep(scenarios: list[Scenario], supervisor: bool | None, max_steps: int
     results: list[RunResult | None] = [None] * len(scenarios)
     share = 1.0 / len(scenarios)
 
-    fixed_preps = [f.fixed_preparation() for f in fleets]
+    fixed_preps = [f.strategy.fixed_preparation for f in fleets]
     fixed = None if None in fixed_preps else cast(list[Preparation], fixed_preps)
     # ... every run's preparation, when no strategy of the batch prepares anything
 
@@ -579,16 +563,15 @@ def _lockstep(scenarios: list[Scenario], supervisor: bool | None, max_steps: int
         live = [f for f, k in zip(live, keep, strict=True) if k]
         if fixed is not None:
             fixed[:] = [prep for prep, k in zip(fixed, keep, strict=True) if k]
-        radii, limits, control = radii[keep], _take_limits(limits, keep), _take_rows(control, keep)
+        radii, limits, control = radii[keep], _take_limits(limits, keep), take_rows(control, keep)
         sim.drop(keep)
 
     finish_ended()
     while sim.runs:
-        times: list[float] = sim.times.tolist()
         pose, speed, distance, active = sim.base.pose, sim.base.v, sim.distance, sim.active
         seen = observe(pose)
-        preps = fixed if fixed is not None else [
-            f.prepare(times[j], pose[j], speed[j], distance[j]) for j, f in enumerate(live)]
+        preps = fixed if fixed is not None else prepare_runs(live, sim.times, pose, speed,
+                                                             distance)
         force = planner.forces(seen, sim.goals, radii, preps)
         v, w = field_command(force, seen, control, limits, active)
         v_nav = v.copy()

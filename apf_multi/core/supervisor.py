@@ -87,8 +87,10 @@ class StuckDetector:
     def reset(self) -> None:
         self.slow_since[:] = np.nan
 
-    def update(self, t: float, speed: FloatArray, distance: FloatArray) -> BoolArray:
-        """Feed one sample; return the boolean stuck mask."""
+    def update(self, t: float | FloatArray, speed: FloatArray, distance: FloatArray
+               ) -> BoolArray:
+        """Feed one sample (``t`` each run's time, ``(B, 1)``, for a batch); return the
+        boolean stuck mask."""
         slow = _slow(speed, distance, self.v_max, self.params, self.d_min)
         self.slow_since = np.where(slow, np.where(np.isnan(self.slow_since), t, self.slow_since),
                                    np.nan)

@@ -111,7 +111,8 @@ def _assert_same_run(alone, batched, label):
 @pytest.mark.parametrize("family,strategy", [
     ("door", "none"), ("door", "vortex_follow"), ("utrap", "paper"), ("door", "paper"),
     ("door", "paper_safe"), ("antipodal", "paper_safe"), ("door", "vmin_all"),
-    ("clutter", "virtual_obstacle"), ("corridor", "random"), ("antipodal", "vortex")])
+    ("clutter", "virtual_obstacle"), ("door", "virtual_obstacle"), ("corridor", "random"),
+    ("door", "random"), ("antipodal", "vortex")])
 def test_a_batch_of_runs_equals_each_run_alone_bit_for_bit(family, strategy):
     """run_batch steps the runs together (one field pass per step over runs of equal
     obstacle shapes; clutter's differ, virtual obstacles change them mid-run) and drops each

@@ -25,6 +25,7 @@ from typing import Any, ClassVar, Generic, Literal, TypeVar
 
 import numpy as np
 
+from apf_multi.core.columns import per_run
 from apf_multi.core.control import ControlGains, Limits
 from apf_multi.core.fields import Gains
 from apf_multi.core.geometry import Obstacles, ObstacleStack
@@ -108,6 +109,9 @@ class Fleet:
         return len(self.radii)
 
 
+Preparation = tuple[Obstacles, Gains, ComplexArray | None]
+"""What a run's field plans a step with: obstacles, gains, the strategy's extra force."""
+
 P = TypeVar("P", bound=StrategyParams, covariant=True)
 """A strategy's parameters type."""
 
@@ -149,6 +153,38 @@ class Strategy(Generic[P]):
     def extra_force(self, t: float, distance: FloatArray, k_att: float) -> ComplexArray | None:
         """A force added to the field's (complex, one per robot), or None."""
         return None
+
+    def prepare(self, t: float, pose: FloatArray, speed: FloatArray, distance: FloatArray
+                ) -> Preparation:
+        """Hooks 1 and 2: :meth:`before_plan`, then what the field plans with: the
+        obstacles, the gains (:meth:`field_gains`) and :meth:`extra_force`."""
+        self.before_plan(t, pose, speed, distance)
+        gains = self.field_gains(self.gains)
+        return self.obstacles, gains, self.extra_force(t, distance, gains.k_att)
+
+    @classmethod
+    def prepare_runs(cls, runs: Sequence[Strategy[StrategyParams]], t: FloatArray,
+                     pose: FloatArray, speed: FloatArray, distance: FloatArray
+                     ) -> list[Preparation]:
+        """:meth:`prepare` of several runs of this class at once: ``t`` ``(B,)`` each
+        run's time, ``pose`` ``(B, N, 3)``, ``speed`` and ``distance`` ``(B, N)``; one
+        preparation per run. Default: each run's :meth:`prepare`. A class overrides it
+        with vectorized bookkeeping that gives each run what its own :meth:`prepare`
+        gives, to the bit."""
+        times = t.tolist()
+        return [run.prepare(times[j], pose[j], speed[j], distance[j])
+                for j, run in enumerate(runs)]
+
+    @property
+    def fixed_preparation(self) -> Preparation | None:
+        """What :meth:`prepare` gives at every step when that never changes (the class
+        has no :meth:`before_plan`, :meth:`extra_force` nor :meth:`field_gains` of its
+        own), else None: a batched runner then prepares once."""
+        cls = type(self)
+        if any(getattr(cls, hook) is not getattr(Strategy, hook)
+               for hook in ("before_plan", "extra_force", "field_gains")):
+            return None
+        return self.obstacles, self.gains, None
 
     def command(self, v: FloatArray, w: FloatArray, pose: FloatArray, distance: FloatArray,
                 active: BoolArray) -> BoolArray:
@@ -207,4 +243,22 @@ class NewlyStuck:
         stuck = self.detector.update(t, speed, distance)
         new: BoolArray = stuck & ~self.was_stuck
         self.was_stuck = stuck
+        return new
+
+    @staticmethod
+    def update_runs(runs: Sequence[NewlyStuck], t: FloatArray, speed: FloatArray,
+                    distance: FloatArray) -> BoolArray:
+        """:meth:`update` of several runs at once: ``t`` ``(B, 1)`` each run's time,
+        ``speed`` and ``distance`` ``(B, N)``; ``(B, N)``. One :class:`StuckDetector` over
+        the runs (parameters as ``(B, 1)`` columns: the same IEEE operations), its state
+        handed back to each run's."""
+        detectors = [r.detector for r in runs]
+        batch = StuckDetector(
+            per_run([d.params for d in detectors]), np.stack([d.v_max for d in detectors]),
+            np.array([[d.d_min] for d in detectors], dtype=float))
+        batch.slow_since = np.stack([d.slow_since for d in detectors])
+        stuck = batch.update(t, speed, distance)
+        new: BoolArray = stuck & ~np.stack([r.was_stuck for r in runs])
+        for r, since, now in zip(runs, batch.slow_since, stuck, strict=True):
+            r.detector.slow_since, r.was_stuck = since, now
         return new

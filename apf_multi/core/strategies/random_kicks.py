@@ -5,14 +5,22 @@ Randomness comes from ``supervisor.seed`` only."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import cast
 
 import numpy as np
 
-from apf_multi.core.strategies.base import Fleet, NewlyStuck, Strategy, StrategyParams, knob
+from apf_multi.core.strategies.base import (
+    Fleet,
+    NewlyStuck,
+    Preparation,
+    Strategy,
+    StrategyParams,
+    knob,
+)
 from apf_multi.core.strategies.registry import register
-from apf_multi.core.types import ComplexArray, FloatArray
+from apf_multi.core.types import BoolArray, ComplexArray, FloatArray
 
 
 @dataclass(frozen=True)
@@ -42,9 +50,30 @@ class RandomKicks(Strategy[RandomParams]):
                     distance: FloatArray) -> None:
         new = self.stuck.update(t, speed, distance)
         if new.any():
-            angle = self.rng.uniform(-np.pi, np.pi, int(new.sum()))
-            self.kick[new] = np.exp(1j * angle)
-            self.kick_until[new] = t + self.params.perturbation_time
+            self._kick(t, new)
+
+    def _kick(self, t: float, new: BoolArray) -> None:
+        """A kick in a random direction for each robot ``new`` (just stuck)."""
+        angle = self.rng.uniform(-np.pi, np.pi, int(new.sum()))
+        self.kick[new] = np.exp(1j * angle)
+        self.kick_until[new] = t + self.params.perturbation_time
+
+    @classmethod
+    def prepare_runs(cls, runs: Sequence[Strategy[StrategyParams]], t: FloatArray,
+                     pose: FloatArray, speed: FloatArray, distance: FloatArray
+                     ) -> list[Preparation]:
+        """The runs' stuck detection at once; kicks drawn and forces made per run, only
+        where a robot became stuck or is being kicked."""
+        mine = [cast(RandomKicks, r) for r in runs]
+        times = t.tolist()
+        new = NewlyStuck.update_runs([r.stuck for r in mine], t[:, None], speed, distance)
+        for j in np.flatnonzero(new.any(axis=-1)).tolist():
+            mine[j]._kick(times[j], new[j])
+        kicking = cast(list[bool], (t[:, None] < np.stack([r.kick_until for r in mine])
+                                    ).any(axis=-1).tolist())
+        return [(r.obstacles, r.gains,
+                 r.extra_force(times[j], distance[j], r.gains.k_att) if kicking[j] else None)
+                for j, r in enumerate(mine)]
 
     def extra_force(self, t: float, distance: FloatArray, k_att: float) -> ComplexArray | None:
         kicking = t < self.kick_until

@@ -4,12 +4,21 @@ the paper's ref. [7]; Park and Lee's virtual obstacle concept)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
 from apf_multi.core.geometry import Obstacles
-from apf_multi.core.strategies.base import Fleet, NewlyStuck, Strategy, StrategyParams, knob
+from apf_multi.core.strategies.base import (
+    Fleet,
+    NewlyStuck,
+    Preparation,
+    Strategy,
+    StrategyParams,
+    knob,
+)
 from apf_multi.core.strategies.registry import register
 from apf_multi.core.types import BoolArray, FloatArray
 
@@ -46,6 +55,18 @@ class VirtualObstacle(Strategy[VirtualObstacleParams]):
         new = self.stuck.update(t, speed, distance)
         if new.any():
             self._drop(pose, new)
+
+    @classmethod
+    def prepare_runs(cls, runs: Sequence[Strategy[StrategyParams]], t: FloatArray,
+                     pose: FloatArray, speed: FloatArray, distance: FloatArray
+                     ) -> list[Preparation]:
+        """The runs' stuck detection at once; obstacles dropped per run, only where a
+        robot became stuck."""
+        mine = [cast(VirtualObstacle, r) for r in runs]
+        new = NewlyStuck.update_runs([r.stuck for r in mine], t[:, None], speed, distance)
+        for j in np.flatnonzero(new.any(axis=-1)).tolist():
+            mine[j]._drop(pose[j], new[j])
+        return [(r.obstacles, r.gains, None) for r in mine]
 
     def _drop(self, pose: FloatArray, new: BoolArray) -> None:
         goals = self.fleet.goals[new]
