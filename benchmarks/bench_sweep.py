@@ -2,8 +2,8 @@
 the headless core against ir-sim. A script that prints ratios, not a timed test.
 
     python benchmarks/bench_sweep.py [--family door] [--seeds 100] [--workers N]
-        [--old fd64105] [--repeat 1] [--skip old,engines,irsim] [--irsim-venv DIR]
-        [--robots 2,20,100] [--steps 500]
+        [--old fd64105] [--repeat 1] [--skip old,strategies,engines,irsim]
+        [--chunk-seeds 64] [--irsim-venv DIR] [--robots 2,20,100] [--steps 500]
 
 1. **old vs current**: ``apf-multi sweep FAMILY --strategies all --seeds N --workers W``
    with the code of commit ``--old`` (``git archive`` into a temporary folder, imported
@@ -13,6 +13,12 @@ the headless core against ir-sim. A script that prints ratios, not a timed test.
    on a loaded machine), and whether the rows agree (every column but ``wall_time``). The
    families changed since (scale-free steps and durations: more steps a run), so it also
    prints the steps each side simulated and the ratio of steps per CPU second.
+1b. **per strategy**: one sweep chunk (``--chunk-seeds`` seeds of ``--family``, stepped as
+   one batch) per strategy, timed in a fresh process with the old code and the current one
+   alternating (the best of ``--repeat`` each): CPU seconds of each, their ratio and
+   whether the rows agree. It needs an old
+   code that has ``sweep.chunks.run_chunk`` (2026-12-17 on: not fd64105, where it says so
+   and goes on; compare with a later ``--old``).
 2. **engines**: the current code on the local pool and on a Dask ``LocalCluster`` with the
    same worker processes (one thread each, on 127.0.0.1), same sweep: which is faster here.
 3. **headless core vs ir-sim** (2.12.0, installed by this script into its own venv, not a
@@ -42,6 +48,7 @@ import tarfile
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 OLD = "fd64105"
@@ -209,6 +216,60 @@ def old_vs_current(args: argparse.Namespace, tmp: Path, old_code: Path) -> None:
     print(f"   rows equal (all columns but wall_time): {'yes' if same else 'NO'}"
           + ("" if same else " (rows differing per column: "
              + ", ".join(f"{c} {k}" for c, k in differ.items()) + ")"))
+
+
+# ---------------------------------------------------------------------------------------
+# 1b. one chunk per strategy, old vs current
+
+CHUNK_TIMER = r"""
+import json, sys, time
+from apf_multi.sweep.chunks import Chunk, robot_count, run_chunk
+
+family, strategy, seeds = sys.argv[1], sys.argv[2], int(sys.argv[3])
+chunk = Chunk(family, robot_count(family, None), strategy, tuple(range(seeds)))
+cpu0 = time.process_time()
+rows = run_chunk(chunk)
+cpu = time.process_time() - cpu0
+print(json.dumps({"cpu": cpu, "rows": [{k: v for k, v in r.items() if k != "wall_time"}
+                                       for r in rows]}))
+"""
+"""Times one sweep chunk (its runs stepped as one batch) in a fresh process: CPU seconds of
+:func:`apf_multi.sweep.chunks.run_chunk` and the rows (``wall_time`` aside)."""
+
+
+def per_strategy(args: argparse.Namespace, old_code: Path) -> None:
+    """One chunk of ``--chunk-seeds`` seeds per strategy, old code and current alternating
+    (fresh processes): where a change of the core gains and where not. Needs an old code
+    with ``sweep.chunks.run_chunk`` (2026-12-17 on), so not fd64105."""
+    from apf_multi.sweep import strategy_names
+
+    print(f"\n== 1b. one chunk per strategy, code of {args.old} vs current: {args.family}, "
+          f"seeds 0-{args.chunk_seeds - 1} as one batch, CPU s of run_chunk")
+    probe = subprocess.run([sys.executable, "-c", "import apf_multi.sweep.chunks as c; "
+                            "c.run_chunk, c.robot_count"], env=env_for(old_code),
+                           capture_output=True, text=True, cwd=NEUTRAL)
+    if probe.returncode != 0:
+        print(f"   skipped: the code of {args.old} has no sweep.chunks.run_chunk "
+              f"(compare with a later --old)")
+        return
+    for strategy in strategy_names():
+        timed: dict[str, dict[str, Any]] = {}
+        for _ in range(args.repeat):
+            for name, code in (("old", old_code), ("current", REPO)):
+                proc = subprocess.run([sys.executable, "-c", CHUNK_TIMER, args.family,
+                                       strategy, str(args.chunk_seeds)], env=env_for(code),
+                                      capture_output=True, text=True, cwd=NEUTRAL)
+                if proc.returncode != 0:
+                    last = (proc.stderr.strip().splitlines() or ["?"])[-1]
+                    raise SystemExit(f"the {name} code cannot time a chunk: {last}")
+                result = json.loads(proc.stdout)
+                if name not in timed or result["cpu"] < timed[name]["cpu"]:
+                    timed[name] = result  # the best of --repeat
+        old_cpu, cpu = timed["old"]["cpu"], timed["current"]["cpu"]
+        same = timed["old"]["rows"] == timed["current"]["rows"]
+        print(f"   {strategy:18s} old {old_cpu:6.2f} s, current {cpu:6.2f} s: "
+              f"{old_cpu / cpu:5.2f}x   rows equal: {'yes' if same else 'NO'}   "
+              f"(load {load()})")
 
 
 # ---------------------------------------------------------------------------------------
@@ -393,7 +454,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--old", default=OLD, help=f"commit to compare with (default {OLD})")
     parser.add_argument("--repeat", type=int, default=1,
                         help="runs of each sweep, alternating; the best counts")
-    parser.add_argument("--skip", default="", help="comma-separated: old, engines, irsim")
+    parser.add_argument("--skip", default="",
+                        help="comma-separated: old, strategies, engines, irsim")
+    parser.add_argument("--chunk-seeds", type=int, default=64,
+                        help="seeds of the chunk each strategy is timed on (section 1b)")
     parser.add_argument("--irsim-venv", type=Path,
                         default=Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
                         / "apf_multi" / f"irsim-{IRSIM_VERSION}-venv")
@@ -409,11 +473,14 @@ def main(argv: list[str] | None = None) -> int:
           f"cores, load {load()}")
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp_name:
         tmp = Path(tmp_name)
-        old_code = checkout(args.old, tmp / "old") if "old" not in skip or (
-            "irsim" not in skip) else None
+        needs_old = not {"old", "strategies", "irsim"} <= skip
+        old_code = checkout(args.old, tmp / "old") if needs_old else None
         if "old" not in skip:
             assert old_code is not None
             old_vs_current(args, tmp, old_code)
+        if "strategies" not in skip:
+            assert old_code is not None
+            per_strategy(args, old_code)
         if "engines" not in skip:
             engines(args, tmp)
         if "irsim" not in skip:

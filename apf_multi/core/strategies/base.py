@@ -10,6 +10,12 @@ step calls in this order (see :class:`apf_multi.core.fleet.FleetController`):
    strategy overrides), then the braking governor when ``governor`` is on.
 
 Its state is arrays over robots, never per-robot objects, so a batch axis can be added.
+A batched runner (a sweep chunk's runs) calls the hooks' batch forms once per step for all
+runs of a class, :meth:`Strategy.prepare_runs` (hooks 1 and 2) and
+:meth:`Strategy.steer_runs` (the rules; the governor is then one pass over the runs); by
+default they call each run's hooks, and a class may override them with a vectorized pass
+that gives each run, to the bit, what its own hooks give (the goldens and the batch
+equality tests check it).
 
 Parameters are the keys of a scenario's ``supervisor:`` block: each field of a parameters
 dataclass is a :func:`knob` that carries its range, and scenario validation reads them from
