@@ -15,7 +15,7 @@ get zero); ``v_nav`` is that linear command; then the strategy's speed rules cha
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 
@@ -180,16 +180,12 @@ class FleetController:
         return self.strategy.prepare(t, pose, speed, distance)
 
     def finish(self, v: FloatArray, w: FloatArray, seen: FloatArray, distance: FloatArray,
-               active: BoolArray, governor: bool = True) -> BoolArray:
-        """The second half of :meth:`step`: the strategy's speed rules change the field's
-        command ``(v, w)`` in place; returns the robots they boosted (and counts them).
-
-        ``governor`` False: only the strategy's own rules (:meth:`Strategy.steer`), for a
-        caller that applies the braking governor itself (the batched runner: every run at
-        once); only for a strategy whose ``command_is_rules_then_governor``."""
-        s = self.strategy
-        boosted = (s.command(v, w, seen, distance, active) if governor
-                   else s.steer(v, w, seen, distance, active))
+               active: BoolArray) -> BoolArray:
+        """The second half of :meth:`step`: the strategy's command (its speed rules, then
+        the braking governor) changes the field's command ``(v, w)`` in place; returns the
+        robots they boosted (and counts them). The batched runner calls :func:`steer_runs`
+        and governs the runs at once instead, where it can."""
+        boosted = self.strategy.command(v, w, seen, distance, active)
         self.boosts += int(np.count_nonzero(boosted))
         return boosted
 
@@ -217,7 +213,8 @@ def prepare_runs(controllers: Sequence[FleetController], t: FloatArray, pose: Fl
                                  speed[rows], distance[rows])
         for j, prep in zip(rows, preps, strict=True):
             out[j] = prep
-    return [prep for prep in out if prep is not None]
+    assert None not in out, "every run is of some class"
+    return cast(list[Preparation], out)
 
 
 def steer_runs(controllers: Sequence[FleetController], v: FloatArray, w: FloatArray,

@@ -5,10 +5,12 @@ headless runner that drives it with one :class:`FleetController` per run.
 One step, for every robot of every run at once:
 
 1. each run's strategy does its bookkeeping and says what the field plans with
-   (:meth:`FleetController.prepare`); the field force at the current poses of every run
-   is turned into commands in one pass (:func:`plan` over a run axis, runs grouped by
-   obstacle shape and gains); each run's strategy changes its commands
-   (:meth:`FleetController.finish`);
+   (:func:`~apf_multi.core.fleet.prepare_runs`: one call per strategy class over its
+   runs; once per run for a strategy with no bookkeeping); the field force at the current
+   poses of every run is turned into commands in one pass (:func:`plan` over a run axis,
+   runs grouped by obstacle shape and gains); the strategies' rules change the commands
+   (:func:`~apf_multi.core.fleet.steer_runs`, again per class) and the braking governor
+   caps them, one pass per group (a run planned alone: :meth:`FleetController.finish`);
 2. the bases limit the commands (speeds, accelerations) and integrate the unicycle
    (:meth:`BatchSimulation.step`), and the new samples are recorded.
 

@@ -48,10 +48,10 @@ RunKey = tuple[str, str, str, str]
 MAX_CHUNK_ROBOT_RUNS = 512
 """Upper bound on seeds x robots of one chunk. A chunk's runs step together as one batch
 (:func:`apf_multi.core.runner.run_batch`), and the bigger the batch the less a run costs
-(2-robot door runs, ``none`` and ``paper``: 20 runs/s of one core at 64 seeds, 32 at 256);
-its traces cost memory (about 1.3 MB a 2-robot run of 6,000 steps: 0.5 GB a worker for 256
-seeds), and an interrupted sweep loses at most a chunk in flight: 256 seeds of 2 robots,
-64 of 8."""
+(its step's fixed cost is shared: measured here with ``run_chunk`` on 2-robot door runs of
+``none`` and ``paper``, 20 runs/s of one core at 64 seeds and 32 at 256); its traces cost
+memory (a 256-seed ``paper_safe`` chunk peaked at 0.5 GB), and an interrupted sweep loses
+at most a chunk in flight: 256 seeds of 2 robots, 64 of 8."""
 
 
 def strategy_names() -> tuple[str, ...]:

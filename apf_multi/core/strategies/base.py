@@ -14,8 +14,10 @@ A batched runner (a sweep chunk's runs) calls the hooks' batch forms once per st
 runs of a class, :meth:`Strategy.prepare_runs` (hooks 1 and 2) and
 :meth:`Strategy.steer_runs` (the rules; the governor is then one pass over the runs); by
 default they call each run's hooks, and a class may override them with a vectorized pass
-that gives each run, to the bit, what its own hooks give (the goldens and the batch
-equality tests check it).
+that gives each run, to the bit, what its own hooks give, and which a subclass that
+replaces those hooks does not inherit (:meth:`Strategy.keeps_hooks_of`). Tests:
+test/core/test_batch_hooks.py (batch forms against each run's hooks on random states) and
+the batch equality tests of test/core/test_runner.py.
 
 Parameters are the keys of a scenario's ``supervisor:`` block: each field of a parameters
 dataclass is a :func:`knob` that carries its range, and scenario validation reads them from
@@ -118,6 +120,9 @@ class Fleet:
 Preparation = tuple[Obstacles, Gains, ComplexArray | None]
 """What a run's field plans a step with: obstacles, gains, the strategy's extra force."""
 
+PREPARE_HOOKS = ("prepare", "before_plan", "field_gains", "extra_force")
+"""The hooks :meth:`Strategy.prepare_runs` stands for."""
+
 P = TypeVar("P", bound=StrategyParams, covariant=True)
 """A strategy's parameters type."""
 
@@ -181,14 +186,18 @@ class Strategy(Generic[P]):
         return [run.prepare(times[j], pose[j], speed[j], distance[j])
                 for j, run in enumerate(runs)]
 
+    @classmethod
+    def keeps_hooks_of(cls, owner: type[Strategy[StrategyParams]], *hooks: str) -> bool:
+        """Does this class use ``owner``'s ``hooks`` (no subclass of ``owner`` replaced
+        them)? A batch form written for ``owner``'s hooks holds only then."""
+        return all(getattr(cls, h) is getattr(owner, h) for h in hooks)
+
     @property
     def fixed_preparation(self) -> Preparation | None:
         """What :meth:`prepare` gives at every step when that never changes (the class
         has no :meth:`before_plan`, :meth:`extra_force` nor :meth:`field_gains` of its
         own), else None: a batched runner then prepares once."""
-        cls = type(self)
-        if any(getattr(cls, hook) is not getattr(Strategy, hook)
-               for hook in ("before_plan", "extra_force", "field_gains")):
+        if not type(self).keeps_hooks_of(Strategy, *PREPARE_HOOKS, "prepare_runs"):
             return None
         return self.obstacles, self.gains, None
 

@@ -71,7 +71,7 @@ class MasterBoost:
         ends = acting & (d < d_min)
         raise_ = acting & ~ends & (v_m < v_min)
         speed = np.where(raise_, v_m + v_min, v_m)
-        raised = speed != v_m
+        raised = acting & (speed != v_m)  # (a NaN speed the rule does not touch is not)
         v[rows, m] = speed
         boosted[rows, m] = raised
         for k in np.flatnonzero(ends):
@@ -98,6 +98,8 @@ class Paper(Strategy[PaperParams]):
     def steer_runs(cls, runs: Sequence[Strategy[StrategyParams]], v: FloatArray,
                    w: FloatArray, pose: FloatArray, distance: FloatArray, active: BoolArray,
                    radii: FloatArray, obstacles: ObstacleStack) -> BoolArray:
+        if not cls.keeps_hooks_of(Paper, "steer"):
+            return super().steer_runs(runs, v, w, pose, distance, active, radii, obstacles)
         return MasterBoost.apply_runs([cast(Paper, r).boost for r in runs], v, distance,
                                       active)
 

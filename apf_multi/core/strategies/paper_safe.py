@@ -65,7 +65,8 @@ class PaperSafe(Strategy[PaperSafeParams]):
                    radii: FloatArray, obstacles: ObstacleStack) -> BoolArray:
         mine = [cast(PaperSafe, r) for r in runs]
         masters = [r.fleet.master for r in mine]
-        if None in masters:
+        if None in masters or not cls.keeps_hooks_of(PaperSafe, "steer", "unsafe",
+                                                      "turn_to_free_space"):
             return super().steer_runs(runs, v, w, pose, distance, active, radii, obstacles)
         m = np.array(masters)
         params = [r.params for r in mine]

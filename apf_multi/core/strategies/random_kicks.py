@@ -12,6 +12,7 @@ from typing import cast
 import numpy as np
 
 from apf_multi.core.strategies.base import (
+    PREPARE_HOOKS,
     Fleet,
     NewlyStuck,
     Preparation,
@@ -64,6 +65,8 @@ class RandomKicks(Strategy[RandomParams]):
                      ) -> list[Preparation]:
         """The runs' stuck detection at once; kicks drawn and forces made per run, only
         where a robot became stuck or is being kicked."""
+        if not cls.keeps_hooks_of(RandomKicks, *PREPARE_HOOKS, "_kick"):
+            return super().prepare_runs(runs, t, pose, speed, distance)
         mine = [cast(RandomKicks, r) for r in runs]
         times = t.tolist()
         new = NewlyStuck.update_runs([r.stuck for r in mine], t[:, None], speed, distance)

@@ -12,6 +12,7 @@ import numpy as np
 
 from apf_multi.core.geometry import Obstacles
 from apf_multi.core.strategies.base import (
+    PREPARE_HOOKS,
     Fleet,
     NewlyStuck,
     Preparation,
@@ -62,6 +63,8 @@ class VirtualObstacle(Strategy[VirtualObstacleParams]):
                      ) -> list[Preparation]:
         """The runs' stuck detection at once; obstacles dropped per run, only where a
         robot became stuck."""
+        if not cls.keeps_hooks_of(VirtualObstacle, *PREPARE_HOOKS, "_drop"):
+            return super().prepare_runs(runs, t, pose, speed, distance)
         mine = [cast(VirtualObstacle, r) for r in runs]
         new = NewlyStuck.update_runs([r.stuck for r in mine], t[:, None], speed, distance)
         for j in np.flatnonzero(new.any(axis=-1)).tolist():

@@ -349,7 +349,7 @@ class VortexFollow(Strategy[VortexFollowParams]):
         (boost_unsafe_runs, cornered_runs), then their masters' rules."""
         mine = [cast(VortexFollow, r) for r in runs]
         masters = [r.fleet.master for r in mine]
-        if None in masters:
+        if None in masters or not cls.keeps_hooks_of(VortexFollow, "steer", "_may_boost"):
             return super().steer_runs(runs, v, w, pose, distance, active, radii, obstacles)
         m = np.array(masters)
         at = np.arange(len(m))

@@ -1,0 +1,156 @@
+"""A strategy's batch hooks (Strategy.prepare_runs, Strategy.steer_runs: what the batched
+runner calls) give every run what its own per-run hooks give, to the bit, and leave the
+same state behind: random states over many steps, runs of a family's seeds (their own
+scales and parameters), some without a master. A subclass that replaces a hook is not
+served by its parent's batch form."""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from apf_multi.core import strategies
+from apf_multi.core.families import generate
+from apf_multi.core.fleet import FleetController, prepare_runs, steer_runs
+from apf_multi.core.geometry import ObstacleStack
+from apf_multi.core.scenario import parse_scenario
+from apf_multi.core.strategies import paper_safe, vortex_follow
+from apf_multi.core.strategies.base import Strategy
+from apf_multi.core.strategies.paper import Paper
+
+RUNS, STEPS = 6, 150
+STATE = ("leave_at", "side", "leg", "leg_length", "parked", "closest", "pass_left", "way",
+         "kick", "kick_until", "done")
+
+
+def _controllers(strategy: str, family: str, masterless: bool = False
+                 ) -> list[FleetController]:
+    out = []
+    for seed in range(RUNS):
+        data = generate(family, seed=seed, strategy=strategy)
+        if masterless and seed % 3 == 2:  # some runs without a master
+            for robot in data["robots"]:
+                robot.pop("master", None)
+        out.append(FleetController.for_scenario(parse_scenario(data)))
+    return out
+
+
+def _counting(func: Callable[..., np.ndarray], name: str, flagged: dict[str, int]
+              ) -> Callable[..., np.ndarray]:
+    def counted(*args: object, **kwargs: object) -> np.ndarray:
+        out = func(*args, **kwargs)
+        flagged[name] += int(np.count_nonzero(out))
+        return out
+    return counted
+
+
+def _same(a: object, b: object) -> bool:
+    if isinstance(a, np.ndarray):
+        return isinstance(b, np.ndarray) and a.shape == b.shape and np.array_equal(
+            np.ascontiguousarray(a).view(np.uint8), np.ascontiguousarray(b).view(np.uint8))
+    return bool(a == b)
+
+
+def _state(s: Strategy) -> list[object]:
+    out: list[object] = [getattr(s, k) for k in STATE if hasattr(s, k)]
+    for part in ("stuck", "boost", "progress", "leg_progress"):
+        x = getattr(s, part, None)
+        if x is not None:
+            out += [v for v in vars(x).values() if isinstance(v, np.ndarray | bool | int)]
+            out += [v for d in vars(x).values() if hasattr(d, "__dict__")
+                    for v in vars(d).values() if isinstance(v, np.ndarray | bool | int)]
+    if hasattr(s, "virtual"):
+        out.append(len(s.virtual))
+    return out
+
+
+CASES = [(strategy, family, False) for strategy in strategies.names()
+         for family in ("door", "antipodal")] + [
+    (strategy, "door", True) for strategy in strategies.names()
+    if not strategies.get(strategy).needs_master]
+
+
+@pytest.mark.parametrize("strategy,family,masterless", CASES)
+def test_batch_hooks_equal_each_runs_hooks(strategy: str, family: str, masterless: bool,
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    flagged = {"boost_unsafe_runs": 0, "cornered_runs": 0}  # runs the batched checks flag
+    for module in (paper_safe, vortex_follow):
+        for name in flagged:
+            if hasattr(module, name):
+                monkeypatch.setattr(module, name, _counting(getattr(module, name), name,
+                                                            flagged))
+    rng = np.random.default_rng(len(strategy) * 7 + len(family))
+    batched = _controllers(strategy, family, masterless)
+    alone = copy.deepcopy(batched)
+    n = batched[0].fleet.n
+    goals = np.stack([c.fleet.goals for c in batched])
+    radii = np.stack([c.fleet.radii for c in batched])
+    t = rng.uniform(0.0, 3.0, RUNS)
+    events = 0
+    for step in range(STEPS):
+        pose = np.concatenate([goals + rng.normal(0.0, 3.0, (RUNS, n, 2)),
+                               rng.uniform(-4.0, 4.0, (RUNS, n, 1))], axis=-1)
+        # stalled for a while (stuck, following, kicks), then moving again
+        slow = rng.random((RUNS, n)) < (0.95 if step % 60 < 30 else 0.05)
+        speed = np.where(slow, rng.uniform(-0.01, 0.01, (RUNS, n)), rng.uniform(0, 1, (RUNS, n)))
+        distance = np.where(rng.random((RUNS, n)) < 0.97, rng.uniform(2.5, 9.0, (RUNS, n)),
+                            rng.uniform(0.0, 2.5, (RUNS, n)))
+        active = rng.random((RUNS, n)) < 0.9
+        v = rng.uniform(-0.2, 1.0, (RUNS, n))
+        v[rng.random((RUNS, n)) < 0.02] = np.nan  # a planner's bad number: no boost counted
+        speed[rng.random((RUNS, n)) < 0.002] = np.nan
+        w = rng.uniform(-1.0, 1.0, (RUNS, n))
+        preps_b = prepare_runs(batched, t, pose, speed, distance)
+        preps_a = [c.prepare(float(t[j]), pose[j], speed[j], distance[j])
+                   for j, c in enumerate(alone)]
+        for j, ((oa, ga, ea), (ob, gb, eb)) in enumerate(zip(preps_a, preps_b, strict=True)):
+            assert oa.count == ob.count and all(
+                _same(x, y) for x, y in zip(oa.broadcast, ob.broadcast, strict=True)), j
+            assert ga == gb, j
+            assert (ea is None) == (eb is None) and (ea is None or _same(ea, eb)), j
+        stack = ObstacleStack.of([p[0] for p in preps_b]) if len(
+            {p[0].capsules.start.shape for p in preps_b}) == 1 else None
+        if stack is not None and all(c.strategy.command_is_rules_then_governor
+                                     for c in batched):
+            vb, wb = v.copy(), w.copy()
+            boosted_b = steer_runs(batched, vb, wb, pose, distance, active, radii, stack)
+            for j, c in enumerate(alone):
+                va, wa = v[j].copy(), w[j].copy()
+                boosted_a = c.strategy.steer(va, wa, pose[j], distance[j], active[j])
+                c.boosts += int(np.count_nonzero(boosted_a))
+                assert _same(va, vb[j]) and _same(wa, wb[j]), j
+                assert bool(boosted_a.any()) == bool(boosted_b[j]), j
+                events += int(boosted_a.any())
+        for j, (a, b) in enumerate(zip(alone, batched, strict=True)):
+            assert a.boosts == b.boosts, j
+            sa, sb = _state(a.strategy), _state(b.strategy)
+            assert len(sa) == len(sb) and all(_same(x, y) for x, y in zip(sa, sb, strict=True)), j
+        t = t + rng.uniform(0.02, 0.06, RUNS)
+    if strategy in ("paper", "paper_safe", "vmin_all", "vortex_follow"):
+        assert events > 0, "the case must boost"
+    if strategy in ("paper_safe", "vortex_follow") and not masterless:
+        assert flagged["boost_unsafe_runs"] > 0, "the case must have unsafe boosts"
+    if strategy == "vortex_follow" and not masterless:
+        assert flagged["cornered_runs"] > 0, "the case must have cornered masters"
+
+
+class CappedPaper(Paper):
+    """A subclass with rules of its own."""
+
+    def steer(self, v, w, pose, distance, active):  # type: ignore[no-untyped-def]
+        np.minimum(v, 0.05, out=v)
+        return np.zeros(len(v), dtype=bool)
+
+
+def test_a_subclass_with_its_own_rules_is_not_served_by_the_parents_batch_form() -> None:
+    runs = [CappedPaper(c.fleet, c.strategy.params) for c in _controllers("paper", "door")]
+    v = np.full((RUNS, 2), 1.0)
+    pose = np.zeros((RUNS, 2, 3))
+    distance = np.full((RUNS, 2), 10.0)
+    active = np.ones((RUNS, 2), dtype=bool)
+    CappedPaper.steer_runs(runs, v, v.copy(), pose, distance, active, np.ones((RUNS, 2)),
+                           ObstacleStack.of([r.obstacles for r in runs]))
+    assert np.all(v == 0.05)
