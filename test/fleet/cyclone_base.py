@@ -242,6 +242,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{args.cmd_vel_timeout:g} s) -> rt/{ns}/odom ({prefix}odom -> {prefix}base_link, "
           f"{args.odom_qos}, {args.rate:g} Hz)", file=sys.stderr, flush=True)
     next_tick = next_report = time.monotonic()
+    last_tick: float | None = None
     try:
         while not stop.is_set():
             wait = next_tick - time.monotonic()
@@ -257,7 +258,10 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             next_tick = max(next_tick + dt, t)  # behind (a loaded machine): no burst
             now = time.time_ns()
-            base.update(now, dt)
+            # the period since the last update (as ros2_control passes it): a late tick
+            # loses no distance
+            base.update(now, t - last_tick if last_tick is not None else dt)
+            last_tick = t
             qz, qw = base.orientation()
             sec, nanosec = divmod(now, NS)
             odom = Odometry()

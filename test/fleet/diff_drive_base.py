@@ -24,7 +24,8 @@ best_effort`` publishes odometry best effort (a vendor's base that does). ``--st
 starts the odometry elsewhere (a base restarted where it stood).
 
 It counts the commands it accepted and the ones it ignored as stale, and writes them as JSON
-to ``--report FILE`` (every second and at exit: ``accepted``, ``stale``, ``zero_stamp``,
+to ``--report FILE`` (every second and at exit: ``accepted``, ``first_accepted_ns`` (its
+clock when it took the first), ``stale``, ``zero_stamp``,
 ``nan``, ``stale_after_start`` = stale ones after the first accepted command, ``pose``), and
 prints them at exit. Ctrl-C or SIGTERM: exit 0.
 
@@ -79,6 +80,7 @@ class Base:
         self.cmd: tuple[float, float, int] | None = None  # v, w, stamp of the last accepted
         self.accepted = self.stale = self.zero_stamp = self.nan = 0
         self.stale_after_start = 0
+        self.first_accepted_ns: int | None = None  # when the first command was taken
 
     def receive(self, v: float, w: float, stamp_ns: int, now_ns: int) -> bool:
         """A TwistStamped arrived: keep it unless it is ``cmd_vel_timeout`` old."""
@@ -88,6 +90,8 @@ class Base:
         if self.timeout_ns == 0 or now_ns - stamp_ns < self.timeout_ns:
             self.cmd = (v, w, stamp_ns)
             self.accepted += 1
+            if self.first_accepted_ns is None:
+                self.first_accepted_ns = now_ns
             return True
         self.stale += 1
         if self.accepted:
@@ -127,7 +131,8 @@ class Base:
         self.v, self.w = v, w
 
     def report(self) -> dict[str, object]:
-        return {"accepted": self.accepted, "stale": self.stale,
+        return {"accepted": self.accepted, "first_accepted_ns": self.first_accepted_ns,
+                "stale": self.stale,
                 "stale_after_start": self.stale_after_start, "zero_stamp": self.zero_stamp,
                 "nan": self.nan, "pose": [self.x, self.y, self.yaw]}
 
@@ -211,16 +216,21 @@ def main(argv: list[str] | None = None) -> int:
     def write_base_report() -> None:
         write_report(report_path, base.report())
 
+    steady = Clock(clock_type=ClockType.STEADY_TIME)
+    last_tick = [0]
+
     def tick() -> None:
-        now = now_ns()
-        base.update(now, dt)
+        # the period since the last update, as ros2_control passes it to the controller's
+        # update(): a loaded machine that fires the timer late loses no distance
+        now, t = now_ns(), int(steady.now().nanoseconds)
+        base.update(now, (t - last_tick[0]) / NS if last_tick[0] else dt)
+        last_tick[0] = t
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now, NS)
         msg.pose.pose.position.x, msg.pose.pose.position.y = base.x, base.y
         msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = base.orientation()
         msg.twist.twist.linear.x, msg.twist.twist.angular.z = base.v, base.w
         odom_pub.publish(msg)
 
-    steady = Clock(clock_type=ClockType.STEADY_TIME)
     node.create_timer(dt, tick, clock=steady)
     node.create_timer(1.0, write_base_report, clock=steady)
     log.info(f"diff_drive_controller stand-in: {node.get_namespace()}/diff_drive_controller/"

@@ -93,20 +93,23 @@ def test_the_process_speaks_the_controllers_topics_and_frames(ros, procs, tmp_pa
     assert ros.wait(lambda: odom[-1].twist.twist.linear.x == 0.0, 5), \
         "did not brake after cmd_vel_timeout"
     x = odom[-1].pose.pose.position.x
-    # 0.4 m/s from the first fresh command to 0.5 s after the last (their stamps), however
-    # long the loop took: on a loaded machine it takes longer than 20 x 0.05 s, and the old
-    # fixed bound (x < 0.7, for 1 s + 0.5 s) failed with the base right. The stale ones,
-    # applied, would add 1 m/s for 0.5 s (+0.5 m), braking at once -0.2 m; the first fresh
-    # ones may be lost to the matching (-0.02 m each), the base integrates at 50 Hz (0.008 m
-    # a step); measured |x - want| < 0.001
-    want = 0.4 * (fresh[-1] - fresh[0] + 0.5)
-    assert want - 0.1 < x < want + 0.05, (x, want)
 
     def reported() -> dict:
         try:
             return json.loads(report.read_text())
         except (OSError, ValueError):  # not written yet, or caught mid-write
             return {}
+
+    # 0.4 m/s from when the base took the first fresh command (its report: under load a
+    # command can arrive a few tenths of a second after its stamp, CI once measured 0.11 m
+    # short of the stamps' span) to 0.5 s after the last one's stamp, however long the loop
+    # took (the old fixed bound, x < 0.7 for 1 s + 0.5 s, failed with the base right). The
+    # stale ones, applied, would add 1 m/s for 0.5 s (+0.5 m), braking at once -0.2 m; the
+    # base integrates over each measured period at 50 Hz (0.008 m a period; a late period
+    # more), so a tenth of a metre either way and still far from the stale ones' half
+    assert ros.wait(lambda: reported().get("first_accepted_ns"), 5), reported()
+    want = 0.4 * (fresh[-1] + 0.5 - reported()["first_accepted_ns"] / NS)
+    assert want - 0.1 < x < want + 0.1, (x, want)
 
     # the base writes its report every second: wait until it has taken all 30 (a loaded base
     # may still hold some in its queue), then stop it, which writes the last one
