@@ -25,7 +25,8 @@ starts the odometry elsewhere (a base restarted where it stood).
 
 It counts the commands it accepted and the ones it ignored as stale, and writes them as JSON
 to ``--report FILE`` (every second and at exit: ``accepted``, ``first_accepted_ns`` (its
-clock when it took the first), ``stale``, ``zero_stamp``,
+clock when it took the first) and ``first_accepted_stamp_ns`` (that command's stamp),
+``stale``, ``zero_stamp``,
 ``nan``, ``stale_after_start`` = stale ones after the first accepted command, ``pose``), and
 prints them at exit. Ctrl-C or SIGTERM: exit 0.
 
@@ -80,7 +81,8 @@ class Base:
         self.cmd: tuple[float, float, int] | None = None  # v, w, stamp of the last accepted
         self.accepted = self.stale = self.zero_stamp = self.nan = 0
         self.stale_after_start = 0
-        self.first_accepted_ns: int | None = None  # when the first command was taken
+        self.first_accepted_ns: int | None = None  # when the first command was taken ...
+        self.first_accepted_stamp_ns: int | None = None  # ... and its stamp
 
     def receive(self, v: float, w: float, stamp_ns: int, now_ns: int) -> bool:
         """A TwistStamped arrived: keep it unless it is ``cmd_vel_timeout`` old."""
@@ -91,7 +93,7 @@ class Base:
             self.cmd = (v, w, stamp_ns)
             self.accepted += 1
             if self.first_accepted_ns is None:
-                self.first_accepted_ns = now_ns
+                self.first_accepted_ns, self.first_accepted_stamp_ns = now_ns, stamp_ns
             return True
         self.stale += 1
         if self.accepted:
@@ -132,6 +134,7 @@ class Base:
 
     def report(self) -> dict[str, object]:
         return {"accepted": self.accepted, "first_accepted_ns": self.first_accepted_ns,
+                "first_accepted_stamp_ns": self.first_accepted_stamp_ns,
                 "stale": self.stale,
                 "stale_after_start": self.stale_after_start, "zero_stamp": self.zero_stamp,
                 "nan": self.nan, "pose": [self.x, self.y, self.yaw]}

@@ -80,7 +80,7 @@ def test_the_process_speaks_the_controllers_topics_and_frames(ros, procs, tmp_pa
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now - int(age * NS), NS)
         msg.twist.linear.x = v
         pub.publish(msg)
-        return now / NS
+        return now
 
     fresh = []
     for _ in range(20):  # 20 fresh commands at ~20 Hz (a count, not a time: a slow loop
@@ -108,15 +108,20 @@ def test_the_process_speaks_the_controllers_topics_and_frames(ros, procs, tmp_pa
     # base integrates over each measured period at 50 Hz (0.008 m a period; a late period
     # more), so a tenth of a metre either way and still far from the stale ones' half
     assert ros.wait(lambda: reported().get("first_accepted_ns"), 5), reported()
-    want = 0.4 * (fresh[-1] + 0.5 - reported()["first_accepted_ns"] / NS)
+    want = 0.4 * ((fresh[-1] - reported()["first_accepted_ns"]) / NS + 0.5)
     assert want - 0.1 < x < want + 0.1, (x, want)
 
-    # the base writes its report every second: wait until it has taken all 30 (a loaded base
+    # the first fresh commands can be lost while the base's side of the link is still
+    # matching (the publisher sees the match first; CI lost 4 and 5 of them): from the
+    # first one it took on, reliable delivery loses none, so those counts are exact. The
+    # base writes its report every second: wait until it has taken them all (a loaded base
     # may still hold some in its queue), then stop it, which writes the last one
-    assert ros.wait(lambda: reported().get("accepted", 0) + reported().get("stale", 0) >= 30,
-                    10), reported()
+    first = reported()["first_accepted_stamp_ns"]
+    delivered = sum(1 for stamp in fresh if stamp >= first)
+    assert ros.wait(lambda: reported().get("accepted", 0) + reported().get("stale", 0)
+                    >= delivered + 10, 10), reported()
     assert base.interrupt() == 0, base.report()
     counts = json.loads(report.read_text())
     assert counts["stale"] == 10 and counts["stale_after_start"] == 10, counts
-    assert counts["accepted"] >= 15, counts
+    assert counts["accepted"] == delivered >= 15, (counts, delivered)
     assert "Ignoring the received message" in base.stderr
