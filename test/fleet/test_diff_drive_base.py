@@ -112,16 +112,16 @@ def test_the_process_speaks_the_controllers_topics_and_frames(ros, procs, tmp_pa
     assert want - 0.1 < x < want + 0.1, (x, want)
 
     # the first fresh commands can be lost while the base's side of the link is still
-    # matching (the publisher sees the match first; CI lost 4 and 5 of them): from the
-    # first one it took on, reliable delivery loses none, so those counts are exact. The
-    # base writes its report every second: wait until it has taken them all (a loaded base
-    # may still hold some in its queue), then stop it, which writes the last one
+    # matching (the publisher sees the match first: CI lost 4 and 5 of them), and a loaded
+    # CI run lost one more after the first was taken (reliable, keep-last 10: a history
+    # can overflow); the stale ones are sent last, after all that: wait until the base has
+    # taken all 10 (its report is written every second), then stop it, which writes the
+    # last one
     first = reported()["first_accepted_stamp_ns"]
     delivered = sum(1 for stamp in fresh if stamp >= first)
-    assert ros.wait(lambda: reported().get("accepted", 0) + reported().get("stale", 0)
-                    >= delivered + 10, 10), reported()
+    assert ros.wait(lambda: reported().get("stale", 0) >= 10, 10), reported()
     assert base.interrupt() == 0, base.report()
     counts = json.loads(report.read_text())
     assert counts["stale"] == 10 and counts["stale_after_start"] == 10, counts
-    assert counts["accepted"] == delivered >= 15, (counts, delivered)
+    assert 15 <= counts["accepted"] <= delivered, (counts, delivered)
     assert "Ignoring the received message" in base.stderr
