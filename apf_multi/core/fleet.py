@@ -202,14 +202,14 @@ def prepare_runs(controllers: Sequence[FleetController], t: FloatArray, pose: Fl
                  speed: FloatArray, distance: FloatArray) -> list[Preparation]:
     """:meth:`FleetController.prepare` of several runs at once (``t`` ``(B,)``, the state
     arrays with a leading run axis): each strategy class's hooks in one call over its runs
-    (:meth:`Strategy.prepare_runs`); one preparation per run, in order."""
+    (:meth:`Strategy.prepare_batch`); one preparation per run, in order."""
     by_class = _by_class(controllers)
     if len(by_class) == 1:
         ((cls, _),) = by_class.items()
-        return cls.prepare_runs([c.strategy for c in controllers], t, pose, speed, distance)
+        return cls.prepare_batch([c.strategy for c in controllers], t, pose, speed, distance)
     out: list[Preparation | None] = [None] * len(controllers)
     for cls, rows in by_class.items():
-        preps = cls.prepare_runs([controllers[j].strategy for j in rows], t[rows], pose[rows],
+        preps = cls.prepare_batch([controllers[j].strategy for j in rows], t[rows], pose[rows],
                                  speed[rows], distance[rows])
         for j, prep in zip(rows, preps, strict=True):
             out[j] = prep
@@ -219,22 +219,26 @@ def prepare_runs(controllers: Sequence[FleetController], t: FloatArray, pose: Fl
 
 def steer_runs(controllers: Sequence[FleetController], v: FloatArray, w: FloatArray,
                seen: FloatArray, distance: FloatArray, active: BoolArray, radii: FloatArray,
-               obstacles: ObstacleStack) -> BoolArray:
+               obstacles: ObstacleStack, rows: Sequence[int] | None = None) -> BoolArray:
     """:meth:`FleetController.finish` without the governor (``governor=False``) of several
     runs at once, in place on ``v``, ``w`` ``(B, N)``: each strategy class's rules in one
-    call over its runs (:meth:`Strategy.steer_runs`), boosts counted per controller.
-    ``radii`` ``(B, N)``, ``obstacles`` the runs' own, stacked. Which runs boosted some
-    robot ``(B,)``."""
+    call over its runs (:meth:`Strategy.steer_batch`), boosts counted per controller.
+    ``rows`` the runs to steer (default: all), ``obstacles`` theirs, stacked in that
+    order; ``radii`` ``(B, N)``. Which runs boosted some robot ``(B,)``."""
+    members = list(range(len(controllers))) if rows is None else list(rows)
+    picked = [controllers[j] for j in members]
     boosted = np.zeros(v.shape, dtype=bool)
-    for cls, rows in _by_class(controllers).items():
-        runs = [controllers[j].strategy for j in rows]
-        if len(rows) == len(controllers):
-            boosted = cls.steer_runs(runs, v, w, seen, distance, active, radii, obstacles)
+    for cls, at in _by_class(picked).items():
+        runs = [picked[k].strategy for k in at]
+        if len(at) == len(controllers):  # the whole batch: no copies
+            boosted = cls.steer_batch(runs, v, w, seen, distance, active, radii, obstacles)
             continue
-        v_at, w_at = v[rows], w[rows]
-        boosted[rows] = cls.steer_runs(runs, v_at, w_at, seen[rows], distance[rows],
-                                       active[rows], radii[rows], obstacles.take(rows))
-        v[rows], w[rows] = v_at, w_at
+        stack = obstacles if len(at) == len(picked) else obstacles.take(at)
+        idx = [members[k] for k in at]
+        v_at, w_at = v[idx], w[idx]
+        boosted[idx] = cls.steer_batch(runs, v_at, w_at, seen[idx], distance[idx],
+                                       active[idx], radii[idx], stack)
+        v[idx], w[idx] = v_at, w_at
     counts = np.count_nonzero(boosted, axis=-1)
     for j in np.flatnonzero(counts).tolist():
         controllers[j].boosts += int(counts[j])

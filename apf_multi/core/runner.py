@@ -469,15 +469,8 @@ class _Planner:
             for j in steered:
                 params = fleets[j].strategy.params
                 governs[j], margin[j] = params.governor, params.governor_margin
-            if len(steered) == len(fleets):  # the whole batch: no copies
-                boosted = steer_runs(fleets, v, w, seen, distance, active, radii, obstacles)
-                continue
             stack = obstacles if len(picked) == len(members) else obstacles.take(picked)
-            v_at, w_at = v[steered], w[steered]
-            boosted[steered] = steer_runs([fleets[j] for j in steered], v_at, w_at,
-                                          seen[steered], distance[steered], active[steered],
-                                          radii[steered], stack)
-            v[steered], w[steered] = v_at, w_at
+            boosted |= steer_runs(fleets, v, w, seen, distance, active, radii, stack, steered)
         for j in np.flatnonzero(alone).tolist():
             f = fleets[j]
             before = f.boosts

@@ -20,6 +20,7 @@ from apf_multi.core.scenario import parse_scenario
 from apf_multi.core.strategies import paper_safe, vortex_follow
 from apf_multi.core.strategies.base import Strategy
 from apf_multi.core.strategies.paper import Paper
+from apf_multi.core.strategies.random_kicks import RandomKicks
 
 RUNS, STEPS = 6, 150
 STATE = ("leave_at", "side", "leg", "leg_length", "parked", "closest", "pass_left", "way",
@@ -151,6 +152,39 @@ def test_a_subclass_with_its_own_rules_is_not_served_by_the_parents_batch_form()
     pose = np.zeros((RUNS, 2, 3))
     distance = np.full((RUNS, 2), 10.0)
     active = np.ones((RUNS, 2), dtype=bool)
-    CappedPaper.steer_runs(runs, v, v.copy(), pose, distance, active, np.ones((RUNS, 2)),
-                           ObstacleStack.of([r.obstacles for r in runs]))
+    CappedPaper.steer_batch(runs, v, v.copy(), pose, distance, active, np.ones((RUNS, 2)),
+                            ObstacleStack.of([r.obstacles for r in runs]))
     assert np.all(v == 0.05)
+
+
+def test_a_class_that_writes_a_batch_form_must_name_the_hooks_it_stands_for() -> None:
+    with pytest.raises(TypeError, match="steer_runs_stands_for"):
+        class Unnamed(Paper):
+            @classmethod
+            def steer_runs(cls, *args, **kwargs):  # type: ignore[no-untyped-def]
+                return super().steer_runs(*args, **kwargs)
+
+    class Named(Paper):
+        steer_runs_stands_for = ()
+
+        @classmethod
+        def steer_runs(cls, *args, **kwargs):  # type: ignore[no-untyped-def]
+            return super().steer_runs(*args, **kwargs)
+
+    assert Named.batch_form_holds("steer_runs")
+    assert not CappedPaper.batch_form_holds("steer_runs")
+    assert Paper.batch_form_holds("steer_runs") and Paper.batch_form_holds("prepare_runs")
+
+
+class SteadyKicks(RandomKicks):
+    """A subclass with an extra force of its own."""
+
+    def extra_force(self, t, distance, k_att):  # type: ignore[no-untyped-def]
+        return np.full(len(distance), 0.5 + 0j)
+
+
+def test_a_subclass_with_its_own_force_is_not_served_by_the_parents_batch_prepare() -> None:
+    runs = [SteadyKicks(c.fleet, c.strategy.params) for c in _controllers("random", "door")]
+    preps = SteadyKicks.prepare_batch(runs, np.zeros(RUNS), np.zeros((RUNS, 2, 3)),
+                                      np.zeros((RUNS, 2)), np.full((RUNS, 2), 10.0))
+    assert all(extra is not None and np.all(extra == 0.5) for _, _, extra in preps)

@@ -14,8 +14,10 @@ A batched runner (a sweep chunk's runs) calls the hooks' batch forms once per st
 runs of a class, :meth:`Strategy.prepare_runs` (hooks 1 and 2) and
 :meth:`Strategy.steer_runs` (the rules; the governor is then one pass over the runs); by
 default they call each run's hooks, and a class may override them with a vectorized pass
-that gives each run, to the bit, what its own hooks give, and which a subclass that
-replaces those hooks does not inherit (:meth:`Strategy.keeps_hooks_of`). Tests:
+that gives each run, to the bit, what its own hooks give. Such a class names the hooks its
+pass stands for (``steer_runs_stands_for``, ``prepare_runs_stands_for``); the runner calls
+:meth:`Strategy.steer_batch` / :meth:`Strategy.prepare_batch`, which serve a subclass that
+replaced one of them run by run instead. Tests:
 test/core/test_batch_hooks.py (batch forms against each run's hooks on random states) and
 the batch equality tests of test/core/test_runner.py.
 
@@ -137,6 +139,14 @@ class Strategy(Generic[P]):
 
     params_type: ClassVar[type[StrategyParams]] = StrategyParams
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """A class that writes a batch form names the hooks it stands for."""
+        super().__init_subclass__(**kwargs)
+        for batch in ("steer_runs", "prepare_runs"):
+            if batch in vars(cls) and f"{batch}_stands_for" not in vars(cls):
+                raise TypeError(f"{cls.__name__} overrides {batch}: set {batch}_stands_for "
+                                "to the hooks it does the work of")
+
     def __init__(self, fleet: Fleet, params: P) -> None:
         self.fleet = fleet
         self.params: P = params
@@ -173,24 +183,52 @@ class Strategy(Generic[P]):
         gains = self.field_gains(self.gains)
         return self.obstacles, gains, self.extra_force(t, distance, gains.k_att)
 
+    prepare_runs_stands_for: ClassVar[tuple[str, ...]] = ()
+    """The hooks a class's own :meth:`prepare_runs` does not call but does the work of:
+    a subclass that replaces one of them gets each run's :meth:`prepare`."""
+
     @classmethod
     def prepare_runs(cls, runs: Sequence[Strategy[StrategyParams]], t: FloatArray,
                      pose: FloatArray, speed: FloatArray, distance: FloatArray
                      ) -> list[Preparation]:
         """:meth:`prepare` of several runs of this class at once: ``t`` ``(B,)`` each
         run's time, ``pose`` ``(B, N, 3)``, ``speed`` and ``distance`` ``(B, N)``; one
-        preparation per run. Default: each run's :meth:`prepare`. A class overrides it
-        with vectorized bookkeeping that gives each run what its own :meth:`prepare`
-        gives, to the bit."""
+        preparation per run. Default: :meth:`prepare_each`. A class overrides it with
+        vectorized bookkeeping that gives each run what its own :meth:`prepare` gives, to
+        the bit (and sets ``prepare_runs_stands_for``)."""
+        return cls.prepare_each(runs, t, pose, speed, distance)
+
+    @classmethod
+    def prepare_each(cls, runs: Sequence[Strategy[StrategyParams]], t: FloatArray,
+                     pose: FloatArray, speed: FloatArray, distance: FloatArray
+                     ) -> list[Preparation]:
+        """Each run's :meth:`prepare` (what a batch form falls back to)."""
         times = t.tolist()
         return [run.prepare(times[j], pose[j], speed[j], distance[j])
                 for j, run in enumerate(runs)]
+
+    @classmethod
+    def prepare_batch(cls, runs: Sequence[Strategy[StrategyParams]], t: FloatArray,
+                      pose: FloatArray, speed: FloatArray, distance: FloatArray
+                      ) -> list[Preparation]:
+        """The batched runner's call: :meth:`prepare_runs` where it serves this class
+        (:meth:`batch_form_holds`), else :meth:`prepare_each`."""
+        form = cls.prepare_runs if cls.batch_form_holds("prepare_runs") else cls.prepare_each
+        return form(runs, t, pose, speed, distance)
 
     @classmethod
     def keeps_hooks_of(cls, owner: type[Strategy[StrategyParams]], *hooks: str) -> bool:
         """Does this class use ``owner``'s ``hooks`` (no subclass of ``owner`` replaced
         them)? A batch form written for ``owner``'s hooks holds only then."""
         return all(getattr(cls, h) is getattr(owner, h) for h in hooks)
+
+    @classmethod
+    def batch_form_holds(cls, batch: Literal["steer_runs", "prepare_runs"]) -> bool:
+        """Does the batch form ``batch`` this class has (its own or a parent's) serve it:
+        has no class below the one that wrote it replaced a hook it stands for?"""
+        owner = next(k for k in cls.__mro__ if batch in vars(k))
+        stands_for: tuple[str, ...] = vars(owner)[f"{batch}_stands_for"]
+        return cls.keeps_hooks_of(owner, *stands_for)
 
     @property
     def fixed_preparation(self) -> Preparation | None:
@@ -228,6 +266,10 @@ class Strategy(Generic[P]):
         """The strategy's own speed rules, in place; the robots boosted (default: none)."""
         return np.zeros(len(v), dtype=bool)
 
+    steer_runs_stands_for: ClassVar[tuple[str, ...]] = ()
+    """The hooks a class's own :meth:`steer_runs` does not call but does the work of: a
+    subclass that replaces one of them gets each run's :meth:`steer`."""
+
     @classmethod
     def steer_runs(cls, runs: Sequence[Strategy[StrategyParams]], v: FloatArray,
                    w: FloatArray, pose: FloatArray, distance: FloatArray, active: BoolArray,
@@ -236,15 +278,32 @@ class Strategy(Generic[P]):
         ``(B, N)`` (``pose`` ``(B, N, 3)``, ``radii`` ``(B, N)``; ``obstacles`` every run's,
         stacked: what each run's field planned with); the robots boosted ``(B, N)``.
 
-        The batched runner's call, one per step instead of one per run. Default: each
-        run's :meth:`steer`. A class overrides it with one vectorized pass that gives each
-        run the numbers its own :meth:`steer` gives, to the bit."""
+        Default: :meth:`steer_each`. A class overrides it with one vectorized pass that
+        gives each run the numbers its own :meth:`steer` gives, to the bit (and sets
+        ``steer_runs_stands_for``)."""
+        return cls.steer_each(runs, v, w, pose, distance, active, radii, obstacles)
+
+    @classmethod
+    def steer_each(cls, runs: Sequence[Strategy[StrategyParams]], v: FloatArray,
+                   w: FloatArray, pose: FloatArray, distance: FloatArray, active: BoolArray,
+                   radii: FloatArray, obstacles: ObstacleStack) -> BoolArray:
+        """Each run's :meth:`steer` (what a batch form falls back to)."""
         boosted = np.zeros(v.shape, dtype=bool)
         if cls.steer is Strategy.steer:
             return boosted
         for j, run in enumerate(runs):
             boosted[j] = run.steer(v[j], w[j], pose[j], distance[j], active[j])
         return boosted
+
+    @classmethod
+    def steer_batch(cls, runs: Sequence[Strategy[StrategyParams]], v: FloatArray,
+                    w: FloatArray, pose: FloatArray, distance: FloatArray, active: BoolArray,
+                    radii: FloatArray, obstacles: ObstacleStack) -> BoolArray:
+        """The batched runner's call, one per step instead of one per run:
+        :meth:`steer_runs` where it serves this class (:meth:`batch_form_holds`), else
+        :meth:`steer_each`."""
+        form = cls.steer_runs if cls.batch_form_holds("steer_runs") else cls.steer_each
+        return form(runs, v, w, pose, distance, active, radii, obstacles)
 
 
 class NewlyStuck:

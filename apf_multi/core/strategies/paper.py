@@ -94,12 +94,12 @@ class Paper(Strategy[PaperParams]):
               active: BoolArray) -> BoolArray:
         return self.boost.apply(v, distance, active)
 
+    steer_runs_stands_for = ("steer",)
+
     @classmethod
     def steer_runs(cls, runs: Sequence[Strategy[StrategyParams]], v: FloatArray,
                    w: FloatArray, pose: FloatArray, distance: FloatArray, active: BoolArray,
                    radii: FloatArray, obstacles: ObstacleStack) -> BoolArray:
-        if not cls.keeps_hooks_of(Paper, "steer"):
-            return super().steer_runs(runs, v, w, pose, distance, active, radii, obstacles)
         return MasterBoost.apply_runs([cast(Paper, r).boost for r in runs], v, distance,
                                       active)
 

@@ -59,15 +59,16 @@ class PaperSafe(Strategy[PaperSafeParams]):
         w_max = f.limits.w_max[m]
         w[m] = min(max(turn, -w_max), w_max)
 
+    steer_runs_stands_for = ("steer", "unsafe", "turn_to_free_space")
+
     @classmethod
     def steer_runs(cls, runs: Sequence[Strategy[StrategyParams]], v: FloatArray,
                    w: FloatArray, pose: FloatArray, distance: FloatArray, active: BoolArray,
                    radii: FloatArray, obstacles: ObstacleStack) -> BoolArray:
         mine = [cast(PaperSafe, r) for r in runs]
         masters = [r.fleet.master for r in mine]
-        if None in masters or not cls.keeps_hooks_of(PaperSafe, "steer", "unsafe",
-                                                      "turn_to_free_space"):
-            return super().steer_runs(runs, v, w, pose, distance, active, radii, obstacles)
+        if None in masters:
+            return cls.steer_each(runs, v, w, pose, distance, active, radii, obstacles)
         m = np.array(masters)
         params = [r.params for r in mine]
         unsafe = active[np.arange(len(m)), m] & boost_unsafe_runs(

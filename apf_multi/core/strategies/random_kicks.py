@@ -59,14 +59,14 @@ class RandomKicks(Strategy[RandomParams]):
         self.kick[new] = np.exp(1j * angle)
         self.kick_until[new] = t + self.params.perturbation_time
 
+    prepare_runs_stands_for = (*PREPARE_HOOKS, "_kick")
+
     @classmethod
     def prepare_runs(cls, runs: Sequence[Strategy[StrategyParams]], t: FloatArray,
                      pose: FloatArray, speed: FloatArray, distance: FloatArray
                      ) -> list[Preparation]:
         """The runs' stuck detection at once; kicks drawn and forces made per run, only
         where a robot became stuck or is being kicked."""
-        if not cls.keeps_hooks_of(RandomKicks, *PREPARE_HOOKS, "_kick"):
-            return super().prepare_runs(runs, t, pose, speed, distance)
         mine = [cast(RandomKicks, r) for r in runs]
         times = t.tolist()
         new = NewlyStuck.update_runs([r.stuck for r in mine], t[:, None], speed, distance)

@@ -57,14 +57,14 @@ class VirtualObstacle(Strategy[VirtualObstacleParams]):
         if new.any():
             self._drop(pose, new)
 
+    prepare_runs_stands_for = (*PREPARE_HOOKS, "_drop")
+
     @classmethod
     def prepare_runs(cls, runs: Sequence[Strategy[StrategyParams]], t: FloatArray,
                      pose: FloatArray, speed: FloatArray, distance: FloatArray
                      ) -> list[Preparation]:
         """The runs' stuck detection at once; obstacles dropped per run, only where a
         robot became stuck."""
-        if not cls.keeps_hooks_of(VirtualObstacle, *PREPARE_HOOKS, "_drop"):
-            return super().prepare_runs(runs, t, pose, speed, distance)
         mine = [cast(VirtualObstacle, r) for r in runs]
         new = NewlyStuck.update_runs([r.stuck for r in mine], t[:, None], speed, distance)
         for j in np.flatnonzero(new.any(axis=-1)).tolist():

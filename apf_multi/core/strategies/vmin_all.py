@@ -37,12 +37,12 @@ class VminAll(Strategy[VminAllParams]):
         v += boost * self.params.v_min
         return boost
 
+    steer_runs_stands_for = ("steer",)
+
     @classmethod
     def steer_runs(cls, runs: Sequence[Strategy[StrategyParams]], v: FloatArray,
                    w: FloatArray, pose: FloatArray, distance: FloatArray, active: BoolArray,
                    radii: FloatArray, obstacles: ObstacleStack) -> BoolArray:
-        if not cls.keeps_hooks_of(VminAll, "steer"):
-            return super().steer_runs(runs, v, w, pose, distance, active, radii, obstacles)
         mine = [cast(VminAll, r) for r in runs]
         d_min = np.array([[r.params.d_min] for r in mine])
         v_min = np.array([[r.params.v_min] for r in mine])

@@ -341,6 +341,8 @@ class VortexFollow(Strategy[VortexFollowParams]):
             return self.boost.apply(v, distance, active)
         return np.zeros(len(v), dtype=bool)
 
+    steer_runs_stands_for = ("steer", "_may_boost")
+
     @classmethod
     def steer_runs(cls, runs: Sequence[Strategy[StrategyParams]], v: FloatArray,
                    w: FloatArray, pose: FloatArray, distance: FloatArray, active: BoolArray,
@@ -349,8 +351,8 @@ class VortexFollow(Strategy[VortexFollowParams]):
         (boost_unsafe_runs, cornered_runs), then their masters' rules."""
         mine = [cast(VortexFollow, r) for r in runs]
         masters = [r.fleet.master for r in mine]
-        if None in masters or not cls.keeps_hooks_of(VortexFollow, "steer", "_may_boost"):
-            return super().steer_runs(runs, v, w, pose, distance, active, radii, obstacles)
+        if None in masters:
+            return cls.steer_each(runs, v, w, pose, distance, active, radii, obstacles)
         m = np.array(masters)
         at = np.arange(len(m))
         held = np.array([bool(r.following[k] or r.pass_left[k] > 0.0)
