@@ -148,7 +148,7 @@ def _repulsion(z: ComplexArray, own: ComplexArray, radii: FloatArray, own_radii:
                ) -> ComplexArray:
     push = _obstacle_push(own, own_radii, obstacles, gains.eta_obstacle, gains.rho0_obstacle)
     if z.shape[-1] > 1:
-        push = push + _robot_push(z, radii, gains.eta_robot, gains.rho0_robot, rows)
+        push = push + robot_push(z, radii, gains.eta_robot, gains.rho0_robot, rows)
     if gains.vortex:
         push = push * (1.0 + 1j * gains.vortex)  # rotate: a tangential (vortex) component
     return push
@@ -160,25 +160,43 @@ def _obstacle_push(
 ) -> ComplexArray:
     """Sum of obstacle repulsions on each robot (complex, one per robot; a batch of runs
     is a leading axis of ``z`` and ``radii`` with an :class:`ObstacleStack`)."""
+    return obstacle_pushes(z, radii, obstacles, ((eta, rho0),))[0]
+
+
+def obstacle_pushes(z: ComplexArray, radii: FloatArray, obstacles: Obstacles | ObstacleStack,
+                    terms: Sequence[tuple[float, float]]) -> list[ComplexArray]:
+    """The obstacles' repulsion on each robot (the field's obstacle term) under each
+    ``(eta, rho0)`` of ``terms``: one surface-distance pass for all of them when the pass
+    is dense (a strategy that weighs the walls at two reaches pays for one)."""
     n = z.shape[-1]
     if obstacles.count == 0 or n == 0:
-        return np.zeros(z.shape, dtype=complex)
+        return [np.zeros(z.shape, dtype=complex) for _ in terms]
     if isinstance(obstacles, Obstacles) and n * obstacles.elements > DENSE_ELEMENTS:
-        op = obstacle_pairs(_xy(z), radii, obstacles, rho0)
-        mag = repulsive_magnitude(op.clearance, eta, rho0)
-        return (np.bincount(op.robot, weights=mag * op.normal[:, 0], minlength=n)
-                + 1j * np.bincount(op.robot, weights=mag * op.normal[:, 1], minlength=n))
+        pushes = []
+        for eta, rho0 in terms:
+            op = obstacle_pairs(_xy(z), radii, obstacles, rho0)
+            mag = repulsive_magnitude(op.clearance, eta, rho0)
+            pushes.append(np.bincount(op.robot, weights=mag * op.normal[:, 0], minlength=n)
+                          + 1j * np.bincount(op.robot, weights=mag * op.normal[:, 1],
+                                             minlength=n))
+        return pushes
     surface, normal = surface_distance(z[..., None, None], *obstacles.broadcast)
-    push: ComplexArray = (repulsive_magnitude(surface - radii[..., None], eta, rho0)
-                          * normal).sum(axis=-1)
-    return push
+    return pushes_of(surface - radii[..., None], normal, terms)
 
 
-def _robot_push(
+def pushes_of(clearance: FloatArray, normal: ComplexArray,
+              terms: Sequence[tuple[float, float]]) -> list[ComplexArray]:
+    """The dense pass's obstacle push from every (robot, obstacle) ``clearance`` and its
+    unit ``normal`` (``(..., O)``), under each ``(eta, rho0)`` of ``terms``."""
+    return [(repulsive_magnitude(clearance, eta, rho0) * normal).sum(axis=-1)
+            for eta, rho0 in terms]
+
+
+def robot_push(
     z: ComplexArray, radii: FloatArray, eta: float, rho0: float, rows: IntArray | None = None
 ) -> ComplexArray:
     """Sum of the repulsions of all other robots on robots ``rows`` (complex; a batch of
-    runs is a leading axis)."""
+    runs is a leading axis): the field's robot term."""
     n = z.shape[-1]
     if n <= DENSE_ROBOT_LIMIT:
         if rows is None:

@@ -16,7 +16,7 @@ from typing import TypeAlias, TypeVar, cast
 
 import numpy as np
 
-from apf_multi.core.types import ComplexArray, FloatArray, IntArray
+from apf_multi.core.types import BoolArray, ComplexArray, FloatArray, IntArray
 
 CapsuleArrays: TypeAlias = tuple[ComplexArray, ComplexArray, ComplexArray, FloatArray,
                                  FloatArray, FloatArray]
@@ -254,6 +254,43 @@ def obstacle_pairs(
     normal = normal[keep]
     return ObstaclePairs(robot[keep], obstacle[keep], clearance[keep],
                          np.ascontiguousarray(normal).view(np.float64).reshape(-1, 2))
+
+
+@dataclass(frozen=True)
+class DenseClearance:
+    """Every (robot, obstacle) pair measured: ``clearance`` ``(N, O)`` (disc to surface,
+    negative when overlapping), ``normal`` its unit gradient (complex), and ``bound`` the
+    bounding-circle clearance :func:`obstacle_pairs` prunes with. One pass gives a
+    strategy both the pairs within a cut-off and the field's obstacle push."""
+
+    clearance: FloatArray
+    normal: ComplexArray
+    bound: FloatArray
+
+    def pairs(self, cutoff: float) -> ObstaclePairs:
+        """What :func:`obstacle_pairs` gives these robots for ``cutoff``, to the bit."""
+        keep = (self.bound <= cutoff) & (self.clearance <= cutoff)
+        robot, obstacle = np.nonzero(keep)
+        return ObstaclePairs(robot, obstacle, self.clearance[keep],
+                             np.ascontiguousarray(self.normal[keep]).view(np.float64)
+                             .reshape(-1, 2))
+
+    def take(self, rows: IntArray | BoolArray) -> DenseClearance:
+        """The pairs of robots ``rows``."""
+        return DenseClearance(self.clearance[rows], self.normal[rows], self.bound[rows])
+
+
+def dense_clearance(positions: FloatArray, radii: FloatArray, obstacles: Obstacles
+                    ) -> DenseClearance:
+    """:class:`DenseClearance` of discs at ``positions`` ``(N, 2)``: the arithmetic of
+    :func:`obstacle_pairs` (its bounding-circle pruning, its exact measure) and of the
+    field's dense obstacle pass for every pair."""
+    caps = obstacles.capsules
+    delta = positions[:, None, :] - caps.centroid[None, :, :]
+    bound = (np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2) - caps.bound[None, :]
+             - radii[:, None])
+    surface, normal = surface_distance(as_complex(positions)[:, None, None], *obstacles.broadcast)
+    return DenseClearance(surface - radii[:, None], normal, bound)
 
 
 _EMPTY_INDEX = np.zeros(0, dtype=np.int64)

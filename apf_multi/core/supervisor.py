@@ -107,24 +107,28 @@ class ProgressTracker:
         self.best = np.full(n, np.inf)  # closest each robot came to its goal ...
         self.since = np.full(n, np.nan)  # ... and when (s)
 
-    def update(self, t: float, distance: FloatArray, rows: IntArray | int | None = None
-               ) -> None:
-        """Feed the goal distances of robots ``rows`` (default: all) at time ``t``."""
+    def update(self, t: float | FloatArray, distance: FloatArray,
+               rows: IntArray | int | None = None, where: BoolArray | None = None) -> None:
+        """Feed the goal distances of robots ``rows`` (default: all) at time ``t``; only
+        where ``where`` (default: everywhere). Over runs and robots ``(B, N)``, ``t`` is
+        each run's time ``(B, 1)``."""
         at = slice(None) if rows is None else rows
         better = (distance < self.best[at] - self.step) | ~(t >= self.since[at])
+        if where is not None:
+            better &= where
         self.best[at] = np.where(better, distance, self.best[at])
         self.since[at] = np.where(better, t, self.since[at])
 
-    def restart(self, rows: BoolArray, t: float, distance: FloatArray) -> None:
-        """Measure progress of ``rows`` afresh from here."""
+    def restart(self, rows: BoolArray, t: float | FloatArray, distance: FloatArray) -> None:
+        """Measure progress of ``rows`` afresh from here (``t`` as in :meth:`update`)."""
         self.best[rows] = distance[rows]
-        self.since[rows] = t
+        self.since[rows] = t if np.ndim(t) == 0 else np.broadcast_to(t, rows.shape)[rows]
 
     def forget(self, rows: IntArray | int) -> None:
         """No progress known for ``rows`` (a new goal)."""
         self.best[rows], self.since[rows] = np.inf, np.nan
 
-    def stalled(self, t: float) -> FloatArray:
+    def stalled(self, t: float | FloatArray) -> FloatArray:
         """Seconds since each robot's last progress (NaN: never fed)."""
         out: FloatArray = t - self.since
         return out

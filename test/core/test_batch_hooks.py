@@ -24,7 +24,7 @@ from apf_multi.core.strategies.random_kicks import RandomKicks
 
 RUNS, STEPS = 6, 150
 STATE = ("leave_at", "side", "leg", "leg_length", "parked", "closest", "pass_left", "way",
-         "kick", "kick_until", "done")
+         "last_xy", "turns", "follows", "kick", "kick_until", "done")
 
 
 def _controllers(strategy: str, family: str, masterless: bool = False

@@ -205,3 +205,33 @@ def test_obstacle_pairs_through_the_grid_equal_the_dense_pass(monkeypatch):
         assert len(dense.robot) > 0
         for name in ("robot", "obstacle", "clearance", "normal"):
             assert np.array_equal(getattr(grid, name), getattr(dense, name)), name
+
+
+def _bits(a: np.ndarray) -> bytes:
+    return np.ascontiguousarray(a).tobytes()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_dense_clearance_gives_obstacle_pairs_and_the_dense_push_to_the_bit(seed):
+    """One measured pass (what vortex_follow shares between its wall search and its wall
+    forces) gives exactly what obstacle_pairs and the field's dense obstacle pass give,
+    touching and overlapping discs included."""
+    from apf_multi.core.fields import obstacle_pushes, pushes_of
+    from apf_multi.core.geometry import as_complex, dense_clearance, obstacle_pairs
+
+    rng = np.random.default_rng(seed)
+    obstacles, pos, _, radii = random_world(rng, int(rng.integers(1, 30)), 4, 4)
+    # some discs just touching an obstacle's bounding circle or surface: the cut-offs' edges
+    near = dense_clearance(pos, radii, obstacles)
+    radii = np.where(rng.random(len(pos)) < 0.3, radii + near.clearance.min(axis=1), radii)
+    dense = dense_clearance(pos, radii, obstacles)
+    for cutoff in (0.0, 0.5, 2.0, 6.0, np.inf):
+        want, got = obstacle_pairs(pos, radii, obstacles, cutoff), dense.pairs(cutoff)
+        for field in ("robot", "obstacle", "clearance", "normal"):
+            assert _bits(getattr(got, field)) == _bits(getattr(want, field)), (cutoff, field)
+    terms = ((1.0, 2.0), (0.7, 0.6))
+    for rows in (np.arange(len(pos)), np.flatnonzero(rng.random(len(pos)) < 0.5)):
+        want_push = obstacle_pushes(as_complex(pos[rows]), radii[rows], obstacles, terms)
+        got_push = pushes_of(dense.take(rows).clearance, dense.take(rows).normal, terms)
+        for a, b in zip(got_push, want_push, strict=True):
+            assert _bits(a) == _bits(b)

@@ -36,19 +36,44 @@
    The boundary following and the drive through openings weaken the obstacle repulsion:
    they are collision-free with the braking governor (the default); with ``governor:
    false`` they are not.
+
+A batch of runs (:meth:`VortexFollow.prepare_runs`, the batched runner's call) keeps the
+bookkeeping in ``(B, N)`` arrays, the same functions as one run's over ``(N,)``
+(:func:`_track`, :func:`_end_follows_and_legs`, :func:`_may_follow`), and each run's
+arrays are rows of them; the per-robot searches (:meth:`VortexFollow._way_clear`,
+:meth:`VortexFollow._boundary`) run per run, where a robot follows or may start to.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
-from typing import cast
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import NamedTuple, Protocol, cast
 
 import numpy as np
 
-from apf_multi.core.fields import Gains, field_force
-from apf_multi.core.geometry import Obstacles, ObstacleStack, obstacle_pairs
-from apf_multi.core.strategies.base import Fleet, Strategy, StrategyParams, knob
+from apf_multi.core.fields import (
+    DENSE_ELEMENTS,
+    obstacle_pushes,
+    pushes_of,
+    robot_push,
+)
+from apf_multi.core.geometry import (
+    DENSE_ROBOT_LIMIT,
+    DenseClearance,
+    ObstacleStack,
+    as_complex,
+    dense_clearance,
+    obstacle_pairs,
+)
+from apf_multi.core.strategies.base import (
+    Fleet,
+    Preparation,
+    Strategy,
+    StrategyParams,
+    knob,
+)
 from apf_multi.core.strategies.paper import MasterBoost
 from apf_multi.core.strategies.paper_safe import PaperSafeParams
 from apf_multi.core.strategies.registry import register
@@ -59,20 +84,178 @@ from apf_multi.core.strategies.safety import (
     cornered_runs,
 )
 from apf_multi.core.supervisor import ProgressTracker
-from apf_multi.core.types import BoolArray, ComplexArray, FloatArray
-
-_NO_OBSTACLES = Obstacles.build()
+from apf_multi.core.types import BoolArray, ComplexArray, FloatArray, IntArray
 
 
-@dataclass(frozen=True)
-class _GainParts:
-    """Gains ``of`` split: robots only (no attraction), walls only, walls within half the
-    influence distance."""
+@lru_cache(maxsize=64)
+def _probe_shares(count: int) -> FloatArray:
+    """``count`` shares of a probed length from 0 to 1 (read only, shared)."""
+    out = np.linspace(0.0, 1.0, count)
+    out.flags.writeable = False
+    return out
 
-    of: Gains
-    robots: Gains
-    walls: Gains
-    held: Gains
+
+class _FollowArrays(Protocol):
+    """The bookkeeping arrays of :class:`VortexFollow`: over robots ``(N,)`` for one run,
+    over runs and robots ``(B, N)`` for a batch (:class:`_Stacked`)."""
+
+    pose: FloatArray
+    last_xy: FloatArray | None
+    leg: FloatArray
+    pass_left: FloatArray
+    parked: BoolArray
+    closest: FloatArray
+    progress: ProgressTracker
+    leave_at: FloatArray
+    leg_length: FloatArray
+    leg_progress: ProgressTracker
+    side: FloatArray
+    way: ComplexArray
+
+    @property
+    def following(self) -> BoolArray: ...
+
+
+class _Knobs(NamedTuple):
+    """The parameters the bookkeeping reads: floats for one run, ``(B, 1)`` columns for a
+    batch (the same IEEE operations either way)."""
+
+    window: float | FloatArray  # follow_window, less 1e-9
+    goal_tolerance: float | FloatArray
+    d_min: float | FloatArray
+
+
+def _track(s: _FollowArrays, k: _Knobs, t: float | FloatArray, pose: FloatArray,
+           distance: FloatArray) -> BoolArray:
+    """Distances driven, parking, the closest approach and progress; which followers are
+    done (came ``follow_leave`` closer than where they began)."""
+    s.pose = pose
+    xy = pose[..., :2]
+    if s.last_xy is not None:
+        driven = np.linalg.norm(xy - s.last_xy, axis=-1)
+        s.leg += driven * s.following
+        s.pass_left -= driven
+    s.last_xy = xy.copy()
+    s.parked |= distance <= k.goal_tolerance
+    s.closest = np.minimum(s.closest, distance)
+    s.progress.update(t, distance)
+    s.pass_left[s.progress.stalled(t) >= k.window] = 0.0
+    done: BoolArray = s.following & (distance < s.leave_at)
+    s.leg_length[done] = np.nan  # real progress: the next follow starts afresh
+    return done
+
+
+def _end_follows_and_legs(s: _FollowArrays, k: _Knobs, t: float | FloatArray,
+                          distance: FloatArray, done: BoolArray) -> IntArray:
+    """Followers ``done`` stop (progress measured afresh from here); a leg ends after its
+    length, or when it stalls: turn back, the next leg twice as long (from where the robot
+    turns). The turns per run."""
+    if done.any():
+        s.leave_at[done] = np.inf
+        s.progress.restart(done, t, distance)
+    following = s.following
+    some: BoolArray = np.any(following, axis=-1, keepdims=True)  # runs with a follower
+    if not some.any():
+        return np.zeros(some.shape[:-1], dtype=np.int64)
+    s.leg_progress.update(t, -s.leg, where=some)
+    stalled = s.leg_progress.stalled(t) >= k.window
+    turn = following & ((s.leg >= s.leg_length) | stalled)
+    if turn.any():
+        s.side[turn] *= -1.0
+        s.leg_length[turn] = np.where(s.leg[turn] >= s.leg_length[turn],
+                                      2.0 * s.leg_length[turn],
+                                      s.leg_length[turn] + s.leg[turn])
+        s.leg[turn] = 0.0
+        s.way[turn] = 0.0
+        s.leg_progress.restart(turn, t, -s.leg)
+    out: IntArray = np.count_nonzero(turn, axis=-1)
+    return out
+
+
+def _may_follow(s: _FollowArrays, k: _Knobs, t: float | FloatArray, distance: FloatArray
+                ) -> BoolArray:
+    """Robots that may start to follow: not following nor parked, not within ``d_min``,
+    and stalled for ``follow_window``."""
+    out: BoolArray = (~s.following & ~s.parked & (distance > k.d_min)
+                      & (s.progress.stalled(t) >= k.window))
+    return out
+
+
+class _Stacked:
+    """The bookkeeping arrays of several :class:`VortexFollow` runs, stacked ``(B, N)``,
+    with their parameters as ``(B, 1)`` columns; :meth:`hand_back` makes each run's
+    arrays rows of these (views), so what a run then changes in place changes them."""
+
+    def __init__(self, runs: Sequence[VortexFollow]) -> None:
+        def stack(name: str) -> np.ndarray:
+            return np.stack([getattr(r, name) for r in runs])
+
+        def column(values: list[float]) -> FloatArray:
+            return np.array(values, dtype=float)[:, None]
+
+        self.pose: FloatArray = np.zeros(0)
+        self.last_xy: FloatArray | None = stack("last_xy")
+        self.leg, self.pass_left, self.parked = stack("leg"), stack("pass_left"), stack("parked")
+        self.closest, self.leave_at = stack("closest"), stack("leave_at")
+        self.leg_length, self.side, self.way = stack("leg_length"), stack("side"), stack("way")
+        self.progress = _stack_trackers([r.progress for r in runs])
+        self.leg_progress = _stack_trackers([r.leg_progress for r in runs])
+        self.knobs = _Knobs(column([r.params.follow_window - 1e-9 for r in runs]),
+                            column([r.fleet.control.goal_tolerance for r in runs]),
+                            column([r.params.d_min for r in runs]))
+
+    @property
+    def following(self) -> BoolArray:
+        following: BoolArray = np.isfinite(self.leave_at)
+        return following
+
+    def hand_back(self, runs: Sequence[VortexFollow], pose: FloatArray) -> None:
+        """Each run's arrays become its rows of these."""
+        assert self.last_xy is not None
+        for j, r in enumerate(runs):
+            r.pose, r.last_xy = pose[j], self.last_xy[j]
+            r.leg, r.pass_left, r.parked = self.leg[j], self.pass_left[j], self.parked[j]
+            r.closest, r.leave_at, r.leg_length = (self.closest[j], self.leave_at[j],
+                                                   self.leg_length[j])
+            r.side, r.way = self.side[j], self.way[j]
+            r.progress.best, r.progress.since = self.progress.best[j], self.progress.since[j]
+            r.leg_progress.best, r.leg_progress.since = (self.leg_progress.best[j],
+                                                         self.leg_progress.since[j])
+
+
+def _robot_vortices(runs: Sequence[VortexFollow]) -> list[ComplexArray]:
+    """Each run's :meth:`VortexFollow._robot_vortex`: in one pass over the runs whose
+    robots all are under way (the usual case; each with its own gains), the others alone."""
+    n = len(runs[0].pose)
+    dense = 1 < n <= DENSE_ROBOT_LIMIT
+    together = [j for j, r in enumerate(runs)
+                if dense and r.params.robot_vortex and not r.parked.any()]
+    if len(together) < 2:
+        return [r._robot_vortex() for r in runs]
+    out = [r._robot_vortex() if j not in together else None for j, r in enumerate(runs)]
+    mine = [runs[j] for j in together]
+
+    def column(values: list[float]) -> FloatArray:
+        return np.array(values, dtype=float)[:, None, None]
+
+    push = robot_push(as_complex(np.stack([r.pose[:, :2] for r in mine])),
+                      np.stack([r.fleet.radii for r in mine]),
+                      cast(float, column([r.gains.eta_robot for r in mine])),
+                      cast(float, column([r.gains.rho0_robot for r in mine])))
+    extra = np.zeros(push.shape, dtype=complex)
+    extra += np.array([1j * r.params.robot_vortex for r in mine])[:, None] * push
+    for j, row in zip(together, extra, strict=True):
+        out[j] = row
+    return cast(list[ComplexArray], out)
+
+
+def _stack_trackers(trackers: Sequence[ProgressTracker]) -> ProgressTracker:
+    """Several runs' trackers as one over ``(B, N)`` (``step`` a ``(B, 1)`` column)."""
+    out = ProgressTracker(0, 0.0)
+    out.step = cast(float, np.array([tr.step for tr in trackers], dtype=float)[:, None])
+    out.best = np.stack([tr.best for tr in trackers])
+    out.since = np.stack([tr.since for tr in trackers])
+    return out
 
 
 @dataclass(frozen=True)
@@ -111,7 +294,6 @@ class VortexFollow(Strategy[VortexFollowParams]):
         self.turns = 0  # times a follower turned back
         self.pose = np.asarray(fleet.goals, dtype=float)[:, :2]  # replaced in before_plan
         self.last_xy: FloatArray | None = None
-        self._gain_parts: _GainParts | None = None
         self.last_t = 0.0
 
     @property
@@ -119,20 +301,11 @@ class VortexFollow(Strategy[VortexFollowParams]):
         following: BoolArray = np.isfinite(self.leave_at)
         return following
 
-    def _parts(self) -> _GainParts:
-        """The field gains split into the parts this strategy evaluates (made once per
-        gains object: a planner may replace the gains at run time)."""
-        if self._gain_parts is None or self._gain_parts.of is not self.gains:
-            walls = replace(self.gains, k_att=0.0, eta_robot=0.0, vortex=0.0)
-            self._gain_parts = _GainParts(
-                self.gains, replace(self.gains, k_att=0.0, vortex=0.0), walls,
-                replace(walls, rho0_obstacle=0.5 * self._reach()))
-        return self._gain_parts
-
     def _reach(self) -> float:
         return float(self.gains.rho0_obstacle)
 
-    def _boundary(self, rows: np.ndarray, pose: FloatArray, along: ComplexArray | None = None
+    def _boundary(self, rows: np.ndarray, pose: FloatArray, along: ComplexArray | None = None,
+                  dense: DenseClearance | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For robots ``rows``: is an obstacle within the influence distance, the outward
         unit normal of the nearest one (complex) and its clearance (m).
@@ -141,13 +314,15 @@ class VortexFollow(Strategy[VortexFollowParams]):
         obstacle whose boundary on the row's side does not point back (its tangent more
         than 90 degrees from that way), if there is one: a follower in a channel keeps the
         wall it follows rather than taking the opposite wall, whose tangent on its side
-        points the other way (crossing the channel's middle would reverse it)."""
+        points the other way (crossing the channel's middle would reverse it). ``dense``:
+        the rows' clearances, measured already (:meth:`_measure`)."""
         normal = np.zeros(len(rows), dtype=complex)
         clearance = np.full(len(rows), np.inf)
         if not len(rows) or not self.obstacles.count:
             return np.zeros(len(rows), dtype=bool), normal, clearance
-        near = obstacle_pairs(pose[rows, :2], self.fleet.radii[rows], self.obstacles,
-                              self._reach())
+        near = (dense.pairs(self._reach()) if dense is not None else
+                obstacle_pairs(pose[rows, :2], self.fleet.radii[rows], self.obstacles,
+                               self._reach()))
         if len(near.robot):
             back = np.zeros(len(near.robot), dtype=bool)
             if along is not None:
@@ -185,69 +360,82 @@ class VortexFollow(Strategy[VortexFollowParams]):
         ahead = self.fleet.goals[rows] - xy
         ahead /= np.maximum(np.linalg.norm(ahead, axis=1, keepdims=True), 1e-12)
         count = int(np.ceil(float((length / (0.5 * radii)).max()))) + 1
-        share = np.linspace(0.0, 1.0, count)
+        share = _probe_shares(count)
         probes = xy[:, None, :] + (share[None, :, None] * length[:, None, None]
                                    * ahead[:, None, :])
         owner = np.repeat(np.arange(len(rows)), count)
         hits = obstacle_pairs(probes.reshape(-1, 2), radii[owner], self.obstacles, 0.0)
-        free[np.unique(owner[hits.robot])] = False
+        free[owner[hits.robot]] = False
         return free, length
 
     def before_plan(self, t: float, pose: FloatArray, speed: FloatArray,
                     distance: FloatArray) -> None:
         """Start, turn and stop boundary following from each robot's progress."""
         p = self.params
-        self.pose = pose
+        knobs = _Knobs(p.follow_window - 1e-9, self.fleet.control.goal_tolerance, p.d_min)
+        done = _track(self, knobs, t, pose, distance)
+        if (self.following & ~done).any():
+            self._leave_through_openings(pose, distance, done)
+        self.turns += int(_end_follows_and_legs(self, knobs, t, distance, done))
+        candidates = _may_follow(self, knobs, t, distance)
+        if candidates.any():
+            self._start_following(t, pose, distance, np.flatnonzero(candidates))
+
+    @classmethod
+    def prepare_runs(cls, runs: Sequence[Strategy[StrategyParams]], t: FloatArray,
+                     pose: FloatArray, speed: FloatArray, distance: FloatArray
+                     ) -> list[Preparation]:
+        """:meth:`before_plan` of every run at once (the bookkeeping over ``(B, N)``
+        arrays: :class:`_Stacked`; the rare per-robot searches per run), then each run's
+        :meth:`extra_force`."""
+        mine = [cast(VortexFollow, r) for r in runs]
+        if any(r.last_xy is None for r in mine):  # a run's first step
+            return cls.prepare_each(runs, t, pose, speed, distance)
+        rows = _Stacked(mine)
+        tc = t[:, None]
+        done = _track(rows, rows.knobs, tc, pose, distance)
+        rows.hand_back(mine, pose)
+        times = t.tolist()
+        for j in np.flatnonzero((rows.following & ~done).any(axis=-1)).tolist():
+            mine[j]._leave_through_openings(pose[j], distance[j], done[j])
+        turns = _end_follows_and_legs(rows, rows.knobs, tc, distance, done)
+        for j in np.flatnonzero(turns).tolist():
+            mine[j].turns += int(turns[j])
+        candidates = _may_follow(rows, rows.knobs, tc, distance)
+        for j in np.flatnonzero(candidates.any(axis=-1)).tolist():
+            mine[j]._start_following(times[j], pose[j], distance[j],
+                                     np.flatnonzero(candidates[j]))
+        out: list[Preparation] = []
+        for r, vortex in zip(mine, _robot_vortices(mine), strict=True):
+            gains = r.field_gains(r.gains)
+            out.append((r.obstacles, gains, r._following_pulls(vortex, gains.k_att)))
+        return out
+
+    prepare_runs_stands_for = ("prepare", "before_plan", "extra_force", "_robot_vortex")
+
+    def _leave_through_openings(self, pose: FloatArray, distance: FloatArray,
+                                done: BoolArray) -> None:
+        """Followers (not ``done``) also stop where the way to the goal opens (a door, a
+        wall's end) to a point a diameter closer than the follow's leave distance
+        (TangentBug's leave rule; a disc probing into a pocket gets no farther than that
+        past the robot's best): marked in ``done``, in place."""
+        rows = np.flatnonzero(self.following & ~done)
+        clear, seen = self._way_clear(rows, pose, distance)
+        reach = distance[rows] - seen + 2.0 * self.fleet.radii[rows]
+        # (or the goal itself is in sight: within a diameter plus the leave distance of
+        # the goal no point of the way is that much closer, yet the way is open)
+        opening = clear & ((reach < self.leave_at[rows]) | (seen >= distance[rows]))
+        done[rows[opening]] = True
+        # through the opening: the walls repel only within half a radius (the probes
+        # found room for the disc) for the probed length plus a diameter
+        self.pass_left[rows[opening]] = seen[opening] + 2.0 * self.fleet.radii[rows[opening]]
+
+    def _start_following(self, t: float, pose: FloatArray, distance: FloatArray,
+                         candidates: np.ndarray) -> None:
+        """Robots ``candidates`` (stalled, not following) near an obstacle start to
+        follow its boundary."""
+        p = self.params
         xy = pose[:, :2]
-        if self.last_xy is not None:
-            driven = np.linalg.norm(xy - self.last_xy, axis=1)
-            self.leg += driven * self.following
-            self.pass_left -= driven
-        self.last_xy = xy.copy()
-        self.parked |= distance <= self.fleet.control.goal_tolerance
-        self.closest = np.minimum(self.closest, distance)
-        self.progress.update(t, distance)
-        self.pass_left[self.progress.stalled(t) >= p.follow_window - 1e-9] = 0.0
-        following = self.following
-        done = following & (distance < self.leave_at)
-        self.leg_length[done] = np.nan  # real progress: the next follow starts afresh
-        if (following & ~done).any():
-            # ... or where the way to the goal opens (a door, a wall's end) to a point a
-            # diameter closer than the follow's leave distance (TangentBug's leave rule; a
-            # disc probing into a pocket gets no farther than that past the robot's best)
-            rows = np.flatnonzero(following & ~done)
-            clear, seen = self._way_clear(rows, pose, distance)
-            reach = distance[rows] - seen + 2.0 * self.fleet.radii[rows]
-            # (or the goal itself is in sight: within a diameter plus the leave distance of
-            # the goal no point of the way is that much closer, yet the way is open)
-            opening = clear & ((reach < self.leave_at[rows]) | (seen >= distance[rows]))
-            done[rows[opening]] = True
-            # through the opening: the walls repel only within half a radius (the probes
-            # found room for the disc) for the probed length plus a diameter
-            self.pass_left[rows[opening]] = seen[opening] + 2.0 * self.fleet.radii[rows[opening]]
-        if done.any():  # progress is measured afresh from here
-            self.leave_at[done] = np.inf
-            self.progress.restart(done, t, distance)
-        following = self.following
-        if following.any():
-            # a leg ends after its length, or when it stalls: turn back, the next leg twice
-            # as long (from where the robot turns)
-            self.leg_progress.update(t, -self.leg)
-            stalled = self.leg_progress.stalled(t) >= p.follow_window - 1e-9
-            turn = following & ((self.leg >= self.leg_length) | stalled)
-            if turn.any():
-                self.side[turn] *= -1.0
-                self.leg_length[turn] = np.where(self.leg[turn] >= self.leg_length[turn],
-                                                 2.0 * self.leg_length[turn],
-                                                 self.leg_length[turn] + self.leg[turn])
-                self.leg[turn] = 0.0
-                self.way[turn] = 0.0
-                self.leg_progress.restart(turn, t, -self.leg)
-                self.turns += int(turn.sum())
-        candidates = np.flatnonzero(~self.following & ~self.parked & (distance > p.d_min)
-                                    & (self.progress.stalled(t) >= p.follow_window - 1e-9))
-        if not len(candidates):
-            return
         near, normal, _ = self._boundary(candidates, pose)
         start = candidates[near]
         if not len(start):
@@ -272,18 +460,30 @@ class VortexFollow(Strategy[VortexFollowParams]):
 
     def extra_force(self, t: float, distance: FloatArray, k_att: float) -> ComplexArray | None:
         """The tangential parts (complex, one per robot)."""
+        return self._following_pulls(self._robot_vortex(), k_att)
+
+    def _robot_vortex(self) -> ComplexArray:
+        """Layer 1: the keep-right share of the repulsion between robots under way
+        (complex, one per robot; :func:`_robot_vortices` for several runs at once)."""
         pos = self.pose[:, :2]
         radii = self.fleet.radii
         extra = np.zeros(len(pos), dtype=complex)
         moving = np.flatnonzero(~self.parked)
         if len(moving) > 1 and self.params.robot_vortex:
-            robots_only = self._parts().robots
-            push = field_force(pos[moving], pos[moving], radii[moving], _NO_OBSTACLES,
-                               robots_only)
+            push = robot_push(as_complex(pos[moving]), radii[moving], self.gains.eta_robot,
+                              self.gains.rho0_robot)
             extra[moving] += 1j * self.params.robot_vortex * push
+        return extra
+
+    def _following_pulls(self, extra: ComplexArray, k_att: float) -> ComplexArray:
+        """Layer 3's forces added to ``extra`` (in place): the followers' pull along their
+        boundary, and the weakened walls of a drive through an opening."""
+        pos = self.pose[:, :2]
+        radii = self.fleet.radii
         rows = np.flatnonzero(self.following)
         if len(rows):
-            near, normal, clearance = self._boundary(rows, self.pose, self.way[rows])
+            dense = self._measure(rows)
+            near, normal, clearance = self._boundary(rows, self.pose, self.way[rows], dense)
             rows, normal, clearance = rows[near], normal[near], clearance[near]
             self.way[self.following] = 0.0
             if len(rows):
@@ -294,20 +494,35 @@ class VortexFollow(Strategy[VortexFollowParams]):
                 goals = self.fleet.goals[rows]
                 xy = pos[rows]
                 attraction = k_att * ((goals[:, 0] - xy[:, 0]) + 1j * (goals[:, 1] - xy[:, 1]))
-                walls, held = self._parts().walls, self._parts().held
                 self.way[rows] = self._way(normal, clearance, rows)
-                extra[rows] += (np.abs(attraction) * self.way[rows]
-                                - attraction
-                                - field_force(xy, xy, radii[rows], self.obstacles, walls)
-                                + field_force(xy, xy, radii[rows], self.obstacles, held))
+                walls, held = self._wall_pushes(xy, radii[rows], 0.5 * self._reach(),
+                                                None if dense is None else dense.take(near))
+                extra[rows] += np.abs(attraction) * self.way[rows] - attraction - walls + held
         rows = np.flatnonzero(self.pass_left > 0.0)
         if len(rows) and self.obstacles.count:
-            xy = pos[rows]
-            plain = self._parts().walls
-            close = replace(plain, rho0_obstacle=0.5 * float(radii[rows].min()))
-            extra[rows] += (field_force(xy, xy, radii[rows], self.obstacles, close)
-                            - field_force(xy, xy, radii[rows], self.obstacles, plain))
+            plain, close = self._wall_pushes(pos[rows], radii[rows],
+                                             0.5 * float(radii[rows].min()))
+            extra[rows] += close - plain
         return extra
+
+    def _wall_pushes(self, xy: FloatArray, radii: FloatArray, near: float,
+                     dense: DenseClearance | None = None) -> list[ComplexArray]:
+        """The obstacles' push (the field's obstacle term) on discs at ``xy``: as the
+        field has it, and reaching only ``near`` m (one surface-distance pass; none with
+        ``dense``, their clearances measured already)."""
+        eta = self.gains.eta_obstacle
+        terms = ((eta, self._reach()), (eta, near))
+        if dense is not None:
+            return pushes_of(dense.clearance, dense.normal, terms)
+        return obstacle_pushes(as_complex(xy), radii, self.obstacles, terms)
+
+    def _measure(self, rows: np.ndarray) -> DenseClearance | None:
+        """Robots ``rows``' clearance to every obstacle in one pass, where the field's
+        obstacle pass is dense for them (else None): what :meth:`_boundary` and
+        :meth:`_wall_pushes` would each measure."""
+        if not self.obstacles.count or len(rows) * self.obstacles.elements > DENSE_ELEMENTS:
+            return None
+        return dense_clearance(self.pose[rows, :2], self.fleet.radii[rows], self.obstacles)
 
     def _way(self, normal: ComplexArray, clearance: FloatArray, rows: np.ndarray
              ) -> ComplexArray:
