@@ -3,7 +3,8 @@ the headless core against ir-sim. A script that prints ratios, not a timed test.
 
     python benchmarks/bench_sweep.py [--family door] [--seeds 100] [--workers N]
         [--old fd64105] [--repeat 1] [--skip old,strategies,engines,irsim]
-        [--chunk-seeds 64] [--irsim-venv DIR] [--robots 2,20,100] [--steps 500]
+        [--chunk-seeds 64] [--strategies A,B] [--irsim-venv DIR] [--robots 2,20,100]
+        [--steps 500]
 
 1. **old vs current**: ``apf-multi sweep FAMILY --strategies all --seeds N --workers W``
    with the code of commit ``--old`` (``git archive`` into a temporary folder, imported
@@ -252,7 +253,7 @@ def per_strategy(args: argparse.Namespace, old_code: Path) -> None:
         print(f"   skipped: the code of {args.old} has no sweep.chunks.run_chunk "
               f"(compare with a later --old)")
         return
-    for strategy in strategy_names():
+    for strategy in args.strategies or strategy_names():
         timed: dict[str, dict[str, Any]] = {}
         for _ in range(args.repeat):
             for name, code in (("old", old_code), ("current", REPO)):
@@ -458,6 +459,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="comma-separated: old, strategies, engines, irsim")
     parser.add_argument("--chunk-seeds", type=int, default=64,
                         help="seeds of the chunk each strategy is timed on (section 1b)")
+    parser.add_argument("--strategies", default="",
+                        help="comma-separated: the strategies of section 1b (default: all)")
     parser.add_argument("--irsim-venv", type=Path,
                         default=Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
                         / "apf_multi" / f"irsim-{IRSIM_VERSION}-venv")
@@ -468,6 +471,7 @@ def main(argv: list[str] | None = None) -> int:
 
     args.workers = args.workers or available_cores()
     args.robots = [int(x) for x in args.robots.split(",")]
+    args.strategies = [x.strip() for x in args.strategies.split(",") if x.strip()]
     skip = {s.strip() for s in args.skip.split(",") if s.strip()}
     print(f"python {platform.python_version()} on {platform.machine()}, {os.cpu_count()} "
           f"cores, load {load()}")
