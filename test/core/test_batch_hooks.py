@@ -21,6 +21,7 @@ from apf_multi.core.strategies import paper_safe, vortex_follow
 from apf_multi.core.strategies.base import Strategy
 from apf_multi.core.strategies.paper import Paper
 from apf_multi.core.strategies.random_kicks import RandomKicks
+from apf_multi.core.strategies.vortex_follow import VortexFollow
 
 RUNS, STEPS = 6, 150
 STATE = ("leave_at", "side", "leg", "leg_length", "parked", "closest", "pass_left", "way",
@@ -173,6 +174,28 @@ def test_a_class_that_writes_a_batch_form_must_name_the_hooks_it_stands_for() ->
 
     assert Named.batch_form_holds("steer_runs")
     assert not CappedPaper.batch_form_holds("steer_runs")
+
+    class CappedWithItsOwnForm(CappedPaper):  # a form of its own, calling Paper's
+        steer_runs_stands_for = ()
+
+        @classmethod
+        def steer_runs(cls, *args, **kwargs):  # type: ignore[no-untyped-def]
+            return super().steer_runs(*args, **kwargs)
+
+    assert not CappedWithItsOwnForm.batch_form_holds("steer_runs")
+
+
+class ParkedFollow(VortexFollow):
+    """A subclass whose parked robots count as not following."""
+
+    @property
+    def following(self):  # type: ignore[no-untyped-def]
+        return np.isfinite(self.leave_at) & ~self.parked
+
+
+def test_a_vortex_follow_subclass_with_its_own_following_is_prepared_run_by_run() -> None:
+    assert VortexFollow.batch_form_holds("prepare_runs")
+    assert not ParkedFollow.batch_form_holds("prepare_runs")
     assert Paper.batch_form_holds("steer_runs") and Paper.batch_form_holds("prepare_runs")
 
 

@@ -224,11 +224,11 @@ class Strategy(Generic[P]):
 
     @classmethod
     def batch_form_holds(cls, batch: Literal["steer_runs", "prepare_runs"]) -> bool:
-        """Does the batch form ``batch`` this class has (its own or a parent's) serve it:
-        has no class below the one that wrote it replaced a hook it stands for?"""
-        owner = next(k for k in cls.__mro__ if batch in vars(k))
-        stands_for: tuple[str, ...] = vars(owner)[f"{batch}_stands_for"]
-        return cls.keeps_hooks_of(owner, *stands_for)
+        """Does the batch form ``batch`` this class has serve it: has no class below one
+        that wrote a form of it (its own, or a parent's that a subclass's form may call
+        through ``super()``) replaced a hook that form stands for?"""
+        return all(cls.keeps_hooks_of(owner, *vars(owner)[f"{batch}_stands_for"])
+                   for owner in cls.__mro__ if batch in vars(owner))
 
     @property
     def fixed_preparation(self) -> Preparation | None:

@@ -294,7 +294,6 @@ class VortexFollow(Strategy[VortexFollowParams]):
         self.turns = 0  # times a follower turned back
         self.pose = np.asarray(fleet.goals, dtype=float)[:, :2]  # replaced in before_plan
         self.last_xy: FloatArray | None = None
-        self.last_t = 0.0
 
     @property
     def following(self) -> BoolArray:
@@ -411,7 +410,8 @@ class VortexFollow(Strategy[VortexFollowParams]):
             out.append((r.obstacles, gains, r._following_pulls(vortex, gains.k_att)))
         return out
 
-    prepare_runs_stands_for = ("prepare", "before_plan", "extra_force", "_robot_vortex")
+    prepare_runs_stands_for = ("prepare", "before_plan", "extra_force", "_robot_vortex",
+                               "following")
 
     def _leave_through_openings(self, pose: FloatArray, distance: FloatArray,
                                 done: BoolArray) -> None:
