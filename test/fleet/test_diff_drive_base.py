@@ -111,17 +111,21 @@ def test_the_process_speaks_the_controllers_topics_and_frames(ros, procs, tmp_pa
     want = 0.4 * ((fresh[-1] - reported()["first_accepted_ns"]) / NS + 0.5)
     assert want - 0.1 < x < want + 0.1, (x, want)
 
-    # the first fresh commands can be lost while the base's side of the link is still
-    # matching (the publisher sees the match first: CI lost 4 and 5 of them), and a loaded
-    # CI run lost one more after the first was taken (reliable, keep-last 10: a history
-    # can overflow); the stale ones are sent last, after all that: wait until the base has
-    # taken all 10 (its report is written every second), then stop it, which writes the
-    # last one
+    # The counts are not exact over DDS: the first fresh commands can be lost while the
+    # base's side of the link is still matching (the publisher sees the match first: CI
+    # lost 4 and 5 of them), and under load a reliable keep-last-10 history can overflow
+    # (CI lost one fresh command after the first was taken, and in another run one stale
+    # command). What the base must do holds whatever is lost: it takes fresh commands
+    # (at least half of the 20), none stamped before the first it took; it refuses every
+    # stale one that arrives (at least half of the 10, all after the start), and no
+    # odometry ever shows the stale commands' 1.0 m/s. Wait for the stale ones (its
+    # report is written every second), then stop it, which writes the last report.
     first = reported()["first_accepted_stamp_ns"]
     delivered = sum(1 for stamp in fresh if stamp >= first)
-    assert ros.wait(lambda: reported().get("stale", 0) >= 10, 10), reported()
+    ros.wait(lambda: reported().get("stale", 0) >= 10, 5)  # all 10, or what arrived by then
     assert base.interrupt() == 0, base.report()
     counts = json.loads(report.read_text())
-    assert counts["stale"] == 10 and counts["stale_after_start"] == 10, counts
-    assert 15 <= counts["accepted"] <= delivered, (counts, delivered)
+    assert 5 <= counts["stale"] <= 10 and counts["stale_after_start"] == counts["stale"], counts
+    assert 10 <= counts["accepted"] <= delivered, (counts, delivered)
+    assert all(o.twist.twist.linear.x != 1.0 for o in odom), "a stale command was applied"
     assert "Ignoring the received message" in base.stderr
