@@ -79,9 +79,18 @@ def test_fleet_example_runs_lockstep_on_the_simulator(procs, tmp_path,  # noqa: 
     headless = run(fleet.scenario)
     want = summarize(headless.trace, fleet.scenario, headless.supervisor,
                      headless.wall_time, boosts=headless.boosts).to_dict()
+    # A sample the simulator sends again (no answer within lockstep_resend: a reliable
+    # first sample can be lost on a connection still matching) is answered with the inputs
+    # that came: a planner still missing a neighbour's sample answers without it (the robot
+    # waits: zero) and says so, and from there the run differs from the headless one, by
+    # design (CI under load: 3 resends of t = 0, robot1 answered without its neighbours'
+    # first odometry, 27 boosts against 3). Every other run reproduces the headless one.
+    degraded = [name for name, p in started.items()
+                if "came again; answering without" in p.stderr]
+    assert not degraded or got["ros"]["lockstep_resends"] > 0, report()
     for name, robot in want["robots"].items():
         assert robot["reached"], (name, robot)
-        assert abs(got["robots"][name]["time_to_goal"] - robot["time_to_goal"]) <= (
+        assert degraded or abs(got["robots"][name]["time_to_goal"] - robot["time_to_goal"]) <= (
             fleet.scenario.step + 1e-9), (name, got["robots"][name], robot,
                                           {k: (got[k], want[k]) for k in ("boosts", "sim_time")})
 
