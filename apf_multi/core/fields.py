@@ -55,14 +55,16 @@ def stack_gains(runs: Sequence[Gains]) -> Gains:
     vortex = runs[0].vortex
     if any(g.vortex != vortex for g in runs):
         raise ValueError("the runs of one field pass need equal vortex shares")
+    return Gains(gain_column(runs, "k_att", 1), gain_column(runs, "eta_obstacle", 1, 1),
+                 gain_column(runs, "rho0_obstacle", 1, 1), gain_column(runs, "eta_robot", 1, 1),
+                 gain_column(runs, "rho0_robot", 1, 1), vortex)
 
-    def column(name: str, *shape: int) -> float:
-        values = np.array([getattr(g, name) for g in runs], dtype=float)
-        return cast(float, values.reshape(len(runs), *shape))
 
-    return Gains(column("k_att", 1), column("eta_obstacle", 1, 1),
-                 column("rho0_obstacle", 1, 1), column("eta_robot", 1, 1),
-                 column("rho0_robot", 1, 1), vortex)
+def gain_column(runs: Sequence[Gains], name: str, *shape: int) -> float:
+    """The gain ``name`` of several runs as a ``(B, *shape)`` array (typed as the float
+    it stands for in each run's arithmetic)."""
+    values = np.array([getattr(g, name) for g in runs], dtype=float)
+    return cast(float, values.reshape(len(runs), *shape))
 
 
 def attractive_potential(positions: FloatArray, goals: FloatArray, k_att: float) -> FloatArray:

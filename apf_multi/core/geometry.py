@@ -251,9 +251,22 @@ def obstacle_pairs(
                                        *caps.take(obstacle))
     clearance = surface - radii[robot]
     keep = clearance <= cutoff
-    normal = normal[keep]
-    return ObstaclePairs(robot[keep], obstacle[keep], clearance[keep],
+    return _measured_pairs(robot[keep], obstacle[keep], clearance[keep], normal[keep])
+
+
+def _measured_pairs(robot: IntArray, obstacle: IntArray, clearance: FloatArray, normal: ComplexArray
+           ) -> ObstaclePairs:
+    """:class:`ObstaclePairs` of measured pairs, the complex normals viewed as (x, y)."""
+    return ObstaclePairs(robot, obstacle, clearance,
                          np.ascontiguousarray(normal).view(np.float64).reshape(-1, 2))
+
+
+def _bound_clearance(positions: FloatArray, radii: FloatArray, caps: Capsules) -> FloatArray:
+    """``(N, O)`` clearance of each disc to each obstacle's bounding circle (what pairs
+    are pruned with: never more than the true clearance)."""
+    delta = positions[:, None, :] - caps.centroid[None, :, :]
+    return (np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2) - caps.bound[None, :]
+            - radii[:, None])
 
 
 @dataclass(frozen=True)
@@ -271,9 +284,7 @@ class DenseClearance:
         """What :func:`obstacle_pairs` gives these robots for ``cutoff``, to the bit."""
         keep = (self.bound <= cutoff) & (self.clearance <= cutoff)
         robot, obstacle = np.nonzero(keep)
-        return ObstaclePairs(robot, obstacle, self.clearance[keep],
-                             np.ascontiguousarray(self.normal[keep]).view(np.float64)
-                             .reshape(-1, 2))
+        return _measured_pairs(robot, obstacle, self.clearance[keep], self.normal[keep])
 
     def take(self, rows: IntArray | BoolArray) -> DenseClearance:
         """The pairs of robots ``rows``."""
@@ -285,10 +296,7 @@ def dense_clearance(positions: FloatArray, radii: FloatArray, obstacles: Obstacl
     """:class:`DenseClearance` of discs at ``positions`` ``(N, 2)``: the arithmetic of
     :func:`obstacle_pairs` (its bounding-circle pruning, its exact measure) and of the
     field's dense obstacle pass for every pair."""
-    caps = obstacles.capsules
-    delta = positions[:, None, :] - caps.centroid[None, :, :]
-    bound = (np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2) - caps.bound[None, :]
-             - radii[:, None])
+    bound = _bound_clearance(positions, radii, obstacles.capsules)
     surface, normal = surface_distance(as_complex(positions)[:, None, None], *obstacles.broadcast)
     return DenseClearance(surface - radii[:, None], normal, bound)
 
@@ -309,10 +317,7 @@ def _near_pairs(positions: FloatArray, radii: FloatArray, caps: Capsules, cutoff
     row-major order (robot, then obstacle: the order every sum over them runs in)."""
     n, o = len(positions), len(caps.bound)
     if n * o <= GRID_PAIRS or not np.isfinite(cutoff):
-        delta = positions[:, None, :] - caps.centroid[None, :, :]
-        near = (np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2) - caps.bound[None, :]
-                - radii[:, None])
-        robot, obstacle = np.nonzero(near <= cutoff)
+        robot, obstacle = np.nonzero(_bound_clearance(positions, radii, caps) <= cutoff)
         return robot, obstacle
     # a pair within the cut-off has its centres at most `reach` apart: adjacent cells
     reach = cutoff + float(caps.bound.max()) + float(radii.max())

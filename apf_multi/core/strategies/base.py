@@ -146,6 +146,12 @@ class Strategy(Generic[P]):
             if batch in vars(cls) and f"{batch}_stands_for" not in vars(cls):
                 raise TypeError(f"{cls.__name__} overrides {batch}: set {batch}_stands_for "
                                 "to the hooks it does the work of")
+        cls.batch_forms_held = frozenset(batch for batch in ("steer_runs", "prepare_runs")
+                                         if cls.batch_form_holds(batch))
+
+    batch_forms_held: ClassVar[frozenset[str]] = frozenset(("steer_runs", "prepare_runs"))
+    """The batch forms that serve this class (:meth:`batch_form_holds`), decided once when
+    the class is made: a hook assigned to the class later is not seen."""
 
     def __init__(self, fleet: Fleet, params: P) -> None:
         self.fleet = fleet
@@ -212,8 +218,8 @@ class Strategy(Generic[P]):
                       pose: FloatArray, speed: FloatArray, distance: FloatArray
                       ) -> list[Preparation]:
         """The batched runner's call: :meth:`prepare_runs` where it serves this class
-        (:meth:`batch_form_holds`), else :meth:`prepare_each`."""
-        form = cls.prepare_runs if cls.batch_form_holds("prepare_runs") else cls.prepare_each
+        (:attr:`batch_forms_held`), else :meth:`prepare_each`."""
+        form = cls.prepare_runs if "prepare_runs" in cls.batch_forms_held else cls.prepare_each
         return form(runs, t, pose, speed, distance)
 
     @classmethod
@@ -300,9 +306,9 @@ class Strategy(Generic[P]):
                     w: FloatArray, pose: FloatArray, distance: FloatArray, active: BoolArray,
                     radii: FloatArray, obstacles: ObstacleStack) -> BoolArray:
         """The batched runner's call, one per step instead of one per run:
-        :meth:`steer_runs` where it serves this class (:meth:`batch_form_holds`), else
+        :meth:`steer_runs` where it serves this class (:attr:`batch_forms_held`), else
         :meth:`steer_each`."""
-        form = cls.steer_runs if cls.batch_form_holds("steer_runs") else cls.steer_each
+        form = cls.steer_runs if "steer_runs" in cls.batch_forms_held else cls.steer_each
         return form(runs, v, w, pose, distance, active, radii, obstacles)
 
 

@@ -55,6 +55,7 @@ import numpy as np
 
 from apf_multi.core.fields import (
     DENSE_ELEMENTS,
+    gain_column,
     obstacle_pushes,
     pushes_of,
     robot_push,
@@ -186,20 +187,34 @@ class _Stacked:
     with their parameters as ``(B, 1)`` columns; :meth:`hand_back` makes each run's
     arrays rows of these (views), so what a run then changes in place changes them."""
 
-    def __init__(self, runs: Sequence[VortexFollow]) -> None:
-        def stack(name: str) -> np.ndarray:
-            return np.stack([getattr(r, name) for r in runs])
+    ROWS = ("last_xy", "leg", "pass_left", "parked", "closest", "leave_at", "leg_length",
+            "side", "way")
+    """The run arrays stacked (each run's attribute of that name)."""
+    TRACKERS = ("progress", "leg_progress")
+    """The run :class:`ProgressTracker` s stacked (their ``best`` and ``since``)."""
 
+    # the types of :class:`_FollowArrays` (set by name in __init__)
+    last_xy: FloatArray | None
+    leg: FloatArray
+    pass_left: FloatArray
+    parked: BoolArray
+    closest: FloatArray
+    leave_at: FloatArray
+    leg_length: FloatArray
+    side: FloatArray
+    way: ComplexArray
+    progress: ProgressTracker
+    leg_progress: ProgressTracker
+
+    def __init__(self, runs: Sequence[VortexFollow]) -> None:
         def column(values: list[float]) -> FloatArray:
             return np.array(values, dtype=float)[:, None]
 
         self.pose: FloatArray = np.zeros(0)
-        self.last_xy: FloatArray | None = stack("last_xy")
-        self.leg, self.pass_left, self.parked = stack("leg"), stack("pass_left"), stack("parked")
-        self.closest, self.leave_at = stack("closest"), stack("leave_at")
-        self.leg_length, self.side, self.way = stack("leg_length"), stack("side"), stack("way")
-        self.progress = _stack_trackers([r.progress for r in runs])
-        self.leg_progress = _stack_trackers([r.leg_progress for r in runs])
+        for name in self.ROWS:
+            setattr(self, name, np.stack([getattr(r, name) for r in runs]))
+        for name in self.TRACKERS:
+            setattr(self, name, _stack_trackers([getattr(r, name) for r in runs]))
         self.knobs = _Knobs(column([r.params.follow_window - 1e-9 for r in runs]),
                             column([r.fleet.control.goal_tolerance for r in runs]),
                             column([r.params.d_min for r in runs]))
@@ -211,16 +226,13 @@ class _Stacked:
 
     def hand_back(self, runs: Sequence[VortexFollow], pose: FloatArray) -> None:
         """Each run's arrays become its rows of these."""
-        assert self.last_xy is not None
         for j, r in enumerate(runs):
-            r.pose, r.last_xy = pose[j], self.last_xy[j]
-            r.leg, r.pass_left, r.parked = self.leg[j], self.pass_left[j], self.parked[j]
-            r.closest, r.leave_at, r.leg_length = (self.closest[j], self.leave_at[j],
-                                                   self.leg_length[j])
-            r.side, r.way = self.side[j], self.way[j]
-            r.progress.best, r.progress.since = self.progress.best[j], self.progress.since[j]
-            r.leg_progress.best, r.leg_progress.since = (self.leg_progress.best[j],
-                                                         self.leg_progress.since[j])
+            r.pose = pose[j]
+            for name in self.ROWS:
+                setattr(r, name, getattr(self, name)[j])
+            for name in self.TRACKERS:
+                mine, stacked = getattr(r, name), getattr(self, name)
+                mine.best, mine.since = stacked.best[j], stacked.since[j]
 
 
 def _robot_vortices(runs: Sequence[VortexFollow]) -> list[ComplexArray]:
@@ -234,14 +246,10 @@ def _robot_vortices(runs: Sequence[VortexFollow]) -> list[ComplexArray]:
         return [r._robot_vortex() for r in runs]
     out = [r._robot_vortex() if j not in together else None for j, r in enumerate(runs)]
     mine = [runs[j] for j in together]
-
-    def column(values: list[float]) -> FloatArray:
-        return np.array(values, dtype=float)[:, None, None]
-
+    gains = [r.gains for r in mine]
     push = robot_push(as_complex(np.stack([r.pose[:, :2] for r in mine])),
                       np.stack([r.fleet.radii for r in mine]),
-                      cast(float, column([r.gains.eta_robot for r in mine])),
-                      cast(float, column([r.gains.rho0_robot for r in mine])))
+                      gain_column(gains, "eta_robot", 1, 1), gain_column(gains, "rho0_robot", 1, 1))
     extra = np.zeros(push.shape, dtype=complex)
     extra += np.array([1j * r.params.robot_vortex for r in mine])[:, None] * push
     for j, row in zip(together, extra, strict=True):
