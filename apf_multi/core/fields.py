@@ -176,7 +176,7 @@ def obstacle_pushes(z: ComplexArray, radii: FloatArray, obstacles: Obstacles | O
     if isinstance(obstacles, Obstacles) and n * obstacles.elements > DENSE_ELEMENTS:
         pushes = []
         for eta, rho0 in terms:
-            op = obstacle_pairs(_xy(z), radii, obstacles, rho0)
+            op = obstacle_pairs(_xy(z), radii, obstacles, rho0, share=True)
             mag = repulsive_magnitude(op.clearance, eta, rho0)
             pushes.append(np.bincount(op.robot, weights=mag * op.normal[:, 0], minlength=n)
                           + 1j * np.bincount(op.robot, weights=mag * op.normal[:, 1],
@@ -215,7 +215,7 @@ def robot_push(
         return push
     if z.ndim > 1:
         raise ValueError(f"a batch of runs has at most {DENSE_ROBOT_LIMIT} robots each")
-    rp = robot_pairs(_xy(z), radii, rho0)
+    rp = robot_pairs(_xy(z), radii, rho0, share=True)
     mag = repulsive_magnitude(rp.gap, eta, rho0)  # on i, away from j
     fx, fy = mag * rp.normal[:, 0], mag * rp.normal[:, 1]
     out: ComplexArray = (

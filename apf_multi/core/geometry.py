@@ -235,23 +235,80 @@ class ObstaclePairs:
 
 
 def obstacle_pairs(
-    positions: FloatArray, radii: FloatArray, obstacles: Obstacles, cutoff: float
+    positions: FloatArray, radii: FloatArray, obstacles: Obstacles, cutoff: float, *,
+    share: bool = False
 ) -> ObstaclePairs:
     """All (robot, obstacle) pairs with clearance at most ``cutoff``, in one vectorized pass.
 
     Bounding circles prune the pairs first, so only nearby obstacles are measured exactly.
+    With ``share`` the search is kept for :func:`obstacle_pairs_within` at these positions
+    (the field's search, which the braking governor's then reuses).
     """
     if obstacles.count == 0 or len(positions) == 0:
         return _NO_PAIRS
     caps = obstacles.capsules
     robot, obstacle = _near_pairs(positions, radii, caps, cutoff)
     if not len(robot):
-        return _NO_PAIRS
-    surface, normal = surface_distance(as_complex(positions[robot])[:, None],
-                                       *caps.take(obstacle))
-    clearance = surface - radii[robot]
-    keep = clearance <= cutoff
-    return _measured_pairs(robot[keep], obstacle[keep], clearance[keep], normal[keep])
+        found = _NO_PAIRS
+    else:
+        surface, normal = surface_distance(as_complex(positions[robot])[:, None],
+                                           *caps.take(obstacle))
+        clearance = surface - radii[robot]
+        keep = clearance <= cutoff
+        found = _measured_pairs(robot[keep], obstacle[keep], clearance[keep], normal[keep])
+    if share:
+        _SHARED["obstacles"] = _Search(positions.copy(), radii.copy(), cutoff, obstacles, found)
+    return found
+
+
+def obstacle_pairs_within(positions: FloatArray, radii: FloatArray, obstacles: Obstacles,
+                          cutoff: float, rows: IntArray) -> ObstaclePairs:
+    """The pairs :func:`obstacle_pairs` gives robots ``rows`` (``positions[rows]``) for
+    ``cutoff``, in any order (for a caller that takes a minimum): the shared search's
+    pairs when one was made at these positions with a cut-off at least ``cutoff``
+    (filtered by the same two tests, bounding circle and clearance), else a search."""
+    kept = _shared("obstacles", positions, radii, cutoff, obstacles)
+    if not isinstance(kept, ObstaclePairs):
+        return obstacle_pairs(positions[rows], radii[rows], obstacles, cutoff)
+    slot = np.full(len(positions), -1, dtype=np.int64)
+    slot[rows] = np.arange(len(rows))
+    caps = obstacles.capsules
+    delta = positions[kept.robot] - caps.centroid[kept.obstacle]
+    bound = (np.sqrt(delta[:, 0] ** 2 + delta[:, 1] ** 2) - caps.bound[kept.obstacle]
+             - radii[kept.robot])
+    keep = (slot[kept.robot] >= 0) & (bound <= cutoff) & (kept.clearance <= cutoff)
+    return ObstaclePairs(slot[kept.robot[keep]], kept.obstacle[keep], kept.clearance[keep],
+                         kept.normal[keep])
+
+
+@dataclass(frozen=True)
+class _Search:
+    """A pair search kept for reuse: its inputs (copies) and what it found."""
+
+    positions: FloatArray
+    radii: FloatArray
+    cutoff: float
+    obstacles: Obstacles | None
+    found: ObstaclePairs | RobotPairs
+
+
+_SHARED: dict[str, _Search] = {}
+"""The last shared search of each kind ("obstacles", "robots"). An entry is replaced whole
+(one reference swap), and a reader checks it against its own inputs, so threads that
+interleave get a valid answer or a fresh search."""
+
+
+def _shared(kind: str, positions: FloatArray, radii: FloatArray, cutoff: float,
+            obstacles: Obstacles | None) -> ObstaclePairs | RobotPairs | None:
+    """What the kept search of ``kind`` found, if it was made over these very inputs with
+    a cut-off of at least ``cutoff`` (its pairs are then a superset), else None."""
+    kept = _SHARED.get(kind)
+    if (kept is None or kept.obstacles is not obstacles or not cutoff <= kept.cutoff
+            or kept.positions.shape != positions.shape
+            or not np.array_equal(kept.positions, positions)
+            or not np.array_equal(kept.radii, radii)):
+        return None
+    return kept.found
 
 
 def _measured_pairs(robot: IntArray, obstacle: IntArray, clearance: FloatArray, normal: ComplexArray
@@ -395,23 +452,39 @@ DENSE_ROBOT_LIMIT = 64
 """Up to this many robots all pairs are checked directly; above it a grid prunes them."""
 
 
-def robot_pairs(positions: FloatArray, radii: FloatArray, cutoff: float) -> RobotPairs:
-    """All robot pairs whose gap is at most ``cutoff``."""
+def robot_pairs(positions: FloatArray, radii: FloatArray, cutoff: float, *,
+                share: bool = False) -> RobotPairs:
+    """All robot pairs whose gap is at most ``cutoff``. With ``share`` a grid search (more
+    than :data:`DENSE_ROBOT_LIMIT` robots) is kept for :func:`robot_pairs_within` at these
+    positions (the field's search, which the braking governor's then reuses)."""
     n = len(positions)
     if n < 2:
         empty = np.zeros(0, dtype=np.int64)
         return RobotPairs(empty, empty, np.zeros(0), np.zeros((0, 2)))
     reach = cutoff + 2.0 * float(radii.max())
-    if n <= DENSE_ROBOT_LIMIT or not np.isfinite(reach):
-        i, j = np.triu_indices(n, k=1)
-    else:
-        i, j = grid_candidate_pairs(positions, reach)
+    grid = n > DENSE_ROBOT_LIMIT and np.isfinite(reach)
+    i, j = grid_candidate_pairs(positions, reach) if grid else np.triu_indices(n, k=1)
     delta = positions[i] - positions[j]
     dist = np.sqrt(delta[:, 0] ** 2 + delta[:, 1] ** 2)
     gap = dist - radii[i] - radii[j]
     keep = gap <= cutoff
     i, j, delta, dist, gap = i[keep], j[keep], delta[keep], dist[keep], gap[keep]
-    return RobotPairs(i, j, gap, delta / np.maximum(dist, _EPS)[:, None])
+    found = RobotPairs(i, j, gap, delta / np.maximum(dist, _EPS)[:, None])
+    if share and grid:
+        _SHARED["robots"] = _Search(positions.copy(), radii.copy(), cutoff, None, found)
+    return found
+
+
+def robot_pairs_within(positions: FloatArray, radii: FloatArray, cutoff: float
+                       ) -> RobotPairs:
+    """The pairs :func:`robot_pairs` gives for ``cutoff``, in any order (for a caller that
+    takes a minimum): the shared search's pairs with a gap within ``cutoff`` when one was
+    made at these positions with a cut-off at least ``cutoff``, else a search."""
+    kept = _shared("robots", positions, radii, cutoff, None)
+    if not isinstance(kept, RobotPairs):
+        return robot_pairs(positions, radii, cutoff)
+    keep = kept.gap <= cutoff
+    return RobotPairs(kept.i[keep], kept.j[keep], kept.gap[keep], kept.normal[keep])
 
 
 _HALF_NEIGHBOURHOOD = ((0, 0), (1, -1), (1, 0), (1, 1), (0, 1))

@@ -1,7 +1,10 @@
 """The braking governor's robot part for large fleets (pairs from a grid) is exactly the
-dense computation: same caps, bit for bit, whichever robots are under way."""
+dense computation: same caps, bit for bit, whichever robots are under way; a batch is
+governed as each run alone; reusing the field's pair searches changes nothing."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -83,3 +86,119 @@ def test_a_batch_of_runs_is_governed_as_each_run_alone(n: int) -> None:
         assert np.array_equal(alone, batched[b]), f"run {b}"
         capped += int((alone < vb).sum())
     assert capped > runs * n // 4, "the case must have binding caps"
+
+
+def _scene(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, Obstacles]:
+    """Robots among circles and boxes, dense enough for many pairs at every cut-off, large
+    enough that the field searches pairs (a grid) instead of one dense pass."""
+    from apf_multi.core.geometry import box_polygon
+
+    rng = np.random.default_rng(seed)
+    side = np.sqrt(n) * 2.5
+    xy = rng.uniform(0, side, (n, 2))
+    radii = rng.uniform(0.2, 0.5, n)
+    circles = [((float(x), float(y)), float(r)) for x, y, r in
+               zip(*rng.uniform(0, side, (2, 40)), rng.uniform(0.2, 1.0, 40), strict=True)]
+    centers, sizes = rng.uniform(0, side, (2, 40)), rng.uniform(0.3, 2.0, (2, 40))
+    boxes = [box_polygon((float(x), float(y)), (float(a), float(b)), float(t))
+             for x, y, a, b, t in zip(*centers, *sizes, rng.uniform(-np.pi, np.pi, 40),
+                                      strict=True)]
+    return xy, radii, Obstacles.build(circles, boxes)
+
+
+def _as_set(*columns: np.ndarray) -> set[tuple[float, ...]]:
+    return set(zip(*(c.tolist() if c.ndim == 1 else map(tuple, c.tolist()) for c in columns),
+                   strict=True))
+
+
+def _robot_pairs(pairs: object, cutoff: float) -> dict[tuple[int, int], tuple[float, ...]]:
+    """Robot pairs by ``(lower, higher)`` index, whichever way round a grid found them
+    (the normal then from the higher to the lower), leaving out those within rounding of
+    the cut-off: a grid's way round changes a gap's last bit, and such a pair is beyond
+    any cap that can bind (:func:`governor.robot_cutoff`)."""
+    i, j, gap, normal = (getattr(pairs, name) for name in ("i", "j", "gap", "normal"))
+    flip = i > j
+    normal = np.where(flip[:, None], -normal, normal)
+    return {(int(a), int(b)): (g, *n) for a, b, g, n in
+            zip(np.where(flip, j, i), np.where(flip, i, j), gap.tolist(), normal.tolist(),
+                strict=True) if g < cutoff - 1e-9}
+
+
+@pytest.mark.parametrize("n,seed", [(80, 4), (300, 5)])
+def test_a_shared_search_gives_the_pairs_a_search_of_its_own_gives(n: int, seed: int) -> None:
+    """After the field's search at its cut-off (``share``), ``*_pairs_within`` at a smaller
+    cut-off gives the very pairs a search of their own gives (as a set: the governor takes
+    a minimum), every value to the bit, for any robots of the obstacle part; at a larger
+    cut-off, or other positions, it searches afresh. Some pairs sit exactly at the smaller
+    cut-off, so the obstacle filters' "at most" is checked (a robot pair's gap may differ
+    in its last bit with the way round a grid found it: those within rounding of the
+    cut-off are left out of the comparison). Broken once each (the cut-off check of the
+    shared search dropped; "at most" made "below"; the robots' rows ignored): fails."""
+    from apf_multi.core import geometry
+
+    xy, radii, obstacles = _scene(n, seed)
+    rows = np.flatnonzero(np.random.default_rng(seed).random(n) < 0.7)
+    for small, large in [(0.4, 1.5), (1.0, 1.0)]:
+        rp = geometry.robot_pairs(xy, radii, large, share=True)
+        op = geometry.obstacle_pairs(xy, radii, obstacles, large, share=True)
+        at_r = float(np.sort(rp.gap)[len(rp.gap) // 3])  # a cut-off some pairs sit on
+        at_o = float(np.sort(op.clearance)[len(op.clearance) // 3])
+        for cut_r, cut_o in [(small, small), (at_r, at_o)]:
+            own_r = geometry.robot_pairs(xy, radii, cut_r)
+            got_r = geometry.robot_pairs_within(xy, radii, cut_r)
+            assert len(own_r.i) > 10
+            got, own = _robot_pairs(got_r, cut_r), _robot_pairs(own_r, cut_r)
+            assert got.keys() == own.keys()
+            assert np.allclose([got[k] for k in own], [own[k] for k in own], rtol=0, atol=1e-12)
+            own_o = geometry.obstacle_pairs(xy[rows], radii[rows], obstacles, cut_o)
+            got_o = geometry.obstacle_pairs_within(xy, radii, obstacles, cut_o, rows)
+            assert len(own_o.robot) > 10
+            assert _as_set(got_o.robot, got_o.obstacle, got_o.clearance, got_o.normal) == (
+                _as_set(own_o.robot, own_o.obstacle, own_o.clearance, own_o.normal))
+        # a larger cut-off than the shared search's, and other positions: searched afresh
+        wider = geometry.robot_pairs_within(xy, radii, large + 1.0)
+        assert len(wider.i) == len(geometry.robot_pairs(xy, radii, large + 1.0).i) > len(rp.i)
+        moved = xy + 1e-9
+        got = geometry.obstacle_pairs_within(moved, radii, obstacles, small, rows)
+        own = geometry.obstacle_pairs(moved[rows], radii[rows], obstacles, small)
+        assert np.array_equal(got.clearance, own.clearance)
+
+
+def test_a_large_governed_run_is_the_same_with_the_searches_shared(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The braking governor reuses the field's pair searches (same positions, cut-offs
+    within the field's): a governed run of 150 robots among 80 obstacles gives the same
+    trajectory, to the bit, as with every search its own, and the shared searches did
+    serve (the governor found them). Broken once (the governor's robot filter at the
+    field's cut-off, not its own): fails."""
+    import sys
+
+    from apf_multi.core import geometry
+    from apf_multi.core.runner import run
+    from apf_multi.core.scenario import parse_scenario
+
+    benchmarks = str(Path(__file__).resolve().parents[2] / "benchmarks")
+    sys.path.insert(0, benchmarks)
+    try:
+        from bench_core import clutter  # the benchmark's large-fleet scene
+    finally:
+        sys.path.remove(benchmarks)
+    scenario = parse_scenario(clutter(150, 80, seed=3, step=0.05, duration=40 * 0.05))
+    served: list[str] = []
+    shared = geometry._shared
+
+    def spy(kind: str, *args: object) -> object:
+        found = shared(kind, *args)  # type: ignore[arg-type]
+        if found is not None:
+            served.append(kind)
+        return found
+
+    monkeypatch.setattr(geometry, "_shared", spy)
+    with_shared = run(scenario, stop_when_arrived=False)
+    assert served.count("robots") >= 30 and served.count("obstacles") >= 30
+    monkeypatch.setattr(geometry, "_shared", lambda *args: None)
+    alone = run(scenario, stop_when_arrived=False)
+    assert np.array_equal(with_shared.trace.pose, alone.trace.pose)
+    assert np.array_equal(with_shared.trace.v, alone.trace.v)
+    moved = np.abs(with_shared.trace.v_nav - with_shared.trace.v) > 1e-12
+    assert moved.sum() > 100, "the governor must cap commands in this run"

@@ -22,8 +22,8 @@ from apf_multi.core.geometry import (
     ObstacleStack,
     as_complex,
     indices,
-    obstacle_pairs,
-    robot_pairs,
+    obstacle_pairs_within,
+    robot_pairs_within,
     surface_distance,
 )
 from apf_multi.core.types import BoolArray, FloatArray, IntArray
@@ -69,7 +69,7 @@ def govern(v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: FloatArray
             else np.clip(w[rows] * v[rows] / a, -np.pi, np.pi))
     reach = float((v[rows] ** 2 / (2.0 * a)).max()) + margin
     limit = np.full(len(rows), np.inf)
-    near = obstacle_pairs(pos[rows], radii[rows], obstacles, reach)
+    near = obstacle_pairs_within(pos, radii, obstacles, reach, rows)
     if len(near.robot):
         inward = np.arctan2(-near.normal[:, 1], -near.normal[:, 0])
         toward = _worst_toward(theta[near.robot], turn[near.robot], inward)
@@ -164,12 +164,13 @@ def _cap_near_robots(limit: FloatArray, pos: FloatArray, radii: FloatArray, rows
                      theta: FloatArray, turn: FloatArray, a: FloatArray, margin: float,
                      reach: float) -> None:
     """The robot part of :func:`govern` for a large fleet, in place on ``limit``: only the
-    pairs whose gap is within twice the braking reach (a grid finds them), so a step costs
+    pairs whose gap is within twice the braking reach (a grid finds them, or the field's
+    search at these positions did: :func:`robot_pairs_within`), so a step costs
     O(N) rather than O(N^2). Exactly the dense result: a pair farther apart leaves at least
     ``reach - margin >= v^2 / 2 a_max`` of room to each robot, so its cap is above ``v``
     and cannot bind (the cut-off has a relative 1e-9 to spare for rounding); the pairs kept
     are computed with the dense block's expressions, and a minimum is exact in any order."""
-    near = robot_pairs(pos, radii, robot_cutoff(reach))
+    near = robot_pairs_within(pos, radii, robot_cutoff(reach))
     slot = np.full(len(pos), -1, dtype=np.int64)
     slot[rows] = np.arange(len(rows))
     mine = np.concatenate([near.i, near.j])
