@@ -20,6 +20,7 @@ from typing import Any
 
 from apf_multi.bag.run import RecordedRun, read_run, summarize_run
 from apf_multi.core.scenario import Scenario
+from apf_multi.fleet.fleetfile import FleetConfig
 
 
 @dataclass
@@ -45,7 +46,7 @@ class Analysis:
         return f"{name} (supervisor {'unknown' if sup is None else 'on' if sup else 'off'})"
 
 
-def analyze_bag(path: str | Path, scenario: Scenario | None = None,
+def analyze_bag(path: str | Path, scenario: Scenario | FleetConfig | None = None,
                 progress: bool | None = None) -> Analysis:
     """Read one bag and summarise it; ``wall_time`` = seconds this took."""
     began = time.perf_counter()

@@ -33,6 +33,10 @@ in what the bag lacks:
 * **radii, speed limits, stuck rule**: the scenario's; without one, radii are unknown (so
   separations are centre distances and collisions / clearances null), v_max is each
   robot's largest recorded speed and the stuck rule takes its defaults;
+* **a fleet** (the bag's scenario is a fleet file, or one is given): each robot's topics
+  are the fleet's (its odometry and cmd_vel), its poses are put in the fleet frame by the
+  fleet's pose source (:mod:`apf_multi.bag.placement`), and goals and obstacles are
+  expected in the fleet frame;
 * **cut short**: a bag repaired after its recorder died (``apf-multi bag repair``), or a bag
   carrying its scenario that ends before the scenario's duration with robots short of
   their goals, says so with the time it ends.
@@ -50,15 +54,21 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from apf_multi.bag import placement
 from apf_multi.bag.decode import RawMessages, TopicArrays, read_bag
 from apf_multi.bag.sources import Source, TopicInfo, open_bag, reason
 from apf_multi.core.control import ControlGains
 from apf_multi.core.frames import quaternion_to_yaw
 from apf_multi.core.geometry import Obstacles
 from apf_multi.core.metrics import summarize
-from apf_multi.core.scenario import RobotSpec, Scenario, load_scenario, parse_scenario_text
+from apf_multi.core.scenario import RobotSpec, Scenario
 from apf_multi.core.trace import Trace
 from apf_multi.errors import BagError, UsageError
+from apf_multi.fleet.fleetfile import (
+    FleetConfig,
+    load_scenario_or_fleet_config,
+    parse_scenario_or_fleet_text,
+)
 from apf_multi.wire import markers as wire_markers
 from apf_multi.wire.checks import BadMessage
 from apf_multi.wire.names import (
@@ -121,27 +131,51 @@ class RecordedRun:
 # scenario
 
 
-def _scenario_for(source: Source, scenario: Scenario | str | Path | None
-                  ) -> tuple[Scenario | None, str | None, list[str]]:
+def _scenario_for(source: Source, scenario: Scenario | FleetConfig | str | Path | None
+                  ) -> tuple[Scenario | None, FleetConfig | None, str | None, list[str]]:
+    """The scenario (given, else the bag's), the fleet when it is a fleet file's, where it
+    came from, notes."""
     notes: list[str] = []
     embedded = source.custom.get(SCENARIO_KEY)
     if scenario is not None:
-        chosen = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        given = (scenario if isinstance(scenario, Scenario | FleetConfig)
+                 else load_scenario_or_fleet_config(scenario))
+        fleet = given if isinstance(given, FleetConfig) else None
+        chosen = given.scenario if isinstance(given, FleetConfig) else given
         if embedded and embedded.strip() != chosen.text.strip():
             notes.append("the bag carries a different scenario; using the one given")
-        return chosen, str(chosen.source), notes
+        return chosen, fleet, str(chosen.source), notes
     if not embedded:
-        return None, None, notes
+        return None, None, None, notes
     name = source.custom.get(SCENARIO_NAME_KEY) or "scenario"
     try:
-        parsed = parse_scenario_text(embedded, f"{source.path}[{SCENARIO_KEY}]",
-                                     default_name=name)
+        parsed, fleet = parse_scenario_or_fleet_text(
+            embedded, f"{source.path}[{SCENARIO_KEY}]", default_name=name)
     except UsageError as exc:
         raise BagError(f"the scenario stored in the bag is invalid: {exc}") from None
-    return parsed, "bag", notes
+    return parsed, fleet, "bag", notes
 
 
-def _robot_names(source: Source, scenario: Scenario | None) -> list[str]:
+@dataclass(frozen=True)
+class _Wiring:
+    """The topics a robot's run is read from: this package's names, or a fleet file's."""
+
+    odom: str
+    cmd_vel: str
+    cmd_vel_nav: str
+    goal: str
+
+
+def _wirings(names: list[str], fleet: FleetConfig | None) -> list[_Wiring]:
+    if fleet is None:
+        return [_Wiring(odom_topic(n), cmd_vel_topic(n), cmd_vel_nav_topic(n), goal_topic(n))
+                for n in names]
+    return [_Wiring(fleet.robot(n).odom_topic, fleet.robot(n).cmd_vel_topic,
+                    cmd_vel_nav_topic(n), goal_topic(n)) for n in names]
+
+
+def _robot_names(source: Source, scenario: Scenario | None, fleet: FleetConfig | None
+                 ) -> list[str]:
     odometry = sorted(t for t, i in source.topics.items() if i.msgtype == ODOMETRY)
     if scenario is None:
         names = [n for n in (robot_of_odom_topic(t) for t in odometry) if n is not None]
@@ -150,12 +184,12 @@ def _robot_names(source: Source, scenario: Scenario | None) -> list[str]:
             raise BagError(f"{source.path}: no robot odometry in the bag (no /NAME/odom of "
                            f"type {ODOMETRY}; topics: {have})")
         return names
-    missing = [odom_topic(n) for n in scenario.names if odom_topic(n) not in source.topics]
+    topics = [w.odom for w in _wirings(scenario.names, fleet)]
+    missing = [t for t in topics if t not in source.topics]
     if missing:
         raise BagError(f"{source.path}: no odometry for {', '.join(missing)} "
                        f"(odometry topics in the bag: {', '.join(odometry) or 'none'})")
-    for n in scenario.names:
-        t = odom_topic(n)
+    for t in topics:
         if source.topics[t].msgtype != ODOMETRY:
             raise BagError(f"{source.path}: {t} has type {source.topics[t].msgtype}, "
                            f"expected {ODOMETRY}")
@@ -198,11 +232,13 @@ def _progress_bar(total: int, label: str) -> tuple[Any, Any]:
     return bar.update, bar
 
 
-def read_run(path: str | Path, scenario: Scenario | str | Path | None = None,
+def read_run(path: str | Path, scenario: Scenario | FleetConfig | str | Path | None = None,
              progress: bool | None = None) -> RecordedRun:
     """Open a bag and rebuild the run (see the module docstring for the rules).
 
-    ``scenario`` (a Scenario or a file) overrides the one the bag carries. ``progress``:
+    ``scenario`` (a Scenario, a FleetConfig, or a scenario or fleet file) overrides the one
+    the bag carries; a fleet's odometry is put in the fleet frame
+    (:mod:`apf_multi.bag.placement`). ``progress``:
     None = a tqdm bar on stderr if it is a tty or the read is long, from :data:`BAR_DELAY`
     seconds into the read on; False = never.
     """
@@ -213,15 +249,17 @@ def read_run(path: str | Path, scenario: Scenario | str | Path | None = None,
         source.close()
 
 
-def _read(source: Source, path: Path, scenario_in: Scenario | str | Path | None,
+def _read(source: Source, path: Path, scenario_in: Scenario | FleetConfig | str | Path | None,
           progress: bool | None) -> RecordedRun:
-    scenario, origin, notes = _scenario_for(source, scenario_in)
-    names = _robot_names(source, scenario)
-    odom_topics = [odom_topic(n) for n in names]
-    cmd_topics = {t for n in names for t in (cmd_vel_topic(n), cmd_vel_nav_topic(n))
+    scenario, fleet, origin, notes = _scenario_for(source, scenario_in)
+    names = _robot_names(source, scenario, fleet)
+    wirings = _wirings(names, fleet)
+    odom_topics = [w.odom for w in wirings]
+    cmd_topics = {t for w in wirings for t in (w.cmd_vel, w.cmd_vel_nav)
                   if source.topics.get(t, TopicInfo("", 0)).msgtype in COMMAND_TYPES}
     wanted = set(odom_topics) | cmd_topics
-    small = {goal_topic(n) for n in names} | {OBSTACLES_TOPIC, STATUS_TOPIC}
+    small = ({w.goal for w in wirings} | {OBSTACLES_TOPIC, STATUS_TOPIC}
+             | set(placement.pose_topics(fleet)))
     small = {t for t in small if t in source.topics}
     total = sum(source.topics[t].count for t in wanted | small)
     update, bar = (None, None) if progress is False else _progress_bar(total, "reading")
@@ -247,16 +285,20 @@ def _read(source: Source, path: Path, scenario_in: Scenario | str | Path | None,
     if resampled:
         notes.append("robots' odometry stamps do not align: resampled onto a common "
                      f"grid of {len(trace.t)} samples by linear interpolation")
+    frame = ODOM_FRAME
+    if fleet is not None:
+        frame = fleet.frame
+        sources["poses"] = placement.place(trace, stamps, fleet, source, raw, notes)
 
-    goals, goal_sources, goal_notes = _goals(source, names, scenario, raw)
+    goals, goal_sources, goal_notes = _goals(source, wirings, scenario, raw, frame)
     notes += goal_notes
     obstacles, obstacle_specs, obstacle_source, obstacle_notes = _obstacles(source, scenario,
-                                                                            raw)
+                                                                            raw, frame)
     notes += obstacle_notes
     status = _last_status(source, notes, raw)
     supervisor, supervisor_source = _supervisor_flag(source, scenario, status)
     sources["supervisor"] = supervisor_source
-    boosts, boost_source = _attach_commands(trace, stamps, names, arrays, status)
+    boosts, boost_source = _attach_commands(trace, stamps, wirings, arrays, status)
     sources["boosts"] = boost_source
 
     radii_known = scenario is not None
@@ -271,7 +313,7 @@ def _read(source: Source, path: Path, scenario_in: Scenario | str | Path | None,
     stuck_from = ("v_max, stuck rule: scenario" if scenario is not None else
                   "v_max: largest recorded speed; stuck rule: defaults (no scenario)")
     sources["robots"] = {
-        n: {"path_length": f"bag {odom_topic(n)}",
+        n: {"path_length": f"bag {wirings[i].odom}",
             "reached": goal_sources[i],
             "min_obstacle_clearance": (f"obstacles: {obstacle_source}; radius: {rs}"
                                        if rs and obstacle_source != "none"
@@ -420,27 +462,29 @@ def _messages(raw: RawMessages, topics: set[str]) -> list[tuple[str, bytes]]:
     return [(topic, data) for _, topic, data in merged]
 
 
-def _goals(source: Source, names: list[str], scenario: Scenario | None, raw: RawMessages
-           ) -> tuple[FloatArray, list[str], list[str]]:
-    goals = np.full((len(names), 2), np.inf)
-    origin = ["unknown: no goal_pose in the bag and no scenario"] * len(names)
+def _goals(source: Source, wirings: list[_Wiring], scenario: Scenario | None,
+           raw: RawMessages, frame: str) -> tuple[FloatArray, list[str], list[str]]:
+    """Each robot's last goal_pose in ``frame``, else the scenario's goal, else unknown."""
+    n = len(wirings)
+    goals = np.full((n, 2), np.inf)
+    origin = ["unknown: no goal_pose in the bag and no scenario"] * n
     if scenario is not None:
         goals[:] = scenario.goals
-        origin = ["goal: scenario"] * len(names)
+        origin = ["goal: scenario"] * n
     notes: list[str] = []
-    topics = {goal_topic(n): i for i, n in enumerate(names)}
+    topics = {w.goal: i for i, w in enumerate(wirings)}
     present = {t for t in topics if source.topics.get(t, TopicInfo("", 0)).msgtype
                == POSE_STAMPED}
     last: dict[str, tuple[float, float]] = {}
     for topic, data in _messages(raw, present):
         try:
-            _, frame, x, y, _ = decode_pose_stamped(data)
+            _, goal_frame, x, y, _ = decode_pose_stamped(data)
         except BadMessage as exc:
             raise BagError(f"{source.path}: a goal on {topic} cannot be decoded ({exc})"
                            ) from None
-        if frame not in (ODOM_FRAME, ""):
-            notes.append(f"ignored a goal on {topic} in frame {frame!r} (goals must be in "
-                         f"{ODOM_FRAME!r})")
+        if goal_frame not in (frame, ""):
+            notes.append(f"ignored a goal on {topic} in frame {goal_frame!r} (goals must "
+                         f"be in {frame!r})")
             continue
         last[topic] = (x, y)
     for topic, (x, y) in last.items():
@@ -448,12 +492,12 @@ def _goals(source: Source, names: list[str], scenario: Scenario | None, raw: Raw
         goals[i] = (x, y)
         origin[i] = f"goal: bag {topic} (the last one)"
         if scenario is not None:
-            notes.append(f"goal of {names[i]} taken from the last {topic}: "
+            notes.append(f"goal of {scenario.names[i]} taken from the last {topic}: "
                          f"({x:.3f}, {y:.3f}) (applied to the whole run)")
     return goals, origin, notes
 
 
-def _obstacles(source: Source, scenario: Scenario | None, raw: RawMessages
+def _obstacles(source: Source, scenario: Scenario | None, raw: RawMessages, frame: str
                ) -> tuple[Obstacles, tuple[dict[str, Any], ...], str, list[str]]:
     notes: list[str] = []
     specs: list[dict[str, Any]] | None = None
@@ -464,7 +508,7 @@ def _obstacles(source: Source, scenario: Scenario | None, raw: RawMessages
         if last is not None:
             try:
                 msg = source.deserialize(last, MARKER_ARRAY)
-                specs = wire_markers.specs_from_markers(msg.markers, ODOM_FRAME)
+                specs = wire_markers.specs_from_markers(msg.markers, frame)
             except BadMessage as exc:
                 notes.append(f"{OBSTACLES_TOPIC} in the bag not used ({exc})")
             except Exception as exc:  # noqa: BLE001 - rosbags' deserializer errors
@@ -528,13 +572,14 @@ def _place(values: FloatArray, msgtype: str, msg_stamps: IntArray, stamps: IntAr
     return out
 
 
-def _attach_commands(trace: Trace, stamps: IntArray, names: list[str],
+def _attach_commands(trace: Trace, stamps: IntArray, wirings: list[_Wiring],
                      arrays: dict[str, TopicArrays], status: dict[str, str] | None
                      ) -> tuple[int | None, str]:
     """Fill ``v_cmd``/``w_cmd``/``v_nav``/``boosted`` from the command topics; return the
     boosts and where they came from."""
     n_t = len(trace.t)
-    cmds = [arrays.get(cmd_vel_topic(n)) for n in names]
+    names = trace.names
+    cmds = [arrays.get(w.cmd_vel) for w in wirings]
     if any(c is not None for c in cmds):
         trace.v_cmd = np.full((n_t, len(names)), np.nan)
         trace.w_cmd = np.full((n_t, len(names)), np.nan)
@@ -545,12 +590,12 @@ def _attach_commands(trace: Trace, stamps: IntArray, names: list[str],
         trace.v_nav = trace.v_cmd.copy()
     flags = np.zeros(n_t, dtype=bool)
     differing = 0
-    pairs: list[str] = []
-    for i, name in enumerate(names):
-        nav, cmd = arrays.get(cmd_vel_nav_topic(name)), cmds[i]
+    pairs: list[int] = []
+    for i in range(len(names)):
+        nav, cmd = arrays.get(wirings[i].cmd_vel_nav), cmds[i]
         if nav is None or cmd is None:
             continue
-        pairs.append(name)
+        pairs.append(i)
         n = min(len(nav), len(cmd))
         a, b = cmd.linear[:n, 0], nav.linear[:n, 0]
         # a boost RAISES the planner's speed; a command below it (a governor's cap) is none
@@ -562,7 +607,7 @@ def _attach_commands(trace: Trace, stamps: IntArray, names: list[str],
         flags |= np.nan_to_num(placed, nan=0.0) > 0
     trace.boosted = flags
     if pairs:
-        topics = ", ".join(f"{cmd_vel_nav_topic(n)} vs {cmd_vel_topic(n)}" for n in pairs)
+        topics = ", ".join(f"{wirings[i].cmd_vel_nav} vs {wirings[i].cmd_vel}" for i in pairs)
         # one robot: its raised messages; several: samples with any boost (`run`'s count)
         return (differing if len(pairs) == 1 else int(flags.sum())), f"bag {topics}"
     if status is not None and status.get("boosts", "").isdigit():

@@ -47,9 +47,9 @@ def _import_numpy_without_huge_pages() -> None:
 def run(args: argparse.Namespace) -> int:
     _import_numpy_without_huge_pages()
     from apf_multi.bag.analysis import analyze_bag, write_run_plots
-    from apf_multi.core.scenario import load_scenario
+    from apf_multi.fleet.fleetfile import load_scenario_or_fleet_config
 
-    scenario = load_scenario(args.scenario) if args.scenario else None
+    scenario = load_scenario_or_fleet_config(args.scenario) if args.scenario else None
     bags = [args.bag] + ([args.compare] if args.compare else [])
     analyses = [analyze_bag(bag, scenario) for bag in bags]
     for a in analyses:

@@ -187,14 +187,29 @@ def load_fleet(path: str | Path) -> FleetConfig:
 def load_scenario_or_fleet(path: str | Path) -> Scenario:
     """A scenario file's scenario, or a fleet file's (a scenario plus a ``fleet:``
     section), the file read and parsed once; with its load-time warnings."""
-    source, stem = str(path), Path(path).stem
-    text = read_scenario_file(path)
+    found = load_scenario_or_fleet_config(path)
+    return found.scenario if isinstance(found, FleetConfig) else found
+
+
+def load_scenario_or_fleet_config(path: str | Path) -> Scenario | FleetConfig:
+    """A scenario file's :class:`Scenario`, or a fleet file's :class:`FleetConfig` (its
+    wiring too: a bag's reader places the odometry by it); with load-time warnings."""
+    source = str(path)
+    scenario, fleet = parse_scenario_or_fleet_text(read_scenario_file(path), source,
+                                                   Path(path).stem)
+    scenario = with_feasibility_warnings(scenario, source)
+    return scenario if fleet is None else replace(fleet, scenario=scenario)
+
+
+def parse_scenario_or_fleet_text(text: str, source: str, default_name: str
+                                 ) -> tuple[Scenario, FleetConfig | None]:
+    """The scenario of a scenario file's or a fleet file's text, and the fleet when it is
+    one (a ``fleet:`` section): what a bag's reader needs to place the robots' odometry."""
     data = load_yaml_text(text, source)
     if isinstance(data, dict) and "fleet" in data:
-        scenario = parse_fleet(data, source, text=text, default_name=stem).scenario
-    else:
-        scenario = parse_scenario(data, source, text=text, default_name=stem)
-    return with_feasibility_warnings(scenario, source)
+        fleet = parse_fleet(data, source, text=text, default_name=default_name)
+        return fleet.scenario, fleet
+    return parse_scenario(data, source, text=text, default_name=default_name), None
 
 
 def parse_fleet_text(text: str, source: str = "<fleet>", default_name: str = "fleet"

@@ -37,6 +37,7 @@ from apf_multi.wire.names import (
     OBSTACLES_TOPIC,
     ODOMETRY,
     POSE_ARRAY,
+    POSE_WITH_COVARIANCE,
     STATUS_TOPIC,
     TWIST,
     TWIST_STAMPED,
@@ -277,9 +278,6 @@ def fleet_node_specs(fleet: FleetConfig, o: GraphOptions) -> list[NodeSpec]:
         bag: dict[str, ParamValue] = {"bag_dir": o.bag_dir} if o.bag_dir else {}
         specs.append(NodeSpec("recorder", "recorder", parameters=bag | timed))
     return specs
-
-
-POSE_WITH_COVARIANCE = "geometry_msgs/msg/PoseWithCovarianceStamped"
 
 
 def fleet_topics(fleet: FleetConfig) -> dict[str, str]:

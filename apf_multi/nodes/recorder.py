@@ -11,7 +11,9 @@ deserialize/serialize round trip). What is recorded:
 * from the ``fleet`` parameter (a fleet file, :mod:`apf_multi.fleet`): its topics with their
   types (:func:`apf_multi.nodes.graph.fleet_topics`: odometry, cmd_vel, the master's
   cmd_vel_nav, the localization poses or the tracker's PoseArray, /clock, /obstacles, the
-  supervisor's status); no scenario goes into ``custom_data``;
+  supervisor's status); the fleet file's text goes into ``custom_data`` as a scenario's
+  does, so ``apf-multi analyze`` places the odometry in the fleet frame
+  (:mod:`apf_multi.bag.placement`);
 * or exactly the ``topics`` parameter (a list of names), if given.
 
 Types: known topics are subscribed at once with their conventional type (cmd_vel: Twist, or
@@ -210,18 +212,22 @@ class RecorderNode(Node):
         self._depth = int(p["queue_depth"])
 
         scenario = None
+        fleet_scenario = None  # a fleet file's: its text goes into the bag, as a scenario's
         fleet_specs: list[TopicSpec] = []
         if fleet_file:
             from apf_multi.fleet import load_fleet
             from apf_multi.nodes.graph import fleet_topics
 
+            fleet = load_fleet(fleet_file)
             fleet_specs = [TopicSpec(t, msgtype, t in LATCHED_TOPICS)
-                           for t, msgtype in fleet_topics(load_fleet(fleet_file)).items()]
+                           for t, msgtype in fleet_topics(fleet).items()]
+            fleet_scenario = fleet.scenario
         elif scenario_file:
             from apf_multi.core.scenario import load_scenario
 
             scenario = load_scenario(scenario_file)
-        default_sup = scenario.supervisor.enabled if scenario is not None else False
+        described = scenario if scenario is not None else fleet_scenario
+        default_sup = described.supervisor.enabled if described is not None else False
         use_sup = bool(declare(self, [supervisor_param(
             default_sup if supervisor is None else bool(supervisor))])["supervisor"])
         if scenario is None and not fleet_specs and not explicit:
@@ -237,10 +243,9 @@ class RecorderNode(Node):
         specs = ([known.get(t, TopicSpec(t, None, t in LATCHED_TOPICS)) for t in
                   (self.resolve_topic_name(t) for t in explicit)] if explicit
                  else list(known.values()))
-        name = scenario.name if scenario is not None else (
-            Path(fleet_file).stem if fleet_file else "recording")
-        custom = (run_custom_data(scenario.text, use_sup, scenario.name)
-                  if scenario is not None else {})
+        name = described.name if described is not None else "recording"
+        custom = (run_custom_data(described.text, use_sup, described.name)
+                  if described is not None else {})
         self.bag_path: Path = resolve_bag_path(out_dir, name)
         self._bag = BagWriter(self.bag_path, custom_data=custom, flush_period=period)
         try:

@@ -87,17 +87,31 @@ def encode_pose_stamped(stamp_ns: int, x: float, y: float, yaw: float = 0.0,
 def decode_pose_stamped(data: Bytes, frame: str | None = None
                         ) -> tuple[int, str, float, float, float]:
     """``(stamp_ns, frame_id, x, y, yaw)`` of a serialized PoseStamped, checked."""
+    return _decode_pose(data, frame, "goal")
+
+
+def decode_pose_with_covariance(data: Bytes, frame: str | None = None
+                                ) -> tuple[int, str, float, float, float]:
+    """``(stamp_ns, frame_id, x, y, yaw)`` of a serialized PoseWithCovarianceStamped (a
+    localization pose, as AMCL's ``amcl_pose``), checked; its covariance is not read."""
+    return _decode_pose(data, frame, "localization pose")
+
+
+def _decode_pose(data: Bytes, frame: str | None, what: str
+                 ) -> tuple[int, str, float, float, float]:
+    """A header, then a Pose (8-aligned): the start of PoseStamped and of
+    PoseWithCovarianceStamped alike."""
     try:
-        order = byte_order(data, "goal")
+        order = byte_order(data, what)
         stamp, frame_id, off = read_header(data, order)
         px, py, pz, qx, qy, qz, qw = struct.unpack_from(order + "7d", data,
                                                         HEADER_SIZE + align(off, 8))
     except (CdrError, struct.error, UnicodeDecodeError) as exc:
-        raise BadMessage(f"goal: malformed ({exc})") from None
+        raise BadMessage(f"{what}: malformed ({exc})") from None
     if frame is not None:
-        check_frame(frame_id, frame, "goal")
-    check_finite((px, py, pz), "goal position", MAX_COORDINATE)
-    check_finite((qx, qy, qz, qw), "goal orientation", MAX_QUATERNION)
+        check_frame(frame_id, frame, what)
+    check_finite((px, py, pz), f"{what} position", MAX_COORDINATE)
+    check_finite((qx, qy, qz, qw), f"{what} orientation", MAX_QUATERNION)
     return stamp, frame_id, px, py, float(quaternion_to_yaw(qx, qy, qz, qw))
 
 

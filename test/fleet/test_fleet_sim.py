@@ -8,7 +8,8 @@ recorder (``-p fleet:=FILE``, hosted by ``sim``) records the fleet's topics. The
 processes are the graph's node specs (:func:`apf_multi.nodes.graph.node_specs` with the
 fleet), each started as its own executable. Every robot arrives, no two robots touch, and
 the run equals the headless runner's on the fleet's scenario within a step; the bag has
-every pose message.
+every pose message, carries the fleet file, and its analysis (odometry placed in the fleet
+frame) finds the simulator's run.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ def test_fleet_example_runs_lockstep_on_the_simulator(procs, tmp_path,  # noqa: 
                                                       example) -> None:
     from test_recorder import bag_counts
 
+    from apf_multi.bag.run import read_run, summarize_run
     from apf_multi.core.metrics import summarize
     from apf_multi.core.runner import run
     from apf_multi.fleet import load_fleet
@@ -105,3 +107,13 @@ def test_fleet_example_runs_lockstep_on_the_simulator(procs, tmp_path,  # noqa: 
     for topic in pose_topics:
         assert counts.get(topic) == samples + resent, (topic, resent, counts)
     assert set(counts) <= set(fleet_topics(fleet)), counts
+
+    # the bag carries the fleet file, so its analysis puts each robot's odometry in the
+    # fleet frame (the pose source's topics) and finds the run the simulator summarised
+    recorded = summarize_run(read_run(tmp_path / "bag"))
+    assert recorded["sources"]["scenario"] == "bag custom_data", recorded["sources"]
+    assert abs(recorded["min_separation"] - got["min_separation"]) <= 1e-9, (recorded, got)
+    for name, robot in got["robots"].items():
+        mine = recorded["robots"][name]
+        assert mine["reached"] and abs(mine["time_to_goal"] - robot["time_to_goal"]) <= 1e-9, (
+            name, mine, robot)
