@@ -246,6 +246,7 @@ def obstacle_pairs(
     """
     if obstacles.count == 0 or len(positions) == 0:
         return _NO_PAIRS
+    inputs = (positions.copy(), radii.copy()) if share else None  # before: a thread may write
     caps = obstacles.capsules
     robot, obstacle = _near_pairs(positions, radii, caps, cutoff)
     if not len(robot):
@@ -256,8 +257,8 @@ def obstacle_pairs(
         clearance = surface - radii[robot]
         keep = clearance <= cutoff
         found = _measured_pairs(robot[keep], obstacle[keep], clearance[keep], normal[keep])
-    if share:
-        _SHARED["obstacles"] = _Search(positions.copy(), radii.copy(), cutoff, obstacles, found)
+    if inputs is not None:
+        _SHARED["obstacles"] = _Search(*inputs, cutoff, obstacles, found)
     return found
 
 
@@ -304,11 +305,15 @@ def _shared(kind: str, positions: FloatArray, radii: FloatArray, cutoff: float,
     a cut-off of at least ``cutoff`` (its pairs are then a superset), else None."""
     kept = _SHARED.get(kind)
     if (kept is None or kept.obstacles is not obstacles or not cutoff <= kept.cutoff
-            or kept.positions.shape != positions.shape
-            or not np.array_equal(kept.positions, positions)
-            or not np.array_equal(kept.radii, radii)):
+            or not _same_bits(kept.positions, positions) or not _same_bits(kept.radii, radii)):
         return None
     return kept.found
+
+
+def _same_bits(a: FloatArray, b: FloatArray) -> bool:
+    """Equal float64 arrays to the bit (-0.0 is not 0.0, NaN is NaN)."""
+    return (a.shape == b.shape and a.dtype == b.dtype == np.float64
+            and bool(np.array_equal(a.view(np.int64), b.view(np.int64))))
 
 
 def _measured_pairs(robot: IntArray, obstacle: IntArray, clearance: FloatArray, normal: ComplexArray
@@ -463,6 +468,7 @@ def robot_pairs(positions: FloatArray, radii: FloatArray, cutoff: float, *,
         return RobotPairs(empty, empty, np.zeros(0), np.zeros((0, 2)))
     reach = cutoff + 2.0 * float(radii.max())
     grid = n > DENSE_ROBOT_LIMIT and np.isfinite(reach)
+    inputs = (positions.copy(), radii.copy()) if share and grid else None
     i, j = grid_candidate_pairs(positions, reach) if grid else np.triu_indices(n, k=1)
     delta = positions[i] - positions[j]
     dist = np.sqrt(delta[:, 0] ** 2 + delta[:, 1] ** 2)
@@ -470,16 +476,19 @@ def robot_pairs(positions: FloatArray, radii: FloatArray, cutoff: float, *,
     keep = gap <= cutoff
     i, j, delta, dist, gap = i[keep], j[keep], delta[keep], dist[keep], gap[keep]
     found = RobotPairs(i, j, gap, delta / np.maximum(dist, _EPS)[:, None])
-    if share and grid:
-        _SHARED["robots"] = _Search(positions.copy(), radii.copy(), cutoff, None, found)
+    if inputs is not None:
+        _SHARED["robots"] = _Search(*inputs, cutoff, None, found)
     return found
 
 
 def robot_pairs_within(positions: FloatArray, radii: FloatArray, cutoff: float
                        ) -> RobotPairs:
-    """The pairs :func:`robot_pairs` gives for ``cutoff``, in any order (for a caller that
-    takes a minimum): the shared search's pairs with a gap within ``cutoff`` when one was
-    made at these positions with a cut-off at least ``cutoff``, else a search."""
+    """The pairs :func:`robot_pairs` gives for ``cutoff``, in any order and either way
+    round (for a caller that takes a minimum over both robots of a pair): the shared
+    search's pairs with a gap within ``cutoff`` when one was made at these positions with a
+    cut-off at least ``cutoff``, else a search. Which way round a grid finds a pair can
+    change its gap's last bit, so a pair within rounding of ``cutoff`` may be in one and
+    not the other (the governor's cut-off has a margin for that: such a pair cannot bind)."""
     kept = _shared("robots", positions, radii, cutoff, None)
     if not isinstance(kept, RobotPairs):
         return robot_pairs(positions, radii, cutoff)

@@ -121,7 +121,20 @@ def _robot_pairs(pairs: object, cutoff: float) -> dict[tuple[int, int], tuple[fl
     normal = np.where(flip[:, None], -normal, normal)
     return {(int(a), int(b)): (g, *n) for a, b, g, n in
             zip(np.where(flip, j, i), np.where(flip, i, j), gap.tolist(), normal.tolist(),
-                strict=True) if g < cutoff - 1e-9}
+                strict=True) if abs(g - cutoff) > 1e-9}
+
+
+def _same_robot_pairs(got: object, own: object, cutoff: float) -> None:
+    mine, theirs = _robot_pairs(got, cutoff), _robot_pairs(own, cutoff)
+    assert mine.keys() == theirs.keys()
+    assert np.allclose([mine[k] for k in theirs], [theirs[k] for k in theirs], rtol=0,
+                       atol=1e-12)
+
+
+def _same_obstacle_pairs(got: object, own: object) -> None:
+    assert _as_set(*(getattr(got, k) for k in ("robot", "obstacle", "clearance", "normal"))
+                   ) == _as_set(*(getattr(own, k) for k in ("robot", "obstacle", "clearance",
+                                                             "normal")))
 
 
 @pytest.mark.parametrize("n,seed", [(80, 4), (300, 5)])
@@ -129,11 +142,13 @@ def test_a_shared_search_gives_the_pairs_a_search_of_its_own_gives(n: int, seed:
     """After the field's search at its cut-off (``share``), ``*_pairs_within`` at a smaller
     cut-off gives the very pairs a search of their own gives (as a set: the governor takes
     a minimum), every value to the bit, for any robots of the obstacle part; at a larger
-    cut-off, or other positions, it searches afresh. Some pairs sit exactly at the smaller
-    cut-off, so the obstacle filters' "at most" is checked (a robot pair's gap may differ
-    in its last bit with the way round a grid found it: those within rounding of the
-    cut-off are left out of the comparison). Broken once each (the cut-off check of the
-    shared search dropped; "at most" made "below"; the robots' rows ignored): fails."""
+    cut-off, other radii, other obstacles, or positions changed in place since, it
+    searches afresh. Some pairs sit exactly at the smaller cut-off, so the obstacle
+    filters' "at most" is checked (a robot pair's gap may differ in its last bit with the
+    way round a grid found it: those within rounding of the cut-off are left out of the
+    comparison). Broken once each (the cut-off check of the shared search dropped; "at
+    most" made "below"; the robots' rows ignored; the robot filter dropped; the radii, the
+    obstacles or the positions' copy not checked): fails."""
     from apf_multi.core import geometry
 
     xy, radii, obstacles = _scene(n, seed)
@@ -145,32 +160,42 @@ def test_a_shared_search_gives_the_pairs_a_search_of_its_own_gives(n: int, seed:
         at_o = float(np.sort(op.clearance)[len(op.clearance) // 3])
         for cut_r, cut_o in [(small, small), (at_r, at_o)]:
             own_r = geometry.robot_pairs(xy, radii, cut_r)
-            got_r = geometry.robot_pairs_within(xy, radii, cut_r)
             assert len(own_r.i) > 10
-            got, own = _robot_pairs(got_r, cut_r), _robot_pairs(own_r, cut_r)
-            assert got.keys() == own.keys()
-            assert np.allclose([got[k] for k in own], [own[k] for k in own], rtol=0, atol=1e-12)
+            _same_robot_pairs(geometry.robot_pairs_within(xy, radii, cut_r), own_r, cut_r)
             own_o = geometry.obstacle_pairs(xy[rows], radii[rows], obstacles, cut_o)
-            got_o = geometry.obstacle_pairs_within(xy, radii, obstacles, cut_o, rows)
             assert len(own_o.robot) > 10
-            assert _as_set(got_o.robot, got_o.obstacle, got_o.clearance, got_o.normal) == (
-                _as_set(own_o.robot, own_o.obstacle, own_o.clearance, own_o.normal))
-        # a larger cut-off than the shared search's, and other positions: searched afresh
+            _same_obstacle_pairs(geometry.obstacle_pairs_within(xy, radii, obstacles, cut_o,
+                                                                rows), own_o)
+        # a larger cut-off than the shared search's: searched afresh
         wider = geometry.robot_pairs_within(xy, radii, large + 1.0)
         assert len(wider.i) == len(geometry.robot_pairs(xy, radii, large + 1.0).i) > len(rp.i)
-        moved = xy + 1e-9
-        got = geometry.obstacle_pairs_within(moved, radii, obstacles, small, rows)
-        own = geometry.obstacle_pairs(moved[rows], radii[rows], obstacles, small)
-        assert np.array_equal(got.clearance, own.clearance)
+        # other radii, other obstacles: searched afresh
+        bigger = radii * 1.5
+        _same_robot_pairs(geometry.robot_pairs_within(xy, bigger, small),
+                          geometry.robot_pairs(xy, bigger, small), small)
+        _same_obstacle_pairs(geometry.obstacle_pairs_within(xy, bigger, obstacles, small, rows),
+                             geometry.obstacle_pairs(xy[rows], bigger[rows], obstacles, small))
+        _, _, others = _scene(n, seed + 100)
+        _same_obstacle_pairs(geometry.obstacle_pairs_within(xy, radii, others, small, rows),
+                             geometry.obstacle_pairs(xy[rows], radii[rows], others, small))
+    # positions changed in place since the shared search: searched afresh
+    moved = xy.copy()
+    geometry.robot_pairs(moved, radii, 1.5, share=True)
+    geometry.obstacle_pairs(moved, radii, obstacles, 1.5, share=True)
+    moved[::2] += 0.3
+    _same_robot_pairs(geometry.robot_pairs_within(moved, radii, 0.4),
+                      geometry.robot_pairs(moved, radii, 0.4), 0.4)
+    _same_obstacle_pairs(geometry.obstacle_pairs_within(moved, radii, obstacles, 0.4, rows),
+                         geometry.obstacle_pairs(moved[rows], radii[rows], obstacles, 0.4))
 
 
 def test_a_large_governed_run_is_the_same_with_the_searches_shared(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """The braking governor reuses the field's pair searches (same positions, cut-offs
     within the field's): a governed run of 150 robots among 80 obstacles gives the same
-    trajectory, to the bit, as with every search its own, and the shared searches did
-    serve (the governor found them). Broken once (the governor's robot filter at the
-    field's cut-off, not its own): fails."""
+    trajectory, to the bit, as with every search its own; the shared searches served with
+    pairs, and the governor capped robots. Broken once each (a shared robot search giving
+    no pairs; the obstacle part's rows ignored): fails."""
     import sys
 
     from apf_multi.core import geometry
@@ -183,22 +208,28 @@ def test_a_large_governed_run_is_the_same_with_the_searches_shared(
         from bench_core import clutter  # the benchmark's large-fleet scene
     finally:
         sys.path.remove(benchmarks)
-    scenario = parse_scenario(clutter(150, 80, seed=3, step=0.05, duration=40 * 0.05))
-    served: list[str] = []
-    shared = geometry._shared
+    scenario = parse_scenario(clutter(150, 80, seed=3, step=0.05, duration=300 * 0.05))
+    served: dict[str, int] = {"robots": 0, "obstacles": 0}
+    capped = [0]
+    shared, govern = geometry._shared, governor.govern
 
     def spy(kind: str, *args: object) -> object:
         found = shared(kind, *args)  # type: ignore[arg-type]
-        if found is not None:
-            served.append(kind)
+        if found is not None and len(getattr(found, "i", getattr(found, "robot", ()))):
+            served[kind] += 1
         return found
 
+    def counting(v: np.ndarray, *args: object, **kwargs: object) -> None:
+        before = v.copy()
+        govern(v, *args, **kwargs)  # type: ignore[arg-type]
+        capped[0] += int(np.count_nonzero(v < before))
+
     monkeypatch.setattr(geometry, "_shared", spy)
+    monkeypatch.setattr(governor, "govern", counting)
     with_shared = run(scenario, stop_when_arrived=False)
-    assert served.count("robots") >= 30 and served.count("obstacles") >= 30
+    assert served["robots"] >= 100 and served["obstacles"] >= 100, served
+    assert capped[0] >= 300, capped
     monkeypatch.setattr(geometry, "_shared", lambda *args: None)
     alone = run(scenario, stop_when_arrived=False)
     assert np.array_equal(with_shared.trace.pose, alone.trace.pose)
     assert np.array_equal(with_shared.trace.v, alone.trace.v)
-    moved = np.abs(with_shared.trace.v_nav - with_shared.trace.v) > 1e-12
-    assert moved.sum() > 100, "the governor must cap commands in this run"
