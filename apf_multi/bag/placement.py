@@ -51,19 +51,21 @@ def pose_topics(fleet: FleetConfig | None) -> list[str]:
 
 
 def place(trace: Trace, stamps: IntArray, fleet: FleetConfig, source: Source,
-          raw: RawMessages, notes: list[str]) -> str:
+          raw: RawMessages, notes: list[str], by_receive_time: bool = False) -> str:
     """Put ``trace.pose`` (odometry, sampled at ``stamps`` ns) in the fleet frame, in place,
-    by the fleet's pose source; returns where the poses came from (the JSON's sources)."""
+    by the fleet's pose source; returns where the poses came from (the JSON's sources).
+    ``by_receive_time``: ``stamps`` are the bag's receive times (the odometry had no
+    stamps), so the poses are timed by theirs too."""
     order = [fleet.robot(n) for n in trace.names]
     if fleet.pose_source == "mocap":
-        _from_pose_arrays(trace, stamps, fleet, source, raw, notes)
+        _from_pose_arrays(trace, stamps, fleet, source, raw, notes, by_receive_time)
         return f"bag {fleet.poses_topic} (mocap, in {fleet.frame!r})"
     origins = np.array([r.odom_origin for r in order], dtype=float)  # (N, 3)
     if fleet.pose_source == "odom":
         trace.pose[:] = se2.compose(origins[None, :, :], trace.pose)
         return f"odometry placed by the fleet file's odom_origin (in {fleet.frame!r})"
     for i, wiring in enumerate(order):
-        fixes = _fixes(source, raw, wiring.pose_topic, fleet.frame, notes)
+        fixes = _fixes(source, raw, wiring.pose_topic, fleet.frame, notes, by_receive_time)
         odom = trace.pose[:, i]
         if not len(fixes):
             notes.append(f"{wiring.name}: no localization pose on {wiring.pose_topic}: "
@@ -82,14 +84,14 @@ def place(trace: Trace, stamps: IntArray, fleet: FleetConfig, source: Source,
     return f"odometry placed by the bag's localization poses ({topics}, in {fleet.frame!r})"
 
 
-def _fixes(source: Source, raw: RawMessages, topic: str, frame: str, notes: list[str]
-           ) -> FloatArray:
+def _fixes(source: Source, raw: RawMessages, topic: str, frame: str, notes: list[str],
+           by_receive_time: bool) -> FloatArray:
     """``(K, 4)`` rows ``stamp_ns, x, y, yaw`` of ``topic``'s poses in ``frame``, sorted by
     stamp (others are left out, said once)."""
     if source.topics.get(topic) is None or source.topics[topic].msgtype != POSE_WITH_COVARIANCE:
         return np.zeros((0, 4))
     rows, other = [], 0
-    for _, data in raw.get(topic, []):
+    for received, data in raw.get(topic, []):
         try:
             stamp, frame_id, x, y, yaw = decode_pose_with_covariance(data)
         except BadMessage as exc:
@@ -98,7 +100,7 @@ def _fixes(source: Source, raw: RawMessages, topic: str, frame: str, notes: list
         if frame_id != frame:
             other += 1
             continue
-        rows.append((float(stamp), x, y, yaw))
+        rows.append((float(received if by_receive_time else stamp), x, y, yaw))
     if other:
         notes.append(f"{other} poses on {topic} not in the fleet frame {frame!r}: left out")
     out = np.array(rows, dtype=float).reshape(-1, 4)
@@ -115,21 +117,21 @@ def _interpolate(stamps: IntArray, pose: FloatArray, at: FloatArray) -> FloatArr
 
 
 def _from_pose_arrays(trace: Trace, stamps: IntArray, fleet: FleetConfig, source: Source,
-                      raw: RawMessages, notes: list[str]) -> None:
+                      raw: RawMessages, notes: list[str], by_receive_time: bool) -> None:
     topic = fleet.poses_topic
     if source.topics.get(topic) is None or source.topics[topic].msgtype != POSE_ARRAY:
         raise BagError(f"{source.path}: the fleet's poses come from {topic} (mocap), which "
                        "the bag does not have as a PoseArray")
     n = len(trace.names)
     got: list[tuple[int, FloatArray]] = []
-    for _, data in raw.get(topic, []):
+    for received, data in raw.get(topic, []):
         try:
             stamp, frame_id, pose = decode_pose_array(data)
         except BadMessage as exc:
             raise BagError(f"{source.path}: a PoseArray on {topic} cannot be decoded ({exc})"
                            ) from None
         if frame_id == fleet.frame and len(pose) == len(fleet.robots):
-            got.append((stamp, pose))
+            got.append((received if by_receive_time else stamp, pose))
     if not got:
         raise BagError(f"{source.path}: no PoseArray on {topic} in {fleet.frame!r} with "
                        f"one pose per robot ({len(fleet.robots)})")

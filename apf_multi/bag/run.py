@@ -288,7 +288,8 @@ def _read(source: Source, path: Path, scenario_in: Scenario | FleetConfig | str 
     frame = ODOM_FRAME
     if fleet is not None:
         frame = fleet.frame
-        sources["poses"] = placement.place(trace, stamps, fleet, source, raw, notes)
+        sources["poses"] = placement.place(trace, stamps, fleet, source, raw, notes,
+                                           by_receive_time=bool(time_note))
 
     goals, goal_sources, goal_notes = _goals(source, wirings, scenario, raw, frame)
     notes += goal_notes

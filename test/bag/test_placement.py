@@ -43,18 +43,21 @@ def _odometry_frames(fleet: FleetConfig, samples: int) -> np.ndarray:
     return frames
 
 
-def _fleet_bag(path: Path, fleet: FleetConfig, result: RunResult, carry: bool) -> Path:
+def _fleet_bag(path: Path, fleet: FleetConfig, result: RunResult, carry: bool,
+               stamped: bool = True) -> Path:
     """``result`` as the fleet's robots publish it: odometry on each robot's topic in its own
-    frames, its commands, and its pose source's topics (every 3rd sample localized)."""
+    frames, its commands, and its pose source's topics (every 3rd sample localized); not
+    ``stamped``: every header stamp zero (the bag's receive times then time the run)."""
     trace = result.trace
     stamps = np.round(trace.t * 1e9).astype(np.int64)
+    header = stamps if stamped else np.zeros_like(stamps)
     frames = _odometry_frames(fleet, len(stamps))
     custom = (run_custom_data(fleet.scenario.text, result.supervisor, fleet.scenario.name)
               if carry else {})
     with BagWriter(path, custom_data=custom, flush_period=None, auto_flush=False) as bag:
         for i, r in enumerate(fleet.robots):
             own = se2.relative(frames[:, i], trace.pose[:, i])
-            odom = msgs.odometry_batch(stamps, own[:, 0], own[:, 1], own[:, 2], trace.v[:, i],
+            odom = msgs.odometry_batch(header, own[:, 0], own[:, 1], own[:, 2], trace.v[:, i],
                                        trace.w[:, i], r.odom_frame, r.base_frame)
             ch = bag.add_topic(r.odom_topic, msgs.ODOMETRY, [DEFAULT_QOS])
             for t, data in zip(stamps.tolist(), odom, strict=True):
@@ -71,12 +74,12 @@ def _fleet_bag(path: Path, fleet: FleetConfig, result: RunResult, carry: bool) -
                 ch = bag.add_topic(r.pose_topic, POSE_WITH_COVARIANCE, [DEFAULT_QOS])
                 for k in range(1, len(stamps), EVERY):  # now and then, not at the start
                     x, y, yaw = trace.pose[k, i]
-                    pose = encode_pose_stamped(int(stamps[k]), x, y, yaw, fleet.frame)
+                    pose = encode_pose_stamped(int(header[k]), x, y, yaw, fleet.frame)
                     bag.write(ch, int(stamps[k]), pose + struct.pack("<36d", *([0.01] * 36)))
         if fleet.pose_source == "mocap":
             ch = bag.add_topic(fleet.poses_topic, POSE_ARRAY, [DEFAULT_QOS])
             for k, t in enumerate(stamps.tolist()):
-                bag.write(ch, t, encode_pose_array(trace.pose[k], t, fleet.frame))
+                bag.write(ch, t, encode_pose_array(trace.pose[k], int(header[k]), fleet.frame))
     return path
 
 
@@ -118,7 +121,7 @@ def test_a_fleet_bag_is_read_in_the_fleet_frame(tmp_path: Path, name: str,
                      scenario=FLEETS / f"{name}.yaml")
     assert _close(_placed(summarize_run(given)), expected), given.notes
 
-    monkeypatch.setattr(placement, "place", lambda *args: "not placed")
+    monkeypatch.setattr(placement, "place", lambda *args, **kwargs: "not placed")
     unplaced = read_run(tmp_path / "carried")
     assert not _close(_placed(summarize_run(unplaced)), expected)
 
@@ -132,4 +135,17 @@ def test_a_localized_bag_without_poses_says_how_it_placed_the_robots(tmp_path: P
     bag = _fleet_bag(tmp_path / "bag", local, result, carry=False)
     recorded = read_run(bag, scenario=FLEETS / "nav2.yaml")
     assert sum("no localization pose" in n for n in recorded.notes) == len(fleet.robots)
+    assert _close(_placed(summarize_run(recorded)), _placed(result.summary().to_dict()))
+
+
+@pytest.mark.parametrize("name", ["nav2", "mocap"])
+def test_an_unstamped_fleet_bag_is_placed_by_receive_times(tmp_path: Path, name: str) -> None:
+    """Every header stamp zero (an unstamped driver): the run is timed by the bag's receive
+    times, the poses too, and the numbers are the run's. Broken once (the poses timed by
+    their zero stamps): fails."""
+    fleet = load_fleet(FLEETS / f"{name}.yaml")
+    result = run(fleet.scenario)
+    recorded = read_run(_fleet_bag(tmp_path / "bag", fleet, result, carry=True,
+                                   stamped=False))
+    assert summarize_run(recorded)["sources"]["sim_time"] == "bag odometry receive times"
     assert _close(_placed(summarize_run(recorded)), _placed(result.summary().to_dict()))
