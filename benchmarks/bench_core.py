@@ -136,6 +136,9 @@ def best_of(repeats: int, func) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--repeat", type=int, default=0,
+                        help="runs of each large-fleet row, the best counted (default 3, "
+                             "5 without --quick): more on a noisy machine")
     args = parser.parse_args()
     reps = 2 if args.quick else 5
     rows = []
@@ -171,7 +174,8 @@ def main() -> None:
                      f"{sim:.1f} s / {best.wall_time:.3f} s (CPU {cpu:.3f} s)",
                      sim / best.wall_time, 2000.0, sim / cpu))
 
-    # 3. large fleets in clutter at 0.02 s
+    # 3. large fleets in clutter at 0.02 s (the best of at least 3: a run of 0.1 s is within
+    # this machine's noise)
     for n_r, n_o, target, steps, governor in ((200, 100, 20.0, 500, True),
                                               (200, 100, 20.0, 500, False),
                                               (1000, 200, 20.0, 100, True),
@@ -179,7 +183,8 @@ def main() -> None:
         scenario = parse_scenario(clutter(n_r, n_o, seed=7, step=0.02, duration=steps * 0.02,
                                           governor=governor))
         result, cpu = min((timed_run(scenario, stop_when_arrived=False)
-                           for _ in range(max(1, reps // 2))), key=lambda rc: rc[0].wall_time)
+                           for _ in range(args.repeat or max(3, reps))),
+                          key=lambda rc: rc[0].wall_time)
         sim = float(result.trace.t[-1])
         rows.append((f"{n_r} robots x {n_o} obstacles, governor {'on' if governor else 'off'}"
                      ": sim / wall",
