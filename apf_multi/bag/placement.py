@@ -50,6 +50,19 @@ def pose_topics(fleet: FleetConfig | None) -> list[str]:
     return []
 
 
+def unplaced_hint(source: Source) -> list[str]:
+    """A note for a bag read without a fleet file that has localization poses: a fleet's
+    bag, whose robots' odometry frames need not be one frame (then separations and goal
+    distances are wrong until the fleet file places them)."""
+    localized = sorted(t for t, info in source.topics.items()
+                       if info.msgtype == POSE_WITH_COVARIANCE)
+    if not localized:
+        return []
+    return [f"the bag has localization poses ({', '.join(localized)}) but no fleet file: "
+            "the odometry is read as if every robot's were in one frame; if it is a "
+            "fleet's, give the fleet file (--scenario FLEET_FILE) to place it"]
+
+
 def place(trace: Trace, stamps: IntArray, fleet: FleetConfig, source: Source,
           raw: RawMessages, notes: list[str], by_receive_time: bool = False) -> str:
     """Put ``trace.pose`` (odometry, sampled at ``stamps`` ns) in the fleet frame, in place,

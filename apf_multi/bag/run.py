@@ -290,6 +290,8 @@ def _read(source: Source, path: Path, scenario_in: Scenario | FleetConfig | str 
         frame = fleet.frame
         sources["poses"] = placement.place(trace, stamps, fleet, source, raw, notes,
                                            by_receive_time=bool(time_note))
+    else:
+        notes += placement.unplaced_hint(source)
 
     goals, goal_sources, goal_notes = _goals(source, wirings, scenario, raw, frame)
     notes += goal_notes

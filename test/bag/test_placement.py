@@ -149,3 +149,19 @@ def test_an_unstamped_fleet_bag_is_placed_by_receive_times(tmp_path: Path, name:
                                    stamped=False))
     assert summarize_run(recorded)["sources"]["sim_time"] == "bag odometry receive times"
     assert _close(_placed(summarize_run(recorded)), _placed(result.summary().to_dict()))
+
+
+def test_a_localized_bag_read_without_its_fleet_file_says_so(tmp_path: Path) -> None:
+    """A bag with localization poses (a fleet's) read without a fleet file: one note says the
+    odometry is read as one frame and to give the fleet file; a bag without such poses has
+    no such note. Broken once (the note never given): fails."""
+    fleet = load_fleet(FLEETS / "nav2.yaml")
+    result = run(fleet.scenario)
+    hint = "give the fleet file (--scenario FLEET_FILE)"
+    unplaced = read_run(_fleet_bag(tmp_path / "nav2", fleet, result, carry=False))
+    assert sum(hint in n and "/robot1/amcl_pose" in n for n in unplaced.notes) == 1, (
+        unplaced.notes)
+    odom_only = load_fleet(FLEETS / "mocap.yaml")
+    plain = read_run(_fleet_bag(tmp_path / "mocap", odom_only, run(odom_only.scenario),
+                                carry=False))
+    assert not any(hint in n for n in plain.notes), plain.notes
