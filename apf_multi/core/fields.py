@@ -26,6 +26,7 @@ from apf_multi.core.geometry import (
     indices,
     obstacle_pairs,
     robot_pairs,
+    share_dense,
     surface_distance,
 )
 from apf_multi.core.types import ComplexArray, FloatArray, IntArray
@@ -183,7 +184,10 @@ def obstacle_pushes(z: ComplexArray, radii: FloatArray, obstacles: Obstacles | O
                                              minlength=n))
         return pushes
     surface, normal = surface_distance(z[..., None, None], *obstacles.broadcast)
-    return pushes_of(surface - radii[..., None], normal, terms)
+    clearance = surface - radii[..., None]
+    if isinstance(obstacles, Obstacles) and z.ndim == 1:  # one run: the governor's pairs
+        share_dense(_xy(z), radii, obstacles, clearance, normal)
+    return pushes_of(clearance, normal, terms)
 
 
 def pushes_of(clearance: FloatArray, normal: ComplexArray,

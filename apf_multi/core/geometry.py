@@ -9,6 +9,7 @@ all N^2 pairs beyond the influence distance.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -269,6 +270,9 @@ def obstacle_pairs_within(positions: FloatArray, radii: FloatArray, obstacles: O
     pairs when one was made at these positions with a cut-off at least ``cutoff``
     (filtered by the same two tests, bounding circle and clearance), else a search."""
     kept = _shared("obstacles", positions, radii, cutoff, obstacles)
+    if isinstance(kept, DenseSurface):  # every pair measured: prune as the search would
+        bound = _bound_clearance(positions[rows], radii[rows], obstacles.capsules)
+        return DenseClearance(kept.clearance[rows], kept.normal[rows], bound).pairs(cutoff)
     if not isinstance(kept, ObstaclePairs):
         return obstacle_pairs(positions[rows], radii[rows], obstacles, cutoff)
     slot = np.full(len(positions), -1, dtype=np.int64)
@@ -290,7 +294,7 @@ class _Search:
     radii: FloatArray
     cutoff: float
     obstacles: Obstacles | None
-    found: ObstaclePairs | RobotPairs
+    found: ObstaclePairs | RobotPairs | DenseSurface
 
 
 _SHARED: dict[str, _Search] = {}
@@ -300,7 +304,7 @@ interleave get a valid answer or a fresh search."""
 
 
 def _shared(kind: str, positions: FloatArray, radii: FloatArray, cutoff: float,
-            obstacles: Obstacles | None) -> ObstaclePairs | RobotPairs | None:
+            obstacles: Obstacles | None) -> ObstaclePairs | RobotPairs | DenseSurface | None:
     """What the kept search of ``kind`` found, if it was made over these very inputs with
     a cut-off of at least ``cutoff`` (its pairs are then a superset), else None."""
     kept = _SHARED.get(kind)
@@ -351,6 +355,27 @@ class DenseClearance:
     def take(self, rows: IntArray | BoolArray) -> DenseClearance:
         """The pairs of robots ``rows``."""
         return DenseClearance(self.clearance[rows], self.normal[rows], self.bound[rows])
+
+
+@dataclass(frozen=True)
+class DenseSurface:
+    """The field's dense obstacle pass, kept for :func:`obstacle_pairs_within`: every
+    (robot, obstacle) ``clearance`` ``(N, O)`` and its unit ``normal`` (complex), which are
+    the bits :func:`obstacle_pairs` measures for the pairs it keeps."""
+
+    clearance: FloatArray
+    normal: ComplexArray
+
+
+def share_dense(positions: FloatArray, radii: FloatArray, obstacles: Obstacles,
+                clearance: FloatArray, normal: ComplexArray) -> None:
+    """Keep a dense pass over discs ``positions`` ``(N, 2)`` for
+    :func:`obstacle_pairs_within` at the same positions (the braking governor after the
+    field of a small fleet, which would measure its pairs again). ``positions`` is kept as
+    given (the field's own array, made for its pass and never written); ``radii``, the
+    fleet's, is copied."""
+    _SHARED["obstacles"] = _Search(positions, radii.copy(), math.inf, obstacles,
+                                   DenseSurface(clearance, normal))
 
 
 def dense_clearance(positions: FloatArray, radii: FloatArray, obstacles: Obstacles

@@ -233,3 +233,85 @@ def test_a_large_governed_run_is_the_same_with_the_searches_shared(
     alone = run(scenario, stop_when_arrived=False)
     assert np.array_equal(with_shared.trace.pose, alone.trace.pose)
     assert np.array_equal(with_shared.trace.v, alone.trace.v)
+
+
+def test_a_dense_field_pass_gives_the_pairs_a_search_of_its_own_gives() -> None:
+    """A small fleet's field measures every (robot, obstacle) pair in one dense pass and
+    keeps it (:func:`geometry.share_dense`); ``obstacle_pairs_within`` at the same positions
+    then gives, for any rows and cut-offs (some pairs sitting on one), the very pairs of a
+    search of their own, every value to the bit, served from that pass; positions changed
+    in place since, other radii or other obstacles: searched afresh. Broken once each (the
+    rows ignored; the radii not copied; the served pairs emptied): fails."""
+    from apf_multi.core import geometry
+    from apf_multi.core.fields import DENSE_ELEMENTS, Gains, forces
+
+    rng = np.random.default_rng(11)
+    xy, radii, obstacles = _scene(12, 6)
+    assert len(xy) * obstacles.elements <= DENSE_ELEMENTS  # the field's dense pass
+    rows = np.flatnonzero(rng.random(len(xy)) < 0.6)
+    forces(xy, xy + 1.0, radii, obstacles, Gains())
+    kept = geometry._SHARED["obstacles"]
+    assert isinstance(kept.found, geometry.DenseSurface)
+    every = geometry.obstacle_pairs(xy, radii, obstacles, np.inf)
+    at = float(np.sort(every.clearance)[len(every.clearance) // 4])  # a cut-off pairs sit on
+    for cut in (0.5, 2.0, at):
+        own = geometry.obstacle_pairs(xy[rows], radii[rows], obstacles, cut)
+        assert len(own.robot) > 3
+        assert geometry._SHARED["obstacles"] is kept  # still the field's pass
+        _same_obstacle_pairs(geometry.obstacle_pairs_within(xy, radii, obstacles, cut, rows),
+                             own)
+    _, _, others = _scene(12, 106)
+    _same_obstacle_pairs(geometry.obstacle_pairs_within(xy, radii * 1.5, obstacles, 2.0, rows),
+                         geometry.obstacle_pairs(xy[rows], radii[rows] * 1.5, obstacles, 2.0))
+    _same_obstacle_pairs(geometry.obstacle_pairs_within(xy, radii, others, 2.0, rows),
+                         geometry.obstacle_pairs(xy[rows], radii[rows], others, 2.0))
+    moved, grown = xy.copy(), radii.copy()
+    forces(moved, moved + 1.0, grown, obstacles, Gains())
+    moved[::2] += 0.3
+    _same_obstacle_pairs(geometry.obstacle_pairs_within(moved, radii, obstacles, 2.0, rows),
+                         geometry.obstacle_pairs(moved[rows], radii[rows], obstacles, 2.0))
+    forces(xy, xy + 1.0, grown, obstacles, Gains())
+    grown[::2] *= 1.5  # the radii written in place after the field's pass
+    _same_obstacle_pairs(geometry.obstacle_pairs_within(xy, grown, obstacles, 2.0, rows),
+                         geometry.obstacle_pairs(xy[rows], grown[rows], obstacles, 2.0))
+
+
+def test_a_small_governed_run_is_the_same_with_the_field_pass_shared(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A room of the scale-free families (four robots, one dense field pass a step) gives
+    the same trajectory, to the bit, with the governor's obstacle pairs served from the
+    field's pass and with every search its own; the pass served, and the governor capped
+    robots by obstacles below what the robot part alone allows. Broken once (the served
+    pairs emptied): fails."""
+    from apf_multi.core import geometry
+    from apf_multi.core.families import generate
+    from apf_multi.core.runner import run
+    from apf_multi.core.scenario import parse_scenario
+
+    scenario = parse_scenario(generate("room", seed=1, strategy="none"))
+    served, capped = [0], [0]
+    shared, govern = geometry._shared, governor.govern
+
+    def spy(kind: str, *args: object) -> object:
+        found = shared(kind, *args)  # type: ignore[arg-type]
+        if isinstance(found, geometry.DenseSurface):
+            served[0] += 1
+        return found
+
+    def counting(v: np.ndarray, pose: np.ndarray, radii: np.ndarray, a_max: np.ndarray,
+                 obstacles: Obstacles, *args: object, **kwargs: object) -> None:
+        free = v.copy()  # the caps of the robot part alone
+        govern(free, pose, radii, a_max, Obstacles.build([], []), *args,  # type: ignore[arg-type]
+               **kwargs)
+        govern(v, pose, radii, a_max, obstacles, *args, **kwargs)  # type: ignore[arg-type]
+        capped[0] += int(np.count_nonzero(v < free))
+
+    monkeypatch.setattr(geometry, "_shared", spy)
+    monkeypatch.setattr(governor, "govern", counting)
+    with_shared = run(scenario)
+    assert served[0] >= 300, served
+    assert capped[0] >= 10, capped
+    monkeypatch.setattr(geometry, "_shared", lambda *args: None)
+    alone = run(scenario)
+    assert np.array_equal(with_shared.trace.pose, alone.trace.pose)
+    assert np.array_equal(with_shared.trace.v, alone.trace.v)
