@@ -77,17 +77,20 @@ def place(trace: Trace, stamps: IntArray, fleet: FleetConfig, source: Source,
     if fleet.pose_source == "odom":
         trace.pose[:] = se2.compose(origins[None, :, :], trace.pose)
         return f"odometry placed by the fleet file's odom_origin (in {fleet.frame!r})"
+    base = stamps[0]  # the times interpolated in float are ns since it: small, exact
+    t = (stamps - base).astype(float)
     for i, wiring in enumerate(order):
-        fixes = _fixes(source, raw, wiring.pose_topic, fleet.frame, notes, by_receive_time)
+        fix_stamps, fixes = _fixes(source, raw, wiring.pose_topic, fleet.frame, notes,
+                                   by_receive_time)
         odom = trace.pose[:, i]
         if not len(fixes):
             notes.append(f"{wiring.name}: no localization pose on {wiring.pose_topic}: "
                          "placed by its odom_origin")
             trace.pose[:, i] = se2.compose(origins[i], odom)
             continue
-        at = _interpolate(stamps, odom, fixes[:, 0])
-        offsets = se2.compose(fixes[:, 1:], se2.inverse(at))  # odometry frame in the fleet's
-        which = np.searchsorted(fixes[:, 0], stamps, side="right") - 1
+        at = se2.interpolate(t, odom, (fix_stamps - base).astype(float))
+        offsets = se2.compose(fixes, se2.inverse(at))  # odometry frame in the fleet's
+        which = np.searchsorted(fix_stamps, stamps, side="right") - 1
         early = int(np.count_nonzero(which < 0))
         if early:
             notes.append(f"{wiring.name}: {early} odometry samples before its first "
@@ -98,12 +101,15 @@ def place(trace: Trace, stamps: IntArray, fleet: FleetConfig, source: Source,
 
 
 def _fixes(source: Source, raw: RawMessages, topic: str, frame: str, notes: list[str],
-           by_receive_time: bool) -> FloatArray:
-    """``(K, 4)`` rows ``stamp_ns, x, y, yaw`` of ``topic``'s poses in ``frame``, sorted by
-    stamp (others are left out, said once)."""
+           by_receive_time: bool) -> tuple[IntArray, FloatArray]:
+    """The stamps (ns, ``(K,)`` int64: exact, where float64 rounds wall-clock ns to 256) and
+    the poses ``(K, 3)`` ``x, y, yaw`` of ``topic``'s poses in ``frame``, sorted by stamp
+    (others are left out, said once)."""
     if source.topics.get(topic) is None or source.topics[topic].msgtype != POSE_WITH_COVARIANCE:
-        return np.zeros((0, 4))
-    rows, other = [], 0
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 3))
+    stamps: list[int] = []
+    rows: list[tuple[float, float, float]] = []
+    other = 0
     for received, data in raw.get(topic, []):
         try:
             stamp, frame_id, x, y, yaw = decode_pose_with_covariance(data)
@@ -113,20 +119,13 @@ def _fixes(source: Source, raw: RawMessages, topic: str, frame: str, notes: list
         if frame_id != frame:
             other += 1
             continue
-        rows.append((float(received if by_receive_time else stamp), x, y, yaw))
+        stamps.append(received if by_receive_time else stamp)
+        rows.append((x, y, yaw))
     if other:
         notes.append(f"{other} poses on {topic} not in the fleet frame {frame!r}: left out")
-    out = np.array(rows, dtype=float).reshape(-1, 4)
-    return out[np.argsort(out[:, 0], kind="stable")]
-
-
-def _interpolate(stamps: IntArray, pose: FloatArray, at: FloatArray) -> FloatArray:
-    """``pose`` ``(T, 3)`` sampled at ``stamps``, linearly interpolated at ``at`` (held
-    beyond the ends; the heading unwrapped first)."""
-    t = stamps.astype(float)
-    theta = np.unwrap(pose[:, 2])
-    return np.stack([np.interp(at, t, pose[:, 0]), np.interp(at, t, pose[:, 1]),
-                     se2.wrap_angle(np.interp(at, t, theta))], axis=-1)
+    at = np.array(stamps, dtype=np.int64)
+    order = np.argsort(at, kind="stable")
+    return at[order], np.array(rows, dtype=float).reshape(-1, 3)[order]
 
 
 def _from_pose_arrays(trace: Trace, stamps: IntArray, fleet: FleetConfig, source: Source,
@@ -135,7 +134,6 @@ def _from_pose_arrays(trace: Trace, stamps: IntArray, fleet: FleetConfig, source
     if source.topics.get(topic) is None or source.topics[topic].msgtype != POSE_ARRAY:
         raise BagError(f"{source.path}: the fleet's poses come from {topic} (mocap), which "
                        "the bag does not have as a PoseArray")
-    n = len(trace.names)
     got: list[tuple[int, FloatArray]] = []
     for received, data in raw.get(topic, []):
         try:
@@ -156,4 +154,4 @@ def _from_pose_arrays(trace: Trace, stamps: IntArray, fleet: FleetConfig, source
     early = int(np.count_nonzero(which < 0))
     if early:
         notes.append(f"{early} samples before the first PoseArray on {topic}: placed by it")
-    trace.pose[:] = poses[np.maximum(which, 0)][:, column][:, :n]
+    trace.pose[:] = poses[np.maximum(which, 0)][:, column]

@@ -64,6 +64,7 @@ from apf_multi.core.metrics import summarize
 from apf_multi.core.scenario import RobotSpec, Scenario
 from apf_multi.core.trace import Trace
 from apf_multi.errors import BagError, UsageError
+from apf_multi.fleet import se2
 from apf_multi.fleet.fleetfile import (
     FleetConfig,
     load_scenario_or_fleet_config,
@@ -162,7 +163,7 @@ class _Wiring:
 
     odom: str
     cmd_vel: str
-    cmd_vel_nav: str
+    cmd_vel_nav: str  # the planner's command before the supervisor (absent: no pair)
     goal: str
 
 
@@ -170,6 +171,9 @@ def _wirings(names: list[str], fleet: FleetConfig | None) -> list[_Wiring]:
     if fleet is None:
         return [_Wiring(odom_topic(n), cmd_vel_topic(n), cmd_vel_nav_topic(n), goal_topic(n))
                 for n in names]
+    # every robot's /NAME/cmd_vel_nav, not only the filtered master's
+    # (FleetConfig.planner_output): a headless run of the fleet file records each planner's
+    # command there, and a live fleet has the master's alone (an absent topic: no pair)
     return [_Wiring(fleet.robot(n).odom_topic, fleet.robot(n).cmd_vel_topic,
                     cmd_vel_nav_topic(n), goal_topic(n)) for n in names]
 
@@ -443,14 +447,12 @@ def _resample(per_robot: list[Samples]) -> tuple[IntArray, FloatArray, FloatArra
     cols = []
     for stamps, pos, quat, lin, ang in per_robot:
         ts = (stamps - start) / 1e9
-        yaw = np.unwrap(quaternion_to_yaw(*quat.T))
-        iy = np.interp(tg, ts, yaw)
-        cols.append((np.interp(tg, ts, pos[:, 0]), np.interp(tg, ts, pos[:, 1]),
-                     np.arctan2(np.sin(iy), np.cos(iy)), np.interp(tg, ts, lin),
+        own = np.column_stack((pos[:, 0], pos[:, 1], quaternion_to_yaw(*quat.T)))
+        cols.append((se2.interpolate(ts, own, tg), np.interp(tg, ts, lin),
                      np.interp(tg, ts, ang)))
-    pose = np.stack([np.column_stack(c[:3]) for c in cols], 1)
-    v = np.stack([c[3] for c in cols], 1)
-    w = np.stack([c[4] for c in cols], 1)
+    pose = np.stack([c[0] for c in cols], 1)
+    v = np.stack([c[1] for c in cols], 1)
+    w = np.stack([c[2] for c in cols], 1)
     return grid, pose, v, w
 
 

@@ -6,9 +6,9 @@ in its own odometry frame (``robot2/odom``); the fleet file gives where that fra
 robot's pose in ``map``. Velocities in the robot's base frame (odometry's twist) need no
 transform: a forward speed is the same in every frame.
 
-Every function takes a single pose ``(3,)`` or many ``(N, 3)`` (numpy broadcasting:
-one origin with many poses, or one origin per pose) and returns the same shape; yaws are
-wrapped to ``[-pi, pi)``.
+Every function but :func:`interpolate` (a pose track resampled at other times) takes a
+single pose ``(3,)`` or many ``(N, 3)`` (numpy broadcasting: one origin with many poses, or
+one origin per pose) and returns the same shape; yaws are wrapped to ``[-pi, pi)``.
 """
 
 from __future__ import annotations
@@ -48,6 +48,19 @@ def inverse(a: npt.ArrayLike) -> FloatArray:
     x = -(c * a[..., 0] + s * a[..., 1])
     y = s * a[..., 0] - c * a[..., 1]
     out: FloatArray = np.stack([x, y, wrap_angle(-a[..., 2])], axis=-1)
+    return out
+
+
+def interpolate(t: FloatArray, poses: npt.ArrayLike, at: FloatArray) -> FloatArray:
+    """Poses ``(T, 3)`` sampled at increasing times ``t`` ``(T,)``, linearly interpolated at
+    the times ``at`` ``(K,)``: ``(K, 3)``, held beyond the ends; x and y as they are, the
+    heading unwrapped first (it turns the short way between samples). The times are floats:
+    give them from a base near them (ns since a first sample; float64 rounds wall-clock ns,
+    ~1.7e18, to 256 ns)."""
+    p = np.asarray(poses, dtype=float)
+    theta = np.unwrap(p[:, 2])
+    out: FloatArray = np.stack([np.interp(at, t, p[:, 0]), np.interp(at, t, p[:, 1]),
+                                wrap_angle(np.interp(at, t, theta))], axis=-1)
     return out
 
 

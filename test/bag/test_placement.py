@@ -165,3 +165,39 @@ def test_a_localized_bag_read_without_its_fleet_file_says_so(tmp_path: Path) -> 
     plain = read_run(_fleet_bag(tmp_path / "mocap", odom_only, run(odom_only.scenario),
                                 carry=False))
     assert not any(hint in n for n in plain.notes), plain.notes
+
+
+def test_a_pose_just_after_an_odometry_sample_is_after_it(tmp_path: Path) -> None:
+    """Wall-clock stamps (~1.7e18 ns, which float64 rounds to 256 ns): a localization pose
+    100 ns after an odometry sample places the samples after it, not that sample, and its
+    offset is the odometry's 100 ns later (interpolated). A robot in its own odometry frame
+    driving along x at 1 m/s (10 Hz), a first pose at its first sample, a second, with
+    another offset, 100 ns after sample 5: samples 0..5 by the first, 6.. by the second.
+    Broken once (the stamps as float64): sample 5 is placed by the second pose, fails;
+    only the interpolation in wall-clock float ns: the later samples are 1e-7 m off, fails."""
+    fleet = load_fleet(FLEETS / "nav2.yaml")
+    wall, step, samples, j = 1_700_000_000 * 10**9, 10**8, 10, 5
+    stamps = wall + step * np.arange(samples, dtype=np.int64)
+    x = 0.1 * np.arange(samples)  # m in the odometry frame: 1 m/s
+    odom = np.column_stack([x, np.zeros(samples), np.zeros(samples)])
+    first, second = np.array([1.0, 2.0, 0.3]), np.array([1.5, 1.8, 0.35])
+    later = np.array([x[j] + 1e-7, 0.0, 0.0])  # the odometry 100 ns after sample j
+    poses = [(int(stamps[0]), se2.compose(first, odom[0])),
+             (int(stamps[j]) + 100, se2.compose(second, later))]
+    with BagWriter(tmp_path / "bag", flush_period=None, auto_flush=False) as bag:
+        for r in fleet.robots:
+            ch = bag.add_topic(r.odom_topic, msgs.ODOMETRY, [DEFAULT_QOS])
+            data = msgs.odometry_batch(stamps, x, odom[:, 1], odom[:, 2], np.ones(samples),
+                                       np.zeros(samples), r.odom_frame, r.base_frame)
+            for t, message in zip(stamps.tolist(), data, strict=True):
+                bag.write(ch, t, message)
+            ch = bag.add_topic(r.pose_topic, POSE_WITH_COVARIANCE, [DEFAULT_QOS])
+            for t, (px, py, pyaw) in poses:
+                pose = encode_pose_stamped(t, px, py, pyaw, fleet.frame)
+                bag.write(ch, t, pose + struct.pack("<36d", *([0.01] * 36)))
+    recorded = read_run(tmp_path / "bag", scenario=FLEETS / "nav2.yaml")
+    want = np.concatenate([se2.compose(first, odom[:j + 1]), se2.compose(second, odom[j + 1:])])
+    for i in range(len(fleet.robots)):
+        np.testing.assert_allclose(recorded.trace.pose[:, i], want, rtol=0, atol=1e-9)
+    assert not any("before its first localization pose" in n for n in recorded.notes), (
+        recorded.notes)
