@@ -4,7 +4,9 @@
 2. headless case 2: simulated seconds per wall-clock second;
 3. large fleets in random clutter at a 0.02 s step: 200 robots x 100 obstacles and
    1000 robots x 200 obstacles, in multiples of real time, with the braking governor on (the
-   default of every strategy) and off (the field, control and base alone);
+   default of every strategy) and off (the field, control and base alone); a batch of
+   four 200-robot fleets with the pair searches kept for their governors
+   (``geometry.SHARED_SEARCHES``) against two kept (one of each kind: the last run's);
 4. a sweep's runs (door family, 2 robots, 32 seeds, strategy ``none``): stepped together
    by :func:`~apf_multi.core.runner.run_batch` against one after the other with
    :func:`~apf_multi.core.runner.run` (the traces are checked equal to the bit).
@@ -28,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from apf_multi.core import geometry
 from apf_multi.core.families import generate
 from apf_multi.core.fields import Gains, forces
 from apf_multi.core.geometry import Obstacles, box_polygon
@@ -190,6 +193,28 @@ def main() -> None:
                      ": sim / wall",
                      f"{sim:.1f} s / {result.wall_time:.3f} s (CPU {cpu:.3f} s)",
                      sim / result.wall_time, target, sim / cpu))
+
+    # 3b. a batch of large fleets, its governors served by the searches kept
+    # (geometry.SHARED_SEARCHES) against two kept (the last of each kind alone: only the
+    # last run's governor is served); the same traces
+    fleets = [parse_scenario(clutter(200, 100, seed=seed, step=0.02, duration=100 * 0.02))
+              for seed in range(4)]
+    kept = geometry.SHARED_SEARCHES
+    times = {kept: (math.inf, math.inf), 2: (math.inf, math.inf)}
+    traces = {}
+    for _ in range(args.repeat or max(3, reps)):
+        for keep in (kept, 2):
+            geometry.SHARED_SEARCHES = keep
+            t0, c0 = time.perf_counter(), time.process_time()
+            traces[keep] = run_batch(fleets, stop_when_arrived=False)
+            times[keep] = (min(times[keep][0], time.perf_counter() - t0),
+                           min(times[keep][1], time.process_time() - c0))
+    geometry.SHARED_SEARCHES = kept
+    for a, b in zip(traces[kept], traces[2], strict=True):
+        assert np.array_equal(a.trace.pose, b.trace.pose), "kept searches changed a run"
+    rows.append((f"4 x (200 x 100) governed, batched: {kept} searches kept / 2",
+                 f"{times[2][0]:.3f} s / {times[kept][0]:.3f} s (wall, 100 steps)",
+                 times[2][0] / times[kept][0], 1.0, times[2][1] / times[kept][1]))
 
     # 4. a sweep's runs, batched against one by one (best of a few; the same traces)
     scenarios = [parse_scenario(generate("door", seed=seed, strategy="none"))

@@ -259,7 +259,7 @@ def obstacle_pairs(
         keep = clearance <= cutoff
         found = _measured_pairs(robot[keep], obstacle[keep], clearance[keep], normal[keep])
     if inputs is not None:
-        _SHARED["obstacles"] = _Search(*inputs, cutoff, obstacles, found)
+        _share("obstacles", _Search(*inputs, cutoff, obstacles, found))
     return found
 
 
@@ -297,17 +297,32 @@ class _Search:
     found: ObstaclePairs | RobotPairs | DenseSurface
 
 
-_SHARED: dict[str, _Search] = {}
-"""The last shared search of each kind ("obstacles", "robots"). An entry is replaced whole
-(one reference swap), and a reader checks it against its own inputs, so threads that
-interleave get a valid answer or a fresh search."""
+SHARED_SEARCHES = 16
+"""Shared searches kept at most (the latest ones, of both kinds): a batch of that many
+large fleets finds each run's field search when its governor asks (each run's field runs,
+then each run's governor)."""
+
+_SHARED: dict[tuple[str, bytes], _Search] = {}
+"""The latest shared searches by kind ("obstacles", "robots") and the bytes of their
+positions. An entry is added or replaced whole, and a reader checks it against its own
+inputs, so threads that interleave get a valid answer or a fresh search."""
+
+
+def _share(kind: str, search: _Search) -> None:
+    """Keep ``search`` for :func:`_shared` (the oldest one goes beyond
+    :data:`SHARED_SEARCHES`)."""
+    key = (kind, search.positions.tobytes())
+    _SHARED.pop(key, None)
+    _SHARED[key] = search
+    while len(_SHARED) > SHARED_SEARCHES:
+        _SHARED.pop(next(iter(_SHARED)), None)
 
 
 def _shared(kind: str, positions: FloatArray, radii: FloatArray, cutoff: float,
             obstacles: Obstacles | None) -> ObstaclePairs | RobotPairs | DenseSurface | None:
-    """What the kept search of ``kind`` found, if it was made over these very inputs with
+    """What a kept search of ``kind`` found, if it was made over these very inputs with
     a cut-off of at least ``cutoff`` (its pairs are then a superset), else None."""
-    kept = _SHARED.get(kind)
+    kept = _SHARED.get((kind, np.asarray(positions, dtype=float).tobytes()))
     if (kept is None or kept.obstacles is not obstacles or not cutoff <= kept.cutoff
             or not _same_bits(kept.positions, positions) or not _same_bits(kept.radii, radii)):
         return None
@@ -374,8 +389,8 @@ def share_dense(positions: FloatArray, radii: FloatArray, obstacles: Obstacles,
     field of a small fleet, which would measure its pairs again). ``positions`` is kept as
     given (the field's own array, made for its pass and never written); ``radii``, the
     fleet's, is copied."""
-    _SHARED["obstacles"] = _Search(positions, radii.copy(), math.inf, obstacles,
-                                   DenseSurface(clearance, normal))
+    _share("obstacles", _Search(positions, radii.copy(), math.inf, obstacles,
+                                DenseSurface(clearance, normal)))
 
 
 def dense_clearance(positions: FloatArray, radii: FloatArray, obstacles: Obstacles
@@ -502,7 +517,7 @@ def robot_pairs(positions: FloatArray, radii: FloatArray, cutoff: float, *,
     i, j, delta, dist, gap = i[keep], j[keep], delta[keep], dist[keep], gap[keep]
     found = RobotPairs(i, j, gap, delta / np.maximum(dist, _EPS)[:, None])
     if inputs is not None:
-        _SHARED["robots"] = _Search(*inputs, cutoff, None, found)
+        _share("robots", _Search(*inputs, cutoff, None, found))
     return found
 
 

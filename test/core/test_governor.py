@@ -250,14 +250,14 @@ def test_a_dense_field_pass_gives_the_pairs_a_search_of_its_own_gives() -> None:
     assert len(xy) * obstacles.elements <= DENSE_ELEMENTS  # the field's dense pass
     rows = np.flatnonzero(rng.random(len(xy)) < 0.6)
     forces(xy, xy + 1.0, radii, obstacles, Gains())
-    kept = geometry._SHARED["obstacles"]
+    kept = geometry._SHARED[("obstacles", xy.tobytes())]
     assert isinstance(kept.found, geometry.DenseSurface)
     every = geometry.obstacle_pairs(xy, radii, obstacles, np.inf)
     at = float(np.sort(every.clearance)[len(every.clearance) // 4])  # a cut-off pairs sit on
     for cut in (0.5, 2.0, at):
         own = geometry.obstacle_pairs(xy[rows], radii[rows], obstacles, cut)
         assert len(own.robot) > 3
-        assert geometry._SHARED["obstacles"] is kept  # still the field's pass
+        assert geometry._SHARED[("obstacles", xy.tobytes())] is kept  # the field's pass
         _same_obstacle_pairs(geometry.obstacle_pairs_within(xy, radii, obstacles, cut, rows),
                              own)
     _, _, others = _scene(12, 106)
@@ -315,3 +315,45 @@ def test_a_small_governed_run_is_the_same_with_the_field_pass_shared(
     alone = run(scenario)
     assert np.array_equal(with_shared.trace.pose, alone.trace.pose)
     assert np.array_equal(with_shared.trace.v, alone.trace.v)
+
+
+def test_a_batch_of_large_fleets_finds_each_runs_field_search(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """In a batch of large fleets each run's field searches, then each run's governor asks:
+    with the latest searches kept (:data:`geometry.SHARED_SEARCHES`), every governor
+    search of the three runs is served by its own run's field search (the last one alone
+    kept served a third of them), and the trajectories are those of every search its own,
+    to the bit. Broken once (one search kept): fails."""
+    import sys
+
+    from apf_multi.core import geometry
+    from apf_multi.core.runner import run_batch
+    from apf_multi.core.scenario import parse_scenario
+
+    benchmarks = str(Path(__file__).resolve().parents[2] / "benchmarks")
+    sys.path.insert(0, benchmarks)
+    try:
+        from bench_core import clutter
+    finally:
+        sys.path.remove(benchmarks)
+    scenarios = [parse_scenario(clutter(90, 60, seed=seed, step=0.05, duration=40 * 0.05))
+                 for seed in (1, 2, 3)]
+    asked: dict[str, int] = {"robots": 0, "obstacles": 0}
+    served: dict[str, int] = {"robots": 0, "obstacles": 0}
+    shared = geometry._shared
+
+    def spy(kind: str, *args: object) -> object:
+        found = shared(kind, *args)  # type: ignore[arg-type]
+        asked[kind] += 1
+        served[kind] += found is not None
+        return found
+
+    monkeypatch.setattr(geometry, "_shared", spy)
+    with_shared = run_batch(scenarios, stop_when_arrived=False)
+    for kind in asked:
+        assert asked[kind] >= 3 * 40 and served[kind] == asked[kind], (asked, served)
+    monkeypatch.setattr(geometry, "_shared", lambda *args: None)
+    alone = run_batch(scenarios, stop_when_arrived=False)
+    for mine, theirs in zip(with_shared, alone, strict=True):
+        assert np.array_equal(mine.trace.pose, theirs.trace.pose)
+        assert np.array_equal(mine.trace.v, theirs.trace.v)
