@@ -394,6 +394,8 @@ class _Planner:
         self._seen: tuple[int, ...] = ()
         self._groups: list[_Group] = []
         self._keep: list[object] = []  # the objects whose ids _seen holds
+        self._fixed: tuple[list[Preparation] | None, int] = (None, 0)  # (list, its length)
+        self._steering: _Steering | None = None
 
     def _plan(self, preps: list[Preparation], n: int
               ) -> list[_Group]:
@@ -413,17 +415,25 @@ class _Planner:
         return groups
 
     def forces(self, seen: FloatArray, goals: FloatArray, radii: FloatArray,
-               preps: list[Preparation]) -> ComplexArray:
-        """The field force on every robot of every run ``(B, N)`` (extra forces added)."""
+               preps: list[Preparation], fixed: bool = False) -> ComplexArray:
+        """The field force on every robot of every run ``(B, N)`` (extra forces added).
+        ``fixed``: ``preps`` is a list that holds at every step (only shortened in place
+        when runs leave), so the grouping need not be checked again while its length
+        stays."""
         runs, n = radii.shape
         if runs == 1:
             obstacles, gains, extra = preps[0]
-            self._groups = [([0], obstacles, gains)]
+            if not (len(self._groups) == 1 and self._groups[0][1] is obstacles
+                    and self._groups[0][2] is gains):
+                self._groups = [([0], obstacles, gains)]
             return _field(seen[0], goals[0], radii[0], obstacles, gains, extra)[None]
-        ids = tuple(id(x) for prep in preps for x in prep[:2])
-        if ids != self._seen:
-            self._groups = self._plan(preps, n)
-            self._seen, self._keep = ids, [x for prep in preps for x in prep[:2]]
+        kept, length = self._fixed
+        if kept is not preps or length != len(preps):  # (a fixed list is only shortened)
+            ids = tuple(id(x) for prep in preps for x in prep[:2])
+            if ids != self._seen:
+                self._groups = self._plan(preps, n)
+                self._seen, self._keep = ids, [x for prep in preps for x in prep[:2]]
+            self._fixed = (preps, len(preps)) if fixed else (None, 0)
         if len(self._groups) == 1 and self._groups[0][0] is None:
             _, stack, gains = self._groups[0]
             force = _field(seen, goals, radii, stack, gains, None)
@@ -452,11 +462,58 @@ class _Planner:
         group (:func:`governor.govern_runs`) for the runs whose strategy's command is its
         rules then the governor, as :meth:`FleetController.finish` applies it otherwise.
         Which runs boosted some robot ``(B,)``."""
+        steering = self._steering
+        if (steering is None or steering.fleets is not fleets or len(fleets) != steering.runs
+                or steering.groups is not self._groups):
+            steering = self._steering = _Steering.of(fleets, self._groups)
         boosted = np.zeros(len(fleets), dtype=bool)
+        for steered, stack in steering.steered:
+            boosted |= steer_runs(fleets, v, w, seen, distance, active, radii, stack, steered)
+        for j in steering.alone:
+            f = fleets[j]
+            before = f.boosts
+            f.finish(v[j], w[j], seen[j], distance[j], active[j])
+            boosted[j] = f.boosts != before
+        governs, margin, a_max = steering.governs, steering.margin, steering.a_max
+        if governs.any():
+            for rows, obstacles, _ in self._groups:
+                if not isinstance(obstacles, ObstacleStack):
+                    continue
+                at = slice(None) if rows is None else rows
+                if not governs[at].any():
+                    continue
+                v_at = v if rows is None else v[at]
+                governor.govern_runs(v_at, seen[at], radii[at], a_max[at], obstacles,
+                                     active[at] & governs[at][:, None], margin[at], w[at])
+                if rows is not None:
+                    v[at] = v_at
+        return boosted
+
+
+@dataclass(frozen=True)
+class _Steering:
+    """How :meth:`_Planner.finish` splits a batch's runs, kept while the runs (the list
+    ``fleets``, replaced when runs leave) and their grouping (the list ``groups``, replaced
+    when it is planned again) are the same objects: the runs of each stacked group whose
+    command is their rules then the governor (steered together, with their stack of
+    obstacles), the runs finished alone, and the governor's per-run settings."""
+
+    fleets: list[FleetController]
+    runs: int
+    groups: list[_Group]
+    steered: list[tuple[list[int], ObstacleStack]]
+    alone: list[int]
+    governs: BoolArray
+    margin: FloatArray
+    a_max: FloatArray
+
+    @classmethod
+    def of(cls, fleets: list[FleetController], groups: list[_Group]) -> _Steering:
         governs = np.zeros(len(fleets), dtype=bool)
         margin = np.zeros(len(fleets))
         alone = np.ones(len(fleets), dtype=bool)
-        for rows, obstacles, _ in self._groups:
+        steered_groups: list[tuple[list[int], ObstacleStack]] = []
+        for rows, obstacles, _ in groups:
             if not isinstance(obstacles, ObstacleStack):
                 continue
             members = list(range(len(fleets))) if rows is None else rows
@@ -470,26 +527,10 @@ class _Planner:
                 params = fleets[j].strategy.params
                 governs[j], margin[j] = params.governor, params.governor_margin
             stack = obstacles if len(picked) == len(members) else obstacles.take(picked)
-            boosted |= steer_runs(fleets, v, w, seen, distance, active, radii, stack, steered)
-        for j in np.flatnonzero(alone).tolist():
-            f = fleets[j]
-            before = f.boosts
-            f.finish(v[j], w[j], seen[j], distance[j], active[j])
-            boosted[j] = f.boosts != before
-        if governs.any():
-            a_max = np.stack([f.fleet.limits.a_max for f in fleets])
-            for rows, obstacles, _ in self._groups:
-                if not isinstance(obstacles, ObstacleStack):
-                    continue
-                at = slice(None) if rows is None else rows
-                if not governs[at].any():
-                    continue
-                v_at = v if rows is None else v[at]
-                governor.govern_runs(v_at, seen[at], radii[at], a_max[at], obstacles,
-                                     active[at] & governs[at][:, None], margin[at], w[at])
-                if rows is not None:
-                    v[at] = v_at
-        return boosted
+            steered_groups.append((steered, stack))
+        a_max = np.stack([f.fleet.limits.a_max for f in fleets])
+        return cls(fleets, len(fleets), groups, steered_groups, np.flatnonzero(alone).tolist(),
+                   governs, margin, a_max)
 
 
 def _field(seen: FloatArray, goals: FloatArray, radii: FloatArray,
@@ -567,7 +608,7 @@ def _lockstep(scenarios: list[Scenario], supervisor: bool | None, max_steps: int
         seen = observe(pose)
         preps = fixed if fixed is not None else prepare_runs(live, sim.times, pose, speed,
                                                              distance)
-        force = planner.forces(seen, sim.goals, radii, preps)
+        force = planner.forces(seen, sim.goals, radii, preps, fixed is not None)
         v, w = field_command(force, seen, control, limits, active)
         v_nav = v.copy()
         boosted = planner.finish(live, v, w, seen, distance, active, radii)

@@ -211,3 +211,40 @@ def test_a_subclass_with_its_own_force_is_not_served_by_the_parents_batch_prepar
     preps = SteadyKicks.prepare_batch(runs, np.zeros(RUNS), np.zeros((RUNS, 2, 3)),
                                       np.zeros((RUNS, 2)), np.full((RUNS, 2), 10.0))
     assert all(extra is not None and np.all(extra == 0.5) for _, _, extra in preps)
+
+
+def test_a_class_without_prepare_hooks_of_its_own_is_prepared_once() -> None:
+    """A strategy with no preparation hook of its own (``none``, ``paper`` and its
+    speed-rule kin) gives the batched runner a fixed preparation, what its ``prepare``
+    gives at every step; one with a hook, or a batch ``prepare_runs`` (a classmethod) of
+    its own, gives none. Broken once (hooks compared as read off the class, where a
+    classmethod is a new object at every read: no class was ever fixed): fails."""
+    from apf_multi.core.fleet import FleetController
+
+    fixed = {}
+    for strategy in strategies.names():
+        c = _controllers(strategy, "door")[0]
+        fixed[strategy] = c.strategy.fixed_preparation
+        if fixed[strategy] is not None:
+            n = c.fleet.n
+            prep = c.strategy.prepare(0.0, np.zeros((n, 3)), np.zeros(n), np.full(n, 10.0))
+            assert prep[0] is fixed[strategy][0] and prep[1] is fixed[strategy][1]
+            assert prep[2] is None and fixed[strategy][2] is None
+    assert {s for s, f in fixed.items() if f is not None} == {
+        "none", "paper", "paper_safe", "vmin_all"}, fixed
+
+    class OwnBatch(Paper):
+        prepare_runs_stands_for = ()
+
+        @classmethod
+        def prepare_runs(cls, *args, **kwargs):  # type: ignore[no-untyped-def]
+            return super().prepare_runs(*args, **kwargs)
+
+    class OwnHook(Paper):
+        def before_plan(self, t, pose, speed, distance):  # type: ignore[no-untyped-def]
+            pass
+
+    base = _controllers("paper", "door")[0]
+    assert isinstance(base, FleetController)
+    for cls in (OwnBatch, OwnHook):
+        assert cls(base.fleet, base.strategy.params).fixed_preparation is None, cls

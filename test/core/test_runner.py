@@ -171,3 +171,45 @@ def test_runs_of_different_scales_step_in_one_batch(monkeypatch):
     assert sizes == [4]
     for s, r in zip(scenarios, results, strict=True):
         assert np.allclose(np.diff(r.trace.t), s.step)
+
+
+def test_a_batch_planner_follows_a_run_whose_obstacles_change():
+    """The batched planner keeps how it groups and finishes the runs while they plan with
+    the same objects; when one run's obstacles change (a virtual obstacle, say, just ahead
+    of a robot) it plans afresh: its commands are a fresh planner's, with the new
+    obstacle's braking cap. Broken once (the finishing plan kept across a new grouping:
+    that run then governed by nobody): fails."""
+    from apf_multi.core.fleet import FleetController, goal_distances
+    from apf_multi.core.geometry import Obstacles
+    from apf_multi.core.runner import _Planner
+    from apf_multi.sweep.chunks import _scenario
+
+    scenarios = [_scenario("door", None, seed, "paper") for seed in range(3)]
+    fleets = [FleetController.for_scenario(s) for s in scenarios]
+    pose = np.stack([s.starts for s in scenarios]).astype(float)
+    goals = np.stack([s.goals for s in scenarios]).astype(float)
+    radii = np.stack([f.fleet.radii for f in fleets])
+    distance = goal_distances(pose, goals)
+    active = np.ones(radii.shape, dtype=bool)
+
+    def commands(planner, preps):
+        planner.forces(pose, goals, radii, preps)
+        v, w = np.full(radii.shape, 1.0), np.zeros(radii.shape)
+        planner.finish(fleets, v, w, pose, distance, active, radii)
+        return v
+
+    preps = [f.strategy.prepare(0.0, pose[j], np.zeros(2), distance[j])
+             for j, f in enumerate(fleets)]
+    warm = _Planner()
+    before = commands(warm, preps)
+    x, y, theta = pose[0, 0]
+    ahead = x + np.cos(theta) * (radii[0, 0] + 0.05), y + np.sin(theta) * (radii[0, 0] + 0.05)
+    base = preps[0][0]
+    circles = [(tuple(c), float(r)) for c, r in zip(base.circle_centers, base.circle_radii,
+                                                    strict=True)]
+    grown = Obstacles.build([*circles, (ahead, 0.02)], base.polygons())
+    fleets[0].strategy.obstacles = grown
+    preps[0] = (grown, preps[0][1], preps[0][2])
+    after = commands(warm, preps)
+    assert np.array_equal(after, commands(_Planner(), preps))
+    assert after[0, 0] < before[0, 0]  # the new obstacle's cap

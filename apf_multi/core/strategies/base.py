@@ -129,6 +129,15 @@ P = TypeVar("P", bound=StrategyParams, covariant=True)
 """A strategy's parameters type."""
 
 
+def _defined(cls: type, name: str) -> object:
+    """Attribute ``name`` as the first class of ``cls``'s MRO that defines it holds it (the
+    function, classmethod or property object itself)."""
+    for klass in cls.__mro__:
+        if name in vars(klass):
+            return vars(klass)[name]
+    raise AttributeError(f"{cls.__name__} has no {name!r}")
+
+
 class Strategy(Generic[P]):
     """Base strategy: plain APF (every hook does nothing). One instance is one run's state
     with its parameters ``params`` (of ``params_type``).
@@ -225,8 +234,10 @@ class Strategy(Generic[P]):
     @classmethod
     def keeps_hooks_of(cls, owner: type[Strategy[StrategyParams]], *hooks: str) -> bool:
         """Does this class use ``owner``'s ``hooks`` (no subclass of ``owner`` replaced
-        them)? A batch form written for ``owner``'s hooks holds only then."""
-        return all(getattr(cls, h) is getattr(owner, h) for h in hooks)
+        them)? A batch form written for ``owner``'s hooks holds only then. Hooks are
+        compared as the classes define them (a classmethod read off a class is a new bound
+        method at every read, never the same object)."""
+        return all(_defined(cls, h) is _defined(owner, h) for h in hooks)
 
     @classmethod
     def batch_form_holds(cls, batch: Literal["steer_runs", "prepare_runs"]) -> bool:
