@@ -32,5 +32,11 @@ def quaternion_to_yaw(x: npt.ArrayLike, y: npt.ArrayLike, z: npt.ArrayLike,
 
 
 def observed_yaw(yaw: npt.ArrayLike) -> FloatArray:
-    """The heading a subscriber decodes after ``yaw`` went through an Odometry message."""
-    return quaternion_to_yaw(*yaw_to_quaternion(yaw))
+    """The heading a subscriber decodes after ``yaw`` went through an Odometry message:
+    :func:`quaternion_to_yaw` of :func:`yaw_to_quaternion`, with its terms in ``x = y = 0``
+    folded (``x * y`` is ``+0.0``, ``y * y + z * z`` is ``z * z``), so the same bits in
+    fewer array operations (the headless runner's every step)."""
+    half = 0.5 * np.asarray(yaw, dtype=float)
+    z, w = np.sin(half), np.cos(half)
+    out: FloatArray = np.arctan2(2.0 * (w * z + 0.0), 1.0 - 2.0 * (z * z))
+    return out
