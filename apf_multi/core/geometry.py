@@ -342,12 +342,14 @@ def _measured_pairs(robot: IntArray, obstacle: IntArray, clearance: FloatArray, 
                          np.ascontiguousarray(normal).view(np.float64).reshape(-1, 2))
 
 
-def _bound_clearance(positions: FloatArray, radii: FloatArray, caps: Capsules) -> FloatArray:
+def _bound_clearance(positions: FloatArray, radii: FloatArray,
+                     caps: Capsules | ObstacleStack) -> FloatArray:
     """``(N, O)`` clearance of each disc to each obstacle's bounding circle (what pairs
-    are pruned with: never more than the true clearance)."""
-    delta = positions[:, None, :] - caps.centroid[None, :, :]
-    return (np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2) - caps.bound[None, :]
-            - radii[:, None])
+    are pruned with: never more than the true clearance); ``(B, N, O)`` for discs
+    ``(B, N, 2)`` and a stack of ``B`` runs' obstacles."""
+    delta = positions[..., :, None, :] - caps.centroid[..., None, :, :]
+    return (np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2) - caps.bound[..., None, :]
+            - radii[..., :, None])
 
 
 @dataclass(frozen=True)
@@ -393,14 +395,18 @@ def share_dense(positions: FloatArray, radii: FloatArray, obstacles: Obstacles,
                                 DenseSurface(clearance, normal)))
 
 
-def dense_clearance(positions: FloatArray, radii: FloatArray, obstacles: Obstacles
-                    ) -> DenseClearance:
+def dense_clearance(positions: FloatArray, radii: FloatArray,
+                    obstacles: Obstacles | ObstacleStack) -> DenseClearance:
     """:class:`DenseClearance` of discs at ``positions`` ``(N, 2)``: the arithmetic of
     :func:`obstacle_pairs` (its bounding-circle pruning, its exact measure) and of the
-    field's dense obstacle pass for every pair."""
-    bound = _bound_clearance(positions, radii, obstacles.capsules)
-    surface, normal = surface_distance(as_complex(positions)[:, None, None], *obstacles.broadcast)
-    return DenseClearance(surface - radii[:, None], normal, bound)
+    field's dense obstacle pass for every pair. Several runs at once: ``positions``
+    ``(B, N, 2)``, ``radii`` ``(B, N)`` and their obstacles stacked (each run's numbers
+    those of its own pass; arrays ``(B, N, O)``)."""
+    caps = obstacles.capsules if isinstance(obstacles, Obstacles) else obstacles
+    bound = _bound_clearance(positions, radii, caps)
+    surface, normal = surface_distance(as_complex(positions)[..., None, None],
+                                       *obstacles.broadcast)
+    return DenseClearance(surface - radii[..., None], normal, bound)
 
 
 _EMPTY_INDEX = np.zeros(0, dtype=np.int64)

@@ -72,7 +72,9 @@ def _state(s: Strategy) -> list[object]:
 CASES = [(strategy, family, False) for strategy in strategies.names()
          for family in ("door", "antipodal")] + [
     (strategy, "door", True) for strategy in strategies.names()
-    if not strategies.get(strategy).needs_master]
+    if not strategies.get(strategy).needs_master] + [
+    ("vortex_follow", "hetero", False)]  # robots of other radii: followers and drives
+# through openings of several sizes in one run (VortexFollow's batched pulls)
 
 
 @pytest.mark.parametrize("strategy,family,masterless", CASES)
@@ -131,6 +133,8 @@ def test_batch_hooks_equal_each_runs_hooks(strategy: str, family: str, masterles
             sa, sb = _state(a.strategy), _state(b.strategy)
             assert len(sa) == len(sb) and all(_same(x, y) for x, y in zip(sa, sb, strict=True)), j
         t = t + rng.uniform(0.02, 0.06, RUNS)
+    if family == "hetero":  # a case for the followers' pulls, not for boosts
+        return
     if strategy in ("paper", "paper_safe", "vmin_all", "vortex_follow"):
         assert events > 0, "the case must boost"
     if strategy in ("paper_safe", "vortex_follow") and not masterless:
@@ -248,3 +252,67 @@ def test_a_class_without_prepare_hooks_of_its_own_is_prepared_once() -> None:
     assert isinstance(base, FleetController)
     for cls in (OwnBatch, OwnHook):
         assert cls(base.fleet, base.strategy.params).fixed_preparation is None, cls
+
+
+def test_vortex_follow_pulls_of_a_batch_equal_each_runs(monkeypatch: pytest.MonkeyPatch
+                                                        ) -> None:
+    """VortexFollow.prepare_runs measures the followers' pulls and the drives through
+    openings of runs whose obstacles stack in one pass (_pulls_together): each run's extra
+    force and state equal its own prepare's, to the bit, with followers near walls (ways
+    along or against them) and several robots of other radii driving through openings in
+    one run (hetero: seeds of two obstacle shapes, so runs stacked and alone)."""
+    seen = {"runs": 0, "followers": 0, "mixed_drives": 0}
+    together = vortex_follow._pulls_together
+
+    def spy(runs, s, at, *args):  # type: ignore[no-untyped-def]
+        seen["runs"] += len(runs)
+        seen["followers"] += int(np.count_nonzero(s.following[at]))
+        drives = s.pass_left[at] > 0.0
+        radii = np.stack([r.fleet.radii for r in runs])
+        seen["mixed_drives"] += sum(len(set(radii[k][drives[k]].tolist())) > 1
+                                    for k in range(len(runs)))
+        return together(runs, s, at, *args)
+
+    monkeypatch.setattr(vortex_follow, "_pulls_together", spy)
+    rng = np.random.default_rng(11)
+    batched = _controllers("vortex_follow", "hetero")
+    alone = copy.deepcopy(batched)
+    n = batched[0].fleet.n
+    goals = np.stack([c.fleet.goals for c in batched])
+    caps = [c.fleet.obstacles.capsules for c in batched]
+    t = np.zeros(RUNS)
+    for step in range(40):
+        # each robot near one of its run's obstacles, within the influence distance
+        xy = np.empty((RUNS, n, 2))
+        for j, cap in enumerate(caps):
+            o = rng.integers(0, len(cap.bound), n)
+            angle = rng.uniform(0.0, 2.0 * np.pi, n)
+            reach = cap.bound[o] + batched[j].fleet.radii + rng.uniform(-0.5, 4.0, n)
+            xy[j] = cap.centroid[o] + reach[:, None] * np.stack([np.cos(angle),
+                                                                 np.sin(angle)], axis=1)
+        pose = np.concatenate([xy, rng.uniform(-4.0, 4.0, (RUNS, n, 1))], axis=-1)
+        distance = np.linalg.norm(xy - goals, axis=-1)
+        speed = rng.uniform(0.0, 0.01, (RUNS, n))
+        if step:  # the same state in both: followers, their sides and ways, drives
+            follow = rng.random((RUNS, n)) < 0.5
+            leave = np.where(follow, -1.0, np.inf)
+            side = np.where(rng.random((RUNS, n)) < 0.5, 1.0, -1.0)
+            way = np.where(rng.random((RUNS, n)) < 0.8,
+                           np.exp(1j * rng.uniform(0.0, 2.0 * np.pi, (RUNS, n))), 0.0)
+            drive = np.where(rng.random((RUNS, n)) < 0.5, rng.uniform(5.0, 9.0, (RUNS, n)),
+                             0.0)
+            for group in (batched, alone):
+                for j, c in enumerate(group):
+                    s = c.strategy
+                    s.leave_at[:], s.side[:], s.way[:] = leave[j], side[j], way[j]
+                    s.pass_left[:] = drive[j]
+        preps_b = prepare_runs(batched, t, pose, speed, distance)
+        preps_a = [c.prepare(float(t[j]), pose[j], speed[j], distance[j])
+                   for j, c in enumerate(alone)]
+        for j, ((_, _, ea), (_, _, eb)) in enumerate(zip(preps_a, preps_b, strict=True)):
+            assert ea is not None and eb is not None and _same(ea, eb), (step, j)
+            sa, sb = _state(alone[j].strategy), _state(batched[j].strategy)
+            assert all(_same(x, y) for x, y in zip(sa, sb, strict=True)), (step, j)
+        t = t + 0.05
+    assert seen["followers"] > 100 and seen["mixed_drives"] > 10, seen
+    assert seen["runs"] < 40 * RUNS  # some runs' obstacles do not stack: alone

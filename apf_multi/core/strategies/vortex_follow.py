@@ -40,7 +40,10 @@
 A batch of runs (:meth:`VortexFollow.prepare_runs`, the batched runner's call) keeps the
 bookkeeping in ``(B, N)`` arrays, the same functions as one run's over ``(N,)``
 (:func:`_track`, :func:`_end_follows_and_legs`, :func:`_may_follow`), and each run's
-arrays are rows of them; the per-robot searches (:meth:`VortexFollow._way_clear`,
+arrays are rows of them. The followers' pulls and the drives through openings
+(:meth:`VortexFollow._following_pulls`) of runs whose obstacles stack are one dense pass
+over all their robots (:func:`_pulls_together`, each run's arithmetic on its rows); the
+searches for openings and for walls to start following (:meth:`VortexFollow._way_clear`,
 :meth:`VortexFollow._boundary`) run per run, where a robot follows or may start to.
 """
 
@@ -63,10 +66,13 @@ from apf_multi.core.fields import (
 from apf_multi.core.geometry import (
     DENSE_ROBOT_LIMIT,
     DenseClearance,
+    ObstaclePairs,
+    Obstacles,
     ObstacleStack,
     as_complex,
     dense_clearance,
     obstacle_pairs,
+    stack_key,
 )
 from apf_multi.core.strategies.base import (
     Fleet,
@@ -257,6 +263,123 @@ def _robot_vortices(runs: Sequence[VortexFollow]) -> list[ComplexArray]:
     return cast(list[ComplexArray], out)
 
 
+def _following_pulls_runs(runs: Sequence[VortexFollow], s: _Stacked,
+                          extras: Sequence[ComplexArray], k_att: Sequence[float]
+                          ) -> list[ComplexArray]:
+    """Each run's :meth:`VortexFollow._following_pulls` on its ``extras`` (its robot
+    vortex): runs with neither a follower nor a drive through an opening add nothing;
+    runs whose obstacles stack and whose passes are dense (``N x elements`` within
+    :data:`DENSE_ELEMENTS`) in one pass (:func:`_pulls_together`), the others alone."""
+    out = list(extras)
+    following = s.following
+    busy = (following | (s.pass_left > 0.0)).any(axis=-1)
+    if not busy.any():
+        return out
+    n = following.shape[-1]
+    keys = [stack_key(r.obstacles) for r in runs]
+    groups: dict[tuple[int, ...], list[int]] = {}
+    for j in np.flatnonzero(busy).tolist():
+        obstacles = runs[j].obstacles
+        if obstacles.count and n * obstacles.elements <= DENSE_ELEMENTS:
+            groups.setdefault(keys[j], []).append(j)
+        else:
+            out[j] = runs[j]._following_pulls(out[j], k_att[j])
+    for key, members in groups.items():
+        if len(members) == 1:
+            (j,) = members
+            out[j] = runs[j]._following_pulls(out[j], k_att[j])
+            continue
+        everyone = [j for j, k in enumerate(keys) if k == key]
+        stack = _stack_of([runs[j].obstacles for j in everyone])
+        if len(members) < len(everyone):
+            stack = stack.take([everyone.index(j) for j in members])
+        pulls = _pulls_together([runs[j] for j in members], s, np.array(members), stack,
+                                [out[j] for j in members], [k_att[j] for j in members])
+        for j, pull in zip(members, pulls, strict=True):
+            out[j] = pull
+    return out
+
+
+_STACKS: dict[tuple[int, ...], tuple[list[Obstacles], ObstacleStack]] = {}
+""":func:`_stack_of`'s stacks, by the ids of the obstacles stacked (held, so the ids stay
+theirs)."""
+
+
+def _stack_of(obstacles: list[Obstacles]) -> ObstacleStack:
+    """``ObstacleStack.of(obstacles)``, kept while a batch's runs plan with the same
+    objects."""
+    key = tuple(id(o) for o in obstacles)
+    kept = _STACKS.get(key)
+    if kept is None:
+        if len(_STACKS) >= 8:
+            _STACKS.clear()
+        kept = _STACKS[key] = (obstacles, ObstacleStack.of(obstacles))
+    return kept[1]
+
+
+def _pulls_together(runs: Sequence[VortexFollow], s: _Stacked, at: IntArray,
+                    obstacles: ObstacleStack, extras: Sequence[ComplexArray],
+                    k_att: Sequence[float]) -> list[ComplexArray]:
+    """:meth:`VortexFollow._following_pulls` of runs ``at`` (rows of ``s``, ``runs`` their
+    strategies, ``obstacles`` theirs stacked) in one dense pass over all their robots:
+    the robots of every run as rows ``b * N + i``, each run's numbers as row columns, the
+    same arithmetic on each row as its run's own (elementwise, and sums over a row's
+    obstacles of the same layout). Their new ``extras``; ``way`` is written in ``s``."""
+    b, n = len(runs), s.following.shape[-1]
+
+    def per_robot(values: Sequence[float]) -> FloatArray:
+        return np.repeat(np.array(values, dtype=float), n)
+
+    fleets = [r.fleet for r in runs]
+    xy = s.pose[at, :, :2]
+    radii = np.stack([f.radii for f in fleets])
+    dense = dense_clearance(xy, radii, obstacles)
+    o = dense.clearance.shape[-1]
+    flat = DenseClearance(dense.clearance.reshape(-1, o), dense.normal.reshape(-1, o),
+                          dense.bound.reshape(-1, o))
+    reach = per_robot([r._reach() for r in runs])
+    hold = 0.5 * reach
+    eta = per_robot([r.gains.eta_obstacle for r in runs])
+    extra = np.stack(extras).reshape(-1)
+    pos = xy.reshape(-1, 2)
+    following = s.following[at].reshape(-1)
+    rows = np.flatnonzero(following)
+    if len(rows):
+        way = s.way[at].reshape(-1)
+        side = s.side[at].reshape(-1)
+        measured = flat.take(rows)
+        near, normal, clearance = _nearest_walls(
+            measured.pairs(cast(float, reach[rows, None])), len(rows), side[rows], way[rows],
+            hold[rows])
+        rows, normal, clearance = rows[near], normal[near], clearance[near]
+        way[following] = 0.0
+        if len(rows):
+            goals = np.stack([f.goals for f in fleets]).reshape(-1, 2)[rows]
+            mine = pos[rows]
+            attraction = per_robot(k_att)[rows] * ((goals[:, 0] - mine[:, 0])
+                                                  + 1j * (goals[:, 1] - mine[:, 1]))
+            turn_in = per_robot([np.arctan(1.0 / r.params.follow_vortex) for r in runs])
+            way[rows] = _turned_way(normal, clearance, side[rows], hold[rows], turn_in[rows])
+            held_in = measured.take(near)
+            column = cast(float, eta[rows, None])  # each row's own numbers: (R, 1) columns
+            walls, held = pushes_of(held_in.clearance, held_in.normal,
+                                    ((column, cast(float, reach[rows, None])),
+                                     (column, cast(float, hold[rows, None]))))
+            extra[rows] += np.abs(attraction) * way[rows] - attraction - walls + held
+        s.way[at] = way.reshape(b, n)
+    passing = s.pass_left[at] > 0.0
+    rows = np.flatnonzero(passing)
+    if len(rows):
+        close_in = per_robot(0.5 * np.where(passing, radii, np.inf).min(axis=-1))
+        through = flat.take(rows)
+        column = cast(float, eta[rows, None])
+        plain, close = pushes_of(through.clearance, through.normal,
+                                 ((column, cast(float, reach[rows, None])),
+                                  (column, cast(float, close_in[rows, None]))))
+        extra[rows] += close - plain
+    return list(extra.reshape(b, n))
+
+
 def _stack_trackers(trackers: Sequence[ProgressTracker]) -> ProgressTracker:
     """Several runs' trackers as one over ``(B, N)`` (``step`` a ``(B, 1)`` column)."""
     out = ProgressTracker(0, 0.0)
@@ -264,6 +387,48 @@ def _stack_trackers(trackers: Sequence[ProgressTracker]) -> ProgressTracker:
     out.best = np.stack([tr.best for tr in trackers])
     out.since = np.stack([tr.since for tr in trackers])
     return out
+
+
+def _nearest_walls(near: ObstaclePairs, count: int, side: FloatArray,
+                   along: ComplexArray | None, hold: float | FloatArray
+                   ) -> tuple[BoolArray, ComplexArray, FloatArray]:
+    """:meth:`VortexFollow._boundary` from the pairs ``near`` within the influence distance
+    of robots ``0 .. count - 1`` (their ``side`` s, ways ``along`` and ``hold`` s, half the
+    influence distance: a float, or one per robot for robots of several runs)."""
+    normal = np.zeros(count, dtype=complex)
+    clearance = np.full(count, np.inf)
+    if len(near.robot):
+        back = np.zeros(len(near.robot), dtype=bool)
+        if along is not None:
+            tangent = 1j * side[near.robot] * (near.normal[:, 0] + 1j * near.normal[:, 1])
+            back = (np.conj(tangent) * along[near.robot]).real < 0.0
+            kept = np.zeros(count, dtype=bool)
+            kept[near.robot[~back]] = True
+            back &= kept[near.robot]  # a row with only such obstacles keeps them
+        # nearest first per robot, the ones pointing back last
+        order = np.lexsort((near.clearance, back, near.robot))
+        robot = near.robot[order]
+        first = np.ones(len(robot), dtype=bool)
+        first[1:] = robot[1:] != robot[:-1]
+        pick = order[first]
+        normal[near.robot[pick]] = near.normal[pick, 0] + 1j * near.normal[pick, 1]
+        clearance[near.robot[pick]] = near.clearance[pick]
+        if along is not None:  # a wall kept past a nearer one: held, not turned from
+            nearest = np.full(count, np.inf)
+            np.minimum.at(nearest, near.robot, near.clearance)
+            skipped = near.robot[pick[nearest[near.robot[pick]] < near.clearance[pick]]]
+            clearance[skipped] = hold if np.ndim(hold) == 0 else cast(FloatArray, hold)[skipped]
+    return np.isfinite(clearance), normal, clearance
+
+
+def _turned_way(normal: ComplexArray, clearance: FloatArray, side: FloatArray,
+                hold: float | FloatArray, turn_in: float | FloatArray) -> ComplexArray:
+    """:meth:`VortexFollow._way` (``hold``: half the influence distance, ``turn_in``:
+    ``atan(1 / follow_vortex)``; floats, or one per robot for robots of several runs)."""
+    near = np.clip(clearance / hold, 0.0, 1.0) * (np.pi / 2.0)
+    far = np.clip(clearance / hold - 1.0, 0.0, 1.0) * turn_in
+    way: ComplexArray = normal * np.exp(1j * side * (near + far))
+    return way
 
 
 @dataclass(frozen=True)
@@ -330,29 +495,7 @@ class VortexFollow(Strategy[VortexFollowParams]):
         near = (dense.pairs(self._reach()) if dense is not None else
                 obstacle_pairs(pose[rows, :2], self.fleet.radii[rows], self.obstacles,
                                self._reach()))
-        if len(near.robot):
-            back = np.zeros(len(near.robot), dtype=bool)
-            if along is not None:
-                tangent = (1j * self.side[rows[near.robot]]
-                           * (near.normal[:, 0] + 1j * near.normal[:, 1]))
-                back = (np.conj(tangent) * along[near.robot]).real < 0.0
-                kept = np.zeros(len(rows), dtype=bool)
-                kept[near.robot[~back]] = True
-                back &= kept[near.robot]  # a row with only such obstacles keeps them
-            # nearest first per robot, the ones pointing back last
-            order = np.lexsort((near.clearance, back, near.robot))
-            robot = near.robot[order]
-            first = np.ones(len(robot), dtype=bool)
-            first[1:] = robot[1:] != robot[:-1]
-            pick = order[first]
-            normal[near.robot[pick]] = near.normal[pick, 0] + 1j * near.normal[pick, 1]
-            clearance[near.robot[pick]] = near.clearance[pick]
-            if along is not None:  # a wall kept past a nearer one: held, not turned from
-                nearest = np.full(len(rows), np.inf)
-                np.minimum.at(nearest, near.robot, near.clearance)
-                skipped = nearest[near.robot[pick]] < near.clearance[pick]
-                clearance[near.robot[pick[skipped]]] = 0.5 * self._reach()
-        return np.isfinite(clearance), normal, clearance
+        return _nearest_walls(near, len(rows), self.side[rows], along, 0.5 * self._reach())
 
     def _way_clear(self, rows: np.ndarray, pose: FloatArray, distance: FloatArray
                    ) -> tuple[BoolArray, FloatArray]:
@@ -412,14 +555,14 @@ class VortexFollow(Strategy[VortexFollowParams]):
         for j in np.flatnonzero(candidates.any(axis=-1)).tolist():
             mine[j]._start_following(times[j], pose[j], distance[j],
                                      np.flatnonzero(candidates[j]))
-        out: list[Preparation] = []
-        for r, vortex in zip(mine, _robot_vortices(mine), strict=True):
-            gains = r.field_gains(r.gains)
-            out.append((r.obstacles, gains, r._following_pulls(vortex, gains.k_att)))
-        return out
+        gains = [r.field_gains(r.gains) for r in mine]
+        pulls = _following_pulls_runs(mine, rows, _robot_vortices(mine),
+                                      [g.k_att for g in gains])
+        return [(r.obstacles, g, pull) for r, g, pull in zip(mine, gains, pulls, strict=True)]
 
     prepare_runs_stands_for = ("prepare", "before_plan", "extra_force", "_robot_vortex",
-                               "following")
+                               "following", "_following_pulls", "_boundary", "_way",
+                               "_wall_pushes", "_measure")
 
     def _leave_through_openings(self, pose: FloatArray, distance: FloatArray,
                                 done: BoolArray) -> None:
@@ -538,11 +681,8 @@ class VortexFollow(Strategy[VortexFollowParams]):
         ``normal``: along the boundary on its side at half the influence distance of
         clearance, turning out to straight away as the clearance goes to zero and in by up
         to ``atan(1 / follow_vortex)`` (the tangential share) as it grows to twice that."""
-        hold = 0.5 * self._reach()
-        near = np.clip(clearance / hold, 0.0, 1.0) * (np.pi / 2.0)
-        far = np.clip(clearance / hold - 1.0, 0.0, 1.0) * np.arctan(1.0 / self.params.follow_vortex)
-        way: ComplexArray = normal * np.exp(1j * self.side[rows] * (near + far))
-        return way
+        return _turned_way(normal, clearance, self.side[rows], 0.5 * self._reach(),
+                           np.arctan(1.0 / self.params.follow_vortex))
 
     def _may_boost(self, v: FloatArray, pose: FloatArray, distance: FloatArray,
                    active: BoolArray) -> bool:
