@@ -257,11 +257,13 @@ def test_a_class_without_prepare_hooks_of_its_own_is_prepared_once() -> None:
 def test_vortex_follow_pulls_of_a_batch_equal_each_runs(monkeypatch: pytest.MonkeyPatch
                                                         ) -> None:
     """VortexFollow.prepare_runs measures the followers' pulls and the drives through
-    openings of runs whose obstacles stack in one pass (_pulls_together): each run's extra
-    force and state equal its own prepare's, to the bit, with followers near walls (ways
-    along or against them) and several robots of other radii driving through openings in
-    one run (hetero: seeds of two obstacle shapes, so runs stacked and alone)."""
-    seen = {"runs": 0, "followers": 0, "mixed_drives": 0}
+    openings of runs whose obstacles stack in one pass (_pulls_together), and probes their
+    followers' ways for openings in one (_openings_together): each run's extra force and
+    state equal its own prepare's, to the bit, with followers near walls (ways along or
+    against them; some find openings, some not) and several robots of other radii driving
+    through openings in one run (hetero: seeds of two obstacle shapes, so runs stacked and
+    alone)."""
+    seen = {"runs": 0, "followers": 0, "mixed_drives": 0, "probed_runs": 0, "openings": 0}
     together = vortex_follow._pulls_together
 
     def spy(runs, s, at, *args):  # type: ignore[no-untyped-def]
@@ -273,7 +275,17 @@ def test_vortex_follow_pulls_of_a_batch_equal_each_runs(monkeypatch: pytest.Monk
                                     for k in range(len(runs)))
         return together(runs, s, at, *args)
 
+    openings = vortex_follow._openings_together
+
+    def probing(runs, s, at, obstacles, pose, distance, done):  # type: ignore[no-untyped-def]
+        before = int(np.count_nonzero(done[at]))
+        searched = openings(runs, s, at, obstacles, pose, distance, done)
+        seen["probed_runs"] += len(runs) if searched else 0
+        seen["openings"] += int(np.count_nonzero(done[at])) - before
+        return searched
+
     monkeypatch.setattr(vortex_follow, "_pulls_together", spy)
+    monkeypatch.setattr(vortex_follow, "_openings_together", probing)
     rng = np.random.default_rng(11)
     batched = _controllers("vortex_follow", "hetero")
     alone = copy.deepcopy(batched)
@@ -295,7 +307,8 @@ def test_vortex_follow_pulls_of_a_batch_equal_each_runs(monkeypatch: pytest.Monk
         speed = rng.uniform(0.0, 0.01, (RUNS, n))
         if step:  # the same state in both: followers, their sides and ways, drives
             follow = rng.random((RUNS, n)) < 0.5
-            leave = np.where(follow, -1.0, np.inf)
+            # (not done, but some with an opening in reach: leave_at within the probe)
+            leave = np.where(follow, distance - rng.uniform(0.0, 4.0, (RUNS, n)), np.inf)
             side = np.where(rng.random((RUNS, n)) < 0.5, 1.0, -1.0)
             way = np.where(rng.random((RUNS, n)) < 0.8,
                            np.exp(1j * rng.uniform(0.0, 2.0 * np.pi, (RUNS, n))), 0.0)
@@ -314,5 +327,6 @@ def test_vortex_follow_pulls_of_a_batch_equal_each_runs(monkeypatch: pytest.Monk
             sa, sb = _state(alone[j].strategy), _state(batched[j].strategy)
             assert all(_same(x, y) for x, y in zip(sa, sb, strict=True)), (step, j)
         t = t + 0.05
-    assert seen["followers"] > 100 and seen["mixed_drives"] > 10, seen
+    assert seen["followers"] > 60 and seen["mixed_drives"] > 10, seen
+    assert seen["probed_runs"] > 50 and seen["openings"] > 20, seen
     assert seen["runs"] < 40 * RUNS  # some runs' obstacles do not stack: alone

@@ -49,7 +49,7 @@ searches for openings and for walls to start following (:meth:`VortexFollow._way
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import NamedTuple, Protocol, cast
@@ -263,6 +263,33 @@ def _robot_vortices(runs: Sequence[VortexFollow]) -> list[ComplexArray]:
     return cast(list[ComplexArray], out)
 
 
+def _stacked_groups(runs: Sequence[VortexFollow], candidates: Sequence[int],
+                    fits: Callable[[Obstacles], bool]
+                    ) -> tuple[list[tuple[list[int], ObstacleStack]], list[int]]:
+    """Runs ``candidates`` whose obstacles ``fits`` and stack with another candidate's
+    (:func:`~apf_multi.core.geometry.stack_key`), in groups with their obstacles stacked,
+    and the other candidates (for their own methods)."""
+    keys = [stack_key(r.obstacles) for r in runs]
+    by_key: dict[tuple[int, ...], list[int]] = {}
+    alone = []
+    for j in candidates:
+        if fits(runs[j].obstacles):
+            by_key.setdefault(keys[j], []).append(j)
+        else:
+            alone.append(j)
+    groups = []
+    for key, members in by_key.items():
+        if len(members) == 1:
+            alone.extend(members)
+            continue
+        everyone = [j for j, k in enumerate(keys) if k == key]
+        stack = _stack_of([runs[j].obstacles for j in everyone])
+        if len(members) < len(everyone):
+            stack = stack.take([everyone.index(j) for j in members])
+        groups.append((members, stack))
+    return groups, alone
+
+
 def _following_pulls_runs(runs: Sequence[VortexFollow], s: _Stacked,
                           extras: Sequence[ComplexArray], k_att: Sequence[float]
                           ) -> list[ComplexArray]:
@@ -276,27 +303,101 @@ def _following_pulls_runs(runs: Sequence[VortexFollow], s: _Stacked,
     if not busy.any():
         return out
     n = following.shape[-1]
-    keys = [stack_key(r.obstacles) for r in runs]
-    groups: dict[tuple[int, ...], list[int]] = {}
-    for j in np.flatnonzero(busy).tolist():
-        obstacles = runs[j].obstacles
-        if obstacles.count and n * obstacles.elements <= DENSE_ELEMENTS:
-            groups.setdefault(keys[j], []).append(j)
-        else:
-            out[j] = runs[j]._following_pulls(out[j], k_att[j])
-    for key, members in groups.items():
-        if len(members) == 1:
-            (j,) = members
-            out[j] = runs[j]._following_pulls(out[j], k_att[j])
-            continue
-        everyone = [j for j, k in enumerate(keys) if k == key]
-        stack = _stack_of([runs[j].obstacles for j in everyone])
-        if len(members) < len(everyone):
-            stack = stack.take([everyone.index(j) for j in members])
+    groups, alone = _stacked_groups(
+        runs, np.flatnonzero(busy).tolist(),
+        lambda obstacles: bool(obstacles.count) and n * obstacles.elements <= DENSE_ELEMENTS)
+    for j in alone:
+        out[j] = runs[j]._following_pulls(out[j], k_att[j])
+    for members, stack in groups:
         pulls = _pulls_together([runs[j] for j in members], s, np.array(members), stack,
                                 [out[j] for j in members], [k_att[j] for j in members])
         for j, pull in zip(members, pulls, strict=True):
             out[j] = pull
+    return out
+
+
+PROBE_ELEMENTS = 1 << 18
+"""At most this many probe x obstacle-element pairs in one pass over a batch's probes
+(:func:`_openings_together`); more are searched run by run."""
+
+
+def _leave_through_openings_runs(runs: Sequence[VortexFollow], s: _Stacked,
+                                 pose: FloatArray, distance: FloatArray, done: BoolArray
+                                 ) -> None:
+    """Each run's :meth:`VortexFollow._leave_through_openings` (its rows of ``pose``,
+    ``distance`` and ``done``, written in place): runs whose obstacles stack in one pass
+    over all their probes (:func:`_openings_together`), the others alone."""
+    going = (s.following & ~done).any(axis=-1)
+    groups, alone = _stacked_groups(runs, np.flatnonzero(going).tolist(),
+                                    lambda obstacles: bool(obstacles.count))
+    for members, stack in groups:
+        if not _openings_together([runs[j] for j in members], s, np.array(members), stack,
+                                  pose, distance, done):
+            alone.extend(members)
+    for j in sorted(alone):
+        runs[j]._leave_through_openings(pose[j], distance[j], done[j])
+
+
+def _openings_together(runs: Sequence[VortexFollow], s: _Stacked, at: IntArray,
+                       obstacles: ObstacleStack, pose: FloatArray, distance: FloatArray,
+                       done: BoolArray) -> bool:
+    """:meth:`VortexFollow._leave_through_openings` of runs ``at`` (rows of ``s``, ``runs``
+    their strategies, ``obstacles`` theirs stacked): every run's followers' probes
+    (:meth:`VortexFollow._way_clear`, each run's count of them: a row with fewer repeats
+    its last) in one dense pass, the same arithmetic on each probe and obstacle as its
+    run's own search. False (nothing done) where that pass would exceed
+    :data:`PROBE_ELEMENTS`."""
+    run_of, robot = np.nonzero(s.following[at] & ~done[at])
+    j_of = at[run_of]
+    fleets = [r.fleet for r in runs]
+    radii = np.stack([f.radii for f in fleets])[run_of, robot]
+    xy = pose[j_of, robot, :2]
+    length = np.minimum(distance[j_of, robot],
+                        np.array([r._reach() for r in runs])[run_of] + 2.0 * radii)
+    most = np.full(len(runs), -np.inf)
+    np.maximum.at(most, run_of, length / (0.5 * radii))
+    counts = [int(np.ceil(float(m))) + 1 for m in most.tolist()]
+    widest = max(counts)
+    if len(robot) * widest * obstacles.elements > PROBE_ELEMENTS:
+        return False
+    share = np.empty((len(robot), widest))
+    count_of = np.array(counts)[run_of]
+    for count in set(counts):
+        shares = _probe_shares(count)
+        rows = count_of == count
+        share[rows, :count] = shares
+        share[rows, count:] = shares[-1]
+    probes = _probe_points(xy, np.stack([f.goals for f in fleets])[run_of, robot], length,
+                           share)
+    measured = dense_clearance(probes, np.repeat(radii[:, None], widest, axis=1),
+                               obstacles.take(run_of))
+    hit = (measured.bound <= 0.0) & (measured.clearance <= 0.0)  # (rows, probes, obstacles)
+    free = ~cast(BoolArray, hit.any(axis=(1, 2)))
+    opening = _openings(free, length, distance[j_of, robot], radii, s.leave_at[j_of, robot])
+    at_run, at_robot = j_of[opening], robot[opening]
+    done[at_run, at_robot] = True
+    s.pass_left[at_run, at_robot] = length[opening] + 2.0 * radii[opening]
+    return True
+
+
+def _probe_points(xy: FloatArray, goals: FloatArray, length: FloatArray, share: FloatArray
+                  ) -> FloatArray:
+    """Disc probes ``(R, C, 2)`` along rows' straight ways from ``xy`` toward ``goals``, at
+    ``share`` s of each row's ``length``: ``(C,)`` for every row, or ``(R, C)``."""
+    ahead = goals - xy
+    ahead /= np.maximum(np.linalg.norm(ahead, axis=1, keepdims=True), 1e-12)
+    shares = share[None, :, None] if share.ndim == 1 else share[:, :, None]
+    out: FloatArray = xy[:, None, :] + (shares * length[:, None, None] * ahead[:, None, :])
+    return out
+
+
+def _openings(clear: BoolArray, seen: FloatArray, distance: FloatArray, radii: FloatArray,
+              leave_at: FloatArray) -> BoolArray:
+    """Which rows leave through an opening (:meth:`VortexFollow._leave_through_openings`)."""
+    reach = distance - seen + 2.0 * radii
+    # (or the goal itself is in sight: within a diameter plus the leave distance of
+    # the goal no point of the way is that much closer, yet the way is open)
+    out: BoolArray = clear & ((reach < leave_at) | (seen >= distance))
     return out
 
 
@@ -507,12 +608,8 @@ class VortexFollow(Strategy[VortexFollowParams]):
         free = np.ones(len(rows), dtype=bool)
         if not len(rows) or not self.obstacles.count:
             return free, length
-        ahead = self.fleet.goals[rows] - xy
-        ahead /= np.maximum(np.linalg.norm(ahead, axis=1, keepdims=True), 1e-12)
         count = int(np.ceil(float((length / (0.5 * radii)).max()))) + 1
-        share = _probe_shares(count)
-        probes = xy[:, None, :] + (share[None, :, None] * length[:, None, None]
-                                   * ahead[:, None, :])
+        probes = _probe_points(xy, self.fleet.goals[rows], length, _probe_shares(count))
         owner = np.repeat(np.arange(len(rows)), count)
         hits = obstacle_pairs(probes.reshape(-1, 2), radii[owner], self.obstacles, 0.0)
         free[owner[hits.robot]] = False
@@ -546,8 +643,7 @@ class VortexFollow(Strategy[VortexFollowParams]):
         done = _track(rows, rows.knobs, tc, pose, distance)
         rows.hand_back(mine, pose)
         times = t.tolist()
-        for j in np.flatnonzero((rows.following & ~done).any(axis=-1)).tolist():
-            mine[j]._leave_through_openings(pose[j], distance[j], done[j])
+        _leave_through_openings_runs(mine, rows, pose, distance, done)
         turns = _end_follows_and_legs(rows, rows.knobs, tc, distance, done)
         for j in np.flatnonzero(turns).tolist():
             mine[j].turns += int(turns[j])
@@ -562,7 +658,8 @@ class VortexFollow(Strategy[VortexFollowParams]):
 
     prepare_runs_stands_for = ("prepare", "before_plan", "extra_force", "_robot_vortex",
                                "following", "_following_pulls", "_boundary", "_way",
-                               "_wall_pushes", "_measure")
+                               "_wall_pushes", "_measure", "_leave_through_openings",
+                               "_way_clear")
 
     def _leave_through_openings(self, pose: FloatArray, distance: FloatArray,
                                 done: BoolArray) -> None:
@@ -572,10 +669,8 @@ class VortexFollow(Strategy[VortexFollowParams]):
         past the robot's best): marked in ``done``, in place."""
         rows = np.flatnonzero(self.following & ~done)
         clear, seen = self._way_clear(rows, pose, distance)
-        reach = distance[rows] - seen + 2.0 * self.fleet.radii[rows]
-        # (or the goal itself is in sight: within a diameter plus the leave distance of
-        # the goal no point of the way is that much closer, yet the way is open)
-        opening = clear & ((reach < self.leave_at[rows]) | (seen >= distance[rows]))
+        opening = _openings(clear, seen, distance[rows], self.fleet.radii[rows],
+                            self.leave_at[rows])
         done[rows[opening]] = True
         # through the opening: the walls repel only within half a radius (the probes
         # found room for the disc) for the probed length plus a diameter
