@@ -40,11 +40,16 @@ def test_run_chunk_gives_run_one_rows_in_seed_order():
 def test_plan_chunks_covers_what_is_missing_seed_blocks_first():
     done = {("door", "2", "none", "1"), ("door", "2", "paper", "4")}
     chunks = plan_chunks(["door"], None, 5, ["none", "paper"], done, size=2)
-    assert chunks == [Chunk("door", 2, "none", (0,)), Chunk("door", 2, "paper", (0, 1)),
-                      Chunk("door", 2, "none", (2, 3)), Chunk("door", 2, "paper", (2, 3)),
-                      Chunk("door", 2, "none", (4,))]
+    assert chunks == [Chunk("door", 2, "none", (0,)), Chunk("door", 2, "paper", (0,)),
+                      Chunk("door", 2, "none", (2,)), Chunk("door", 2, "paper", (1, 2)),
+                      Chunk("door", 2, "none", (3, 4)), Chunk("door", 2, "paper", (3,))]
     runs = {(c.strategy, s) for c in chunks for s in c.seeds}
     assert len(runs) == sum(len(c) for c in chunks) == 2 * 5 - len(done)
+    # blocks as even as the size allows: 100 seeds at 75 are two of 50, not 75 and 25
+    even = plan_chunks(["door"], None, 100, ["none"], set(), size=75)
+    assert [c.seeds for c in even] == [tuple(range(50)), tuple(range(50, 100))]
+    assert [len(c) for c in plan_chunks(["door"], None, 10, ["none"], set(), size=3)] == [
+        2, 3, 2, 3]
 
 
 def test_chunks_hold_more_seeds_of_fewer_robots_and_about_six_per_worker():
@@ -84,7 +89,7 @@ def test_run_sweep_reports_progress_and_returns_what_it_did(tmp_path):
     result = run_sweep(spec, events.append)
     assert result.status == "complete" and result.todo == result.done == result.rows == 6
     assert result.engine == "1 local process" and result.results == spec.out / "results.csv"
-    assert [e.done for e in events] == [0, 2, 4, 5, 6]  # chunks of 2, 2, 1, 1 runs
+    assert [e.done for e in events] == [0, 1, 2, 4, 6]  # chunks of 1, 1, 2, 2 runs (even)
     assert {(e.todo, e.kept) for e in events} == {(6, 0)}
     assert len(read_results(result.results)) == 6
     assert {e["strategy"] for e in result.summary} == {"none", "vortex_follow"}

@@ -183,13 +183,17 @@ def plan_chunks(families: Iterable[str], n: int | None, seeds: int,
     """The runs not in ``done``, as chunks of at most ``size`` seeds.
 
     Seed blocks come first and strategies within them, so whatever part of a sweep has
-    finished covers every strategy on the same seeds.
+    finished covers every strategy on the same seeds. The blocks are as even as ``size``
+    allows (100 seeds at 75: two of 50, not 75 and 25): a chunk's runs step as one batch,
+    and a small batch costs more a run.
     """
+    blocks = math.ceil(seeds / size) if seeds > 0 else 0
+    bounds = [seeds * k // blocks for k in range(blocks + 1)]
     chunks = []
     for family in families:
         count = robot_count(family, n)
-        for first in range(0, seeds, size):
-            block = range(first, min(first + size, seeds))
+        for first, stop in zip(bounds, bounds[1:], strict=False):
+            block = range(first, stop)
             for strategy in strategies:
                 todo = tuple(s for s in block
                              if (family, str(count), strategy, str(s)) not in done)
