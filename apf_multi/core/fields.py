@@ -183,10 +183,10 @@ def obstacle_pushes(z: ComplexArray, radii: FloatArray, obstacles: Obstacles | O
                           + 1j * np.bincount(op.robot, weights=mag * op.normal[:, 1],
                                              minlength=n))
         return pushes
-    surface, normal = surface_distance(z[..., None, None], *obstacles.broadcast)
+    points = z.copy()  # measured and kept for the governor, which measures them next
+    surface, normal = surface_distance(points[..., None, None], *obstacles.broadcast)
     clearance = surface - radii[..., None]
-    if isinstance(obstacles, Obstacles) and z.ndim == 1:  # one run: the governor's pairs
-        share_dense(_xy(z), radii, obstacles, clearance, normal)
+    share_dense(points, radii, obstacles, clearance, normal)
     return pushes_of(clearance, normal, terms)
 
 

@@ -293,7 +293,7 @@ class _Search:
     positions: FloatArray
     radii: FloatArray
     cutoff: float
-    obstacles: Obstacles | None
+    obstacles: Obstacles | ObstacleStack | None
     found: ObstaclePairs | RobotPairs | DenseSurface
 
 
@@ -319,7 +319,8 @@ def _share(kind: str, search: _Search) -> None:
 
 
 def _shared(kind: str, positions: FloatArray, radii: FloatArray, cutoff: float,
-            obstacles: Obstacles | None) -> ObstaclePairs | RobotPairs | DenseSurface | None:
+            obstacles: Obstacles | ObstacleStack | None
+            ) -> ObstaclePairs | RobotPairs | DenseSurface | None:
     """What a kept search of ``kind`` found, if it was made over these very inputs with
     a cut-off of at least ``cutoff`` (its pairs are then a superset), else None."""
     kept = _SHARED.get((kind, np.asarray(positions, dtype=float).tobytes()))
@@ -384,15 +385,26 @@ class DenseSurface:
     normal: ComplexArray
 
 
-def share_dense(positions: FloatArray, radii: FloatArray, obstacles: Obstacles,
+def share_dense(points: ComplexArray, radii: FloatArray, obstacles: Obstacles | ObstacleStack,
                 clearance: FloatArray, normal: ComplexArray) -> None:
-    """Keep a dense pass over discs ``positions`` ``(N, 2)`` for
-    :func:`obstacle_pairs_within` at the same positions (the braking governor after the
-    field of a small fleet, which would measure its pairs again). ``positions`` is kept as
-    given (the field's own array, made for its pass and never written); ``radii``, the
-    fleet's, is copied."""
+    """Keep a dense pass over discs at the complex ``points`` ``(N,)`` (or ``(B, N)``
+    with a stack of ``B`` runs' obstacles) for the braking governor at the same positions,
+    which would measure its pairs again (:func:`obstacle_pairs_within`,
+    :func:`shared_dense`). ``points`` must be the very array the pass measured, one the
+    caller does not write (the field passes its own copy, taken before the pass, as
+    :func:`obstacle_pairs` does: a thread may write the positions it was given); the
+    radii, the caller's, are copied."""
+    positions = np.ascontiguousarray(points).view(np.float64).reshape(*points.shape, 2)
     _share("obstacles", _Search(positions, radii.copy(), math.inf, obstacles,
                                 DenseSurface(clearance, normal)))
+
+
+def shared_dense(positions: FloatArray, radii: FloatArray, obstacles: ObstacleStack
+                 ) -> DenseSurface | None:
+    """The dense pass :func:`share_dense` kept over these very positions ``(B, N, 2)``,
+    radii and stack of obstacles, or None (a batch's governor after its field)."""
+    kept = _shared("obstacles", positions, radii, math.inf, obstacles)
+    return kept if isinstance(kept, DenseSurface) else None
 
 
 def dense_clearance(positions: FloatArray, radii: FloatArray,

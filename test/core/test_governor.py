@@ -357,3 +357,31 @@ def test_a_batch_of_large_fleets_finds_each_runs_field_search(
     for mine, theirs in zip(with_shared, alone, strict=True):
         assert np.array_equal(mine.trace.pose, theirs.trace.pose)
         assert np.array_equal(mine.trace.v, theirs.trace.v)
+
+
+def test_a_batch_governor_takes_the_fields_dense_pass(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A batch of runs whose obstacles stack: each step's governor pass over the group
+    takes the clearances of the field's dense pass at the same positions
+    (``geometry.shared_dense``) instead of measuring them again, and every run's
+    trajectory is the same, to the bit, as with the governor measuring its own. Broken
+    once each (the served normals negated; the served clearances 5 cm larger): fails."""
+    from apf_multi.core.runner import run_batch
+    from apf_multi.sweep.chunks import _scenario
+
+    scenarios = [_scenario("room", None, seed, "paper") for seed in range(6)]
+    served = [0]
+    shared = governor.shared_dense
+
+    def spy(*args: object) -> object:
+        found = shared(*args)  # type: ignore[arg-type]
+        served[0] += found is not None
+        return found
+
+    monkeypatch.setattr(governor, "shared_dense", spy)
+    with_shared = run_batch(scenarios, stop_on_deadlock=10.0)
+    assert served[0] >= 100, served
+    monkeypatch.setattr(governor, "shared_dense", lambda *args: None)
+    alone = run_batch(scenarios, stop_on_deadlock=10.0)
+    for mine, theirs in zip(with_shared, alone, strict=True):
+        assert np.array_equal(mine.trace.pose, theirs.trace.pose)
+        assert np.array_equal(mine.trace.v, theirs.trace.v)

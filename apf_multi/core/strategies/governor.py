@@ -24,6 +24,7 @@ from apf_multi.core.geometry import (
     indices,
     obstacle_pairs_within,
     robot_pairs_within,
+    shared_dense,
     surface_distance,
 )
 from apf_multi.core.types import BoolArray, FloatArray, IntArray
@@ -126,9 +127,13 @@ def govern_runs(v: FloatArray, pose: FloatArray, radii: FloatArray, a_max: Float
                 - obstacles.bound[:, None, :] - radii[..., None])
         in_reach = in_reach & (near <= cut)
     if obstacles.count and in_reach.any():
-        surface, normal = surface_distance(as_complex(pos)[..., None, None],
-                                           *obstacles.broadcast)
-        clearance = surface - radii[..., None]
+        field = shared_dense(pos, radii, obstacles)  # the field's pass at these positions
+        if field is not None:
+            clearance, normal = field.clearance, field.normal
+        else:
+            surface, normal = surface_distance(as_complex(pos)[..., None, None],
+                                               *obstacles.broadcast)
+            clearance = surface - radii[..., None]
         keep = in_reach & (clearance <= cut)
         inward = np.arctan2(-normal.imag, -normal.real)
         toward = _worst_toward(theta[..., None], turn[..., None], inward)
