@@ -36,8 +36,8 @@ WORKER = [DASK_CLI, "worker"]
 # without a dashboard (it would listen on all interfaces by default)
 LOOPBACK = ["--host", "127.0.0.1", "--dashboard-address", "127.0.0.1:0", "--no-dashboard"]
 
-# 2 families x 3 strategies x 8 seeds = 48 runs; on two workers: 12 chunks of 4 seeds,
-# each long enough (~0.5-2 s) to be caught mid-run
+# 2 families x 3 strategies x 8 seeds = 48 runs; on two workers: 6 chunks of 8 seeds,
+# each long enough (~1-4 s) to be caught mid-run
 FAMILIES, STRATEGIES, SEEDS = "door,clutter", "none,paper,vortex_follow", 8
 TOTAL = 2 * 3 * SEEDS
 pytestmark = pytest.mark.timeout(300)

@@ -52,11 +52,11 @@ def test_plan_chunks_covers_what_is_missing_seed_blocks_first():
         2, 3, 2, 3]
 
 
-def test_chunks_hold_more_seeds_of_fewer_robots_and_about_six_per_worker():
+def test_chunks_hold_more_seeds_of_fewer_robots_and_about_three_per_worker():
     assert default_chunk_seeds(4500, 2, robots=2) == 256  # a big sweep: the cap
     assert default_chunk_seeds(4500, 2, robots=8) == 64
     assert default_chunk_seeds(4500, 2, robots=1000) == 1
-    assert default_chunk_seeds(900, 2, robots=2) == 75  # 900 runs / (2 workers x 6)
+    assert default_chunk_seeds(900, 2, robots=2) == 150  # 900 runs / (2 workers x 3)
     assert default_chunk_seeds(5, 4) == 1
 
 

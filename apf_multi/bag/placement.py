@@ -77,7 +77,7 @@ def place(trace: Trace, stamps: IntArray, fleet: FleetConfig, source: Source,
     if fleet.pose_source == "odom":
         trace.pose[:] = se2.compose(origins[None, :, :], trace.pose)
         return f"odometry placed by the fleet file's odom_origin (in {fleet.frame!r})"
-    base = stamps[0]  # the times interpolated in float are ns since it: small, exact
+    base = stamps[0] if len(stamps) else 0  # times interpolated in float: ns since it
     t = (stamps - base).astype(float)
     for i, wiring in enumerate(order):
         fix_stamps, fixes = _fixes(source, raw, wiring.pose_topic, fleet.frame, notes,

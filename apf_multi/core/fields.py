@@ -183,10 +183,11 @@ def obstacle_pushes(z: ComplexArray, radii: FloatArray, obstacles: Obstacles | O
                           + 1j * np.bincount(op.robot, weights=mag * op.normal[:, 1],
                                              minlength=n))
         return pushes
-    points = z.copy()  # measured and kept for the governor, which measures them next
+    # measured on copies taken first, and kept for the governor, which measures them next
+    points, own_radii = z.copy(), radii.copy()
     surface, normal = surface_distance(points[..., None, None], *obstacles.broadcast)
-    clearance = surface - radii[..., None]
-    share_dense(points, radii, obstacles, clearance, normal)
+    clearance = surface - own_radii[..., None]
+    share_dense(points, own_radii, obstacles, clearance, normal)
     return pushes_of(clearance, normal, terms)
 
 

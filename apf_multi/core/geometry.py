@@ -10,6 +10,7 @@ all N^2 pairs beyond the influence distance.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -298,24 +299,31 @@ class _Search:
 
 
 SHARED_SEARCHES = 16
-"""Shared searches kept at most (the latest ones, of both kinds): a batch of that many
-large fleets finds each run's field search when its governor asks (each run's field runs,
-then each run's governor)."""
+"""Shared searches kept at most (the latest ones, of both kinds): a large fleet's field
+keeps two (its robot and its obstacle search), so a batch of up to 8 large fleets finds
+each run's field searches when its governor asks (each run's field runs, then each run's
+governor)."""
 
 _SHARED: dict[tuple[str, bytes], _Search] = {}
 """The latest shared searches by kind ("obstacles", "robots") and the bytes of their
-positions. An entry is added or replaced whole, and a reader checks it against its own
-inputs, so threads that interleave get a valid answer or a fresh search."""
+positions. An entry is added or replaced whole (under :data:`_SHARING`), and a reader
+checks it against its own inputs, so threads that interleave get a valid answer or a
+fresh search."""
+
+_SHARING = threading.Lock()
+"""Held while :data:`_SHARED` is written (an eviction walks the dict, which another
+thread's insertion would change under it)."""
 
 
 def _share(kind: str, search: _Search) -> None:
     """Keep ``search`` for :func:`_shared` (the oldest one goes beyond
     :data:`SHARED_SEARCHES`)."""
     key = (kind, search.positions.tobytes())
-    _SHARED.pop(key, None)
-    _SHARED[key] = search
-    while len(_SHARED) > SHARED_SEARCHES:
-        _SHARED.pop(next(iter(_SHARED)), None)
+    with _SHARING:
+        _SHARED.pop(key, None)
+        _SHARED[key] = search
+        while len(_SHARED) > SHARED_SEARCHES:
+            del _SHARED[next(iter(_SHARED))]
 
 
 def _shared(kind: str, positions: FloatArray, radii: FloatArray, cutoff: float,
@@ -390,12 +398,12 @@ def share_dense(points: ComplexArray, radii: FloatArray, obstacles: Obstacles | 
     """Keep a dense pass over discs at the complex ``points`` ``(N,)`` (or ``(B, N)``
     with a stack of ``B`` runs' obstacles) for the braking governor at the same positions,
     which would measure its pairs again (:func:`obstacle_pairs_within`,
-    :func:`shared_dense`). ``points`` must be the very array the pass measured, one the
-    caller does not write (the field passes its own copy, taken before the pass, as
-    :func:`obstacle_pairs` does: a thread may write the positions it was given); the
-    radii, the caller's, are copied."""
+    :func:`shared_dense`). ``points`` and ``radii`` must be the very arrays the pass
+    measured, ones the caller never writes: the field passes its own copies, taken before
+    the pass, as :func:`obstacle_pairs` does (a thread may write the arrays it was given);
+    they are kept as they are."""
     positions = np.ascontiguousarray(points).view(np.float64).reshape(*points.shape, 2)
-    _share("obstacles", _Search(positions, radii.copy(), math.inf, obstacles,
+    _share("obstacles", _Search(positions, radii, math.inf, obstacles,
                                 DenseSurface(clearance, normal)))
 
 

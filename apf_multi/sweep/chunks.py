@@ -171,11 +171,19 @@ def robot_count(family: str, n: int | None) -> int:
 
 
 def default_chunk_seeds(runs: int, slots: int, robots: int = 2) -> int:
-    """Seeds per chunk: about six chunks per worker slot (to balance uneven run times),
-    at most :data:`MAX_CHUNK_ROBOT_RUNS` over ``robots`` (the most robots a run of the
-    sweep has)."""
+    """Seeds per chunk: about :data:`CHUNKS_PER_SLOT` chunks per worker slot (to balance
+    uneven run times), at most :data:`MAX_CHUNK_ROBOT_RUNS` over ``robots`` (the most
+    robots a run of the sweep has)."""
     cap = max(1, MAX_CHUNK_ROBOT_RUNS // max(robots, 1))
-    return max(1, min(cap, math.ceil(runs / max(slots * 6, 1))))
+    return max(1, min(cap, math.ceil(runs / max(slots * CHUNKS_PER_SLOT, 1))))
+
+
+CHUNKS_PER_SLOT = 3
+"""Chunks a sweep is cut into per worker slot. Fewer, bigger chunks cost less a run (a
+chunk steps as one batch until its longest run ends: 2-robot door runs of ``paper``, 50
+seeds a chunk, cost 1.4x what they cost at 100), more balance the workers' ends (a worker
+idles at most about one chunk at the end); three where it was six, so the 900 runs of
+``bench_sweep.py`` are nine chunks of 100 seeds, not eighteen of 50."""
 
 
 def plan_chunks(families: Iterable[str], n: int | None, seeds: int,
@@ -187,6 +195,8 @@ def plan_chunks(families: Iterable[str], n: int | None, seeds: int,
     allows (100 seeds at 75: two of 50, not 75 and 25): a chunk's runs step as one batch,
     and a small batch costs more a run.
     """
+    if size < 1:
+        raise ValueError(f"a chunk holds at least one seed, got size {size}")
     blocks = math.ceil(seeds / size) if seeds > 0 else 0
     bounds = [seeds * k // blocks for k in range(blocks + 1)]
     chunks = []

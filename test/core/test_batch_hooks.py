@@ -248,9 +248,14 @@ def test_a_class_without_prepare_hooks_of_its_own_is_prepared_once() -> None:
         def before_plan(self, t, pose, speed, distance):  # type: ignore[no-untyped-def]
             pass
 
+    class OwnEach(Paper):
+        @classmethod
+        def prepare_each(cls, *args, **kwargs):  # type: ignore[no-untyped-def]
+            return super().prepare_each(*args, **kwargs)
+
     base = _controllers("paper", "door")[0]
     assert isinstance(base, FleetController)
-    for cls in (OwnBatch, OwnHook):
+    for cls in (OwnBatch, OwnHook, OwnEach):
         assert cls(base.fleet, base.strategy.params).fixed_preparation is None, cls
 
 

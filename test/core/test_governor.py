@@ -241,7 +241,7 @@ def test_a_dense_field_pass_gives_the_pairs_a_search_of_its_own_gives() -> None:
     then gives, for any rows and cut-offs (some pairs sitting on one), the very pairs of a
     search of their own, every value to the bit, served from that pass; positions changed
     in place since, other radii or other obstacles: searched afresh. Broken once each (the
-    rows ignored; the radii not copied; the served pairs emptied): fails."""
+    rows ignored; the field's radii not copied; the served pairs emptied): fails."""
     from apf_multi.core import geometry
     from apf_multi.core.fields import DENSE_ELEMENTS, Gains, forces
 
@@ -385,3 +385,40 @@ def test_a_batch_governor_takes_the_fields_dense_pass(monkeypatch: pytest.Monkey
     for mine, theirs in zip(with_shared, alone, strict=True):
         assert np.array_equal(mine.trace.pose, theirs.trace.pose)
         assert np.array_equal(mine.trace.v, theirs.trace.v)
+
+
+def test_shared_searches_are_kept_safely_from_many_threads() -> None:
+    """Planners in one process may run the field from executor threads: searches kept
+    from eight threads at once never break the keeping (an eviction walked the dict while
+    another thread added to it: RuntimeError), and the latest kept stay within
+    :data:`geometry.SHARED_SEARCHES`. Broken once (no lock): fails."""
+    import threading
+
+    from apf_multi.core import geometry
+
+    errors: list[BaseException] = []
+    start = threading.Barrier(8)
+
+    def keep(worker: int) -> None:
+        start.wait()
+        try:
+            for k in range(3000):
+                points = np.array([[worker, k]], dtype=float)
+                geometry._share("obstacles", geometry._Search(
+                    points, np.ones(1), 1.0, None, geometry.DenseSurface(np.zeros((1, 0)),
+                                                                          np.zeros((1, 0)))))
+        except BaseException as exc:  # noqa: BLE001 - what the test looks for
+            errors.append(exc)
+
+    threads = [threading.Thread(target=keep, args=(w,)) for w in range(8)]
+    switch = __import__("sys").getswitchinterval()
+    __import__("sys").setswitchinterval(1e-6)  # switch threads as often as possible
+    try:
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        __import__("sys").setswitchinterval(switch)
+    assert not errors, errors[:3]
+    assert len(geometry._SHARED) <= geometry.SHARED_SEARCHES

@@ -251,8 +251,12 @@ class Strategy(Generic[P]):
     def fixed_preparation(self) -> Preparation | None:
         """What :meth:`prepare` gives at every step when that never changes (the class
         has no :meth:`before_plan`, :meth:`extra_force` nor :meth:`field_gains` of its
-        own), else None: a batched runner then prepares once."""
-        if not type(self).keeps_hooks_of(Strategy, *PREPARE_HOOKS, "prepare_runs"):
+        own, nor a batch form of :meth:`prepare`), else None: a batched runner then
+        prepares once. (It takes ``obstacles`` and ``gains`` to change only through a
+        preparation hook; :meth:`set_obstacles` is a planner's, never called within a
+        headless run.)"""
+        if not type(self).keeps_hooks_of(Strategy, *PREPARE_HOOKS, "prepare_runs",
+                                         "prepare_batch", "prepare_each"):
             return None
         return self.obstacles, self.gains, None
 

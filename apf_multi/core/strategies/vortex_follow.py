@@ -42,9 +42,11 @@ bookkeeping in ``(B, N)`` arrays, the same functions as one run's over ``(N,)``
 (:func:`_track`, :func:`_end_follows_and_legs`, :func:`_may_follow`), and each run's
 arrays are rows of them. The followers' pulls and the drives through openings
 (:meth:`VortexFollow._following_pulls`) of runs whose obstacles stack are one dense pass
-over all their robots (:func:`_pulls_together`, each run's arithmetic on its rows); the
-searches for openings and for walls to start following (:meth:`VortexFollow._way_clear`,
-:meth:`VortexFollow._boundary`) run per run, where a robot follows or may start to.
+over all their robots (:func:`_pulls_together`, each run's arithmetic on its rows), and
+so are the followers' searches for openings (:meth:`VortexFollow._way_clear`:
+:func:`_openings_together`); runs whose obstacles stack with no other's, and the rare
+search for a wall to start following (:meth:`VortexFollow._boundary` in
+:meth:`VortexFollow._start_following`), run per run.
 """
 
 from __future__ import annotations
@@ -633,8 +635,10 @@ class VortexFollow(Strategy[VortexFollowParams]):
                      pose: FloatArray, speed: FloatArray, distance: FloatArray
                      ) -> list[Preparation]:
         """:meth:`before_plan` of every run at once (the bookkeeping over ``(B, N)``
-        arrays: :class:`_Stacked`; the rare per-robot searches per run), then each run's
-        :meth:`extra_force`."""
+        arrays: :class:`_Stacked`; the openings searched over the runs that stack, the
+        rare start of a follow per run), then what each run's :meth:`extra_force` gives:
+        the robot vortex (:func:`_robot_vortices`) and the followers' pulls
+        (:func:`_following_pulls_runs`), over the runs at once."""
         mine = [cast(VortexFollow, r) for r in runs]
         if any(r.last_xy is None for r in mine):  # a run's first step
             return cls.prepare_each(runs, t, pose, speed, distance)
