@@ -287,7 +287,8 @@ def _stacked_groups(runs: Sequence[VortexFollow], candidates: Sequence[int],
         everyone = [j for j, k in enumerate(keys) if k == key]
         stack = _stack_of([runs[j].obstacles for j in everyone])
         if len(members) < len(everyone):
-            stack = stack.take([everyone.index(j) for j in members])
+            row = {j: k for k, j in enumerate(everyone)}
+            stack = stack.take([row[j] for j in members])
         groups.append((members, stack))
     return groups, alone
 
