@@ -4,7 +4,9 @@ governed as each run alone; reusing the field's pair searches changes nothing.""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -86,6 +88,18 @@ def test_a_batch_of_runs_is_governed_as_each_run_alone(n: int) -> None:
         assert np.array_equal(alone, batched[b]), f"run {b}"
         capped += int((alone < vb).sum())
     assert capped > runs * n // 4, "the case must have binding caps"
+
+
+def _clutter() -> Any:
+    """``bench_core.clutter``, the benchmark's large-fleet scene (robots and boxes at
+    random), imported from ``benchmarks/``."""
+    benchmarks = str(Path(__file__).resolve().parents[2] / "benchmarks")
+    sys.path.insert(0, benchmarks)
+    try:
+        from bench_core import clutter
+    finally:
+        sys.path.remove(benchmarks)
+    return clutter
 
 
 def _scene(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, Obstacles]:
@@ -196,19 +210,11 @@ def test_a_large_governed_run_is_the_same_with_the_searches_shared(
     trajectory, to the bit, as with every search its own; the shared searches served with
     pairs, and the governor capped robots. Broken once each (a shared robot search giving
     no pairs; the obstacle part's rows ignored): fails."""
-    import sys
-
     from apf_multi.core import geometry
     from apf_multi.core.runner import run
     from apf_multi.core.scenario import parse_scenario
 
-    benchmarks = str(Path(__file__).resolve().parents[2] / "benchmarks")
-    sys.path.insert(0, benchmarks)
-    try:
-        from bench_core import clutter  # the benchmark's large-fleet scene
-    finally:
-        sys.path.remove(benchmarks)
-    scenario = parse_scenario(clutter(150, 80, seed=3, step=0.05, duration=300 * 0.05))
+    scenario = parse_scenario(_clutter()(150, 80, seed=3, step=0.05, duration=300 * 0.05))
     served: dict[str, int] = {"robots": 0, "obstacles": 0}
     capped = [0]
     shared, govern = geometry._shared, governor.govern
@@ -324,19 +330,11 @@ def test_a_batch_of_large_fleets_finds_each_runs_field_search(
     search of the three runs is served by its own run's field search (the last one alone
     kept served a third of them), and the trajectories are those of every search its own,
     to the bit. Broken once (one search kept): fails."""
-    import sys
-
     from apf_multi.core import geometry
     from apf_multi.core.runner import run_batch
     from apf_multi.core.scenario import parse_scenario
 
-    benchmarks = str(Path(__file__).resolve().parents[2] / "benchmarks")
-    sys.path.insert(0, benchmarks)
-    try:
-        from bench_core import clutter
-    finally:
-        sys.path.remove(benchmarks)
-    scenarios = [parse_scenario(clutter(90, 60, seed=seed, step=0.05, duration=40 * 0.05))
+    scenarios = [parse_scenario(_clutter()(90, 60, seed=seed, step=0.05, duration=40 * 0.05))
                  for seed in (1, 2, 3)]
     asked: dict[str, int] = {"robots": 0, "obstacles": 0}
     served: dict[str, int] = {"robots": 0, "obstacles": 0}
@@ -411,14 +409,14 @@ def test_shared_searches_are_kept_safely_from_many_threads() -> None:
             errors.append(exc)
 
     threads = [threading.Thread(target=keep, args=(w,)) for w in range(8)]
-    switch = __import__("sys").getswitchinterval()
-    __import__("sys").setswitchinterval(1e-6)  # switch threads as often as possible
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)  # switch threads as often as possible
     try:
         for t in threads:
             t.start()
         for t in threads:
             t.join()
     finally:
-        __import__("sys").setswitchinterval(switch)
+        sys.setswitchinterval(switch)
     assert not errors, errors[:3]
     assert len(geometry._SHARED) <= geometry.SHARED_SEARCHES
