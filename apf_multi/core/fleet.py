@@ -189,21 +189,27 @@ class FleetController:
         self.boosts += int(np.count_nonzero(boosted))
         return boosted
 
-def _by_class(controllers: Sequence[FleetController]
-              ) -> dict[type[Strategy[StrategyParams]], list[int]]:
-    """The controllers' indices by strategy class, in order."""
-    by_class: dict[type[Strategy[StrategyParams]], list[int]] = {}
+StrategyClasses = dict[type[Strategy[StrategyParams]], list[int]]
+"""Controllers' indices by strategy class, in order (:func:`by_strategy_class`)."""
+
+
+def by_strategy_class(controllers: Sequence[FleetController]) -> StrategyClasses:
+    """The controllers' indices by strategy class, in order (a batch keeps it while its
+    runs are the same and hands it to :func:`prepare_runs` and :func:`steer_runs`)."""
+    by_class: StrategyClasses = {}
     for j, c in enumerate(controllers):
         by_class.setdefault(type(c.strategy), []).append(j)
     return by_class
 
 
 def prepare_runs(controllers: Sequence[FleetController], t: FloatArray, pose: FloatArray,
-                 speed: FloatArray, distance: FloatArray) -> list[Preparation]:
+                 speed: FloatArray, distance: FloatArray,
+                 classes: StrategyClasses | None = None) -> list[Preparation]:
     """:meth:`FleetController.prepare` of several runs at once (``t`` ``(B,)``, the state
     arrays with a leading run axis): each strategy class's hooks in one call over its runs
-    (:meth:`Strategy.prepare_batch`); one preparation per run, in order."""
-    by_class = _by_class(controllers)
+    (:meth:`Strategy.prepare_batch`); one preparation per run, in order. ``classes``:
+    :func:`by_strategy_class` of ``controllers``, when the caller keeps it."""
+    by_class = by_strategy_class(controllers) if classes is None else classes
     if len(by_class) == 1:
         ((cls, _),) = by_class.items()
         return cls.prepare_batch([c.strategy for c in controllers], t, pose, speed, distance)
@@ -219,16 +225,18 @@ def prepare_runs(controllers: Sequence[FleetController], t: FloatArray, pose: Fl
 
 def steer_runs(controllers: Sequence[FleetController], v: FloatArray, w: FloatArray,
                seen: FloatArray, distance: FloatArray, active: BoolArray, radii: FloatArray,
-               obstacles: ObstacleStack, rows: Sequence[int] | None = None) -> BoolArray:
+               obstacles: ObstacleStack, rows: Sequence[int] | None = None,
+               classes: StrategyClasses | None = None) -> BoolArray:
     """:meth:`FleetController.finish` without the governor (``governor=False``) of several
     runs at once, in place on ``v``, ``w`` ``(B, N)``: each strategy class's rules in one
     call over its runs (:meth:`Strategy.steer_batch`), boosts counted per controller.
     ``rows`` the runs to steer (default: all), ``obstacles`` theirs, stacked in that
-    order; ``radii`` ``(B, N)``. Which runs boosted some robot ``(B,)``."""
+    order; ``radii`` ``(B, N)``; ``classes``: :func:`by_strategy_class` of the runs
+    steered, when the caller keeps it. Which runs boosted some robot ``(B,)``."""
     members = list(range(len(controllers))) if rows is None else list(rows)
     picked = [controllers[j] for j in members]
     boosted = np.zeros(v.shape, dtype=bool)
-    for cls, at in _by_class(picked).items():
+    for cls, at in (by_strategy_class(picked) if classes is None else classes).items():
         runs = [picked[k].strategy for k in at]
         if len(at) == len(controllers):  # the whole batch: no copies
             boosted = cls.steer_batch(runs, v, w, seen, distance, active, radii, obstacles)

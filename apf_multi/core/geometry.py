@@ -102,19 +102,46 @@ class Obstacles:
         """These obstacles as a stack of one run (computed once)."""
         return self._cached("_stack", lambda: ObstacleStack.of([self]))
 
+    def padded(self, width: int) -> tuple[CapsuleArrays, FloatArray, FloatArray]:
+        """This run's part of a padded stack (:meth:`ObstacleStack.padded`): its capsule
+        arrays as :attr:`broadcast` has them, centroids and bounds, in ``width`` rows
+        (:func:`padded_order`; computed once per width)."""
+        def make() -> tuple[CapsuleArrays, FloatArray, FloatArray]:
+            caps = self.capsules
+            order = padded_order(self.count, width)
+            phantom = order < 0
+            far = PHANTOM_AT * (1.0 + 1.0j)
+            rows = np.where(phantom, 0, order)
+            arrays = []
+            for array, fill in zip(caps.broadcast, (far, 0j, 0j, 0.0, -np.inf, 0.0),
+                                   strict=True):
+                row = array[0][rows]
+                row[phantom] = fill
+                arrays.append(row[None])  # the leading axis of a stack of one run
+            centroid = caps.centroid[rows]
+            centroid[phantom] = PHANTOM_AT
+            bound = np.where(phantom, 0.0, caps.bound[rows])
+            return cast(CapsuleArrays, tuple(arrays)), centroid, bound
+        return self._cached(f"_padded{width}", make)
+
 
 @dataclass(frozen=True)
 class ObstacleStack:
     """The obstacles of several runs stacked for one dense pass over all of them (a batch):
     the capsule arrays of run ``b`` are row ``b`` of each array, ``(B, 1, O, K)`` (``O`` and
     ``K`` equal in every run: :func:`stack_key` groups runs that can share a pass), and
-    their bounding circles, ``centroid`` ``(B, O, 2)`` and ``bound`` ``(B, O)``."""
+    their bounding circles, ``centroid`` ``(B, O, 2)`` and ``bound`` ``(B, O)``. A padded
+    stack (:meth:`padded`, ``padded_to`` set) holds runs of different counts: a run's row
+    ``o`` is not its obstacle ``o`` (:func:`padded_order`), and its spare rows are
+    phantoms out of every reach, so what reads a stack by mask, minimum or sum is exact,
+    what reads an obstacle's index is not."""
 
     count: int
     elements: int
     broadcast: CapsuleArrays
     centroid: FloatArray
     bound: FloatArray
+    padded_to: int | None = None  # rows per run of a padded stack (:meth:`padded`)
 
     @staticmethod
     def of(runs: Sequence[Obstacles]) -> ObstacleStack:
@@ -125,11 +152,104 @@ class ObstacleStack:
                              np.stack([o.capsules.centroid for o in runs]),
                              np.stack([o.capsules.bound for o in runs]))
 
+    @staticmethod
+    def padded(runs: Sequence[Obstacles]) -> ObstacleStack:
+        """The obstacles of runs with different counts (at most :data:`PADDED_COUNT`
+        each, equal capsule widths) as one stack: each run's capsules in the order
+        :func:`padded_order` gives, the rest of its rows phantoms (a point
+        :data:`PHANTOM_AT` away, radius 0: beyond every reach, so no push and no pair).
+        A dense pass sums each run's pushes, to the bit, as over its own obstacles, so
+        runs whose counts differ (a strategy that adds obstacles) share one pass."""
+        width = padded_width([o.count for o in runs])
+        padded = [o.padded(width) for o in runs]
+        arrays = zip(*(caps for caps, _, _ in padded), strict=True)
+        return ObstacleStack(width, width * runs[0].capsules.start.shape[1],
+                             cast(CapsuleArrays, tuple(np.stack(a) for a in arrays)),
+                             np.stack([centroid for _, centroid, _ in padded]),
+                             np.stack([bound for _, _, bound in padded]), width)
+
     def take(self, rows: Sequence[int] | IntArray) -> ObstacleStack:
         """The stack of runs ``rows`` only."""
         return ObstacleStack(self.count, self.elements,
                              cast(CapsuleArrays, tuple(a[rows] for a in self.broadcast)),
-                             self.centroid[rows], self.bound[rows])
+                             self.centroid[rows], self.bound[rows], self.padded_to)
+
+
+def restack(runs: Sequence[Obstacles],
+            kept: tuple[Sequence[Obstacles], ObstacleStack] | None = None) -> ObstacleStack:
+    """The runs' obstacles as one stack: :meth:`ObstacleStack.of` when their counts are
+    equal, else :meth:`ObstacleStack.padded`. ``kept``, the runs and stack of an earlier
+    call (a batch planned again because some runs' obstacles changed): when it has as
+    many runs and the same layout, its arrays are copied and only the changed runs' rows
+    written, which costs far less than stacking every run again."""
+    counts = {o.count for o in runs}
+    width = None if len(counts) == 1 else padded_width(sorted(counts))
+    if kept is not None:
+        old_runs, old = kept
+        changed = [j for j, (a, b) in enumerate(zip(old_runs, runs, strict=False))
+                   if a is not b]
+        if (len(old_runs) == len(runs) and old.padded_to == width
+                and old.count == (width or runs[0].count)
+                and old.broadcast[0].shape[-1] == runs[0].capsules.start.shape[1]
+                and 2 * len(changed) <= len(runs)):
+            if not changed:
+                return old
+            arrays = [a.copy() for a in old.broadcast]
+            centroid, bound = old.centroid.copy(), old.bound.copy()
+            for j in changed:
+                caps, centroid[j], bound[j] = (
+                    (runs[j].capsules.broadcast, runs[j].capsules.centroid,
+                     runs[j].capsules.bound) if width is None else runs[j].padded(width))
+                for array, row in zip(arrays, caps, strict=True):
+                    array[j] = row[0]
+            return ObstacleStack(old.count, old.elements, cast(CapsuleArrays, tuple(arrays)),
+                                 centroid, bound, width)
+    return ObstacleStack.of(runs) if width is None else ObstacleStack.padded(runs)
+
+
+PADDED_COUNT = 63
+"""The most obstacles a padded stack (:meth:`ObstacleStack.padded`) has per run: a dense
+pass sums a robot's obstacle pushes over them with ``sum(axis=-1)``, whose pairwise
+summation keeps ``2 x 63`` floats in one block (numpy sums blocks of up to 128 in four
+complex lanes, then the last ``count % 4`` terms one by one)."""
+
+PHANTOM_AT = 1e9
+"""Where a padded stack's phantom capsules sit (x = y, m): farther than any influence
+distance or reach a run pads with (see :func:`padded_runs`)."""
+
+
+def padded_runs(obstacles: Obstacles, reach: float) -> bool:
+    """Can these obstacles join a padded stack, for a run whose influence distance and
+    reaches are at most ``reach`` (m)? Between 1 and :data:`PADDED_COUNT` of them, and
+    the phantoms out of reach."""
+    return 0 < obstacles.count <= PADDED_COUNT and reach < PHANTOM_AT / 10.0
+
+
+def padded_width(counts: Sequence[int]) -> int:
+    """Rows per run of a padded stack of runs with these obstacle counts: 3 more than the
+    largest multiple of 4 among them, so every run's last ``count % 4`` obstacles fit in
+    the three rows that numpy sums one by one (:func:`padded_order`)."""
+    width = 4 * (max(counts) // 4) + 3
+    if min(counts) < 1 or width > PADDED_COUNT:
+        raise ValueError(f"a padded stack holds 1 to {PADDED_COUNT} obstacles a run, "
+                         f"not {min(counts)}-{max(counts)}")
+    return width
+
+
+def padded_order(count: int, width: int) -> IntArray:
+    """Which obstacle each of the ``width`` rows of a padded stack holds for a run of
+    ``count`` (-1: a phantom). The run's first ``4 * (count // 4)`` obstacles keep their
+    rows, so in numpy's pairwise sum each adds to the same lane in the same order; the
+    phantoms' pushes are +0.0, which leave a lane as it is (a lane that is -0.0 becomes
+    +0.0, but the sum of an add.reduce starts at +0.0 anyway); the last ``count % 4`` go
+    to the last three rows, which are summed one by one after the lanes, as they are
+    without padding."""
+    whole = 4 * (count // 4)
+    tail = count - whole
+    order = np.full(width, -1, dtype=np.int64)
+    order[:whole] = np.arange(whole)
+    order[width - 3:width - 3 + tail] = np.arange(whole, count)
+    return order
 
 
 def stack_key(obstacles: Obstacles) -> tuple[int, ...]:

@@ -8,7 +8,8 @@ One step, for every robot of every run at once:
    (:func:`~apf_multi.core.fleet.prepare_runs`: one call per strategy class over its
    runs; once per run for a strategy with no bookkeeping); the field force at the current
    poses of every run is turned into commands in one pass (:func:`plan` over a run axis,
-   runs grouped by obstacle shape and gains); the strategies' rules change the commands
+   runs grouped by obstacle shape, padded when only their counts differ, and gains); the
+   strategies' rules change the commands
    (:func:`~apf_multi.core.fleet.steer_runs`, again per class) and the braking governor
    caps them, one pass per group (a run planned alone: :meth:`FleetController.finish`);
 2. the bases limit the commands (speeds, accelerations) and integrate the unicycle
@@ -39,13 +40,22 @@ from apf_multi.core.control import Limits, limit_command
 from apf_multi.core.fields import DENSE_ELEMENTS, Gains, field_force, stack_gains
 from apf_multi.core.fleet import (
     FleetController,
+    StrategyClasses,
+    by_strategy_class,
     field_command,
     goal_distances,
     observe,
     prepare_runs,
     steer_runs,
 )
-from apf_multi.core.geometry import DENSE_ROBOT_LIMIT, Obstacles, ObstacleStack, stack_key
+from apf_multi.core.geometry import (
+    DENSE_ROBOT_LIMIT,
+    Obstacles,
+    ObstacleStack,
+    padded_runs,
+    restack,
+    stack_key,
+)
 from apf_multi.core.kinematics import integrate_unicycle
 from apf_multi.core.metrics import RunSummary, summarize
 from apf_multi.core.scenario import Scenario
@@ -386,9 +396,12 @@ of obstacles and per-run gains, :func:`stack_gains`, for a pass over several run
 class _Planner:
     """The passes over the runs of a batch: the field, and the braking governor after each
     run's own rules. Runs whose obstacles stack (and whose vortex share is equal) share
-    one dense pass, each with its own gains; any other run (or a batch of one) is planned
-    alone. The grouping is kept while every run plans with the same objects as the step
-    before."""
+    one dense pass, each with its own gains: equal capsule widths, and obstacle counts
+    equal or, up to :data:`~apf_multi.core.geometry.PADDED_COUNT`, padded
+    (:meth:`ObstacleStack.padded`: a strategy that drops obstacles keeps its runs in one
+    pass); any other run (or a batch of one) is planned alone. The grouping is kept while
+    every run plans with the same objects as the step before; planned again, a group's
+    stack is rewritten only in the rows of the runs that changed (:func:`restack`)."""
 
     def __init__(self) -> None:
         self._seen: tuple[int, ...] = ()
@@ -396,22 +409,33 @@ class _Planner:
         self._keep: list[object] = []  # the objects whose ids _seen holds
         self._fixed: tuple[list[Preparation] | None, int] = (None, 0)  # (list, its length)
         self._steering: _Steering | None = None
+        self._stacks: dict[tuple[Any, ...], tuple[list[Obstacles], ObstacleStack]] = {}
 
     def _plan(self, preps: list[Preparation], n: int
               ) -> list[_Group]:
         by_key: dict[tuple[Any, ...], list[int]] = {}
         for j, (obstacles, gains, _) in enumerate(preps):
             dense = n <= DENSE_ROBOT_LIMIT and n * obstacles.elements <= DENSE_ELEMENTS
-            key = (stack_key(obstacles), gains.vortex) if dense else ("alone", j)
+            shape = stack_key(obstacles)
+            if not dense:
+                key: tuple[Any, ...] = ("alone", j)
+            elif padded_runs(obstacles, gains.rho0_obstacle):  # counts may differ
+                key = ("padded", shape[1:], gains.vortex)
+            else:
+                key = (shape, gains.vortex)
             by_key.setdefault(key, []).append(j)
         groups: list[_Group] = []
+        stacks: dict[tuple[Any, ...], tuple[list[Obstacles], ObstacleStack]] = {}
         for key, rows in by_key.items():
             if key[0] == "alone" or len(rows) == 1:
                 groups.extend(([j], preps[j][0], preps[j][1]) for j in rows)
             else:
-                stack = ObstacleStack.of([preps[j][0] for j in rows])
+                members = [preps[j][0] for j in rows]
+                stack = restack(members, self._stacks.get(key))
+                stacks[key] = (members, stack)
                 gains = stack_gains([preps[j][1] for j in rows])
                 groups.append((None if len(rows) == len(preps) else rows, stack, gains))
+        self._stacks = stacks
         return groups
 
     def forces(self, seen: FloatArray, goals: FloatArray, radii: FloatArray,
@@ -467,8 +491,9 @@ class _Planner:
                 or steering.groups is not self._groups):
             steering = self._steering = _Steering.of(fleets, self._groups)
         boosted = np.zeros(len(fleets), dtype=bool)
-        for steered, stack in steering.steered:
-            boosted |= steer_runs(fleets, v, w, seen, distance, active, radii, stack, steered)
+        for steered, stack, classes in steering.steered:
+            boosted |= steer_runs(fleets, v, w, seen, distance, active, radii, stack, steered,
+                                  classes)
         for j in steering.alone:
             f = fleets[j]
             before = f.boosts
@@ -501,7 +526,7 @@ class _Steering:
     fleets: list[FleetController]
     runs: int
     groups: list[_Group]
-    steered: list[tuple[list[int], ObstacleStack]]
+    steered: list[tuple[list[int], ObstacleStack, StrategyClasses]]
     alone: list[int]
     governs: BoolArray
     margin: FloatArray
@@ -512,7 +537,7 @@ class _Steering:
         governs = np.zeros(len(fleets), dtype=bool)
         margin = np.zeros(len(fleets))
         alone = np.ones(len(fleets), dtype=bool)
-        steered_groups: list[tuple[list[int], ObstacleStack]] = []
+        steered_groups: list[tuple[list[int], ObstacleStack, StrategyClasses]] = []
         for rows, obstacles, _ in groups:
             if not isinstance(obstacles, ObstacleStack):
                 continue
@@ -527,7 +552,8 @@ class _Steering:
                 params = fleets[j].strategy.params
                 governs[j], margin[j] = params.governor, params.governor_margin
             stack = obstacles if len(picked) == len(members) else obstacles.take(picked)
-            steered_groups.append((steered, stack))
+            steered_groups.append((steered, stack,
+                                   by_strategy_class([fleets[j] for j in steered])))
         a_max = np.stack([f.fleet.limits.a_max for f in fleets])
         return cls(fleets, len(fleets), groups, steered_groups, np.flatnonzero(alone).tolist(),
                    governs, margin, a_max)
@@ -578,6 +604,7 @@ def _lockstep(scenarios: list[Scenario], supervisor: bool | None, max_steps: int
     control = per_run([f.control for f in fleets])
     planner = _Planner()
     live = list(fleets)
+    classes = by_strategy_class(live)
     results: list[RunResult | None] = [None] * len(scenarios)
     share = 1.0 / len(scenarios)
 
@@ -586,7 +613,7 @@ def _lockstep(scenarios: list[Scenario], supervisor: bool | None, max_steps: int
     # ... every run's preparation, when no strategy of the batch prepares anything
 
     def finish_ended() -> None:
-        nonlocal radii, limits, control, live
+        nonlocal radii, limits, control, live, classes
         if not sim.any_ended:
             return
         wall = (time.perf_counter() - began) * share
@@ -597,6 +624,7 @@ def _lockstep(scenarios: list[Scenario], supervisor: bool | None, max_steps: int
                                       fleet.strategy.added_obstacles)
         keep = ~sim.ended
         live = [f for f, k in zip(live, keep, strict=True) if k]
+        classes = by_strategy_class(live)
         if fixed is not None:
             fixed[:] = [prep for prep, k in zip(fixed, keep, strict=True) if k]
         radii, limits, control = radii[keep], _take_limits(limits, keep), take_rows(control, keep)
@@ -607,7 +635,7 @@ def _lockstep(scenarios: list[Scenario], supervisor: bool | None, max_steps: int
         pose, speed, distance, active = sim.base.pose, sim.base.v, sim.distance, sim.active
         seen = observe(pose)
         preps = fixed if fixed is not None else prepare_runs(live, sim.times, pose, speed,
-                                                             distance)
+                                                             distance, classes)
         force = planner.forces(seen, sim.goals, radii, preps, fixed is not None)
         v, w = field_command(force, seen, control, limits, active)
         v_nav = v.copy()

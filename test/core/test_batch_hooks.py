@@ -60,9 +60,10 @@ def _state(s: Strategy) -> list[object]:
     out: list[object] = [getattr(s, k) for k in STATE if hasattr(s, k)]
     for part in ("stuck", "boost", "progress", "leg_progress"):
         x = getattr(s, part, None)
-        if x is not None:
-            out += [v for v in vars(x).values() if isinstance(v, np.ndarray | bool | int)]
-            out += [v for d in vars(x).values() if hasattr(d, "__dict__")
+        if x is not None:  # (not the private: a batch form's caches, not a run's state)
+            public = [v for k, v in vars(x).items() if not k.startswith("_")]
+            out += [v for v in public if isinstance(v, np.ndarray | bool | int)]
+            out += [v for d in public if hasattr(d, "__dict__")
                     for v in vars(d).values() if isinstance(v, np.ndarray | bool | int)]
     if hasattr(s, "virtual"):
         out.append(len(s.virtual))
@@ -335,3 +336,35 @@ def test_vortex_follow_pulls_of_a_batch_equal_each_runs(monkeypatch: pytest.Monk
     assert seen["followers"] > 60 and seen["mixed_drives"] > 10, seen
     assert seen["probed_runs"] > 50 and seen["openings"] > 20, seen
     assert seen["runs"] < 40 * RUNS  # some runs' obstacles do not stack: alone
+
+
+def test_stuck_detection_over_runs_keeps_each_runs_state_and_follows_a_run_updated_alone(
+        ) -> None:
+    """NewlyStuck.update_runs (random's and virtual_obstacle's batch form) keeps one
+    detector over the runs, each run's state a row of it: every step it gives what each
+    run's own update gives, and a run updated alone in between (its state replaced) or a
+    run leaving is followed. Broken once (the kept detector reused while the runs have the
+    same length, without checking their state): fails."""
+    from apf_multi.core.strategies.base import NewlyStuck
+
+    rng = np.random.default_rng(5)
+    fleets = [c.fleet for c in _controllers("random", "door")]
+    together = [NewlyStuck(f, 2.0) for f in fleets]
+    alone = [NewlyStuck(f, 2.0) for f in fleets]
+    n, stuck = fleets[0].n, 0
+    for k in range(STEPS):
+        t = np.full(len(together), 0.5 * k) + np.arange(len(together)) * 0.01
+        # mostly standing still, now and then a move that ends it; now and then arrived
+        speed = np.where(rng.random((len(together), n)) < 0.97, 0.0, 10.0)
+        distance = np.where(rng.random((len(together), n)) < 0.97, 5.0, 0.0)
+        got = NewlyStuck.update_runs(together, t[:, None], speed, distance)
+        want = np.stack([r.update(float(t[j]), speed[j], distance[j])
+                         for j, r in enumerate(alone)])
+        assert np.array_equal(got, want), k
+        if k == 60:  # one run stepped alone (a lone run's hook, say)
+            together[2].update(50.0, np.full(n, 10.0), np.full(n, 5.0))
+            alone[2].update(50.0, np.full(n, 10.0), np.full(n, 5.0))
+        if k == 100:  # a run leaves
+            del together[0], alone[0]
+        stuck += int(got.sum())
+    assert stuck > 20  # robots became stuck, again and again

@@ -235,3 +235,95 @@ def test_dense_clearance_gives_obstacle_pairs_and_the_dense_push_to_the_bit(seed
         got_push = pushes_of(dense.take(rows).clearance, dense.take(rows).normal, terms)
         for a, b in zip(got_push, want_push, strict=True):
             assert _bits(a) == _bits(b)
+
+
+def _padded_runs(rng: np.random.Generator, runs: int, n: int):
+    """Worlds of ``runs`` runs whose obstacle counts differ (1 to PADDED_COUNT: circles and
+    boxes, at least one box, so every run's capsules are 4 segments wide), robots among
+    them and a few beyond every obstacle's reach."""
+    from apf_multi.core.geometry import PADDED_COUNT
+
+    worlds = []
+    for count in rng.integers(1, PADDED_COUNT + 1, runs):
+        boxes = int(rng.integers(1, count + 1))
+        circles = [((float(x), float(y)), float(r)) for x, y, r in zip(
+            *rng.uniform(0, 30, (2, count - boxes)), rng.uniform(0.3, 2.0, count - boxes),
+            strict=True)]
+        polys = [box_polygon(tuple(rng.uniform(0, 30, 2)), tuple(rng.uniform(0.5, 4, 2)),
+                             float(rng.uniform(0, np.pi))) for _ in range(boxes)]
+        pos = rng.uniform(-2, 32, (n, 2))
+        pos[rng.random(n) < 0.2] += 100.0  # nothing within reach: a sum of zeros
+        worlds.append((Obstacles.build(circles, polys), pos, rng.uniform(0, 30, (n, 2)),
+                       rng.uniform(0.2, 0.8, n)))
+    return worlds
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_a_padded_stack_gives_every_run_its_own_field_and_caps_to_the_bit(seed):
+    """Runs whose obstacle counts differ share one dense pass over a padded stack (a
+    strategy that drops obstacles, runs of different scenes): each run's force, the
+    vortex share too, and its braking caps over the same stack are the ones it gets
+    alone, to the bit. Broken once (the phantoms after the run's obstacles, where numpy's
+    pairwise sum puts its last terms in other lanes): fails."""
+    from apf_multi.core.fields import stack_gains
+    from apf_multi.core.geometry import ObstacleStack
+    from apf_multi.core.strategies import governor
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 5))
+    worlds = _padded_runs(rng, 12, n)
+    obstacles = [w[0] for w in worlds]
+    pos, goals, radii = (np.stack([w[k] for w in worlds]) for k in (1, 2, 3))
+    stack = ObstacleStack.padded(obstacles)
+    assert len({o.count for o in obstacles}) > 1 and stack.padded_to is not None
+    for vortex in (0.0, 0.4):
+        gains = [Gains(k_att=float(rng.uniform(0.5, 2)), eta_obstacle=float(rng.uniform(10, 200)),
+                       rho0_obstacle=float(rng.uniform(1, 8)), vortex=vortex)
+                 for _ in worlds]
+        together = field_force(pos, goals, radii, stack, stack_gains(gains))
+        for j, world in enumerate(worlds):
+            alone = field_force(pos[j], goals[j], radii[j], world[0], gains[j])
+            assert _bits(together[j]) == _bits(alone), (j, world[0].count)
+    pose = np.concatenate([pos, rng.uniform(-np.pi, np.pi, (*radii.shape, 1))], axis=-1)
+    v, w = rng.uniform(0, 2, radii.shape), rng.uniform(-1, 1, radii.shape)
+    a_max, margin = rng.uniform(0.5, 3, radii.shape), rng.uniform(0.0, 0.3, len(worlds))
+    active = rng.random(radii.shape) < 0.9
+    capped = v.copy()
+    governor.govern_runs(capped, pose, radii, a_max, stack, active, margin, w)
+    for j, world in enumerate(worlds):
+        alone = v[j].copy()
+        governor.govern(alone, pose[j], radii[j], a_max[j], world[0], active[j],
+                        float(margin[j]), w[j])
+        assert _bits(capped[j]) == _bits(alone), j
+    assert not np.array_equal(capped, v)  # some caps bind
+
+
+def test_a_stack_built_again_rewrites_only_the_runs_that_changed():
+    """A batch planned again after some runs' obstacles changed reuses the earlier stack
+    (copies, the changed rows written): the same arrays as a stack built afresh, the
+    earlier stack untouched, and the earlier stack itself when nothing changed; a changed
+    layout (another padded width) is built afresh. Broken once (the changed rows not
+    written): fails."""
+    from apf_multi.core.geometry import ObstacleStack, padded_width, restack
+
+    rng = np.random.default_rng(3)
+    obstacles = [w[0] for w in _padded_runs(rng, 6, 2)]
+    first = restack(obstacles)
+    before = [a.copy() for a in first.broadcast]
+    assert restack(list(obstacles), (obstacles, first)) is first
+    changed = list(obstacles)
+    extra = ((float(rng.uniform(0, 30)), 1.0), 0.5)
+    for j in (1, 4):
+        base = obstacles[j]
+        circles = [((float(c[0]), float(c[1])), float(r))
+                   for c, r in zip(base.circle_centers, base.circle_radii, strict=True)]
+        changed[j] = Obstacles.build([*circles, extra], base.polygons())
+    assert padded_width([o.count for o in changed]) == first.padded_to  # reused, not rebuilt
+    again = restack(changed, (obstacles, first))
+    fresh = (ObstacleStack.padded(changed) if len({o.count for o in changed}) > 1
+             else ObstacleStack.of(changed))
+    assert again.padded_to == fresh.padded_to and again.count == fresh.count
+    for a, b in zip((*again.broadcast, again.centroid, again.bound),
+                    (*fresh.broadcast, fresh.centroid, fresh.bound), strict=True):
+        assert _bits(a) == _bits(b)
+    assert all(_bits(a) == _bits(b) for a, b in zip(first.broadcast, before, strict=True))

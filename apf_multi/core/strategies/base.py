@@ -333,6 +333,7 @@ class NewlyStuck:
     def __init__(self, fleet: Fleet, d_min: float) -> None:
         self.detector = StuckDetector(fleet.stuck, fleet.limits.v_max, d_min)
         self.was_stuck = np.zeros(fleet.n, dtype=bool)
+        self._batch: _StuckRows | None = None
 
     def update(self, t: float, speed: FloatArray, distance: FloatArray) -> BoolArray:
         stuck = self.detector.update(t, speed, distance)
@@ -345,15 +346,47 @@ class NewlyStuck:
                     distance: FloatArray) -> BoolArray:
         """:meth:`update` of several runs at once: ``t`` ``(B, 1)`` each run's time,
         ``speed`` and ``distance`` ``(B, N)``; ``(B, N)``. One :class:`StuckDetector` over
-        the runs (parameters as ``(B, 1)`` columns: the same IEEE operations), its state
-        handed back to each run's."""
+        the runs (parameters as ``(B, 1)`` columns: the same IEEE operations). The first
+        run keeps it while the runs are the same (a batch steps them every sample), and
+        each run's state is a row of its arrays, written in place, while no one has
+        replaced it."""
+        kept = runs[0]._batch
+        if kept is None or len(kept.runs) != len(runs) or any(
+                a is not b or a.detector.slow_since is not since or a.was_stuck is not was
+                for a, b, since, was in zip(kept.runs, runs, kept.since_rows, kept.was_rows,
+                                            strict=True)):
+            kept = runs[0]._batch = _StuckRows.of(runs)
+        batch, was_stuck = kept.detector, kept.was_stuck
+        state = batch.slow_since
+        stuck = batch.update(t, speed, distance)
+        new: BoolArray = stuck & ~was_stuck
+        np.copyto(state, batch.slow_since)  # the runs' rows, in place
+        np.copyto(was_stuck, stuck)
+        batch.slow_since = state
+        return new
+
+
+@dataclass(frozen=True)
+class _StuckRows:
+    """A batch's :class:`StuckDetector` over the runs of :meth:`NewlyStuck.update_runs`,
+    whose state arrays' rows are the runs' own (``since_rows``, ``was_rows``: the very
+    views each run holds)."""
+
+    runs: list[NewlyStuck]
+    detector: StuckDetector
+    was_stuck: BoolArray
+    since_rows: list[FloatArray]
+    was_rows: list[BoolArray]
+
+    @classmethod
+    def of(cls, runs: Sequence[NewlyStuck]) -> _StuckRows:
         detectors = [r.detector for r in runs]
         batch = StuckDetector(
             per_run([d.params for d in detectors]), np.stack([d.v_max for d in detectors]),
             np.array([[d.d_min] for d in detectors], dtype=float))
         batch.slow_since = np.stack([d.slow_since for d in detectors])
-        stuck = batch.update(t, speed, distance)
-        new: BoolArray = stuck & ~np.stack([r.was_stuck for r in runs])
-        for r, since, now in zip(runs, batch.slow_since, stuck, strict=True):
-            r.detector.slow_since, r.was_stuck = since, now
-        return new
+        was_stuck = np.stack([r.was_stuck for r in runs])
+        since_rows, was_rows = list(batch.slow_since), list(was_stuck)
+        for r, since, was in zip(runs, since_rows, was_rows, strict=True):
+            r.detector.slow_since, r.was_stuck = since, was
+        return cls(list(runs), batch, was_stuck, since_rows, was_rows)
