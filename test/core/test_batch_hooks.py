@@ -368,3 +368,37 @@ def test_stuck_detection_over_runs_keeps_each_runs_state_and_follows_a_run_updat
             del together[0], alone[0]
         stuck += int(got.sum())
     assert stuck > 20  # robots became stuck, again and again
+
+
+def test_vortex_follow_keeps_its_stacked_arrays_only_while_no_run_replaced_them() -> None:
+    """vortex_follow's batch form keeps its runs' arrays stacked from step to step (each
+    run's arrays rows of them); a run prepared alone in between (whose arrays its own
+    bookkeeping replaces) is stacked afresh: every step equals each run's own hooks. Broken
+    once (the stacked arrays kept while the runs are the same objects): fails."""
+    rng = np.random.default_rng(11)
+    batched = _controllers("vortex_follow", "door")
+    alone = copy.deepcopy(batched)
+    n = batched[0].fleet.n
+    goals = np.stack([c.fleet.goals for c in batched])
+    t = rng.uniform(0.0, 3.0, RUNS)
+    for step in range(STEPS):
+        pose = np.concatenate([goals + rng.normal(0.0, 3.0, (RUNS, n, 2)),
+                               rng.uniform(-4.0, 4.0, (RUNS, n, 1))], axis=-1)
+        slow = rng.random((RUNS, n)) < (0.95 if step % 60 < 30 else 0.05)
+        speed = np.where(slow, 0.0, rng.uniform(0, 1, (RUNS, n)))
+        distance = rng.uniform(2.5, 9.0, (RUNS, n))
+        if step in (40, 41, 90):  # run 2 stepped alone, on both sides
+            for side in (batched, alone):
+                side[2].prepare(float(t[2]), pose[2], speed[2], distance[2])
+        else:
+            preps_b = prepare_runs(batched, t, pose, speed, distance)
+            preps_a = [c.prepare(float(t[j]), pose[j], speed[j], distance[j])
+                       for j, c in enumerate(alone)]
+            for j, (pa, pb) in enumerate(zip(preps_a, preps_b, strict=True)):
+                assert (pa[2] is None) == (pb[2] is None) and (pa[2] is None
+                                                              or _same(pa[2], pb[2])), (step, j)
+        for j, (a, b) in enumerate(zip(alone, batched, strict=True)):
+            sa, sb = _state(a.strategy), _state(b.strategy)
+            assert all(_same(x, y) for x, y in zip(sa, sb, strict=True)), (step, j)
+        t = t + rng.uniform(0.02, 0.06, RUNS)
+    assert sum(c.strategy.follows for c in batched) > 0  # robots followed walls

@@ -219,6 +219,8 @@ class _Stacked:
             return np.array(values, dtype=float)[:, None]
 
         self.pose: FloatArray = np.zeros(0)
+        self.runs: list[VortexFollow] = []  # the runs handed back to, and their arrays
+        self.handed: list[tuple[np.ndarray | None, ...]] = []
         for name in self.ROWS:
             setattr(self, name, np.stack([getattr(r, name) for r in runs]))
         for name in self.TRACKERS:
@@ -233,7 +235,9 @@ class _Stacked:
         return following
 
     def hand_back(self, runs: Sequence[VortexFollow], pose: FloatArray) -> None:
-        """Each run's arrays become its rows of these."""
+        """Each run's arrays become its rows of these (and the first run keeps these for
+        :meth:`of` at the next step)."""
+        handed = []
         for j, r in enumerate(runs):
             r.pose = pose[j]
             for name in self.ROWS:
@@ -241,6 +245,28 @@ class _Stacked:
             for name in self.TRACKERS:
                 mine, stacked = getattr(r, name), getattr(self, name)
                 mine.best, mine.since = stacked.best[j], stacked.since[j]
+            handed.append(_handed(r))
+        self.runs, self.handed = list(runs), handed
+        runs[0]._rows = self
+
+    @classmethod
+    def of(cls, runs: Sequence[VortexFollow]) -> _Stacked:
+        """The runs' arrays stacked: the ones of the step before while the runs are the
+        same and every array of theirs is still the row it was handed back (nothing of
+        theirs replaced since), else stacked afresh."""
+        kept = runs[0]._rows
+        if (kept is not None and len(kept.runs) == len(runs)
+                and all(a is b and all(x is y for x, y in zip(_handed(b), rows, strict=True))
+                        for a, b, rows in zip(kept.runs, runs, kept.handed, strict=True))):
+            return kept
+        return cls(runs)
+
+
+def _handed(run: VortexFollow) -> tuple[np.ndarray | None, ...]:
+    """A run's arrays that :class:`_Stacked` stacks (compared by identity)."""
+    return (*(getattr(run, name) for name in _Stacked.ROWS),
+            *(x for name in _Stacked.TRACKERS
+              for x in (getattr(run, name).best, getattr(run, name).since)))
 
 
 def _robot_vortices(runs: Sequence[VortexFollow]) -> list[ComplexArray]:
@@ -571,6 +597,7 @@ class VortexFollow(Strategy[VortexFollowParams]):
         self.turns = 0  # times a follower turned back
         self.pose = np.asarray(fleet.goals, dtype=float)[:, :2]  # replaced in before_plan
         self.last_xy: FloatArray | None = None
+        self._rows: _Stacked | None = None  # a batch's arrays, kept by its first run
 
     @property
     def following(self) -> BoolArray:
@@ -643,7 +670,7 @@ class VortexFollow(Strategy[VortexFollowParams]):
         mine = [cast(VortexFollow, r) for r in runs]
         if any(r.last_xy is None for r in mine):  # a run's first step
             return cls.prepare_each(runs, t, pose, speed, distance)
-        rows = _Stacked(mine)
+        rows = _Stacked.of(mine)
         tc = t[:, None]
         done = _track(rows, rows.knobs, tc, pose, distance)
         rows.hand_back(mine, pose)
