@@ -213,9 +213,11 @@ pass sums a robot's obstacle pushes over them with ``sum(axis=-1)``, whose pairw
 summation keeps ``2 x 63`` floats in one block (numpy sums blocks of up to 128 in four
 complex lanes, then the last ``count % 4`` terms one by one)."""
 
-PHANTOM_AT = 1e9
-"""Where a padded stack's phantom capsules sit (x = y, m): farther than any influence
-distance or reach a run pads with (see :func:`padded_runs`)."""
+PHANTOM_AT = 1e150
+"""Where a padded stack's phantom capsules sit (x = y, m): beyond any influence distance,
+braking reach or safety distance (a governor's reach with an ``a_max`` of 1e-10 m/s² is
+still far short), and small enough that the squares the passes take of it (1e300) stay
+finite."""
 
 
 def padded_runs(obstacles: Obstacles, reach: float) -> bool:
@@ -240,10 +242,11 @@ def padded_order(count: int, width: int) -> IntArray:
     """Which obstacle each of the ``width`` rows of a padded stack holds for a run of
     ``count`` (-1: a phantom). The run's first ``4 * (count // 4)`` obstacles keep their
     rows, so in numpy's pairwise sum each adds to the same lane in the same order; the
-    phantoms' pushes are +0.0, which leave a lane as it is (a lane that is -0.0 becomes
-    +0.0, but the sum of an add.reduce starts at +0.0 anyway); the last ``count % 4`` go
-    to the last three rows, which are summed one by one after the lanes, as they are
-    without padding."""
+    phantoms' pushes are zeros (±0.0 parts), which leave a lane as it is (+0.0 turns a
+    -0.0 lane into +0.0, but an add.reduce's sum starts at +0.0 anyway); the last
+    ``count % 4`` go to the last three rows, which are summed one by one after the lanes,
+    as they are without padding. (A robot at an infinite position gets NaN either way,
+    though its sign bit may differ.)"""
     whole = 4 * (count // 4)
     tail = count - whole
     order = np.full(width, -1, dtype=np.int64)

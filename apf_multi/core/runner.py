@@ -453,7 +453,7 @@ class _Planner:
             return _field(seen[0], goals[0], radii[0], obstacles, gains, extra)[None]
         kept, length = self._fixed
         if kept is not preps or length != len(preps):  # (a fixed list is only shortened)
-            ids = tuple(id(x) for prep in preps for x in prep[:2])
+            ids = tuple([id(o) for o, _, _ in preps] + [id(g) for _, g, _ in preps])
             if ids != self._seen:
                 self._groups = self._plan(preps, n)
                 self._seen, self._keep = ids, [x for prep in preps for x in prep[:2]]

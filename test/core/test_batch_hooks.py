@@ -7,6 +7,7 @@ served by its parent's batch form."""
 from __future__ import annotations
 
 import copy
+import pickle
 from collections.abc import Callable
 
 import numpy as np
@@ -343,8 +344,9 @@ def test_stuck_detection_over_runs_keeps_each_runs_state_and_follows_a_run_updat
     """NewlyStuck.update_runs (random's and virtual_obstacle's batch form) keeps one
     detector over the runs, each run's state a row of it: every step it gives what each
     run's own update gives, and a run updated alone in between (its state replaced) or a
-    run leaving is followed. Broken once (the kept detector reused while the runs have the
-    same length, without checking their state): fails."""
+    run leaving is followed, and so are copies (deepcopy, pickle) of the runs. Broken
+    once (the kept detector reused while the runs have the same length, without checking
+    their state): fails; once more (the kept detector copied with the runs): fails."""
     from apf_multi.core.strategies.base import NewlyStuck
 
     rng = np.random.default_rng(5)
@@ -361,7 +363,10 @@ def test_stuck_detection_over_runs_keeps_each_runs_state_and_follows_a_run_updat
         want = np.stack([r.update(float(t[j]), speed[j], distance[j])
                          for j, r in enumerate(alone)])
         assert np.array_equal(got, want), k
-        if k == 60:  # one run stepped alone (a lone run's hook, say)
+        if k in (50, 110):  # copied (deepcopy, pickle): the copies' arrays are their own
+            together = (copy.deepcopy(together) if k == 50
+                        else pickle.loads(pickle.dumps(together)))
+        if k in (60, 115):  # one run stepped alone (a lone run's hook, say)
             together[2].update(50.0, np.full(n, 10.0), np.full(n, 5.0))
             alone[2].update(50.0, np.full(n, 10.0), np.full(n, 5.0))
         if k == 100:  # a run leaves
@@ -373,8 +378,9 @@ def test_stuck_detection_over_runs_keeps_each_runs_state_and_follows_a_run_updat
 def test_vortex_follow_keeps_its_stacked_arrays_only_while_no_run_replaced_them() -> None:
     """vortex_follow's batch form keeps its runs' arrays stacked from step to step (each
     run's arrays rows of them); a run prepared alone in between (whose arrays its own
-    bookkeeping replaces) is stacked afresh: every step equals each run's own hooks. Broken
-    once (the stacked arrays kept while the runs are the same objects): fails."""
+    bookkeeping replaces) is stacked afresh, and so are copies of the runs: every step
+    equals each run's own hooks. Broken once (the stacked arrays kept while the runs are
+    the same objects): fails; once more (the stacked arrays copied with the runs): fails."""
     rng = np.random.default_rng(11)
     batched = _controllers("vortex_follow", "door")
     alone = copy.deepcopy(batched)
@@ -387,6 +393,11 @@ def test_vortex_follow_keeps_its_stacked_arrays_only_while_no_run_replaced_them(
         slow = rng.random((RUNS, n)) < (0.95 if step % 60 < 30 else 0.05)
         speed = np.where(slow, 0.0, rng.uniform(0, 1, (RUNS, n)))
         distance = rng.uniform(2.5, 9.0, (RUNS, n))
+        if step == 30:  # copied: the copies' arrays are their own, written in place
+            batched = copy.deepcopy(batched)
+            for side in (batched, alone):
+                side[1].strategy.closest[:] = np.inf  # (as a new goal resets it)
+                side[1].strategy.leg_progress.best[:] = np.inf
         if step in (40, 41, 90):  # run 2 stepped alone, on both sides
             for side in (batched, alone):
                 side[2].prepare(float(t[2]), pose[2], speed[2], distance[2])

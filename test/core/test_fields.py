@@ -264,7 +264,8 @@ def test_a_padded_stack_gives_every_run_its_own_field_and_caps_to_the_bit(seed):
     strategy that drops obstacles, runs of different scenes): each run's force, the
     vortex share too, and its braking caps over the same stack are the ones it gets
     alone, to the bit. Broken once (the phantoms after the run's obstacles, where numpy's
-    pairwise sum puts its last terms in other lanes): fails."""
+    pairwise sum puts its last terms in other lanes): fails; once more (phantoms at 1e9 m,
+    within the reach of a robot that brakes at 1e-10 m/s²): fails."""
     from apf_multi.core.fields import stack_gains
     from apf_multi.core.geometry import ObstacleStack
     from apf_multi.core.strategies import governor
@@ -287,6 +288,7 @@ def test_a_padded_stack_gives_every_run_its_own_field_and_caps_to_the_bit(seed):
     pose = np.concatenate([pos, rng.uniform(-np.pi, np.pi, (*radii.shape, 1))], axis=-1)
     v, w = rng.uniform(0, 2, radii.shape), rng.uniform(-1, 1, radii.shape)
     a_max, margin = rng.uniform(0.5, 3, radii.shape), rng.uniform(0.0, 0.3, len(worlds))
+    a_max[rng.random(radii.shape) < 0.2] = 1e-10  # a braking reach of ~1e10 m: no phantom in it
     active = rng.random(radii.shape) < 0.9
     capped = v.copy()
     governor.govern_runs(capped, pose, radii, a_max, stack, active, margin, w)
@@ -296,6 +298,14 @@ def test_a_padded_stack_gives_every_run_its_own_field_and_caps_to_the_bit(seed):
                         float(margin[j]), w[j])
         assert _bits(capped[j]) == _bits(alone), j
     assert not np.array_equal(capped, v)  # some caps bind
+    # a robot braking at 1e-10 m/s² heading for the phantoms' corner, its obstacles behind
+    few, more = (Obstacles.build([((-5.0, float(k)), 1.0) for k in range(c)]) for c in (1, 5))
+    pose = np.array([[[0.0, 0.0, np.pi / 4]]] * 2)
+    capped = np.ones((2, 1))
+    governor.govern_runs(capped, pose, np.full((2, 1), 0.3), np.full((2, 1), 1e-10),
+                         ObstacleStack.padded([few, more]), np.ones((2, 1), dtype=bool),
+                         np.full(2, 0.1), np.zeros((2, 1)))
+    assert np.array_equal(capped, np.ones((2, 1)))  # as alone: nothing ahead
 
 
 def test_a_stack_built_again_rewrites_only_the_runs_that_changed():

@@ -335,6 +335,11 @@ class NewlyStuck:
         self.was_stuck = np.zeros(fleet.n, dtype=bool)
         self._batch: _StuckRows | None = None
 
+    def __getstate__(self) -> dict[str, object]:
+        """Without the batch's detector: a copy's arrays are its own, no longer rows of
+        it (and a pickle of one run would carry every run's state)."""
+        return {**self.__dict__, "_batch": None}
+
     def update(self, t: float, speed: FloatArray, distance: FloatArray) -> BoolArray:
         stuck = self.detector.update(t, speed, distance)
         new: BoolArray = stuck & ~self.was_stuck

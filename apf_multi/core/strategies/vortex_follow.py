@@ -599,6 +599,11 @@ class VortexFollow(Strategy[VortexFollowParams]):
         self.last_xy: FloatArray | None = None
         self._rows: _Stacked | None = None  # a batch's arrays, kept by its first run
 
+    def __getstate__(self) -> dict[str, object]:
+        """Without the batch's stacked arrays: a copy's arrays are its own, no longer rows
+        of them (and a pickle of one run would carry every run's)."""
+        return {**self.__dict__, "_rows": None}
+
     @property
     def following(self) -> BoolArray:
         following: BoolArray = np.isfinite(self.leave_at)
