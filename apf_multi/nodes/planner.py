@@ -445,6 +445,14 @@ class PlannerNode(Managed, Rejections, Node):
             f"{source}, {rate} on {self.cmd_pub.topic_name} "
             f"({conv.twist_type(bool(p['cmd_vel_stamped'])).__name__}); what is received "
             f"is reported in {REPORT_AFTER:g} s")
+        if (fleet is not None and c.strategy != fleet.planner_strategy()
+                and fleet.supervisor_filters):
+            sup = fleet.scenario.supervisor.strategy
+            self.get_logger().warning(
+                f"{self.robot}: strategy {c.strategy} overrides fleet {fleet.source}'s, "
+                f"whose supervisor still runs {sup} on the master's commands: both act on "
+                f"the master. To run {c.strategy} alone, set supervisor: {{strategy: "
+                f"{c.strategy}}} in the fleet file")
 
     def on_deactivate_node(self) -> None:
         if self.cmd_pub is not None:

@@ -136,3 +136,42 @@ def test_fleet_or_scenario_not_both_and_the_fleets_scenario(ros) -> None:
         node = make(context=ros.context, parameter_overrides=[case], **with_case)
         assert node.fleet is None and node.scenario.source.endswith("case1.yaml")
         node.destroy_node()
+
+
+def test_a_planner_strategy_over_a_fleet_whose_supervisor_boosts_is_warned(ros, monkeypatch
+                                                                            ) -> None:
+    """`-p strategy:=vortex_follow` over a fleet file whose supervisor runs `paper` leaves
+    the supervisor boosting the master's commands too: the planner says so, once, with
+    what to set in the file; the file's own strategy draws no warning. Broken once (the
+    warning dropped): fails."""
+    from pathlib import Path
+
+    from apf_multi.nodes.planner import PlannerNode
+
+    said: list[str] = []
+
+    class Logger:
+        def __init__(self, real):
+            self.real = real
+
+        def warning(self, message, *args, **kwargs):
+            said.append(message)
+            return self.real.warning(message)
+
+        def __getattr__(self, name):
+            return getattr(self.real, name)
+
+    real = PlannerNode.get_logger
+    monkeypatch.setattr(PlannerNode, "get_logger", lambda self: Logger(real(self)))
+    fleet = _param("fleet", str(Path(__file__).resolve().parents[2] / "config" / "fleets"
+                                / "diff_drive.yaml"))
+    node = PlannerNode(context=ros.context, parameter_overrides=[fleet], namespace="/robot1",
+                       node_name="own_strategy")
+    node.destroy_node()
+    assert not [m for m in said if "overrides" in m]
+    node = PlannerNode(context=ros.context, namespace="/robot1", node_name="override",
+                       parameter_overrides=[fleet, _param("strategy", "vortex_follow")])
+    node.destroy_node()
+    warned = [m for m in said if "overrides" in m]
+    assert len(warned) == 1 and "supervisor still runs paper" in warned[0]
+    assert "supervisor: {strategy: vortex_follow}" in warned[0]
