@@ -102,12 +102,17 @@ class Obstacles:
         """These obstacles as a stack of one run (computed once)."""
         return self._cached("_stack", lambda: ObstacleStack.of([self]))
 
-    def padded(self, width: int) -> tuple[CapsuleArrays, FloatArray, FloatArray]:
-        """This run's part of a padded stack (:meth:`ObstacleStack.padded`): its capsule
-        arrays as :attr:`broadcast` has them, centroids and bounds, in ``width`` rows
-        (:func:`padded_order`; computed once per width)."""
+    def stack_rows(self, width: int | None = None
+                   ) -> tuple[CapsuleArrays, FloatArray, FloatArray]:
+        """This run's part of an :class:`ObstacleStack`: its capsule arrays as
+        :attr:`broadcast` has them, centroids and bounds; as they are (``width`` None), or
+        in the ``width`` rows of a padded stack (:func:`padded_order`; computed once per
+        width)."""
+        caps = self.capsules
+        if width is None:
+            return caps.broadcast, caps.centroid, caps.bound
+
         def make() -> tuple[CapsuleArrays, FloatArray, FloatArray]:
-            caps = self.capsules
             order = padded_order(self.count, width)
             phantom = order < 0
             far = PHANTOM_AT * (1.0 + 1.0j)
@@ -144,13 +149,16 @@ class ObstacleStack:
     padded_to: int | None = None  # rows per run of a padded stack (:meth:`padded`)
 
     @staticmethod
-    def of(runs: Sequence[Obstacles]) -> ObstacleStack:
-        first = runs[0]
-        arrays = zip(*(o.capsules.broadcast for o in runs), strict=True)
-        return ObstacleStack(first.count, first.elements,
+    def of(runs: Sequence[Obstacles], width: int | None = None) -> ObstacleStack:
+        """The runs' obstacles, of equal counts and capsule widths, as one stack; with
+        ``width``, a padded stack (:meth:`padded`)."""
+        parts = [o.stack_rows(width) for o in runs]
+        count = runs[0].count if width is None else width
+        arrays = zip(*(caps for caps, _, _ in parts), strict=True)
+        return ObstacleStack(count, count * runs[0].capsules.start.shape[1],
                              cast(CapsuleArrays, tuple(np.stack(a) for a in arrays)),
-                             np.stack([o.capsules.centroid for o in runs]),
-                             np.stack([o.capsules.bound for o in runs]))
+                             np.stack([centroid for _, centroid, _ in parts]),
+                             np.stack([bound for _, _, bound in parts]), width)
 
     @staticmethod
     def padded(runs: Sequence[Obstacles]) -> ObstacleStack:
@@ -160,13 +168,7 @@ class ObstacleStack:
         :data:`PHANTOM_AT` away, radius 0: beyond every reach, so no push and no pair).
         A dense pass sums each run's pushes, to the bit, as over its own obstacles, so
         runs whose counts differ (a strategy that adds obstacles) share one pass."""
-        width = padded_width([o.count for o in runs])
-        padded = [o.padded(width) for o in runs]
-        arrays = zip(*(caps for caps, _, _ in padded), strict=True)
-        return ObstacleStack(width, width * runs[0].capsules.start.shape[1],
-                             cast(CapsuleArrays, tuple(np.stack(a) for a in arrays)),
-                             np.stack([centroid for _, centroid, _ in padded]),
-                             np.stack([bound for _, _, bound in padded]), width)
+        return ObstacleStack.of(runs, padded_width([o.count for o in runs]))
 
     def take(self, rows: Sequence[int] | IntArray) -> ObstacleStack:
         """The stack of runs ``rows`` only."""
@@ -197,14 +199,12 @@ def restack(runs: Sequence[Obstacles],
             arrays = [a.copy() for a in old.broadcast]
             centroid, bound = old.centroid.copy(), old.bound.copy()
             for j in changed:
-                caps, centroid[j], bound[j] = (
-                    (runs[j].capsules.broadcast, runs[j].capsules.centroid,
-                     runs[j].capsules.bound) if width is None else runs[j].padded(width))
+                caps, centroid[j], bound[j] = runs[j].stack_rows(width)
                 for array, row in zip(arrays, caps, strict=True):
                     array[j] = row[0]
             return ObstacleStack(old.count, old.elements, cast(CapsuleArrays, tuple(arrays)),
                                  centroid, bound, width)
-    return ObstacleStack.of(runs) if width is None else ObstacleStack.padded(runs)
+    return ObstacleStack.of(runs, width)
 
 
 PADDED_COUNT = 63
